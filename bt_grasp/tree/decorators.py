@@ -1,0 +1,151 @@
+"""The executive's own decorators: a clock-driven timeout and a data-driven guard.
+
+py_trees' ``Timeout`` reads the wall clock and its ``EternalGuard`` takes a
+Python callable; bt-grasp needs the run's clock (simulated time in
+simulation) and a comparison written as data in the tree file.  Both record a
+typed :class:`~bt_grasp.tree.errors.NodeFailure` when they fail.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import py_trees
+from py_trees.common import Status
+
+from bt_grasp.tree.blackboard import Blackboard
+from bt_grasp.tree.clock import Clock
+from bt_grasp.tree.errors import ErrorCode, NodeFailure
+
+
+class ClockTimeout(py_trees.decorators.Decorator):
+    """Fail, and stop the child, when it is still RUNNING after ``seconds`` of the run's clock.
+
+    Args:
+        name: the decorator's name.
+        child: the decorated subtree.
+        seconds: the time limit, in seconds of the clock given to ``setup``.
+
+    The deadline is set when the decorator starts; the child is ticked, then
+    the deadline checked: at a tick at or after the deadline a child still
+    RUNNING is stopped (INVALID) and the decorator fails with ``TIMEOUT``.
+    """
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, seconds: float):
+        super().__init__(name=name, child=child)
+        self.seconds = float(seconds)
+        self.deadline = 0.0
+        self.clock: Clock | None = None
+        self.failure: NodeFailure | None = None
+        self.path = "/" + name
+
+    def setup(self, **kwargs: Any) -> None:
+        self.clock = kwargs.get("clock", self.clock)
+
+    def _now(self) -> float:
+        if self.clock is None:
+            raise RuntimeError(f"timeout '{self.path}' has no clock: setup() was not called")
+        return self.clock.now()
+
+    def initialise(self) -> None:
+        self.deadline = self._now() + self.seconds
+        self.failure = None
+        self.feedback_message = ""
+
+    def update(self) -> Status:
+        remaining = self.deadline - self._now()
+        if self.decorated.status == Status.RUNNING and remaining <= 1e-9:
+            self.decorated.stop(Status.INVALID)
+            self.failure = NodeFailure(ErrorCode.TIMEOUT, f"timed out after {self.seconds:g} s", self.path)
+            self.feedback_message = self.failure.message
+            return Status.FAILURE
+        if self.decorated.status == Status.RUNNING:
+            self.feedback_message = f"{remaining:.3f} s left"
+        else:
+            self.feedback_message = f"child finished with {remaining:.3f} s to spare"
+        return self.decorated.status
+
+
+def _is_set(present: bool, _value: Any, _ref: Any) -> bool:
+    return present
+
+
+def _is_unset(present: bool, _value: Any, _ref: Any) -> bool:
+    return not present
+
+
+def _binary(fn: Callable[[Any, Any], bool]) -> Callable[[bool, Any, Any], bool]:
+    def check(present: bool, value: Any, ref: Any) -> bool:
+        return present and bool(fn(value, ref))
+
+    return check
+
+
+#: Comparison operators a guard may use, by their name in the tree file.
+GUARD_OPS: dict[str, Callable[[bool, Any, Any], bool]] = {
+    "==": _binary(operator.eq),
+    "!=": lambda present, value, ref: not present or value != ref,
+    "<": _binary(operator.lt),
+    "<=": _binary(operator.le),
+    ">": _binary(operator.gt),
+    ">=": _binary(operator.ge),
+    "in": _binary(lambda value, ref: value in ref),
+    "not_in": lambda present, value, ref: not present or value not in ref,
+    "is_set": _is_set,
+    "is_unset": _is_unset,
+}
+
+
+class Guard(py_trees.decorators.Decorator):
+    """Tick the child only while ``blackboard[key] <op> value`` holds; otherwise fail.
+
+    The comparison is checked before every tick of the child (an "eternal"
+    guard, as py_trees' ``EternalGuard``): when it stops holding, a running
+    child is stopped and the guard fails.  A key that is not set compares
+    false, except for ``!=``, ``not_in`` and ``is_unset``.
+
+    Args:
+        name: the decorator's name.
+        child: the guarded subtree.
+        key: the absolute blackboard key.
+        op: one of :data:`GUARD_OPS`.
+        value: the reference value (ignored by ``is_set`` and ``is_unset``).
+    """
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, key: str, op: str, value: Any):
+        if op not in GUARD_OPS:
+            raise ValueError(f"guard '{name}': unknown operator {op!r} (one of {', '.join(GUARD_OPS)})")
+        super().__init__(name=name, child=child)
+        self.key, self.op, self.value = key, op, value
+        self.blackboard = Blackboard()
+        self.failure: NodeFailure | None = None
+        self.path = "/" + name
+
+    def setup(self, **kwargs: Any) -> None:
+        self.blackboard = kwargs.get("blackboard", self.blackboard)
+
+    def _holds(self) -> tuple[bool, str]:
+        present = self.key in self.blackboard
+        current = self.blackboard.get(self.key)
+        text = f"{self.key} {self.op} {self.value!r}" if self.op not in ("is_set", "is_unset") else f"{self.key} {self.op}"
+        try:
+            return GUARD_OPS[self.op](present, current, self.value), text
+        except TypeError as exc:
+            return False, f"{text}: cannot compare {current!r} ({exc})"
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        holds, text = self._holds()
+        if not holds:
+            self.failure = NodeFailure(ErrorCode.FAILED, f"guard false: {text}", self.path)
+            self.feedback_message = self.failure.message
+            self.stop(Status.FAILURE)
+            yield self
+            return
+        self.failure = None
+        self.feedback_message = f"guard holds: {text}"
+        yield from super().tick()
+
+    def update(self) -> Status:
+        return self.decorated.status

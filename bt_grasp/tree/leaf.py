@@ -1,0 +1,155 @@
+"""The base class of every registered behaviour (a py_trees leaf).
+
+Lifecycle, as in py_trees:
+
+* ``__init__(name, params, keys)`` stores configuration only.  ``params`` are
+  the validated values of the class' declared :class:`~bt_grasp.tree.spec.Param`
+  s, ``keys`` maps each declared :class:`~bt_grasp.tree.spec.Port` to its
+  absolute blackboard key.  A subclass that checks combinations of parameters
+  raises ``ValueError``; the loader reports it at the node's line.
+* ``setup(**kwargs)`` connects to the infrastructure: the runner passes
+  ``blackboard``, ``clock`` and ``seed``, and a cell passes its devices.
+* ``initialise()`` starts work; ``update()`` polls it, is almost instantaneous
+  and never blocks; ``terminate(new_status)`` cancels what was started.
+
+What the base adds: an exception raised by ``initialise``, ``update`` or
+``terminate`` never escapes into the tree.  The node becomes FAILURE with a
+:class:`~bt_grasp.tree.errors.NodeFailure` of code ``EXCEPTION`` naming its
+path, and the run goes on (a fallback may recover).  ``fail(code, message)``
+records a typed failure; ``read``/``write`` go through the declared ports.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Iterator, Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from bt_grasp.tree.blackboard import Blackboard
+from bt_grasp.tree.clock import Clock
+from bt_grasp.tree.errors import ErrorCode, NodeFailure
+from bt_grasp.tree.spec import Param, Port
+
+
+class Leaf(py_trees.behaviour.Behaviour):
+    """A registered behaviour: declared parameters and ports, typed failures, exceptions contained.
+
+    Class attributes (the declared interface, read by the registry):
+        params: the parameters a tree file may set.
+        reads: the blackboard keys read, as ports.
+        writes: the blackboard keys written, as ports.
+
+    Attributes:
+        path: the node's path in the tree, ``/root/.../name`` (set by the loader).
+        param: the validated parameter values, by name.
+        failure: the typed failure of the current or last activation, if any.
+        busy_s: wall time spent in this node's own ``initialise``/``update``/``terminate``.
+    """
+
+    params: ClassVar[tuple[Param, ...]] = ()
+    reads: ClassVar[tuple[Port, ...]] = ()
+    writes: ClassVar[tuple[Port, ...]] = ()
+
+    def __init__(self, name: str, params: Mapping[str, Any] | None = None, keys: Mapping[str, str] | None = None):
+        super().__init__(name)
+        self.path = "/" + name
+        self.param: dict[str, Any] = dict(params or {})
+        self._keys: dict[str, str] = dict(keys or {})
+        self.failure: NodeFailure | None = None
+        self.busy_s = 0.0
+        self.blackboard: Blackboard = Blackboard()
+        self.clock: Clock | None = None
+        self.rng = np.random.default_rng(0)
+
+    # ------------------------------------------------------------------ setup
+    def setup(self, **kwargs: Any) -> None:
+        """Receive the run's ``blackboard``, ``clock`` and ``seed`` (and a cell's devices).
+
+        Subclasses that need more call ``super().setup(**kwargs)`` first.  The
+        random generator ``self.rng`` is seeded from the run's seed and this
+        node's path, so adding a node elsewhere does not change its stream.
+        """
+        if "blackboard" in kwargs:
+            self.blackboard = kwargs["blackboard"]
+        if "clock" in kwargs:
+            self.clock = kwargs["clock"]
+        self.rng = np.random.default_rng([int(kwargs.get("seed", 0)), zlib.crc32(self.path.encode())])
+
+    def now(self) -> float:
+        """Time of the run's clock, in seconds."""
+        if self.clock is None:
+            raise RuntimeError(f"behaviour '{self.path}' has no clock: setup() was not called")
+        return self.clock.now()
+
+    # ------------------------------------------------------------ blackboard
+    def key(self, port: str) -> str:
+        """The absolute blackboard key behind a declared port."""
+        try:
+            return self._keys[port]
+        except KeyError:
+            declared = ", ".join(sorted(self._keys)) or "none"
+            raise KeyError(f"behaviour '{self.path}' has no port '{port}' (declared: {declared})") from None
+
+    def read(self, port: str, default: Any = ...) -> Any:
+        """Value under the key of a ``reads`` port; ``default`` when absent, else KeyError."""
+        key = self.key(port)
+        if default is ...:
+            return self.blackboard[key]
+        return self.blackboard.get(key, default)
+
+    def has(self, port: str) -> bool:
+        """Whether the key behind a port holds a value."""
+        return self.key(port) in self.blackboard
+
+    def write(self, port: str, value: Any) -> None:
+        """Set the key behind a ``writes`` port."""
+        self.blackboard.set(self.key(port), value)
+
+    # --------------------------------------------------------------- failure
+    def fail(self, code: ErrorCode, message: str) -> Status:
+        """Record a typed failure and return FAILURE: ``return self.fail(ErrorCode.X, "why")``."""
+        self.failure = NodeFailure(code, message, self.path)
+        self.feedback_message = message
+        return Status.FAILURE
+
+    def _contain(self, exc: Exception, where: str) -> None:
+        self.failure = NodeFailure(ErrorCode.EXCEPTION, f"{type(exc).__name__} in {where}(): {exc}", self.path)
+        self.feedback_message = self.failure.message
+
+    # ------------------------------------------------------------- lifecycle
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        """py_trees' leaf tick, with exceptions turned into a FAILURE of this node."""
+        start = time.perf_counter()
+        try:
+            if self.status != Status.RUNNING:
+                self.failure = None
+                where = "initialise"
+                self.initialise()
+            where = "update"
+            new_status = self.update()
+            if not isinstance(new_status, Status):
+                raise TypeError(f"update() returned {new_status!r}, not a py_trees Status")
+        except Exception as exc:  # a behaviour's fault must not crash the tree
+            self._contain(exc, where)
+            new_status = Status.FAILURE
+        if new_status != Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        self.busy_s += time.perf_counter() - start
+        yield self
+
+    def stop(self, new_status: Status) -> None:
+        """py_trees' stop, with an exception in ``terminate`` recorded, not raised."""
+        try:
+            self.terminate(new_status)
+        except Exception as exc:
+            self._contain(exc, "terminate")
+            if new_status != Status.INVALID:
+                new_status = Status.FAILURE
+        self.status = new_status
+        self.iterator = self.tick()

@@ -1,0 +1,282 @@
+"""Tick a loaded tree against a clock until it finishes, is interrupted, or hits a limit.
+
+The :class:`Runner` owns one run: its blackboard, its clock, its event stream
+(see :mod:`bt_grasp.tree.runlog`) and its result.  It never crashes on a
+behaviour's fault: leaves contain their own exceptions (see
+:class:`~bt_grasp.tree.leaf.Leaf`), and anything that still escapes a tick is
+recorded as an ``EXCEPTION`` failure of the root, after the running
+behaviours have been terminated.  Ctrl-C (``KeyboardInterrupt``) stops the
+tree the same way, so every running behaviour's ``terminate`` is called
+before the process exits.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from py_trees.common import Status
+
+from bt_grasp.tree.blackboard import Blackboard
+from bt_grasp.tree.clock import Clock, SimulatedClock
+from bt_grasp.tree.errors import ErrorCode, NodeFailure
+from bt_grasp.tree.loader import LoadedTree
+from bt_grasp.tree.runlog import summarise
+
+Listener = Callable[[dict[str, Any]], None]
+
+
+@dataclass
+class NodeStats:
+    """What one node did during a run.
+
+    Attributes:
+        ticks: ticks in which the node was ticked.
+        successes: activations that ended in SUCCESS.
+        failures: activations that ended in FAILURE.
+        busy_s: wall time in seconds spent in the node's own code, its
+            descendants' included.
+    """
+
+    ticks: int = 0
+    successes: int = 0
+    failures: int = 0
+    busy_s: float = 0.0
+
+
+@dataclass
+class RunResult:
+    """The outcome of a run.
+
+    Attributes:
+        status: ``SUCCESS`` or ``FAILURE``; ``INVALID`` when the run was
+            interrupted or hit a limit (the tree was stopped).
+        error: the typed reason of a failure (``NONE`` on success).
+        node: path of the node that failed (``""`` on success).
+        message: the failing node's explanation.
+        ticks: ticks run.
+        time: seconds of the run's clock from the first tick to the last.
+        stats: per-node statistics by path.
+        exceptions: every exception a behaviour raised during the run.
+    """
+
+    status: str
+    error: ErrorCode = ErrorCode.NONE
+    node: str = ""
+    message: str = ""
+    ticks: int = 0
+    time: float = 0.0
+    stats: dict[str, NodeStats] = field(default_factory=dict)
+    exceptions: list[NodeFailure] = field(default_factory=list)
+
+    @property
+    def succeeded(self) -> bool:
+        return self.status == "SUCCESS"
+
+    @property
+    def exit_code(self) -> int:
+        """0 success, 1 the tree failed, 130 interrupted."""
+        if self.succeeded:
+            return 0
+        return 130 if self.error is ErrorCode.INTERRUPTED else 1
+
+    def to_dict(self, with_stats: bool = False) -> dict[str, Any]:
+        """The deterministic part of the result (statistics' wall times only on request)."""
+        out: dict[str, Any] = {
+            "status": self.status,
+            "error": self.error.value,
+            "node": self.node,
+            "message": self.message,
+            "ticks": self.ticks,
+            "time": round(self.time, 9),
+            "exceptions": [{"path": e.path, "message": e.message} for e in self.exceptions],
+        }
+        if with_stats:
+            out["stats"] = {path: asdict(s) for path, s in self.stats.items()}
+        return out
+
+
+class Runner:
+    """Runs one tree.
+
+    Args:
+        tree: the loaded tree.
+        clock: the time source (default: a :class:`SimulatedClock`).
+        tick_rate: ticks per second of the clock.
+        max_ticks: stop after this many ticks (``None``: no limit).
+        max_time: stop when the clock has advanced this many seconds.
+        seed: seed handed to every behaviour's ``setup`` (their random streams).
+        setup_kwargs: more keyword arguments for every node's ``setup``
+            (a cell passes its devices this way).
+        listeners: callables given every event (a run log, a text printer).
+    """
+
+    def __init__(
+        self,
+        tree: LoadedTree,
+        clock: Clock | None = None,
+        *,
+        tick_rate: float = 10.0,
+        max_ticks: int | None = None,
+        max_time: float | None = None,
+        seed: int = 0,
+        setup_kwargs: dict[str, Any] | None = None,
+        listeners: list[Listener] | None = None,
+    ):
+        if tick_rate <= 0:
+            raise ValueError(f"tick_rate must be positive, got {tick_rate}")
+        self.tree = tree
+        self.clock: Clock = clock if clock is not None else SimulatedClock()
+        self.tick_rate = float(tick_rate)
+        self.max_ticks = max_ticks
+        self.max_time = max_time
+        self.seed = seed
+        self.setup_kwargs = dict(setup_kwargs or {})
+        self.listeners = list(listeners or [])
+        self.blackboard = Blackboard(tree.blackboard)
+        self._writes: list[list[Any]] = []
+        self._depth = [n.depth for n in tree.nodes]
+        self._paths = [n.path for n in tree.nodes]
+        last_at_depth: dict[int, int] = {}
+        self._parent = []
+        for i, depth in enumerate(self._depth):
+            self._parent.append(last_at_depth.get(depth - 1, -1))
+            last_at_depth[depth] = i
+
+    def _emit(self, event: dict[str, Any]) -> None:
+        for listener in self.listeners:
+            listener(event)
+
+    def _on_write(self, key: str, value: Any) -> None:
+        self._writes.append([key, summarise(value)])
+
+    def _setup(self) -> NodeFailure | None:
+        kwargs = {"blackboard": self.blackboard, "clock": self.clock, "seed": self.seed, **self.setup_kwargs}
+        for path, node in zip(self._paths, self.tree.objects):
+            try:
+                node.setup(**kwargs)
+            except Exception as exc:
+                return NodeFailure(ErrorCode.EXCEPTION, f"{type(exc).__name__} in setup(): {exc}", path)
+        return None
+
+    def _pick_failure(self, candidates: list[int]) -> NodeFailure:
+        """The failure to report: the deepest failed node with a typed failure, else the deepest."""
+        objects = self.tree.objects
+        typed = [i for i in candidates if getattr(objects[i], "failure", None) is not None]
+        pool = typed or candidates
+        best = max(pool, key=lambda i: (self._depth[i], -i))
+        failure: NodeFailure | None = getattr(objects[best], "failure", None)
+        if failure is not None:
+            return NodeFailure(failure.code, failure.message, self._paths[best])
+        return NodeFailure(ErrorCode.FAILED, objects[best].feedback_message or "failed", self._paths[best])
+
+    def run(self) -> RunResult:
+        """Set the tree up, tick it to the end, and return the result (also sent as the ``end`` event)."""
+        tree, objects = self.tree, self.tree.objects
+        n = len(objects)
+        index = {id(obj): i for i, obj in enumerate(objects)}
+        stats = [NodeStats() for _ in range(n)]
+        prev: list[tuple[Status, str]] = [(Status.INVALID, "")] * n
+        exceptions: list[NodeFailure] = []
+        seen_exc: set[int] = set()
+        self._emit({
+            "event": "start", "tree": tree.name, "file": tree.file, "seed": self.seed, "tick_rate": self.tick_rate,
+            "nodes": [node.to_dict() for node in tree.nodes],
+            "blackboard": {k: summarise(v) for k, v in sorted(tree.blackboard.items())},
+        })
+        self.blackboard.add_listener(self._on_write)
+        result = RunResult("INVALID")
+        t0 = self.clock.now()
+        tick = 0
+        failed_setup = self._setup()
+        if failed_setup is not None:
+            result = RunResult("FAILURE", failed_setup.code, failed_setup.path, failed_setup.message, 0, 0.0, exceptions=[failed_setup])
+            self._finish(result, stats)
+            return result
+        root = tree.root
+        period = 1.0 / self.tick_rate
+        try:
+            while True:
+                now = self.clock.now()
+                if self.max_ticks is not None and tick >= self.max_ticks:
+                    result = self._stop(ErrorCode.LIMIT, f"tick limit of {self.max_ticks} reached", tick, now - t0)
+                    break
+                if self.max_time is not None and now - t0 > self.max_time + 1e-9:
+                    result = self._stop(ErrorCode.LIMIT, f"time limit of {self.max_time:g} s reached", tick, now - t0)
+                    break
+                tick += 1
+                ticked: list[int] = []
+                escaped: Exception | None = None
+                try:
+                    for node in root.tick():
+                        ticked.append(index[id(node)])
+                except Exception as exc:  # a fault outside any leaf: stop everything safely
+                    escaped = exc
+                    root.stop(Status.INVALID)
+                changes = []
+                candidates: list[int] = []
+                for i in ticked:
+                    stats[i].ticks += 1
+                    if objects[i].status == Status.FAILURE:
+                        candidates.append(i)
+                    if objects[i].status in (Status.SUCCESS, Status.FAILURE) and prev[i][0] == objects[i].status:
+                        self._count(stats[i], objects[i].status)  # completed again, status unchanged
+                for i, obj in enumerate(objects):
+                    state = (obj.status, obj.feedback_message)
+                    if state != prev[i]:
+                        changes.append([self._paths[i], obj.status.name, obj.feedback_message])
+                        if state[0] != prev[i][0]:
+                            self._count(stats[i], obj.status)
+                            if obj.status == Status.FAILURE and i not in candidates:
+                                candidates.append(i)
+                        prev[i] = state
+                for i in candidates:
+                    failure = getattr(objects[i], "failure", None)
+                    if failure is not None and failure.code is ErrorCode.EXCEPTION and id(failure) not in seen_exc:
+                        seen_exc.add(id(failure))
+                        exceptions.append(NodeFailure(failure.code, failure.message, self._paths[i]))
+                writes, self._writes = self._writes, []
+                self._emit({"event": "tick", "tick": tick, "time": round(now - t0, 9), "status": changes, "writes": writes})
+                if escaped is not None:
+                    message = f"{type(escaped).__name__} escaped the tree: {escaped}"
+                    failure = NodeFailure(ErrorCode.EXCEPTION, message, self._paths[0])
+                    exceptions.append(failure)
+                    result = RunResult("FAILURE", failure.code, failure.path, message, tick, now - t0)
+                    break
+                if root.status == Status.SUCCESS:
+                    result = RunResult("SUCCESS", ticks=tick, time=now - t0)
+                    break
+                if root.status == Status.FAILURE:
+                    f = self._pick_failure(candidates or [0])
+                    result = RunResult("FAILURE", f.code, f.path, f.message, tick, now - t0)
+                    break
+                self.clock.advance_to(t0 + tick * period)
+        except KeyboardInterrupt:
+            result = self._stop(ErrorCode.INTERRUPTED, "interrupted: running behaviours terminated", tick, self.clock.now() - t0)
+        result.exceptions = exceptions
+        self._finish(result, stats)
+        return result
+
+    @staticmethod
+    def _count(s: NodeStats, status: Status) -> None:
+        if status == Status.SUCCESS:
+            s.successes += 1
+        elif status == Status.FAILURE:
+            s.failures += 1
+
+    def _stop(self, code: ErrorCode, message: str, tick: int, elapsed: float) -> RunResult:
+        """Stop the tree (every running behaviour terminates) and describe why."""
+        self.tree.root.stop(Status.INVALID)
+        return RunResult("INVALID", code, self._paths[0], message, tick, elapsed)
+
+    def _finish(self, result: RunResult, stats: list[NodeStats]) -> None:
+        # inclusive busy time: a node's own plus its descendants' (children follow parents depth-first)
+        total = [float(getattr(obj, "busy_s", 0.0)) for obj in self.tree.objects]
+        for i in range(len(total) - 1, 0, -1):
+            total[self._parent[i]] += total[i]
+        for s, t in zip(stats, total):
+            s.busy_s = t
+        result.stats = dict(zip(self._paths, stats))
+        self._emit({"event": "end", "result": result.to_dict()})
+

@@ -1,0 +1,93 @@
+"""Tick-by-tick text of a run, rendered from its events.
+
+The live run and ``bt-grasp replay`` feed the same events (see
+:mod:`bt_grasp.tree.runlog`) to the same :class:`TickPrinter`, so their
+text is identical.  Nothing in it reads the wall clock: times are those of the
+run's clock, which in simulation is simulated time.
+
+Example::
+
+    tick 3  t=0.200 s
+      RUNNING  demo (sequence)
+      SUCCESS    set_target (WriteBlackboard)
+      RUNNING    retry_flaky (retry) -- attempt failed [status: 1 failure from 3]
+      FAILURE      flaky (FailThenSucceed) -- failure 1 of 2
+      -          wait (SucceedAfter)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any, TextIO
+
+from bt_grasp.tree.loader import NodeInfo
+
+_COLOURS = {"SUCCESS": "\033[32m", "FAILURE": "\033[31m", "RUNNING": "\033[33m", "INVALID": "\033[2m"}
+_RESET = "\033[0m"
+
+
+def render_tree(nodes: Iterable[NodeInfo], states: dict[str, tuple[str, str]] | None = None, colour: bool = False) -> str:
+    """The tree as indented text, one node a line, with status and feedback when ``states`` is given.
+
+    Args:
+        nodes: the static tree, depth-first.
+        states: ``path -> (STATUS, feedback)``; a missing path is not yet ticked.
+        colour: ANSI colours for the status words.
+    """
+    lines = []
+    for n in nodes:
+        label = f"{n.name} ({n.type})"
+        if states is None:
+            attrs = " ".join(f"{k}={v!r}" for k, v in n.attrs.items())
+            lines.append(f"{'  ' * n.depth}{label}{'  ' + attrs if attrs else ''}")
+            continue
+        status, feedback = states.get(n.path, ("INVALID", ""))
+        word = "-" if status == "INVALID" else status
+        word = f"{word:<8}"
+        if colour:
+            word = f"{_COLOURS.get(status, '')}{word}{_RESET}"
+        tail = f" -- {feedback}" if feedback else ""
+        lines.append(f"  {word} {'  ' * n.depth}{label}{tail}")
+    return "\n".join(lines)
+
+
+def describe_result(result: dict[str, Any]) -> str:
+    """One line for the end of a run, from the ``end`` event."""
+    where = f" at {result['node']}" if result.get("node") else ""
+    code = f" [{result['error']}]" if result.get("error", "none") != "none" else ""
+    message = f": {result['message']}" if result.get("message") else ""
+    return f"result: {result['status']}{code}{where}{message} ({result['ticks']} ticks, t={result['time']:.3f} s)"
+
+
+class TickPrinter:
+    """Prints the tree on every tick where a status or feedback changed (or every tick).
+
+    Args:
+        stream: where to write.
+        every_tick: print unchanged ticks too.
+        quiet: print only the result line.
+        colour: ANSI colours (use only on a terminal).
+    """
+
+    def __init__(self, stream: TextIO, every_tick: bool = False, quiet: bool = False, colour: bool = False):
+        self.stream = stream
+        self.every_tick = every_tick
+        self.quiet = quiet
+        self.colour = colour
+        self.nodes: list[NodeInfo] = []
+        self.states: dict[str, tuple[str, str]] = {}
+
+    def __call__(self, event: dict[str, Any]) -> None:
+        kind = event["event"]
+        if kind == "start":
+            self.nodes = [NodeInfo.from_dict(d) for d in event["nodes"]]
+            self.states = {}
+        elif kind == "tick":
+            for path, status, feedback in event["status"]:
+                self.states[path] = (status, feedback)
+            if not self.quiet and (event["status"] or self.every_tick):
+                self.stream.write(f"tick {event['tick']}  t={event['time']:.3f} s\n")
+                self.stream.write(render_tree(self.nodes, self.states, self.colour) + "\n")
+        elif kind == "end":
+            self.stream.write(describe_result(event["result"]) + "\n")
+        self.stream.flush()

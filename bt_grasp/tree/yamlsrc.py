@@ -1,0 +1,167 @@
+"""Safe YAML loading that remembers where every mapping, key and item came from.
+
+The loader builds plain Python data (``dict``, ``list``, scalars) from
+:class:`yaml.SafeLoader`, except that mappings are :class:`YMap` and sequences
+:class:`YList`, which carry the :class:`Mark` of themselves, of each key and of
+each value, so that the tree loader can report ``FILE:LINE:COL`` for any
+problem.  Only YAML's standard tags are accepted (no Python objects), duplicate
+keys are reported rather than silently overwritten, and aliases are bounded so
+that an "alias bomb" cannot exhaust memory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+
+from bt_grasp.tree.errors import Diagnostic, TreeError
+
+
+@dataclass(frozen=True)
+class Mark:
+    """A 1-based position in a source file."""
+
+    file: str
+    line: int
+    column: int
+
+
+_NOWHERE = Mark("<none>", 0, 0)
+
+
+class YMap(dict):  # type: ignore[type-arg]
+    """A mapping that knows where it, its keys and its values stand in the file."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.mark: Mark = _NOWHERE
+        self.key_marks: dict[Any, Mark] = {}
+        self.value_marks: dict[Any, Mark] = {}
+
+
+class YList(list):  # type: ignore[type-arg]
+    """A sequence that knows where it and each of its items stand in the file."""
+
+    def __init__(self, *args: Any):
+        super().__init__(*args)
+        self.mark: Mark = _NOWHERE
+        self.item_marks: list[Mark] = []
+
+
+def _mark(loader: "_LocatingLoader", node: yaml.Node) -> Mark:
+    m = node.start_mark
+    return Mark(loader.file, m.line + 1, m.column + 1)
+
+
+class _LocatingLoader(yaml.SafeLoader):
+    file: str = "<string>"
+    duplicates: list[Diagnostic]
+
+
+def _construct_map(loader: _LocatingLoader, node: yaml.MappingNode) -> YMap:
+    loader.flatten_mapping(node)
+    out = YMap()
+    out.mark = _mark(loader, node)
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                None, None, "found an unhashable mapping key", key_node.start_mark
+            ) from None
+        if key in out:
+            km = _mark(loader, key_node)
+            loader.duplicates.append(
+                Diagnostic(loader.file, km.line, km.column, "", f"duplicate key {key!r} in a mapping")
+            )
+        out[key] = loader.construct_object(value_node, deep=True)
+        out.key_marks[key] = _mark(loader, key_node)
+        out.value_marks[key] = _mark(loader, value_node)
+    return out
+
+
+def _construct_seq(loader: _LocatingLoader, node: yaml.SequenceNode) -> YList:
+    out = YList(loader.construct_object(child, deep=True) for child in node.value)
+    out.mark = _mark(loader, node)
+    out.item_marks = [_mark(loader, child) for child in node.value]
+    return out
+
+
+_LocatingLoader.add_constructor("tag:yaml.org,2002:map", _construct_map)
+_LocatingLoader.add_constructor("tag:yaml.org,2002:seq", _construct_seq)
+
+#: Upper bound on YAML nodes in one document (aliases counted every time they are used).
+MAX_NODES = 100_000
+
+
+def _count_nodes(root: yaml.Node) -> int:
+    """Count nodes as a walk would see them, aliases expanded, stopping past the bound."""
+    memo: dict[int, int] = {}
+
+    def walk(node: yaml.Node, depth: int) -> int:
+        if id(node) in memo:
+            return memo[id(node)]
+        if depth > 200:
+            return MAX_NODES + 1
+        total = 1
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                total += walk(k, depth + 1) + walk(v, depth + 1)
+                if total > MAX_NODES:
+                    break
+        elif isinstance(node, yaml.SequenceNode):
+            for child in node.value:
+                total += walk(child, depth + 1)
+                if total > MAX_NODES:
+                    break
+        memo[id(node)] = total
+        return total
+
+    return walk(root, 0)
+
+
+def load_yaml(text: str, file: str) -> Any:
+    """Parse one YAML document safely, with locations.
+
+    Args:
+        text: the document.
+        file: the name to report in diagnostics.
+
+    Returns:
+        The document as plain data, mappings as :class:`YMap`, sequences as
+        :class:`YList`; ``None`` for an empty document.
+
+    Raises:
+        TreeError: on a syntax error, a non-standard tag, several documents,
+            duplicate keys, or a document too large.
+    """
+    loader = _LocatingLoader(text)
+    loader.file = file
+    loader.duplicates = []
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _count_nodes(node) > MAX_NODES:
+            m = node.start_mark
+            raise TreeError(
+                [Diagnostic(file, m.line + 1, m.column + 1, "", f"document too large (more than {MAX_NODES} nodes once aliases are expanded)")]
+            )
+        data = loader.construct_document(node)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark is not None else (0, 0)
+        problem = " ".join(p for p in (exc.context, exc.problem) if p) or "invalid YAML"
+        raise TreeError([Diagnostic(file, line, col, "", f"YAML syntax: {problem}")]) from None
+    except yaml.YAMLError as exc:
+        raise TreeError([Diagnostic(file, 0, 0, "", f"YAML: {exc}")]) from None
+    except RecursionError:
+        raise TreeError([Diagnostic(file, 1, 1, "", "YAML: document nested too deeply")]) from None
+    finally:
+        loader.dispose()
+    if loader.duplicates:
+        raise TreeError(loader.duplicates)
+    return data
