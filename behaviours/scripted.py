@@ -58,7 +58,7 @@ class Fail(Leaf):
     """Fail at once with a chosen error code (to test how a tree handles each failure)."""
 
     params = (
-        Param("code", str, "failed", "the error code to report", choices=tuple(c.value for c in ErrorCode if c is not ErrorCode.NONE)),
+        Param("code", str, "failed", "the error code to report", choices=tuple(c.value for c in ErrorCode if c not in (ErrorCode.NONE, ErrorCode.INTERRUPTED, ErrorCode.LIMIT))),
         Param("message", str, "scripted failure", "the failure's message"),
     )
 

@@ -72,7 +72,12 @@ def summarise(value: Any, depth: int = 0) -> Any:
 
 
 class RunLog:
-    """Writes a run's events to a JSONL file, flushing each line (nothing is lost on a crash)."""
+    """Writes a run's events to a JSONL file.
+
+    Every event that carries a change (a status, a blackboard write, a fault,
+    the start and the end) is flushed at once, so a crash loses nothing but
+    the times of idle ticks; idle ticks are buffered.
+    """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -83,7 +88,8 @@ class RunLog:
         if self._fh is None:
             raise ValueError(f"run log {self.path} is closed")
         self._fh.write(json.dumps(event, separators=(",", ":"), allow_nan=False) + "\n")
-        self._fh.flush()
+        if event["event"] != "tick" or event["status"] or event["writes"]:
+            self._fh.flush()
 
     def close(self) -> None:
         if self._fh is not None:

@@ -173,26 +173,27 @@ class Runner:
 
     def run(self) -> RunResult:
         """Set the tree up, tick it to the end, and return the result (also sent as the ``end`` event)."""
-        tree, objects = self.tree, self.tree.objects
+        tree, objects, paths = self.tree, self.tree.objects, self._paths
         n = len(objects)
-        index = {id(obj): i for i, obj in enumerate(objects)}
-        stats = [NodeStats() for _ in range(n)]
-        prev: list[tuple[Status, str]] = [(Status.INVALID, "")] * n
+        index = {id(obj): i for i, obj in enumerate(objects)}.__getitem__
+        ticks, successes, failures = [0] * n, [0] * n, [0] * n
+        prev_status = [Status.INVALID] * n
+        prev_feedback = [""] * n
         exceptions: list[NodeFailure] = []
         seen_exc: set[int] = set()
+        success, failure_status = Status.SUCCESS, Status.FAILURE
         self._emit({
             "event": "start", "tree": tree.name, "file": tree.file, "seed": self.seed, "tick_rate": self.tick_rate,
             "nodes": [node.to_dict() for node in tree.nodes],
             "blackboard": {k: summarise(v) for k, v in sorted(tree.blackboard.items())},
         })
         self.blackboard.add_listener(self._on_write)
-        result = RunResult("INVALID")
         t0 = self.clock.now()
         tick = 0
         failed_setup = self._setup()
         if failed_setup is not None:
-            result = RunResult("FAILURE", failed_setup.code, failed_setup.path, failed_setup.message, 0, 0.0, exceptions=[failed_setup])
-            self._finish(result, stats)
+            result = RunResult("FAILURE", failed_setup.code, failed_setup.path, failed_setup.message, exceptions=[failed_setup])
+            self._finish(result, ticks, successes, failures)
             return result
         root = tree.root
         period = 1.0 / self.tick_rate
@@ -206,48 +207,46 @@ class Runner:
                     result = self._stop(ErrorCode.LIMIT, f"time limit of {self.max_time:g} s reached", tick, now - t0)
                     break
                 tick += 1
-                ticked: list[int] = []
                 escaped: Exception | None = None
+                ticked: list[int] = []
                 try:
                     for node in root.tick():
-                        ticked.append(index[id(node)])
+                        ticked.append(index(id(node)))
                 except Exception as exc:  # a fault outside any leaf: stop everything safely
                     escaped = exc
                     root.stop(Status.INVALID)
-                changes = []
+                # a ticked node that ends the tick terminal has completed an activation
                 candidates: list[int] = []
                 for i in ticked:
-                    stats[i].ticks += 1
-                    if objects[i].status == Status.FAILURE:
+                    ticks[i] += 1
+                    status = objects[i].status
+                    if status is success:
+                        successes[i] += 1
+                    elif status is failure_status:
+                        failures[i] += 1
                         candidates.append(i)
-                    if objects[i].status in (Status.SUCCESS, Status.FAILURE) and prev[i][0] == objects[i].status:
-                        self._count(stats[i], objects[i].status)  # completed again, status unchanged
+                changes = []
                 for i, obj in enumerate(objects):
-                    state = (obj.status, obj.feedback_message)
-                    if state != prev[i]:
-                        changes.append([self._paths[i], obj.status.name, obj.feedback_message])
-                        if state[0] != prev[i][0]:
-                            self._count(stats[i], obj.status)
-                            if obj.status == Status.FAILURE and i not in candidates:
-                                candidates.append(i)
-                        prev[i] = state
+                    status, feedback = obj.status, obj.feedback_message
+                    if status is not prev_status[i] or feedback != prev_feedback[i]:
+                        changes.append([paths[i], status.name, feedback])
+                        prev_status[i], prev_feedback[i] = status, feedback
                 for i in candidates:
                     failure = getattr(objects[i], "failure", None)
                     if failure is not None and failure.code is ErrorCode.EXCEPTION and id(failure) not in seen_exc:
                         seen_exc.add(id(failure))
-                        exceptions.append(NodeFailure(failure.code, failure.message, self._paths[i]))
+                        exceptions.append(NodeFailure(failure.code, failure.message, paths[i]))
                 writes, self._writes = self._writes, []
                 self._emit({"event": "tick", "tick": tick, "time": round(now - t0, 9), "status": changes, "writes": writes})
                 if escaped is not None:
                     message = f"{type(escaped).__name__} escaped the tree: {escaped}"
-                    failure = NodeFailure(ErrorCode.EXCEPTION, message, self._paths[0])
-                    exceptions.append(failure)
-                    result = RunResult("FAILURE", failure.code, failure.path, message, tick, now - t0)
+                    exceptions.append(NodeFailure(ErrorCode.EXCEPTION, message, paths[0]))
+                    result = RunResult("FAILURE", ErrorCode.EXCEPTION, paths[0], message, tick, now - t0)
                     break
-                if root.status == Status.SUCCESS:
+                if root.status is success:
                     result = RunResult("SUCCESS", ticks=tick, time=now - t0)
                     break
-                if root.status == Status.FAILURE:
+                if root.status is failure_status:
                     f = self._pick_failure(candidates or [0])
                     result = RunResult("FAILURE", f.code, f.path, f.message, tick, now - t0)
                     break
@@ -255,28 +254,18 @@ class Runner:
         except KeyboardInterrupt:
             result = self._stop(ErrorCode.INTERRUPTED, "interrupted: running behaviours terminated", tick, self.clock.now() - t0)
         result.exceptions = exceptions
-        self._finish(result, stats)
+        self._finish(result, ticks, successes, failures)
         return result
-
-    @staticmethod
-    def _count(s: NodeStats, status: Status) -> None:
-        if status == Status.SUCCESS:
-            s.successes += 1
-        elif status == Status.FAILURE:
-            s.failures += 1
 
     def _stop(self, code: ErrorCode, message: str, tick: int, elapsed: float) -> RunResult:
         """Stop the tree (every running behaviour terminates) and describe why."""
         self.tree.root.stop(Status.INVALID)
         return RunResult("INVALID", code, self._paths[0], message, tick, elapsed)
 
-    def _finish(self, result: RunResult, stats: list[NodeStats]) -> None:
+    def _finish(self, result: RunResult, ticks: list[int], successes: list[int], failures: list[int]) -> None:
         # inclusive busy time: a node's own plus its descendants' (children follow parents depth-first)
         total = [float(getattr(obj, "busy_s", 0.0)) for obj in self.tree.objects]
         for i in range(len(total) - 1, 0, -1):
             total[self._parent[i]] += total[i]
-        for s, t in zip(stats, total):
-            s.busy_s = t
-        result.stats = dict(zip(self._paths, stats))
+        result.stats = {p: NodeStats(*row) for p, row in zip(self._paths, zip(ticks, successes, failures, total))}
         self._emit({"event": "end", "result": result.to_dict()})
-

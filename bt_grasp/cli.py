@@ -1,0 +1,226 @@
+"""The ``bt-grasp`` command.
+
+Exit codes: 0 success; 1 the tree ran and failed (or hit a limit); 2 bad
+input (a malformed tree, a missing file, a bad option); 130 interrupted
+(Ctrl-C, after the running behaviours were terminated).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class BadInput(Exception):
+    """A problem with the command line or its files; printed, exit code 2."""
+
+
+def _registry() -> Any:
+    from behaviours import default_registry
+
+    return default_registry()
+
+
+def _assignments(items: Sequence[str], option: str) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs, values parsed as YAML scalars (``3`` is an int, ``true`` a bool)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise BadInput(f"{option} takes KEY=VALUE, got {item!r}")
+        try:
+            out[key] = yaml.safe_load(raw) if raw else ""
+        except yaml.YAMLError as exc:
+            raise BadInput(f"{option} {item!r}: value is not valid YAML: {exc}") from None
+    return out
+
+
+def _colour(choice: str, stream: Any) -> bool:
+    if choice == "auto":
+        return bool(getattr(stream, "isatty", lambda: False)())
+    return choice == "always"
+
+
+def _load(path: str, args: argparse.Namespace | None = None) -> Any:
+    from bt_grasp.tree import load_tree
+
+    kwargs: dict[str, Any] = {}
+    if args is not None:
+        kwargs["params"] = _assignments(args.param, "--param")
+        kwargs["blackboard"] = _assignments(args.set, "--set")
+    return load_tree(path, _registry(), **kwargs)
+
+
+# ---------------------------------------------------------------- commands
+def cmd_run(args: argparse.Namespace) -> int:
+    from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
+
+    if args.tick_rate <= 0:
+        raise BadInput(f"--tick-rate must be positive, got {args.tick_rate}")
+    tree = _load(args.tree, args)
+    printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=_colour(args.colour, sys.stdout))
+    listeners: list[Callable[[dict[str, Any]], None]] = [printer]
+    log = RunLog(args.log) if args.log else None
+    if log is not None:
+        listeners.insert(0, log.event)
+    clock = WallClock() if args.realtime else SimulatedClock()
+    try:
+        result = Runner(tree, clock, tick_rate=args.tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
+                        seed=args.seed, listeners=listeners).run()
+    finally:
+        if log is not None:
+            log.close()
+    return result.exit_code
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from bt_grasp.tree import TickPrinter, read_events
+
+    printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=_colour(args.colour, sys.stdout))
+    if not Path(args.log).is_file():
+        raise BadInput(f"run log '{args.log}' not found")
+    status = "INVALID"
+    ended = False
+    try:
+        for event in read_events(args.log):
+            printer(event)
+            if event["event"] == "end":
+                status, ended = event["result"]["status"], True
+    except (ValueError, KeyError, TypeError) as exc:
+        raise BadInput(f"cannot replay '{args.log}': {exc}") from None
+    if not ended:
+        print(f"replay: '{args.log}' has no end event (the run was cut short)", file=sys.stderr)
+    return EXIT_OK if status == "SUCCESS" else EXIT_FAILED
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from bt_grasp.tree import TreeError
+
+    bad = 0
+    for path in args.files:
+        try:
+            _load(path)
+        except TreeError as exc:
+            bad += 1
+            print(str(exc), file=sys.stderr)
+        else:
+            print(f"{path}: ok")
+    return EXIT_BAD_INPUT if bad else EXIT_OK
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from bt_grasp.tree.text import render_tree
+
+    tree = _load(args.tree)
+    print(to_dot(tree.nodes) if args.dot else render_tree(tree.nodes))
+    return EXIT_OK
+
+
+def to_dot(nodes: Sequence[Any]) -> str:
+    """The static tree in Graphviz dot: composites as boxes, decorators as ellipses, leaves as notes."""
+    shapes = {"sequence": "box", "selector": "box", "parallel": "box", "behaviour": "note", "subtree": "folder"}
+    symbols = {"sequence": "→ ", "selector": "? ", "parallel": "⇉ "}
+    lines = ["digraph tree {", '  graph [rankdir=TB, fontname="Helvetica"];', '  node [fontname="Helvetica"];']
+    ids = {n.path: f"n{i}" for i, n in enumerate(nodes)}
+    stack: list[Any] = []
+    for n in nodes:
+        label = f"{symbols.get(n.kind, '')}{n.name}" + (f"\\n{n.type}" if n.type != n.kind else f"\\n[{n.kind}]")
+        lines.append(f'  {ids[n.path]} [label="{label}", shape={shapes.get(n.kind, "ellipse")}];')
+        while stack and stack[-1].depth >= n.depth:
+            stack.pop()
+        if stack:
+            lines.append(f"  {ids[stack[-1].path]} -> {ids[n.path]};")
+        stack.append(n)
+    lines.append("}")
+    return "\n".join(lines)
+
+
+def cmd_behaviours(args: argparse.Namespace) -> int:
+    print(_registry().describe())
+    return EXIT_OK
+
+
+def cmd_perf(args: argparse.Namespace) -> int:
+    from bt_grasp import perf
+
+    figures = perf.run_all(quick=args.quick, only=args.only)
+    print(json.dumps(figures) if args.json else perf.format_figures(figures))
+    return EXIT_OK
+
+
+# ------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="bt-grasp", description="Behaviour-tree task executive for selective robotic grasping.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def text_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--every-tick", action="store_true", help="print every tick, not only those where something changed")
+        p.add_argument("--quiet", action="store_true", help="print only the result line")
+        p.add_argument("--colour", "--color", choices=("auto", "always", "never"), default="auto", help="colour the status words (auto: on a terminal)")
+
+    p = sub.add_parser("run", help="run a tree, printing it tick by tick")
+    p.add_argument("tree", help="the YAML tree file")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
+    p.add_argument("--tick-rate", type=float, default=10.0, help="ticks per second of the clock (default 10)")
+    p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
+    p.add_argument("--max-time", type=float, default=None, help="stop after this many seconds of the clock")
+    p.add_argument("--realtime", action="store_true", help="tick against the wall clock instead of simulated time")
+    p.add_argument("--log", help="write the run log (JSONL) to this file")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value (YAML), overriding the file's")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the tree file declares")
+    text_options(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("replay", help="print a run log's tick-by-tick text, as the live run printed it")
+    p.add_argument("log", help="the JSONL run log")
+    text_options(p)
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("validate", help="check tree files; errors on stderr as FILE:LINE:COL: node: message")
+    p.add_argument("files", nargs="+")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("show", help="print a tree's structure")
+    p.add_argument("tree")
+    p.add_argument("--dot", action="store_true", help="Graphviz dot instead of text")
+    p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("behaviours", help="list the registered behaviours with their parameters and keys")
+    p.set_defaults(func=cmd_behaviours)
+
+    p = sub.add_parser("perf", help="benchmarks, each side by side with its baseline")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--quick", action="store_true", help="smaller workloads (for smoke tests)")
+    p.add_argument("--only", action="append", default=None, help="run only this section (repeatable)")
+    p.set_defaults(func=cmd_perf)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from bt_grasp.tree import TreeError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except TreeError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BadInput as exc:
+        print(f"bt-grasp: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("bt-grasp: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
