@@ -34,6 +34,39 @@ class SucceedAfter(Leaf):
         return Status.RUNNING
 
 
+_STATUS_NAMES = ("RUNNING", "SUCCESS", "FAILURE")
+
+
+class StatusScript(Leaf):
+    """Return a scripted list of statuses, one per tick, then a final status (or cycle).
+
+    The counterpart of py_trees' ``StatusQueue``: the script does not restart
+    when the behaviour is re-initialised.
+    """
+
+    params = (
+        Param("statuses", list, REQUIRED, "statuses, one per tick: RUNNING, SUCCESS or FAILURE"),
+        Param("then", str, "cycle", "status once the script is spent, or 'cycle' to start it again",
+              choices=(*_STATUS_NAMES, "cycle")),
+    )
+
+    def __init__(self, name: str, params: dict[str, Any] | None = None, keys: dict[str, str] | None = None):
+        super().__init__(name, params, keys)
+        script = self.param["statuses"]
+        bad = [s for s in script if s not in _STATUS_NAMES]
+        if not script or bad:
+            raise ValueError(f"'statuses' must be a non-empty list of {', '.join(_STATUS_NAMES)} (bad: {bad})")
+        self.script = [Status[s] for s in script]
+        self.pending = list(self.script)
+
+    def update(self) -> Status:
+        if not self.pending:
+            if self.param["then"] != "cycle":
+                return Status[self.param["then"]]
+            self.pending = list(self.script)
+        return self.pending.pop(0)
+
+
 class FailThenSucceed(Leaf):
     """Fail the first K activations, succeed on every later one."""
 
@@ -155,4 +188,4 @@ class Raise(Leaf):
         self._maybe_raise("terminate")
 
 
-SCRIPTED = (SucceedAfter, FailThenSucceed, Fail, Wait, WriteBlackboard, CopyBlackboard, CheckBlackboard, Raise)
+SCRIPTED = (StatusScript, SucceedAfter, FailThenSucceed, Fail, Wait, WriteBlackboard, CopyBlackboard, CheckBlackboard, Raise)

@@ -157,6 +157,15 @@ class _Scope:
         return f"{self.prefix}/{key}"
 
 
+def _type_name(value: Any) -> str:
+    return "mapping" if isinstance(value, dict) else "list" if isinstance(value, list) else type(value).__name__
+
+
+def _a(word: str) -> str:
+    """``a sequence``, ``an inverter``."""
+    return f"an {word}" if word[0] in "aeiou" else f"a {word}"
+
+
 class _Bad:
     """Marks a value that already produced a diagnostic."""
 
@@ -205,7 +214,7 @@ class _Loader:
             self.error(top, "", "empty file: a tree file is a mapping with a 'root' node")
             return None
         if not isinstance(data, YMap):
-            self.error(self._mark_of(data, top), "", f"a tree file is a mapping with a 'root' node, not a {type(data).__name__}")
+            self.error(self._mark_of(data, top), "", f"a tree file is a mapping with a 'root' node, not a {_type_name(data)}")
             return None
         for key in data:
             if key not in FILE_KEYS:
@@ -319,7 +328,7 @@ class _Loader:
 
     def node(self, data: Any, mark: Mark, parent: str, depth: int, scope: _Scope) -> _Def | None:
         if not isinstance(data, YMap):
-            self.error(self._mark_of(data, mark), parent, f"a node must be a mapping with one of the keys {', '.join(ALL_KINDS)}; got {type(data).__name__} {data!r:.40}")
+            self.error(self._mark_of(data, mark), parent, f"a node must be a mapping with one of the keys {', '.join(ALL_KINDS)}; got {_type_name(data)} {data!r:.40}")
             return None
         kinds = [k for k in data if k in ALL_KINDS]
         if not kinds:
@@ -361,15 +370,15 @@ class _Loader:
         attr_specs = COMPOSITE_ATTRS.get(kind) or DECORATOR_ATTRS.get(kind) or ()
         allowed = {kind} | structural | {p.name for p in attr_specs}
         for key in data:
-            if key in allowed:
-                continue
+            if key in allowed or (key in ("child", "children") and kind not in LEAF_KINDS):
+                continue  # a misplaced child/children is reported by the arity check
             km = self._key_mark(data, key)
             if key == "name":
-                self.error(km, path, f"a {kind} takes its name from '{kind}: NAME', not from 'name:'")
+                self.error(km, path, f"{_a(kind)} takes its name from '{kind}: NAME', not from 'name:'")
             elif kind == "behaviour" and key not in ALL_KINDS:
                 self.error(km, path, f"unknown key {key!r} on a behaviour node{suggest(str(key), allowed)}; behaviour parameters go under 'params:'")
             else:
-                self.error(km, path, f"unknown attribute {key!r} for a {kind}{suggest(str(key), allowed)} (allowed: {', '.join(sorted(allowed - {kind}))})")
+                self.error(km, path, f"unknown attribute {key!r} for {_a(kind)}{suggest(str(key), allowed)} (allowed: {', '.join(sorted(allowed - {kind}))})")
 
         d = _Def(kind, name, path, data.mark, head if kind == "behaviour" else kind)
         d.attrs = self.check_attrs(data, attr_specs, path, scope)
@@ -387,9 +396,14 @@ class _Loader:
     def composite(self, d: _Def, data: YMap, depth: int, scope: _Scope) -> None:
         children = data.get("children")
         if not isinstance(children, YList) or not children:
-            got = "none" if children is None else f"{type(children).__name__} {children!r:.40}" if not isinstance(children, list) else "an empty list"
+            if "child" in data and children is None:
+                got = "'child:'; a composite takes 'children:'"
+            elif children is None:
+                got = "none"
+            else:
+                got = "an empty list" if isinstance(children, list) else f"{_type_name(children)} {children!r:.40}"
             self.error(self._value_mark(data, "children") if "children" in data else data.mark, d.path,
-                       f"a {d.kind} needs 'children:', a list of at least one node (got {got})")
+                       f"{_a(d.kind)} needs 'children:', a list of at least one node (got {got})")
             return
         seen: dict[str, Mark] = {}
         for item, mark in zip(children, children.item_marks):
@@ -416,12 +430,12 @@ class _Loader:
     def decorator(self, d: _Def, data: YMap, depth: int, scope: _Scope) -> None:
         child = data.get("child")
         if "child" not in data:
-            hint = f"; a decorator has exactly one child (got 'children' with {len(data['children'])})" if isinstance(data.get("children"), list) else ""
-            self.error(data.mark, d.path, f"a {d.kind} needs 'child:', exactly one node{hint}")
+            hint = " (got 'children:'; a decorator has exactly one child)" if "children" in data else ""
+            self.error(data.mark, d.path, f"{_a(d.kind)} needs 'child:', exactly one node{hint}")
             return
         mark = self._value_mark(data, "child")
         if isinstance(child, list):
-            self.error(mark, d.path, f"a {d.kind} has exactly one child: 'child:' takes one node, not a list of {len(child)}")
+            self.error(mark, d.path, f"{_a(d.kind)} has exactly one child: 'child:' takes one node, not a list of {len(child)}")
             return
         c = self.node(child, mark, d.path, depth + 1, scope)
         if c is not None:

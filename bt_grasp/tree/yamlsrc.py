@@ -151,6 +151,13 @@ def load_yaml(text: str, file: str) -> Any:
                 [Diagnostic(file, m.line + 1, m.column + 1, "", f"document too large (more than {MAX_NODES} nodes once aliases are expanded)")]
             )
         data = loader.construct_document(node)
+    except yaml.constructor.ConstructorError as exc:
+        mark = exc.problem_mark
+        line, col = (mark.line + 1, mark.column + 1) if mark is not None else (0, 0)
+        problem = exc.problem or "cannot construct a value"
+        if "constructor for the tag" in problem:
+            problem = f"unsupported tag {problem.split('tag ', 1)[1]}: only standard YAML values are allowed (no Python objects)"
+        raise TreeError([Diagnostic(file, line, col, "", f"YAML: {problem}")]) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark is not None else (0, 0)

@@ -1,0 +1,50 @@
+"""Shared helpers: write a tree file, load it, run it."""
+
+from __future__ import annotations
+
+import io
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from behaviours import default_registry
+from bt_grasp.tree import LoadedTree, Registry, Runner, RunResult, TickPrinter, load_tree
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def registry() -> Registry:
+    return default_registry()
+
+
+@pytest.fixture
+def write_tree(tmp_path: Path):
+    """write_tree(text, name="tree.yaml") -> path of a dedented YAML file in a fresh folder."""
+
+    def write(text: str, name: str = "tree.yaml") -> Path:
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text))
+        return path
+
+    return write
+
+
+@pytest.fixture
+def load(write_tree, registry):
+    """load(text, **kwargs) -> LoadedTree from YAML text."""
+
+    def do(text: str, **kwargs: Any) -> LoadedTree:
+        return load_tree(write_tree(text), registry, **kwargs)
+
+    return do
+
+
+def run_tree(tree: LoadedTree, **kwargs: Any) -> tuple[RunResult, str]:
+    """Run a tree on a simulated clock; return the result and its tick-by-tick text."""
+    out = io.StringIO()
+    result = Runner(tree, listeners=[TickPrinter(out)], **kwargs).run()
+    return result, out.getvalue()
