@@ -138,8 +138,9 @@ class Leaf(py_trees.behaviour.Behaviour):
             self._contain(exc, where)
             new_status = Status.FAILURE
         if new_status != Status.RUNNING:
-            self.stop(new_status)
-        self.status = new_status
+            self.stop(new_status)  # FAILURE instead, when terminate() raises
+        else:
+            self.status = new_status
         self.busy_s += time.perf_counter() - start
         yield self
 

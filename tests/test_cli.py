@@ -1,0 +1,101 @@
+"""The bt-grasp command: exit codes, validate, show, behaviours, replay, perf, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from bt_grasp.cli import main
+from conftest import REPO
+
+EXAMPLE = str(REPO / "trees" / "example.yaml")
+
+
+def test_run_succeeds_with_exit_code_0(capsys):
+    assert main(["run", EXAMPLE, "--colour", "never"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("tick 1  t=0.000 s\n") and "\033[" not in out
+
+
+def test_run_failure_is_exit_code_1(capsys, write_tree):
+    path = write_tree("root:\n  behaviour: Fail\n  params: {code: no_grasp, message: nothing to hold}\n")
+    assert main(["run", str(path), "--quiet"]) == 1
+    assert capsys.readouterr().out == "result: FAILURE [no_grasp] at /Fail: nothing to hold (1 ticks, t=0.000 s)\n"
+
+
+def test_bad_input_is_exit_code_2(capsys, write_tree):
+    path = write_tree("root:\n  behaviour: Nope\n")
+    assert main(["run", str(path)]) == 2
+    assert "unknown behaviour 'Nope'" in capsys.readouterr().err
+    assert main(["run", EXAMPLE, "--set", "novalue"]) == 2
+    assert main(["run", EXAMPLE, "--tick-rate", "0"]) == 2
+
+
+def test_set_overrides_initial_blackboard(capsys):
+    # with a mug the check succeeds, the settle subtree is skipped, and the guard on /settled fails
+    assert main(["run", EXAMPLE, "--quiet", "--set", "target=mug"]) == 1
+    assert capsys.readouterr().out == "result: FAILURE [failed] at /demo/only_if_settled: guard false: /settled == True (3 ticks, t=0.200 s)\n"
+
+
+def test_validate_reports_on_stderr(capsys, write_tree):
+    bad = write_tree("root:\n  sequence: s\n  children: []\n", "bad.yaml")
+    assert main(["validate", EXAMPLE]) == 0
+    assert main(["validate", EXAMPLE, str(bad)]) == 2
+    captured = capsys.readouterr()
+    assert f"{bad}:3:13: /s: a selector" not in captured.err
+    assert f"{bad}:3:13: /s: a sequence needs 'children:'" in captured.err
+    assert captured.out.count(": ok") == 2
+
+
+def test_show_text_and_dot(capsys):
+    assert main(["show", EXAMPLE]) == 0
+    assert capsys.readouterr().out.startswith("demo (sequence)  memory=True\n  choose_target (CopyBlackboard)")
+    assert main(["show", "--dot", EXAMPLE]) == 0
+    dot = capsys.readouterr().out
+    assert dot.startswith("digraph tree {") and "n0 -> n1;" in dot and dot.rstrip().endswith("}")
+
+
+def test_behaviours_lists_parameters_and_keys(capsys):
+    assert main(["behaviours"]) == 0
+    out = capsys.readouterr().out
+    assert "SucceedAfter: Stay RUNNING for a number of ticks, then succeed." in out
+    assert "    reads  source (key, default None)  -- the key read" in out
+
+
+def test_replay_prints_what_run_printed(capsys, tmp_path):
+    log = str(tmp_path / "run.jsonl")
+    assert main(["run", EXAMPLE, "--log", log]) == 0
+    live = capsys.readouterr().out
+    assert main(["replay", log]) == 0
+    assert capsys.readouterr().out == live
+    assert main(["replay", str(tmp_path / "missing.jsonl")]) == 2
+
+
+def test_perf_json_is_one_object(capsys):
+    assert main(["perf", "--json", "--quick"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    executive = figures["executive"]
+    assert executive["nodes"] == 50 and executive["executive_ticks_per_s"] > 0 and executive["cost_ratio_vs_same_nodes"] > 0
+
+
+def test_ctrl_c_terminates_the_tree_and_exits_cleanly(write_tree, tmp_path):
+    path = write_tree("root:\n  behaviour: SucceedAfter\n  params: {ticks: 100000}\n")
+    log = tmp_path / "run.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bt_grasp.cli", "run", str(path), "--realtime", "--quiet", "--log", str(log)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.monotonic() + 30
+    while not (log.exists() and log.stat().st_size > 0) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "result: INVALID [interrupted]" in out
+    last = json.loads(log.read_text().splitlines()[-1])
+    assert last["event"] == "end" and last["result"]["error"] == "interrupted"
