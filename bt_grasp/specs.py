@@ -98,7 +98,6 @@ class D435Spec:
         size: housing (x, y, z) in the camera frame, metres.
         mount_distance: distance from the TCP along the line of sight (the thesis: about 23 cm).
         mount_tilt_deg: tilt towards the gripper, degrees (the thesis: 14).
-        mount_offset: sideways offset of the camera from the gripper axis, metres.
     """
 
     depth_fov_deg: tuple[float, float] = (85.0, 57.0)
@@ -111,7 +110,6 @@ class D435Spec:
     size: tuple[float, float, float] = (0.090, 0.025, 0.025)
     mount_distance: float = 0.23
     mount_tilt_deg: float = 14.0
-    mount_offset: float = 0.085
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,137 @@
+"""Batched check of N grasp poses against an M-point cloud.
+
+For each grasp, a point collides when it lies inside (or on) any box of the
+:class:`~bt_grasp.collision.gripper.GripperModel` placed at that grasp.  The
+test is exact for the box model: the only approximation is float64
+rounding, so its resolution is 1e-9 m (a point within 1e-9 m outside a face
+may count as inside; none inside is missed).  ``inflate`` grows every box
+by a safety margin.
+
+Clearance is the distance from the model to the nearest point, exact up to
+``max_clearance`` and reported as ``max_clearance`` beyond it (0 when the
+grasp collides).
+
+The kernel is compiled with numba and runs the grasps in parallel; per grasp
+it first rejects points outside the model's bounding sphere (grown by
+``max_clearance``) with a cheap test in the base frame, then transforms the
+rest into the grasp frame and measures their distance to each box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from bt_grasp.collision.gripper import GripperModel
+from bt_grasp.geometry import check_points, check_poses
+
+#: Points within this distance outside a box count as inside (float rounding).
+RESOLUTION = 1e-9
+
+
+@dataclass(frozen=True)
+class GraspCollisions:
+    """Result of :func:`check_grasps` for N grasps.
+
+    Attributes:
+        collides: (N,) whether any point lies inside the gripper model.
+        clearance: (N,) metres from the model to the nearest point, 0 when
+            colliding, capped at the ``max_clearance`` of the call.
+    """
+
+    collides: np.ndarray
+    clearance: np.ndarray
+
+    @property
+    def free(self) -> np.ndarray:
+        return ~self.collides
+
+
+@njit(parallel=True, cache=True)
+def _check_kernel(R, t, points, lo, hi, centre, cull_radius, max_clearance, resolution, collides, clearance):  # pragma: no cover - compiled
+    n = R.shape[0]
+    m = points.shape[0]
+    nb = lo.shape[0]
+    cull2 = cull_radius * cull_radius
+    res2 = resolution * resolution
+    for i in prange(n):
+        # bounding-sphere centre in the base frame
+        cx = R[i, 0, 0] * centre[0] + R[i, 0, 1] * centre[1] + R[i, 0, 2] * centre[2] + t[i, 0]
+        cy = R[i, 1, 0] * centre[0] + R[i, 1, 1] * centre[1] + R[i, 1, 2] * centre[2] + t[i, 1]
+        cz = R[i, 2, 0] * centre[0] + R[i, 2, 1] * centre[1] + R[i, 2, 2] * centre[2] + t[i, 2]
+        best2 = max_clearance * max_clearance
+        hit = False
+        for j in range(m):
+            dx = points[j, 0] - cx
+            dy = points[j, 1] - cy
+            dz = points[j, 2] - cz
+            if dx * dx + dy * dy + dz * dz > cull2:
+                continue
+            px = points[j, 0] - t[i, 0]
+            py = points[j, 1] - t[i, 1]
+            pz = points[j, 2] - t[i, 2]
+            gx = R[i, 0, 0] * px + R[i, 1, 0] * py + R[i, 2, 0] * pz
+            gy = R[i, 0, 1] * px + R[i, 1, 1] * py + R[i, 2, 1] * pz
+            gz = R[i, 0, 2] * px + R[i, 1, 2] * py + R[i, 2, 2] * pz
+            for b in range(nb):
+                ex = max(lo[b, 0] - gx, gx - hi[b, 0], 0.0)
+                ey = max(lo[b, 1] - gy, gy - hi[b, 1], 0.0)
+                ez = max(lo[b, 2] - gz, gz - hi[b, 2], 0.0)
+                d2 = ex * ex + ey * ey + ez * ez
+                if d2 <= res2:
+                    hit = True
+                    break
+                if d2 < best2:
+                    best2 = d2
+            if hit:
+                break
+        collides[i] = hit
+        clearance[i] = 0.0 if hit else np.sqrt(best2)
+
+
+def check_grasps(
+    T_base_grasp: np.ndarray,
+    points_base: np.ndarray,
+    model: GripperModel,
+    *,
+    inflate: float = 0.0,
+    max_clearance: float = 0.02,
+    validate: bool = True,
+) -> GraspCollisions:
+    """Which grasps put a point of the cloud inside the gripper, and their clearance.
+
+    Args:
+        T_base_grasp: (N, 4, 4) grasp poses in the base frame (grasp frame:
+            origin at the TCP, z approach, x closing).
+        points_base: (M, 3) cloud in the base frame, metres (M may be 0).
+        model: the gripper's boxes in the grasp frame.
+        inflate: safety margin added to every box on every side, metres.
+        max_clearance: clearance is exact up to this distance, metres.
+        validate: check the poses and points first (skip in hot loops).
+
+    Returns:
+        Per grasp, whether it collides and its clearance.
+    """
+    if validate:
+        T_base_grasp = check_poses(T_base_grasp, "T_base_grasp")
+        points_base = check_points(points_base, "points_base")
+        if inflate < 0 or max_clearance < 0:
+            raise ValueError(f"inflate ({inflate}) and max_clearance ({max_clearance}) must not be negative")
+    T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+    n = T.shape[0]
+    collides = np.zeros(n, dtype=np.bool_)
+    clearance = np.full(n, float(max_clearance))
+    if n == 0 or len(points_base) == 0:
+        return GraspCollisions(collides, clearance)
+    if inflate > 0:
+        model = model.inflated(inflate)
+    lo, hi = model.lo, model.hi
+    centre, radius = model.bounding_sphere()
+    R = np.ascontiguousarray(T[:, :3, :3])
+    t = np.ascontiguousarray(T[:, :3, 3])
+    pts = np.ascontiguousarray(points_base, dtype=np.float64)
+    _check_kernel(R, t, pts, lo, hi, centre, radius + max_clearance + RESOLUTION, float(max_clearance), RESOLUTION, collides, clearance)
+    return GraspCollisions(collides, clearance)
+

@@ -1,0 +1,140 @@
+"""Collision model of the Robotiq 2F-140 with its wrist camera, as data.
+
+The model is a set of boxes, axis-aligned in the *grasp frame*: origin at
+the TCP (the centre between the pads), z the approach direction, x the
+closing direction (the finger baseline), y = z x x.  Boxes are simplified
+geometry, as in the thesis, but complete: the housing from the flange to the
+finger roots, the two fingers with their pads at the commanded opening, the
+D435 and its bracket.  The space between the pads is *not* in the model: an
+object there is what the gripper closes on.
+
+The camera is tilted (see :class:`~bt_grasp.specs.D435Spec`); its box is the
+axis-aligned box that encloses the tilted housing, so the model stays
+conservative there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bt_grasp.geometry import pose
+from bt_grasp.specs import D435, ROBOTIQ_2F140, D435Spec, Robotiq2F140Spec
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box in the grasp frame.
+
+    Attributes:
+        name: the part it stands for (``palm``, ``finger_left`` ...).
+        lo, hi: the minimum and maximum corners, metres.
+    """
+
+    name: str
+    lo: tuple[float, float, float]
+    hi: tuple[float, float, float]
+
+    @property
+    def center(self) -> np.ndarray:
+        return (np.array(self.lo) + np.array(self.hi)) / 2.0
+
+    @property
+    def size(self) -> np.ndarray:
+        return np.array(self.hi) - np.array(self.lo)
+
+
+@dataclass(frozen=True)
+class GripperModel:
+    """Boxes of a gripper at one opening, in the grasp frame.
+
+    Attributes:
+        boxes: the parts.
+        opening: the distance between the pads' inner faces, metres.
+    """
+
+    boxes: tuple[Box, ...]
+    opening: float
+
+    @property
+    def lo(self) -> np.ndarray:
+        """(B, 3) minimum corners."""
+        return np.array([b.lo for b in self.boxes], dtype=np.float64)
+
+    @property
+    def hi(self) -> np.ndarray:
+        """(B, 3) maximum corners."""
+        return np.array([b.hi for b in self.boxes], dtype=np.float64)
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """Centre (3,) and radius of a sphere around every box (the centre of the overall AABB)."""
+        lo, hi = self.lo.min(axis=0), self.hi.max(axis=0)
+        centre = (lo + hi) / 2.0
+        far_corner = np.maximum(np.abs(self.lo - centre), np.abs(self.hi - centre))  # (B, 3)
+        return centre, float(np.linalg.norm(far_corner, axis=1).max())
+
+    def inflated(self, margin: float) -> "GripperModel":
+        """The same model with every box grown by ``margin`` metres on every side."""
+        grown = tuple(Box(b.name, tuple(np.array(b.lo) - margin), tuple(np.array(b.hi) + margin)) for b in self.boxes)
+        return GripperModel(grown, self.opening)
+
+    def to_trimesh(self):  # type: ignore[no-untyped-def]
+        """The boxes as one trimesh mesh (for exact reference checks and the signed-distance baseline)."""
+        import trimesh
+
+        meshes = [trimesh.creation.box(extents=b.size, transform=pose(t=b.center)) for b in self.boxes]
+        return trimesh.util.concatenate(meshes)
+
+
+def robotiq_2f140(opening: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec | None = D435) -> GripperModel:
+    """The 2F-140 at ``opening`` (metres between the pads), with its wrist camera unless ``camera`` is None.
+
+    Raises:
+        ValueError: the opening is outside 0 to the stroke.
+    """
+    if not 0.0 <= opening <= spec.stroke + 1e-9:
+        raise ValueError(f"opening {opening!r} m is outside the 2F-140's stroke 0 to {spec.stroke} m")
+    half = opening / 2.0
+    tip = spec.pad_length / 2.0  # pads are centred on the TCP along the approach
+    root = -(spec.tcp_offset - spec.body_length)  # finger roots, where the housing ends
+    flange = -spec.tcp_offset
+    py = spec.pad_width / 2.0
+    t = spec.finger_thickness
+    boxes = [
+        Box("palm", (-spec.body_width / 2, -spec.body_depth / 2, flange), (spec.body_width / 2, spec.body_depth / 2, root)),
+        Box("finger_left", (-half - t, -py, root), (-half, py, tip)),
+        Box("finger_right", (half, -py, root), (half + t, py, tip)),
+    ]
+    if camera is not None:
+        T = camera_pose_in_grasp_frame(spec, camera)
+        centre = T[:3, 3]
+        tilt = math.radians(camera.mount_tilt_deg)
+        sx, sy, sz = camera.size
+        extent_yz = sy * math.cos(tilt) + sz * math.sin(tilt), sy * math.sin(tilt) + sz * math.cos(tilt)
+        half_cam = np.array([sx / 2, extent_yz[0] / 2, extent_yz[1] / 2])
+        boxes.append(Box("camera", tuple(centre - half_cam), tuple(centre + half_cam)))
+        bracket_y0 = spec.body_depth / 2
+        boxes.append(Box("camera_bracket", (-0.02, bracket_y0, flange - 0.015), (0.02, float(centre[1] - half_cam[1]), flange + 0.005)))
+    return GripperModel(tuple(boxes), float(opening))
+
+
+def camera_pose_in_grasp_frame(spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec = D435) -> np.ndarray:
+    """``T_tcp_cam``: the D435 colour optical frame (z forward, x right, y down) in the grasp frame.
+
+    The camera sits ``mount_distance`` from the TCP along its line of sight,
+    tilted ``mount_tilt_deg`` towards the gripper axis, on the +y side; its x
+    axis is the closing direction.
+    """
+    tilt = math.radians(camera.mount_tilt_deg)
+    z_cam = np.array([0.0, -math.sin(tilt), math.cos(tilt)])
+    x_cam = np.array([1.0, 0.0, 0.0])
+    y_cam = np.cross(z_cam, x_cam)
+    position = -camera.mount_distance * z_cam
+    return pose(np.column_stack([x_cam, y_cam, z_cam]), position)
+
+
+def tcp_in_flange_frame(spec: Robotiq2F140Spec = ROBOTIQ_2F140) -> np.ndarray:
+    """``T_tool0_tcp``: the TCP lies ``tcp_offset`` along the flange's z; its x is the flange's x."""
+    return pose(t=(0.0, 0.0, spec.tcp_offset))

@@ -1,0 +1,18 @@
+"""Motion: jerk-limited joint and Cartesian trajectories (ruckig), and the safety envelope."""
+
+from bt_grasp.motion.envelope import EnvelopeViolation, SafetyEnvelope
+from bt_grasp.motion.trajectory import (
+    CONTROL_PERIOD,
+    JointTrajectory,
+    MotionLimits,
+    PlanningError,
+    finite_differences,
+    limit_ratio,
+    plan_cartesian_path,
+    plan_joint_motion,
+)
+
+__all__ = [
+    "CONTROL_PERIOD", "EnvelopeViolation", "JointTrajectory", "MotionLimits", "PlanningError", "SafetyEnvelope",
+    "finite_differences", "limit_ratio", "plan_cartesian_path", "plan_joint_motion",
+]

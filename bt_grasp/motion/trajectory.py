@@ -1,0 +1,271 @@
+"""Joint trajectories and jerk-limited planning with ruckig.
+
+One trajectory type, :class:`JointTrajectory`, flows from the planners to the
+safety envelope and the HAL: joint positions sampled at the control rate,
+starting and ending at rest.  Velocities and accelerations are derived from
+the positions, never stored beside them, so that what is checked is what is
+executed.
+
+* :func:`plan_joint_motion`: time-optimal, jerk-limited joint motion through
+  waypoints with ruckig (each segment time-optimal, synchronised across
+  joints; the community edition of ruckig has no intermediate waypoints, so
+  the arm comes to rest at each waypoint).
+* :func:`plan_cartesian_path`: a straight line of the TCP (position linear,
+  orientation along the geodesic) through IK at fine steps, keeping one IK
+  branch (a jump between branches is an error), time-parameterised by ruckig
+  on the path parameter and then slowed, if needed, until every joint's
+  velocity, acceleration and jerk is within its limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from ruckig import DurationDiscretization, InputParameter, Result, Ruckig, RuckigError, Trajectory
+
+from bt_grasp.geometry import rotation_angle, slerp_rotation
+from bt_grasp.kinematics.ur5 import UR5Kinematics
+from bt_grasp.specs import UR5, UR5Spec
+
+#: UR5 (CB3) controller period, seconds (125 Hz).
+CONTROL_PERIOD = 0.008
+
+
+class PlanningError(RuntimeError):
+    """A motion could not be planned (unreachable pose, IK branch jump, ruckig failure)."""
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """Per-joint limits of a motion, with names as in ruckig.
+
+    Attributes:
+        max_velocity: (6,) rad/s.
+        max_acceleration: (6,) rad/s^2.
+        max_jerk: (6,) rad/s^3.
+        speed_scaling: in (0, 1]: velocity limits scale by it, accelerations
+            by its square and jerks by its cube (a slower motion of the same shape).
+    """
+
+    max_velocity: tuple[float, ...] = UR5.max_velocity
+    max_acceleration: tuple[float, ...] = UR5.max_acceleration
+    max_jerk: tuple[float, ...] = UR5.max_jerk
+    speed_scaling: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.speed_scaling <= 1.0:
+            raise ValueError(f"speed_scaling must be in (0, 1], got {self.speed_scaling}")
+        for name in ("max_velocity", "max_acceleration", "max_jerk"):
+            values = np.asarray(getattr(self, name), dtype=np.float64)
+            if values.shape != (6,) or not np.all(np.isfinite(values)) or np.any(values <= 0):
+                raise ValueError(f"{name} must be 6 positive finite values, got {getattr(self, name)}")
+
+    @classmethod
+    def from_spec(cls, spec: UR5Spec = UR5, speed_scaling: float = 1.0) -> "MotionLimits":
+        return cls(spec.max_velocity, spec.max_acceleration, spec.max_jerk, speed_scaling)
+
+    def scaled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Velocity, acceleration and jerk limits (each (6,)) after speed scaling."""
+        s = self.speed_scaling
+        return np.array(self.max_velocity) * s, np.array(self.max_acceleration) * s**2, np.array(self.max_jerk) * s**3
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """Joint positions sampled every ``dt`` seconds.
+
+    Attributes:
+        positions: (K, 6) radians; sample k is at time ``k * dt``.
+        dt: the control period, seconds.
+    """
+
+    positions: np.ndarray
+    dt: float = CONTROL_PERIOD
+
+    @property
+    def duration(self) -> float:
+        return (len(self.positions) - 1) * self.dt
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(len(self.positions)) * self.dt
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.positions[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.positions[-1]
+
+    def velocities(self) -> np.ndarray:
+        """(K, 6) rad/s by central differences (at rest before and after)."""
+        q = np.concatenate([self.positions[:1], self.positions, self.positions[-1:]])
+        return (q[2:] - q[:-2]) / (2 * self.dt)
+
+    def at_time(self, t: float) -> np.ndarray:
+        """(6,) positions at time ``t`` (linear between samples, clamped to the ends)."""
+        s = min(max(t / self.dt, 0.0), len(self.positions) - 1.0)
+        k = min(int(s), len(self.positions) - 2) if len(self.positions) > 1 else 0
+        if len(self.positions) == 1:
+            return self.positions[0].copy()
+        f = s - k
+        return (1 - f) * self.positions[k] + f * self.positions[k + 1]
+
+    def then(self, other: "JointTrajectory") -> "JointTrajectory":
+        """This trajectory followed by ``other``, which must start where this one ends."""
+        if other.dt != self.dt:
+            raise ValueError(f"cannot join trajectories sampled at {self.dt} s and {other.dt} s")
+        if np.abs(other.start - self.end).max() > 1e-9:
+            raise ValueError(f"the next trajectory starts {np.abs(other.start - self.end).max():.3g} rad away from this one's end")
+        return JointTrajectory(np.concatenate([self.positions, other.positions[1:]]), self.dt)
+
+
+def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, dt: float) -> np.ndarray:
+    """Samples (K, dofs) of one time-optimal rest-to-rest segment, duration a multiple of dt."""
+    dofs = len(start)
+    inp = InputParameter(dofs)
+    inp.current_position = start.tolist()
+    inp.current_velocity = [0.0] * dofs
+    inp.current_acceleration = [0.0] * dofs
+    inp.target_position = goal.tolist()
+    inp.target_velocity = [0.0] * dofs
+    inp.target_acceleration = [0.0] * dofs
+    inp.max_velocity = vmax.tolist()
+    inp.max_acceleration = amax.tolist()
+    inp.max_jerk = jmax.tolist()
+    inp.duration_discretization = DurationDiscretization.Discrete
+    otg = Ruckig(dofs, dt)
+    traj = Trajectory(dofs)
+    try:
+        result = otg.calculate(inp, traj)
+    except RuckigError as exc:
+        raise PlanningError(f"ruckig rejected the segment: {str(exc).strip()}") from None
+    if result not in (Result.Working, Result.Finished):
+        raise PlanningError(f"ruckig could not plan the segment: {result}")
+    steps = max(int(round(traj.duration / dt)), 0)
+    samples = np.array([traj.at_time(k * dt)[0] for k in range(steps + 1)], dtype=np.float64)
+    samples[-1] = goal
+    return samples
+
+
+def plan_joint_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:
+    """Jerk-limited joint motion from the first waypoint through the others, at rest at each.
+
+    Args:
+        waypoints: (W, 6) joint positions in radians, the first being the current joints.
+        limits: velocity, acceleration and jerk limits.
+        dt: sampling period, seconds.
+
+    Raises:
+        PlanningError: ruckig fails, or a waypoint is not finite.
+    """
+    waypoints = np.asarray(waypoints, dtype=np.float64)
+    if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
+        raise PlanningError(f"waypoints must have shape (W, 6) with W >= 1, got {waypoints.shape}")
+    if not np.all(np.isfinite(waypoints)):
+        raise PlanningError("waypoints contain non-finite values")
+    vmax, amax, jmax = limits.scaled()
+    traj = JointTrajectory(waypoints[:1].copy(), dt)
+    for a, b in zip(waypoints[:-1], waypoints[1:]):
+        traj = traj.then(JointTrajectory(_ruckig_segment(a, b, vmax, amax, jmax, dt), dt))
+    return traj
+
+
+def finite_differences(positions: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Velocity, acceleration and jerk by finite differences, with the arm at rest before and after.
+
+    For positions sampled from a motion whose jerk stays within J, the third
+    difference divided by dt^3 is a weighted mean of the jerk, so it stays
+    within J too (and likewise for velocity and acceleration): these bounds
+    can be compared with the limits directly.
+    """
+    q = np.concatenate([np.repeat(positions[:1], 3, axis=0), positions, np.repeat(positions[-1:], 3, axis=0)])
+    v = np.diff(q, axis=0) / dt
+    a = np.diff(v, axis=0) / dt
+    j = np.diff(a, axis=0) / dt
+    return v, a, j
+
+
+def limit_ratio(positions: np.ndarray, dt: float, limits: MotionLimits) -> float:
+    """How many times too fast the sampled motion is: max over joints of v/vmax, sqrt(a/amax), cbrt(j/jmax)."""
+    vmax, amax, jmax = limits.scaled()
+    v, a, j = finite_differences(positions, dt)
+    return float(max(np.max(np.abs(v) / vmax), np.sqrt(np.max(np.abs(a) / amax)), np.cbrt(np.max(np.abs(j) / jmax))))
+
+
+def plan_cartesian_path(
+    kinematics: UR5Kinematics,
+    q_start: np.ndarray,
+    T_base_tcp_goal: np.ndarray,
+    limits: MotionLimits = MotionLimits(),
+    dt: float = CONTROL_PERIOD,
+    linear_step: float = 0.002,
+    angular_step: float = math.radians(1.0),
+    max_joint_step: float = 0.1,
+) -> JointTrajectory:
+    """A straight-line TCP motion from the pose at ``q_start`` to ``T_base_tcp_goal``.
+
+    Args:
+        kinematics: the arm's kinematics (with the TCP offset).
+        q_start: (6,) current joints, radians.
+        T_base_tcp_goal: (4, 4) goal TCP pose in the base frame.
+        limits: joint velocity, acceleration and jerk limits.
+        dt: sampling period, seconds.
+        linear_step, angular_step: IK spacing along the line, metres and radians.
+        max_joint_step: largest joint change between IK steps, radians; more
+            means the IK branch changed (a jump through a singularity).
+
+    Raises:
+        PlanningError: a pose on the line is unreachable, or the IK branch jumps.
+    """
+    q_start = np.asarray(q_start, dtype=np.float64)
+    T0 = kinematics.fk(q_start)
+    T1 = np.asarray(T_base_tcp_goal, dtype=np.float64)
+    distance = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
+    angle = float(rotation_angle(T0[:3, :3], T1[:3, :3]))
+    steps = max(int(math.ceil(distance / linear_step)), int(math.ceil(angle / angular_step)), 1)
+    s = np.linspace(0.0, 1.0, steps + 1)
+    poses = np.repeat(np.eye(4)[None], steps + 1, axis=0)
+    poses[:, :3, :3] = slerp_rotation(T0[:3, :3], T1[:3, :3], s)
+    poses[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
+    solutions = kinematics.ik(poses[1:], q_ref=q_start)
+    path = [q_start]
+    for k in range(steps):
+        valid = solutions.valid[k]
+        if not valid.any():
+            raise PlanningError(f"pose {k + 1} of {steps} on the straight line is unreachable")
+        candidates = solutions.q[k][valid]
+        # the same turn as the previous joints: shift each candidate by whole turns towards it
+        candidates = candidates + np.rint((path[-1] - candidates) / (2 * np.pi)) * 2 * np.pi
+        jumps = np.abs(candidates - path[-1]).max(axis=1)
+        best = int(np.argmin(jumps))
+        if jumps[best] > max_joint_step:
+            raise PlanningError(f"IK branch changes between steps {k} and {k + 1} of {steps} ({jumps[best]:.3f} rad jump)")
+        path.append(candidates[best])
+    return _time_parameterise(np.array(path), limits, dt)
+
+
+def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float) -> JointTrajectory:
+    """Follow a dense joint path (P, 6) with a jerk-limited profile of its arc length, slowed until within limits."""
+    from scipy.interpolate import CubicSpline
+
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    if seg.sum() < 1e-12:
+        return JointTrajectory(path[:1].copy(), dt)
+    u = np.concatenate([[0.0], np.cumsum(seg)])
+    spline = CubicSpline(u, path, axis=0)
+    vmax, amax, jmax = limits.scaled()
+    # along the arc length every joint moves at most 1 rad per unit, so these are safe first guesses
+    profile_limits = np.array([vmax.min(), amax.min(), jmax.min()])
+    for _ in range(8):
+        s_samples = _ruckig_segment(np.array([0.0]), np.array([u[-1]]), *profile_limits[:, None], dt)[:, 0]
+        positions = spline(np.clip(s_samples, 0.0, u[-1]))
+        positions[0], positions[-1] = path[0], path[-1]
+        ratio = limit_ratio(positions, dt, limits)
+        if ratio <= 1.0:
+            return JointTrajectory(positions, dt)
+        profile_limits = profile_limits / np.array([ratio, ratio**2, ratio**3]) * 0.98
+    raise PlanningError(f"could not time the Cartesian path within the joint limits (still {ratio:.2f} times too fast)")
