@@ -130,3 +130,184 @@ def format_figures(figures: dict[str, dict[str, Any]]) -> str:
         width = max((len(k) for k in values), default=0)
         lines += [f"  {k:<{width}}  {v}" for k, v in values.items()]
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------- collision
+def printer_like_cloud(rng: Any, n_points: int = 10_000) -> Any:
+    """(n, 3) points on the surfaces of a printer-sized enclosure with a vase on its bed, base frame, metres.
+
+    The enclosure (0.45 m wide, 0.45 deep, 0.5 high) stands 0.55 m in front
+    of the robot with its open side towards it: bed, back, left and right
+    walls, top, and a gantry bar; the vase is a cylinder 0.08 m across and
+    0.15 m high on the bed.  Points are spread by surface area.
+    """
+    import numpy as np
+
+    x0, x1, y0, y1, z0, z1 = 0.40, 0.85, -0.225, 0.225, 0.0, 0.50
+    bed = 0.12
+    planes = [  # (origin, u, v) of rectangles
+        ((x0, y0, bed), (x1 - x0, 0, 0), (0, y1 - y0, 0)),
+        ((x1, y0, z0), (0, y1 - y0, 0), (0, 0, z1 - z0)),
+        ((x0, y0, z0), (x1 - x0, 0, 0), (0, 0, z1 - z0)),
+        ((x0, y1, z0), (x1 - x0, 0, 0), (0, 0, z1 - z0)),
+        ((x0, y0, z1), (x1 - x0, 0, 0), (0, y1 - y0, 0)),
+        ((x0, y0, 0.40), (0.03, 0, 0), (0, y1 - y0, 0)),
+    ]
+    areas = np.array([np.linalg.norm(np.cross(u, v)) for _, u, v in planes])
+    vase_area = np.pi * 0.08 * 0.15
+    counts = rng.multinomial(n_points, np.append(areas, vase_area) / (areas.sum() + vase_area))
+    chunks = []
+    for (origin, u, v), count in zip(planes, counts[:-1]):
+        s, t = rng.random((2, count))
+        chunks.append(np.asarray(origin) + s[:, None] * np.asarray(u) + t[:, None] * np.asarray(v))
+    angle, height = rng.uniform(0, 2 * np.pi, counts[-1]), rng.uniform(0, 0.15, counts[-1])
+    chunks.append(np.column_stack([0.62 + 0.04 * np.cos(angle), 0.04 * np.sin(angle), bed + height]))
+    return np.concatenate(chunks)
+
+
+def grasps_around_vase(rng: Any, n: int) -> Any:
+    """(n, 4, 4) side grasps of the benchmark vase, approaching from the open side with random tilt and offset."""
+    import numpy as np
+
+    from bt_grasp.geometry import axis_angle
+
+    T = np.repeat(np.eye(4)[None], n, axis=0)
+    for i in range(n):
+        yaw = rng.uniform(-0.6, 0.6)
+        pitch = rng.uniform(-0.4, 0.4)
+        approach = axis_angle([0, 0, 1], yaw) @ axis_angle([0, 1, 0], pitch) @ np.array([1.0, 0.0, 0.0])
+        closing = np.cross([0.0, 0.0, 1.0], approach)  # so that y (and the camera) points up
+        closing /= np.linalg.norm(closing)
+        roll = axis_angle(approach, rng.uniform(-0.5, 0.5))
+        x = roll @ closing
+        T[i, :3, :3] = np.column_stack([x, np.cross(approach, x), approach])
+        T[i, :3, 3] = np.array([0.62, 0.0, 0.12 + rng.uniform(0.02, 0.14)]) + rng.normal(0, 0.004, 3) - approach * rng.uniform(-0.01, 0.03)
+    return T
+
+
+@section("collision")
+def collision(quick: bool) -> dict[str, Any]:
+    """256 grasps against a 10,000-point cloud: the batched check against trimesh signed distance per grasp."""
+    import numpy as np
+    import trimesh
+
+    from bt_grasp.collision import check_grasps, robotiq_2f140
+    from bt_grasp.geometry import invert
+
+    rng = np.random.default_rng(7)
+    points = printer_like_cloud(rng, 10_000)
+    grasps = grasps_around_vase(rng, 256)
+    model = robotiq_2f140(0.10)
+    check_grasps(grasps[:1], points[:10], model)  # compile (or load the compiled kernel) outside the timing
+    (t_batch,) = best_of(5, lambda: check_grasps(grasps, points, model))
+    result = check_grasps(grasps, points, model)
+    mesh = model.to_trimesh()
+    n_ref = 1 if quick else 4
+    ref_collides = []
+
+    def signed_distance_baseline() -> None:
+        ref_collides.clear()
+        for T in grasps[:n_ref]:
+            local = points @ invert(T)[:3, :3].T + invert(T)[:3, 3]
+            ref_collides.append(bool((trimesh.proximity.signed_distance(mesh, local) >= 0).any()))
+
+    (t_ref,) = best_of(1, signed_distance_baseline)
+    per_grasp_ref = t_ref / n_ref
+    per_grasp_batch = t_batch / len(grasps)
+    return {
+        "grasps": len(grasps),
+        "points": len(points),
+        "colliding_fraction": round(float(result.collides.mean()), 3),
+        "batched_ms_total": round(t_batch * 1e3, 3),
+        "batched_ms_per_grasp": round(per_grasp_batch * 1e3, 5),
+        "signed_distance_ms_per_grasp": round(per_grasp_ref * 1e3, 1),
+        "signed_distance_grasps_timed": n_ref,
+        "signed_distance_ms_for_256_extrapolated": round(per_grasp_ref * len(grasps) * 1e3, 0),
+        "speedup_at_equal_work": round(per_grasp_ref / per_grasp_batch, 0),
+        "agree_with_signed_distance": bool(ref_collides == result.collides[:n_ref].tolist()),
+        "target_ms_total": 10.0,
+        "target_speedup": 1000,
+    }
+
+
+# --------------------------------------------------------------------- IK
+@section("ik")
+def inverse_kinematics(quick: bool) -> dict[str, Any]:
+    """Batched analytic IK against ikpy's numeric IK on the same reachable poses."""
+    import numpy as np
+
+    from bt_grasp.kinematics import UR5Kinematics
+
+    rng = np.random.default_rng(3)
+    kin = UR5Kinematics()
+    n = 10_000
+    q_true = rng.uniform(kin.lower / 2, kin.upper / 2, size=(n, 6))
+    poses = kin.fk_tool0(q_true)
+    home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+    (t_ours,) = best_of(3, lambda: kin.ik(poses, q_ref=home))
+    solutions = kin.ik(poses, q_ref=home)
+    figures: dict[str, Any] = {
+        "poses": n,
+        "analytic_poses_per_s": round(n / t_ours, 0),
+        "analytic_success_rate": round(float(solutions.reachable.mean()), 4),
+        "analytic_mean_solutions": round(float(solutions.count.mean()), 3),
+        "target_poses_per_s": 100_000,
+    }
+    try:
+        from bt_grasp.kinematics.reference import IkpyReference
+    except ImportError:
+        figures["ikpy"] = "not installed (pip install 'bt-grasp[dev]')"
+        return figures
+    reference = IkpyReference()
+    n_ref = 10 if quick else 100
+    successes = 0
+    start = time.perf_counter()
+    for T in poses[:n_ref]:
+        q = reference.ik(T, home)
+        successes += bool(np.abs(kin.fk_tool0(q) - T).max() < 1e-5)
+    t_ref = time.perf_counter() - start
+    figures.update({
+        "ikpy_poses_timed": n_ref,
+        "ikpy_poses_per_s": round(n_ref / t_ref, 1),
+        "ikpy_success_rate_from_home": round(successes / n_ref, 3),
+        "speedup": round((n / t_ours) / (n_ref / t_ref), 0),
+    })
+    return figures
+
+
+# ----------------------------------------------------------------- ruckig
+@section("ruckig")
+def ruckig_planning(quick: bool) -> dict[str, Any]:
+    """Planning time per time-optimal jerk-limited joint segment (ruckig), and per Cartesian approach."""
+    import numpy as np
+
+    from bt_grasp.collision import tcp_in_flange_frame
+    from bt_grasp.kinematics import UR5Kinematics
+    from bt_grasp.motion import MotionLimits, plan_cartesian_path, plan_joint_motion
+    from bt_grasp.motion.trajectory import _ruckig_segment
+
+    rng = np.random.default_rng(5)
+    limits = MotionLimits()
+    vmax, amax, jmax = limits.scaled()
+    n = 50 if quick else 500
+    pairs = rng.uniform(-np.pi, np.pi, size=(n, 2, 6))
+    start = time.perf_counter()
+    for a, b in pairs:
+        _ruckig_segment(a, b, vmax, amax, jmax, 0.008)
+    per_segment = (time.perf_counter() - start) / n
+    start = time.perf_counter()
+    durations = [plan_joint_motion(p).duration for p in pairs[: n // 5]]
+    per_plan = (time.perf_counter() - start) / len(durations)
+    kin = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+    home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+    goal = kin.fk(home)
+    goal[2, 3] -= 0.10
+    plan_cartesian_path(kin, home, goal)
+    (t_cart,) = best_of(5, lambda: plan_cartesian_path(kin, home, goal))
+    return {
+        "segments": n,
+        "ms_per_segment_sampled_at_125_hz": round(per_segment * 1e3, 3),
+        "ms_per_joint_plan_with_sampling": round(per_plan * 1e3, 3),
+        "mean_segment_duration_s": round(float(np.mean(durations)), 3),
+        "ms_per_cartesian_approach_10_cm": round(t_cart * 1e3, 3),
+    }

@@ -135,3 +135,21 @@ def check_grasps(
     _check_kernel(R, t, pts, lo, hi, centre, radius + max_clearance + RESOLUTION, float(max_clearance), RESOLUTION, collides, clearance)
     return GraspCollisions(collides, clearance)
 
+
+
+def crop_to_grasps(points_base: np.ndarray, T_base_grasp: np.ndarray, model: GripperModel, margin: float = 0.02) -> np.ndarray:
+    """The points the gripper can touch at any of the grasps (within ``margin`` metres of its bounding sphere).
+
+    Checking the cropped cloud gives the same collisions, and the same
+    clearances up to ``margin``, as checking the whole cloud.
+    """
+    from scipy.spatial import cKDTree
+
+    points_base = check_points(points_base, "points_base")
+    T = check_poses(T_base_grasp, "T_base_grasp").reshape(-1, 4, 4)
+    if len(points_base) == 0 or len(T) == 0:
+        return points_base[:0]
+    centre, radius = model.bounding_sphere()
+    centres = T[:, :3, :3] @ centre + T[:, :3, 3]
+    near = cKDTree(centres).query(points_base, distance_upper_bound=radius + margin)[0]
+    return points_base[np.isfinite(near)]

@@ -1,0 +1,181 @@
+"""Gripper model, batched grasp-vs-cloud check against exact references, point-cloud helpers, arm vs scene."""
+
+from __future__ import annotations
+
+import fcl
+import numpy as np
+import pytest
+
+from bt_grasp.collision import ArmCollisionChecker, Obstacle, check_grasps, robotiq_2f140, tcp_in_flange_frame
+from bt_grasp.collision.grasp_check import RESOLUTION
+from bt_grasp.geometry import invert, pose, random_rotations
+from bt_grasp.kinematics import UR5Kinematics
+from bt_grasp.motion import plan_joint_motion
+from bt_grasp.specs import ROBOTIQ_2F140
+
+
+def random_grasps(rng, n: int) -> np.ndarray:
+    T = np.repeat(np.eye(4)[None], n, axis=0)
+    T[:, :3, :3] = random_rotations(n, rng)
+    T[:, :3, 3] = rng.uniform(-0.05, 0.05, size=(n, 3))
+    return T
+
+
+def fcl_reference(T: np.ndarray, points: np.ndarray, model) -> tuple[bool, float]:
+    """Exact reference with python-fcl: collision and distance of tiny spheres at the points to the model's boxes."""
+    boxes = [fcl.CollisionObject(fcl.Box(*b.size), fcl.Transform(T[:3, :3], T[:3, :3] @ b.center + T[:3, 3])) for b in model.boxes]
+    radius = 1e-7
+    hit, nearest = False, np.inf
+    for p in points:
+        sphere = fcl.CollisionObject(fcl.Sphere(radius), fcl.Transform(p))
+        for box in boxes:
+            if fcl.collide(box, sphere, fcl.CollisionRequest(), fcl.CollisionResult()):
+                hit = True
+            nearest = min(nearest, fcl.distance(box, sphere, fcl.DistanceRequest(), fcl.DistanceResult()) + radius)
+    return hit, nearest
+
+
+def test_model_places_the_fingers_at_the_opening():
+    model = robotiq_2f140(0.06)
+    boxes = {b.name: b for b in model.boxes}
+    assert boxes["finger_left"].hi[0] == pytest.approx(-0.03) and boxes["finger_right"].lo[0] == pytest.approx(0.03)
+    assert boxes["palm"].lo[2] == pytest.approx(-ROBOTIQ_2F140.tcp_offset)
+    assert {"palm", "finger_left", "finger_right", "camera", "camera_bracket"} == set(boxes)
+    with pytest.raises(ValueError, match="stroke"):
+        robotiq_2f140(0.2)
+
+
+def test_known_grasp_against_known_points():
+    model = robotiq_2f140(0.08)
+    T = np.eye(4)
+    between_pads = np.array([[0.0, 0.0, 0.0], [0.039, 0.0, 0.01]])
+    on_a_finger = np.array([[0.045, 0.0, 0.0]])
+    in_the_palm = np.array([[0.0, 0.0, -0.15]])
+    under_the_tips = np.array([[0.0, 0.0, 0.04]])
+    result = check_grasps(np.stack([T] * 4), np.concatenate([between_pads, under_the_tips]), model)
+    assert not result.collides.any()
+    assert result.clearance[0] == pytest.approx(0.001, abs=1e-12)  # 0.039 is 1 mm from the pad at 0.04
+    for cloud in (on_a_finger, in_the_palm):
+        assert check_grasps(T[None], cloud, model).collides.all()
+    moved = pose(t=(0.0, 0.0, 0.3))  # the same cloud, the gripper moved away
+    assert not check_grasps(moved[None], in_the_palm, model).collides.any()
+
+
+def test_no_collision_is_missed_against_fcl_on_random_cases():
+    rng = np.random.default_rng(0)
+    model = robotiq_2f140(0.07)
+    grasps = random_grasps(rng, 40)
+    points = rng.uniform(-0.3, 0.3, size=(60, 3))
+    result = check_grasps(grasps, points, model, max_clearance=0.05)
+    agree = 0
+    for i, T in enumerate(grasps):
+        hit, nearest = fcl_reference(T, points, model)
+        if hit:
+            assert result.collides[i], f"grasp {i}: fcl finds a collision, the batched check does not"
+        if result.collides[i] and not hit:
+            assert nearest <= RESOLUTION + 1e-6, f"grasp {i}: flagged with the nearest point {nearest} m away"
+        if not result.collides[i]:
+            assert result.clearance[i] == pytest.approx(min(nearest, 0.05), abs=1e-6)
+        agree += result.collides[i] == hit
+    assert 5 < result.collides.sum() < 35  # the cases mix both outcomes
+    assert agree == len(grasps)
+
+
+def test_inflation_and_empty_clouds():
+    model = robotiq_2f140(0.08)
+    T = np.eye(4)[None]
+    near = np.array([[0.0, 0.0, 0.035]])  # 2.5 mm beyond the fingertips' plane, between them
+    assert not check_grasps(T, near, model).collides[0]
+    assert not check_grasps(T, np.array([[0.05, 0.0, 0.035]]), model).collides[0]
+    assert check_grasps(T, np.array([[0.05, 0.0, 0.035]]), model, inflate=0.003).collides[0]
+    empty = check_grasps(np.stack([np.eye(4)] * 3), np.zeros((0, 3)), model)
+    assert not empty.collides.any() and (empty.clearance == 0.02).all()
+
+
+def test_bad_inputs_are_value_errors():
+    model = robotiq_2f140(0.08)
+    with pytest.raises(ValueError, match=r"shape \(M, 3\)"):
+        check_grasps(np.eye(4)[None], np.zeros((4, 2)), model)
+    with pytest.raises(ValueError, match="non-finite"):
+        check_grasps(np.eye(4)[None], np.array([[np.nan, 0, 0]]), model)
+    bad = np.eye(4)
+    bad[0, 0] = 2.0
+    with pytest.raises(ValueError, match="proper rotation"):
+        check_grasps(bad[None], np.zeros((1, 3)), model)
+
+
+def test_trimesh_mesh_of_the_model_is_the_same_geometry():
+    model = robotiq_2f140(0.1)
+    mesh = model.to_trimesh()
+    rng = np.random.default_rng(5)
+    points = rng.uniform(-0.12, 0.12, size=(400, 3)) + [0, 0, -0.08]
+    inside = np.zeros(len(points), dtype=bool)
+    for part in mesh.split(only_watertight=False):
+        inside |= part.contains(points)
+    ours = np.array([check_grasps(np.eye(4)[None], p[None], model).collides[0] for p in points])
+    assert (inside == ours).all() and inside.sum() > 20
+
+
+# --------------------------------------------------------------------- arm
+TABLE = Obstacle("table", (2.0, 2.0, 0.05), pose(t=(0.0, 0.0, -0.03)))
+WALL = Obstacle("wall", (0.05, 1.0, 1.0), pose(t=(0.45, 0.0, 0.5)))
+HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+
+
+def test_arm_in_free_space_touches_nothing_and_reaching_through_the_table_does():
+    kin = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+    checker = ArmCollisionChecker([TABLE, WALL], kin, robotiq_2f140(0.1))
+    assert checker.collisions(HOME) == []
+    down = np.array([0.0, -0.5, 1.57, -1.57, -1.57, 0.0])
+    assert ("forearm", "table") in checker.collisions(down)
+    traj = plan_joint_motion(np.stack([HOME, down]))
+    k, part, obstacle = checker.first_collision(traj.positions, stride=5)
+    assert 0 < k < len(traj.positions) and obstacle == "table"
+    assert checker.collisions(traj.positions[k]) and not checker.collisions(traj.positions[max(k - 5, 0)])
+
+
+def test_gripper_parts_are_checked_on_the_flange():
+    kin = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+    T_tcp = kin.fk(HOME)
+    box = Obstacle("block", (0.02, 0.02, 0.02), T_tcp @ pose(t=(0.05, 0.0, 0.0)))  # where the right finger is
+    with_gripper = ArmCollisionChecker([box], kin, robotiq_2f140(0.08))
+    without = ArmCollisionChecker([box], kin, None)
+    assert ("gripper/finger_right", "block") in with_gripper.collisions(HOME)
+    assert without.collisions(HOME) == []
+    assert invert(T_tcp).shape == (4, 4)
+
+
+# ------------------------------------------------------------ cloud helpers
+def test_voxel_downsample_keeps_one_centroid_per_voxel():
+    from bt_grasp.perception import voxel_downsample
+
+    points = np.array([[0.001, 0.001, 0.001], [0.003, 0.003, 0.003], [0.011, 0.0, 0.0], [-0.001, 0.0, 0.0]])
+    down = voxel_downsample(points, 0.01)
+    expected = np.array([[-0.001, 0.0, 0.0], [0.002, 0.002, 0.002], [0.011, 0.0, 0.0]])
+    np.testing.assert_allclose(down, expected, atol=1e-15)
+    rng = np.random.default_rng(1)
+    cloud = rng.uniform(-0.5, 0.5, size=(20_000, 3))
+    down = voxel_downsample(cloud, 0.05)
+    assert len(down) <= 20**3 and len(np.unique(np.floor(down / 0.05), axis=0)) == len(down)
+    np.testing.assert_allclose(down, voxel_downsample(cloud[::-1], 0.05), atol=1e-12)  # order-free but for rounding
+    assert voxel_downsample(np.zeros((0, 3)), 0.01).shape == (0, 3)
+    with pytest.raises(ValueError, match="voxel size"):
+        voxel_downsample(cloud, 0.0)
+
+
+def test_cropping_to_the_grasps_changes_no_result():
+    from bt_grasp.collision import crop_to_grasps
+    from bt_grasp.perception import crop_box
+
+    rng = np.random.default_rng(2)
+    model = robotiq_2f140(0.08)
+    grasps = random_grasps(rng, 30)
+    grasps[:, :3, 3] += [0.4, 0.0, 0.0]
+    cloud = rng.uniform(-1.0, 1.0, size=(20_000, 3))
+    cropped = crop_to_grasps(cloud, grasps, model, margin=0.02)
+    assert len(cropped) < len(cloud) / 4
+    full, part = check_grasps(grasps, cloud, model), check_grasps(grasps, cropped, model)
+    np.testing.assert_array_equal(full.collides, part.collides)
+    np.testing.assert_allclose(full.clearance, part.clearance)
+    inside = crop_box(cloud, [0, 0, 0], [0.5, 0.5, 0.5])
+    assert (inside >= 0).all() and (inside <= 0.5).all() and len(inside) > 0

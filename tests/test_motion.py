@@ -1,0 +1,216 @@
+"""Trajectories: ruckig joint motion, straight Cartesian segments, and the safety envelope (property-based)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from bt_grasp.collision import tcp_in_flange_frame
+from bt_grasp.kinematics import UR5Kinematics
+from bt_grasp.motion import (
+    CONTROL_PERIOD,
+    EnvelopeViolation,
+    JointTrajectory,
+    MotionLimits,
+    PlanningError,
+    SafetyEnvelope,
+    finite_differences,
+    limit_ratio,
+    plan_cartesian_path,
+    plan_joint_motion,
+)
+
+HOME = np.array([0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
+KIN = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+ENVELOPE = SafetyEnvelope(kinematics=KIN)
+
+
+def test_joint_motion_reaches_each_waypoint_within_limits():
+    waypoints = np.stack([HOME, HOME + [0.6, 0.3, -0.4, 0.2, 0.1, -1.0], HOME])
+    traj = plan_joint_motion(waypoints)
+    assert np.array_equal(traj.start, HOME) and np.array_equal(traj.end, HOME)
+    assert limit_ratio(traj.positions, traj.dt, MotionLimits()) <= 1 + 1e-6
+    passes = np.abs(traj.positions - waypoints[1]).max(axis=1).min()
+    assert passes < 1e-9  # it stops exactly at the middle waypoint
+    ENVELOPE.check(traj, current=HOME)
+
+
+def test_joint_motion_is_time_optimal_for_one_joint():
+    # a long move of one joint: cruise at vmax, so duration ~ distance / vmax + vmax / amax + amax / jmax
+    goal = HOME.copy()
+    goal[0] += 3.0
+    traj = plan_joint_motion(np.stack([HOME, goal]))
+    vmax, amax, jmax = 2 * np.pi / 2, 8.0, 80.0
+    ideal = 3.0 / vmax + vmax / amax + amax / jmax
+    assert ideal - 1e-9 <= traj.duration <= ideal + 2 * CONTROL_PERIOD
+
+
+def test_speed_scaling_slows_the_motion():
+    goal = HOME + 0.5
+    fast = plan_joint_motion(np.stack([HOME, goal]))
+    slow = plan_joint_motion(np.stack([HOME, goal]), MotionLimits(speed_scaling=0.25))
+    assert slow.duration > 3.5 * fast.duration
+
+
+def test_bad_waypoints_are_planning_errors():
+    with pytest.raises(PlanningError, match="non-finite"):
+        plan_joint_motion(np.stack([HOME, HOME * np.nan]))
+    with pytest.raises(PlanningError, match="shape"):
+        plan_joint_motion(np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="speed_scaling"):
+        MotionLimits(speed_scaling=0.0)
+
+
+def test_cartesian_segment_is_a_straight_line_within_limits():
+    start = KIN.fk(HOME)
+    goal = start.copy()
+    goal[:3, 3] += [0.05, -0.08, -0.12]
+    traj = plan_cartesian_path(KIN, HOME, goal)
+    tcp = KIN.fk(traj.positions)[:, :3, 3]
+    direction = (goal[:3, 3] - start[:3, 3]) / np.linalg.norm(goal[:3, 3] - start[:3, 3])
+    off_line = np.linalg.norm(np.cross(tcp - start[:3, 3], direction), axis=1)
+    assert off_line.max() < 1e-6
+    np.testing.assert_allclose(KIN.fk(traj.end), goal, atol=1e-9)
+    assert limit_ratio(traj.positions, traj.dt, MotionLimits()) <= 1.0
+    ENVELOPE.check(traj, current=HOME)
+
+
+def test_cartesian_segment_to_an_unreachable_pose_fails():
+    goal = KIN.fk(HOME)
+    goal[:3, 3] = [1.5, 0.0, 0.3]
+    with pytest.raises(PlanningError, match="unreachable"):
+        plan_cartesian_path(KIN, HOME, goal)
+
+
+def test_cartesian_segment_refuses_an_ik_branch_jump():
+    # a straight line from one wrist branch's pose to a pose only the other branch reaches smoothly
+    q = np.array([0.0, -1.2, 1.2, -1.5, 0.02, 0.0])
+    goal = KIN.fk(np.array([0.0, -1.2, 1.2, -1.5, -0.02, 0.0]))
+    goal[:3, :3] = KIN.fk(np.array([0.0, -1.2, 1.2, -1.5, -0.3, 2.5]))[:3, :3]
+    with pytest.raises(PlanningError):
+        plan_cartesian_path(KIN, q, goal, max_joint_step=0.05)
+
+
+# ------------------------------------------------------------ envelope
+def violations(q: np.ndarray, dt: float, current: np.ndarray | None) -> bool:
+    """An independent statement of the envelope's rules: True when any is broken."""
+    if not np.all(np.isfinite(q)):
+        return True
+    if current is not None and np.abs(q[0] - current).max() > ENVELOPE.start_tolerance:
+        return True
+    if np.any(q < np.array(ENVELOPE.lower)) or np.any(q > np.array(ENVELOPE.upper)):
+        return True
+    padded = np.concatenate([[q[0]] * 3, q, [q[-1]] * 3])
+    v = np.diff(padded, axis=0) / dt
+    a = np.diff(padded, n=2, axis=0) / dt**2
+    j = np.diff(padded, n=3, axis=0) / dt**3
+    lim = ENVELOPE.limits
+    slack = 1 + ENVELOPE.tolerance
+    if (np.abs(v) > np.array(lim.max_velocity) * slack).any() or (np.abs(a) > np.array(lim.max_acceleration) * slack).any():
+        return True
+    if (np.abs(j) > np.array(lim.max_jerk) * slack).any():
+        return True
+    tcp = KIN.fk(q)[:, :3, 3]
+    return bool(np.any(tcp < ENVELOPE.workspace_lo) or np.any(tcp > ENVELOPE.workspace_hi))
+
+
+def passes(traj: JointTrajectory, current: np.ndarray | None = None) -> bool:
+    try:
+        ENVELOPE.check(traj, current)
+    except EnvelopeViolation:
+        return False
+    return True
+
+
+def _trajectories(draw_steps, scale: float, start: np.ndarray, special: list) -> np.ndarray:
+    q = start + np.cumsum(np.asarray(draw_steps) * scale, axis=0)
+    for k, j, value in special:
+        q[k % len(q), j] = value
+    return q
+
+
+trajectories = st.builds(
+    _trajectories,
+    arrays(np.float64, st.tuples(st.integers(1, 40), st.just(6)), elements=st.floats(-1, 1)),
+    st.sampled_from([0.0, 1e-7, 1e-6, 1e-5, 1e-4, 1e-2, 1.0]),
+    arrays(np.float64, (6,), elements=st.floats(-6.5, 6.5)),
+    st.lists(st.tuples(st.integers(0, 39), st.integers(0, 5), st.sampled_from([np.nan, np.inf, -np.inf, 7.0, -7.0])), max_size=1),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(q=trajectories, with_current=st.booleans())
+def test_random_trajectories_pass_only_when_every_rule_holds(q, with_current):
+    current = q[0].copy() if with_current and np.all(np.isfinite(q[0])) else None
+    traj = JointTrajectory(q, CONTROL_PERIOD)
+    assert passes(traj, current) == (not violations(q, CONTROL_PERIOD, current))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["spike", "nan", "shift", "stretch", "teleport", "start"]),
+)
+def test_tampered_planned_trajectories_never_pass(seed, kind):
+    rng = np.random.default_rng(seed)
+    goal = np.clip(HOME + rng.uniform(-1, 1, 6), -6, 6)
+    q = plan_joint_motion(np.stack([HOME, goal])).positions.copy()
+    k = int(rng.integers(1, len(q) - 1))
+    if kind == "spike":
+        q[k, rng.integers(6)] += rng.choice([-1, 1]) * rng.uniform(0.01, 1.0)
+    elif kind == "nan":
+        q[k, rng.integers(6)] = rng.choice([np.nan, np.inf, -np.inf])
+    elif kind == "shift":  # a limit broken by moving everything far out
+        q[:, 0] += 20.0
+    elif kind == "stretch":  # the same path played three times faster
+        q = q[::3]
+        q[-1] = goal
+    elif kind == "teleport":
+        q = np.concatenate([q[:k], q[k:] + 0.2])
+    current = HOME + (0.5 if kind == "start" else 0.0)
+    assert not passes(JointTrajectory(q, CONTROL_PERIOD), current)
+
+
+def test_malformed_trajectories_are_refused_with_their_kind():
+    good = plan_joint_motion(np.stack([HOME, HOME + 0.1]))
+    cases = [
+        (JointTrajectory(good.positions[:, :5], CONTROL_PERIOD), "shape"),
+        (JointTrajectory(good.positions.astype(np.int64), CONTROL_PERIOD), "shape"),
+        (JointTrajectory(good.positions.tolist(), CONTROL_PERIOD), "shape"),  # type: ignore[arg-type]
+        (JointTrajectory(np.zeros((0, 6)), CONTROL_PERIOD), "shape"),
+        (JointTrajectory(good.positions, 0.002), "period"),
+        (JointTrajectory(good.positions, float("nan")), "period"),
+        (object(), "shape"),
+    ]
+    for traj, kind in cases:
+        with pytest.raises(EnvelopeViolation) as info:
+            ENVELOPE.check(traj)  # type: ignore[arg-type]
+        assert info.value.kind == kind
+
+
+def test_a_violation_names_the_sample_and_joint():
+    q = plan_joint_motion(np.stack([HOME, HOME + 0.2])).positions.copy()
+    q[40, 2] += 0.05
+    with pytest.raises(EnvelopeViolation) as info:
+        ENVELOPE.check(JointTrajectory(q, CONTROL_PERIOD), HOME)
+    assert info.value.kind == "velocity" and info.value.joint == 2 and abs(info.value.sample - 40) <= 1
+
+
+def test_the_workspace_box_is_enforced():
+    low = np.array([0.0, -0.3, 2.2, -1.9, -1.57, 0.0])  # TCP under the table
+    assert KIN.fk(low)[2, 3] < ENVELOPE.workspace_lo[2]
+    traj = plan_joint_motion(np.stack([HOME, low]))
+    with pytest.raises(EnvelopeViolation) as info:
+        ENVELOPE.check(traj, HOME)
+    assert info.value.kind == "workspace"
+
+
+def test_finite_differences_bound_the_true_derivatives():
+    traj = plan_joint_motion(np.stack([HOME, HOME + 1.0]))
+    v, a, j = finite_differences(traj.positions, traj.dt)
+    assert np.abs(v).max() <= np.pi * (1 + 1e-9) and np.abs(a).max() <= 8 * (1 + 1e-6) and np.abs(j).max() <= 80 * (1 + 1e-6)
