@@ -73,6 +73,22 @@ def pose(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray
     return T
 
 
+def look_at(eye: np.ndarray, target: np.ndarray, right_hint: np.ndarray = np.array([1.0, 0.0, 0.0])) -> np.ndarray:
+    """``T_base_cam`` of an optical frame (z forward, x right, y down) at ``eye`` looking at ``target``.
+
+    The image's x axis is ``z x right_hint`` (for a camera looking down from
+    above the robot's workspace, image-down points towards the robot).
+    """
+    eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, right_hint)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return pose(np.column_stack([x, np.cross(z, x), z]), eye)
+
+
 def rot_x(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])

@@ -96,8 +96,11 @@ class D435Spec:
         min_depth: metres; nearer surfaces read as invalid (0).
         max_depth: metres; the useful range of the simulated sensor.
         size: housing (x, y, z) in the camera frame, metres.
-        mount_distance: distance from the TCP along the line of sight (the thesis: about 23 cm).
-        mount_tilt_deg: tilt towards the gripper, degrees (the thesis: 14).
+        mount_distance: how far behind the TCP the camera sits along the approach
+            axis, metres (the thesis: about 23 cm).
+        mount_offset: how far beside the gripper axis, metres (a project choice:
+            enough for the camera to see past the housing).
+        mount_tilt_deg: tilt of the optical axis towards the gripper axis, degrees (the thesis: 14).
     """
 
     depth_fov_deg: tuple[float, float] = (85.0, 57.0)
@@ -109,6 +112,7 @@ class D435Spec:
     fps: float = 30.0
     size: tuple[float, float, float] = (0.090, 0.025, 0.025)
     mount_distance: float = 0.23
+    mount_offset: float = 0.12
     mount_tilt_deg: float = 14.0
 
 

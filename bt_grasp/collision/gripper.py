@@ -115,24 +115,24 @@ def robotiq_2f140(opening: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera
         extent_yz = sy * math.cos(tilt) + sz * math.sin(tilt), sy * math.sin(tilt) + sz * math.cos(tilt)
         half_cam = np.array([sx / 2, extent_yz[0] / 2, extent_yz[1] / 2])
         boxes.append(Box("camera", tuple(centre - half_cam), tuple(centre + half_cam)))
-        bracket_y0 = spec.body_depth / 2
-        boxes.append(Box("camera_bracket", (-0.02, bracket_y0, flange - 0.015), (0.02, float(centre[1] - half_cam[1]), flange + 0.005)))
+        # the bracket clamps on the last wrist link, behind the flange and behind the lens
+        boxes.append(Box("camera_bracket", (-0.02, 0.045, flange - 0.05), (0.02, float(centre[1] - half_cam[1]), flange - 0.01)))
     return GripperModel(tuple(boxes), float(opening))
 
 
 def camera_pose_in_grasp_frame(spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec = D435) -> np.ndarray:
     """``T_tcp_cam``: the D435 colour optical frame (z forward, x right, y down) in the grasp frame.
 
-    The camera sits ``mount_distance`` from the TCP along its line of sight,
-    tilted ``mount_tilt_deg`` towards the gripper axis, on the +y side; its x
-    axis is the closing direction.
+    The camera sits ``mount_distance`` behind the TCP along the approach axis
+    and ``mount_offset`` beside it on the +y side, its optical axis tilted
+    ``mount_tilt_deg`` towards the gripper axis; its x axis is the closing
+    direction, so the fingers appear at the bottom of the image.
     """
     tilt = math.radians(camera.mount_tilt_deg)
     z_cam = np.array([0.0, -math.sin(tilt), math.cos(tilt)])
-    x_cam = np.array([1.0, 0.0, 0.0])
+    x_cam = np.array([-1.0, 0.0, 0.0])
     y_cam = np.cross(z_cam, x_cam)
-    position = -camera.mount_distance * z_cam
-    return pose(np.column_stack([x_cam, y_cam, z_cam]), position)
+    return pose(np.column_stack([x_cam, y_cam, z_cam]), (0.0, camera.mount_offset, -camera.mount_distance))
 
 
 def tcp_in_flange_frame(spec: Robotiq2F140Spec = ROBOTIQ_2F140) -> np.ndarray:

@@ -10,9 +10,10 @@ from bt_grasp.motion.trajectory import (
     limit_ratio,
     plan_cartesian_path,
     plan_joint_motion,
+    plan_stop,
 )
 
 __all__ = [
     "CONTROL_PERIOD", "EnvelopeViolation", "JointTrajectory", "MotionLimits", "PlanningError", "SafetyEnvelope",
-    "finite_differences", "limit_ratio", "plan_cartesian_path", "plan_joint_motion",
+    "finite_differences", "limit_ratio", "plan_cartesian_path", "plan_joint_motion", "plan_stop",
 ]

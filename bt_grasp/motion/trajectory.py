@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from ruckig import DurationDiscretization, InputParameter, Result, Ruckig, RuckigError, Trajectory
+from ruckig import ControlInterface, DurationDiscretization, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from bt_grasp.geometry import rotation_angle, slerp_rotation
 from bt_grasp.kinematics.ur5 import UR5Kinematics
@@ -149,6 +149,30 @@ def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax:
     samples = np.array([traj.at_time(k * dt)[0] for k in range(steps + 1)], dtype=np.float64)
     samples[-1] = goal
     return samples
+
+
+def plan_stop(position: np.ndarray, velocity: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:
+    """The quickest jerk-limited stop from ``position`` moving at ``velocity`` (both (6,)), to rest.
+
+    The deceleration is bounded by the limits (without speed scaling: a stop
+    uses what the arm can do).
+    """
+    position, velocity = np.asarray(position, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
+    if not np.abs(velocity).max() > 1e-9:
+        return JointTrajectory(position[None].copy(), dt)
+    vmax, amax, jmax = (np.array(x) for x in (limits.max_velocity, limits.max_acceleration, limits.max_jerk))
+    inp = InputParameter(6)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position, inp.current_velocity, inp.current_acceleration = position.tolist(), np.clip(velocity, -vmax, vmax).tolist(), [0.0] * 6
+    inp.target_velocity, inp.target_acceleration = [0.0] * 6, [0.0] * 6
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = vmax.tolist(), amax.tolist(), jmax.tolist()
+    traj = Trajectory(6)
+    try:
+        Ruckig(6, dt).calculate(inp, traj)
+    except RuckigError as exc:
+        raise PlanningError(f"ruckig could not plan the stop: {str(exc).strip()}") from None
+    steps = max(int(math.ceil(traj.duration / dt)), 1)
+    return JointTrajectory(np.array([traj.at_time(min(k * dt, traj.duration))[0] for k in range(steps + 1)]), dt)
 
 
 def plan_joint_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:

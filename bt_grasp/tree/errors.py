@@ -16,39 +16,13 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from bt_grasp.yamlsrc import Diagnostic, FileErrors
 
-@dataclass(frozen=True, order=True)
-class Diagnostic:
-    """One located problem in a tree file.
-
-    Attributes:
-        file: the path of the file, as given to the loader.
-        line: 1-based line number (0 when the problem has no location).
-        column: 1-based column number (0 when unknown).
-        node: path of the node in the tree (``/root/child``), or ``""`` when
-            the problem is not inside a node.
-        message: what is wrong, in words a person can act on.
-    """
-
-    file: str
-    line: int
-    column: int
-    node: str
-    message: str
-
-    def __str__(self) -> str:
-        where = f"{self.file}:{self.line}:{self.column}"
-        return f"{where}: {self.node}: {self.message}" if self.node else f"{where}: {self.message}"
+__all__ = ["Diagnostic", "ErrorCode", "NodeFailure", "TreeError"]
 
 
-class TreeError(ValueError):
+class TreeError(FileErrors):
     """A tree file (or one it includes) is malformed; every problem is listed."""
-
-    def __init__(self, diagnostics: list[Diagnostic]):
-        if not diagnostics:
-            raise ValueError("TreeError needs at least one diagnostic")
-        self.diagnostics = sorted(set(diagnostics))
-        super().__init__("\n".join(str(d) for d in self.diagnostics))
 
 
 class ErrorCode(enum.Enum):

@@ -30,7 +30,7 @@ from bt_grasp.tree.decorators import GUARD_OPS, ClockTimeout, Guard
 from bt_grasp.tree.errors import Diagnostic, TreeError
 from bt_grasp.tree.registry import Registry, suggest
 from bt_grasp.tree.spec import REQUIRED, BehaviourSpec, Param
-from bt_grasp.tree.yamlsrc import Mark, YList, YMap, load_yaml
+from bt_grasp.yamlsrc import FileErrors, Mark, YList, YMap, load_yaml
 
 #: Sequences and selectors keep their place between ticks unless a node says ``memory: false``.
 DEFAULT_MEMORY = True
@@ -206,7 +206,7 @@ class _Loader:
             return None
         try:
             data = load_yaml(text, display)
-        except TreeError as exc:
+        except FileErrors as exc:
             self.diags.extend(exc.diagnostics)
             return None
         top = Mark(display, 1, 1)

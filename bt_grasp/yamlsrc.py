@@ -1,9 +1,10 @@
 """Safe YAML loading that remembers where every mapping, key and item came from.
 
-The loader builds plain Python data (``dict``, ``list``, scalars) from
+Tree files, scene files and scenario files are all read through
+:func:`load_yaml`, and all report problems as :class:`Diagnostic` s.  The loader builds plain Python data (``dict``, ``list``, scalars) from
 :class:`yaml.SafeLoader`, except that mappings are :class:`YMap` and sequences
 :class:`YList`, which carry the :class:`Mark` of themselves, of each key and of
-each value, so that the tree loader can report ``FILE:LINE:COL`` for any
+each value, so that a loader can report ``FILE:LINE:COL`` for any
 problem.  Only YAML's standard tags are accepted (no Python objects), duplicate
 keys are reported rather than silently overwritten, and aliases are bounded so
 that an "alias bomb" cannot exhaust memory.
@@ -16,7 +17,40 @@ from typing import Any
 
 import yaml
 
-from bt_grasp.tree.errors import Diagnostic, TreeError
+
+
+@dataclass(frozen=True, order=True)
+class Diagnostic:
+    """One located problem in a data file (a tree, a scene, a scenario).
+
+    Attributes:
+        file: the path of the file, as given to the loader.
+        line: 1-based line number (0 when the problem has no location).
+        column: 1-based column number (0 when unknown).
+        node: where in the document: a tree node's path (``/root/child``) or
+            a key path (``placement.lo``); ``""`` when not inside one.
+        message: what is wrong, in words a person can act on.
+    """
+
+    file: str
+    line: int
+    column: int
+    node: str
+    message: str
+
+    def __str__(self) -> str:
+        where = f"{self.file}:{self.line}:{self.column}"
+        return f"{where}: {self.node}: {self.message}" if self.node else f"{where}: {self.message}"
+
+
+class FileErrors(ValueError):
+    """A data file is malformed; every problem found is listed, located."""
+
+    def __init__(self, diagnostics: list[Diagnostic]):
+        if not diagnostics:
+            raise ValueError(f"{type(self).__name__} needs at least one diagnostic")
+        self.diagnostics = sorted(set(diagnostics))
+        super().__init__("\n".join(str(d) for d in self.diagnostics))
 
 
 @dataclass(frozen=True)
@@ -135,7 +169,7 @@ def load_yaml(text: str, file: str) -> Any:
         :class:`YList`; ``None`` for an empty document.
 
     Raises:
-        TreeError: on a syntax error, a non-standard tag, several documents,
+        FileErrors: on a syntax error, a non-standard tag, several documents,
             duplicate keys, or a document too large.
     """
     loader = _LocatingLoader(text)
@@ -147,7 +181,7 @@ def load_yaml(text: str, file: str) -> Any:
             return None
         if _count_nodes(node) > MAX_NODES:
             m = node.start_mark
-            raise TreeError(
+            raise FileErrors(
                 [Diagnostic(file, m.line + 1, m.column + 1, "", f"document too large (more than {MAX_NODES} nodes once aliases are expanded)")]
             )
         data = loader.construct_document(node)
@@ -157,18 +191,18 @@ def load_yaml(text: str, file: str) -> Any:
         problem = exc.problem or "cannot construct a value"
         if "constructor for the tag" in problem:
             problem = f"unsupported tag {problem.split('tag ', 1)[1]}: only standard YAML values are allowed (no Python objects)"
-        raise TreeError([Diagnostic(file, line, col, "", f"YAML: {problem}")]) from None
+        raise FileErrors([Diagnostic(file, line, col, "", f"YAML: {problem}")]) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark is not None else (0, 0)
         problem = " ".join(p for p in (exc.context, exc.problem) if p) or "invalid YAML"
-        raise TreeError([Diagnostic(file, line, col, "", f"YAML syntax: {problem}")]) from None
+        raise FileErrors([Diagnostic(file, line, col, "", f"YAML syntax: {problem}")]) from None
     except yaml.YAMLError as exc:
-        raise TreeError([Diagnostic(file, 0, 0, "", f"YAML: {exc}")]) from None
+        raise FileErrors([Diagnostic(file, 0, 0, "", f"YAML: {exc}")]) from None
     except RecursionError:
-        raise TreeError([Diagnostic(file, 1, 1, "", "YAML: document nested too deeply")]) from None
+        raise FileErrors([Diagnostic(file, 1, 1, "", "YAML: document nested too deeply")]) from None
     finally:
         loader.dispose()
     if loader.duplicates:
-        raise TreeError(loader.duplicates)
+        raise FileErrors(loader.duplicates)
     return data

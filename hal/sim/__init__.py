@@ -1,0 +1,1 @@
+"""The embedded pybullet simulation of the cell: robot, scenes, objects, devices."""

@@ -1,0 +1,106 @@
+"""Build a simulated cell: world, devices, clock and ground truth, from a scene and an object set."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bt_grasp.collision import camera_pose_in_grasp_frame, tcp_in_flange_frame
+from bt_grasp.geometry import invert, look_at
+from bt_grasp.kinematics import UR5Kinematics
+from bt_grasp.motion import SafetyEnvelope
+from hal.interfaces import Cell
+from hal.sim.devices import SimArm, SimCamera, SimGripper
+from hal.sim.objects import ObjectSpec, default_objects
+from hal.sim.scene import SceneSpec, load_scene
+from hal.sim.world import GroundTruth, SimClock, SimWorld
+
+#: The arm's home joints in simulation: the arm over the table in front of the robot (+x).
+SIM_HOME = np.array([np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+
+
+@dataclass
+class SimCell(Cell):
+    """A :class:`~hal.interfaces.Cell` backed by a pybullet world.
+
+    Attributes:
+        world: the physics (tests and benchmarks only).
+        ground_truth: object poses and segmentation (tests and benchmarks only, never the pipeline).
+        kinematics: the arm's kinematics with the 2F-140's TCP.
+        observe_joints: (6,) joints that put the camera at the scene's observation pose.
+        scene: the scene's spec.
+    """
+
+    world: SimWorld | None = None
+    ground_truth: GroundTruth | None = None
+    kinematics: UR5Kinematics = field(default_factory=UR5Kinematics)
+    observe_joints: np.ndarray = field(default_factory=lambda: SIM_HOME.copy())
+    scene: SceneSpec | None = None
+
+    def close(self) -> None:
+        if self.world is not None:
+            self.world.close()
+
+
+def observation_joints(kinematics: UR5Kinematics, scene: SceneSpec, q_ref: np.ndarray) -> np.ndarray:
+    """Joints that put the wrist camera at the scene's ``observe`` eye, looking at its target.
+
+    Raises:
+        ValueError: the observation pose is out of the arm's reach.
+    """
+    T_base_cam = look_at(np.array(scene.observe_eye), np.array(scene.observe_target))
+    T_base_tcp = T_base_cam @ invert(camera_pose_in_grasp_frame())
+    solutions = kinematics.ik(T_base_tcp, q_ref=q_ref)
+    if not solutions.reachable[0]:
+        raise ValueError(f"scene '{scene.name}': the observation pose (eye {list(scene.observe_eye)}) is out of the arm's reach")
+    return solutions.best()[0]
+
+
+def make_sim_cell(
+    scene: str | SceneSpec = "tabletop",
+    objects: Mapping[str, ObjectSpec] | None = None,
+    *,
+    classes: Sequence[str] | None = None,
+    target: str | None = None,
+    seed: int = 0,
+    light: float | None = None,
+    random_colours: bool = True,
+    gui: bool = False,
+) -> SimCell:
+    """A simulated cell with the arm at the scene's observation pose and the gripper open.
+
+    Args:
+        scene: a packaged scene name, a scene file, or a loaded spec.
+        objects: object classes by name (default: the six default classes).
+        classes: exactly which classes to place; default: ``target`` (if
+            given) and distractors drawn at random, ``placement.count`` in all.
+        target: a class that must be among the placed objects (placed first).
+        seed: seed of the scene (placement, colours) and of the sensor noise.
+        light: light level 0 to 1 (default: the scene's).
+        random_colours: random object colours (else grey).
+        gui: open pybullet's window.
+    """
+    spec = scene if isinstance(scene, SceneSpec) else load_scene(scene)
+    objects = dict(objects or default_objects())
+    if classes is None and target is not None:
+        if target not in objects:
+            raise KeyError(f"unknown target class '{target}'; known: {', '.join(objects)}")
+        rng = np.random.default_rng([seed, 3])
+        others = [c for c in objects if c != target]
+        extra = rng.choice(len(others), size=min(spec.placement.count - 1, len(others)), replace=False) if others else []
+        classes = [target] + [others[i] for i in extra]
+    world = SimWorld(spec, objects, classes, seed=seed, random_colours=random_colours, gui=gui)
+    kinematics = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+    envelope = SafetyEnvelope(kinematics=kinematics)
+    arm = SimArm(world, envelope)
+    observe = observation_joints(kinematics, spec, SIM_HOME)
+    arm.set_joints(observe)
+    gripper = SimGripper(world)
+    ground_truth = GroundTruth(world)
+    camera = SimCamera(world, ground_truth, light=spec.light if light is None else light)
+    return SimCell(
+        arm=arm, gripper=gripper, camera=camera, clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
+        world=world, ground_truth=ground_truth, kinematics=kinematics, observe_joints=observe, scene=spec,
+    )

@@ -1,0 +1,264 @@
+"""Simulated UR5, Robotiq 2F-140 and wrist D435 behind the HAL's interfaces.
+
+* :class:`SimArm` tracks a joint trajectory with the joints' position motors
+  as the world steps; a tracking error beyond :data:`PROTECTIVE_STOP_ERROR`
+  (the arm is blocked) is a protective stop, as a UR's force monitoring would
+  call it.  Every trajectory passes the safety envelope first.
+* :class:`SimGripper` moves both fingers along the same ramp at the
+  commanded speed with at most the commanded force per finger; fingers that
+  stall before the requested width report an object, as the 2F-140's OBJ
+  register does.  Nothing but contact and friction holds an object.
+* :class:`SimCamera` renders colour, depth and segmentation with pybullet's
+  CPU renderer from the camera link's pose, at most once per frame period
+  (30 FPS), adds a depth noise model and darkens the colour image with the
+  scene's light level.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+
+from bt_grasp.geometry import matrix_from_quat_xyzw, pose
+from bt_grasp.motion import JointTrajectory, SafetyEnvelope, plan_stop
+from bt_grasp.specs import D435, ROBOTIQ_2F140, UR5, D435Spec, Robotiq2F140Spec
+from hal.interfaces import Arm, Camera, CameraIntrinsics, DeviceFault, Gripper, GripperStatus, MotionStatus, RGBDFrame
+from hal.sim.world import TIME_STEP, GroundTruth, SimWorld
+
+#: Torque limits of the UR5's joints, N m (base, shoulder and elbow; the wrists).
+JOINT_TORQUES = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
+#: Tracking error, radians, beyond which the simulated arm stops itself.
+PROTECTIVE_STOP_ERROR = 0.05
+#: After a trajectory's last sample, how long the arm may take to settle, seconds.
+SETTLE_TIME = 0.25
+
+
+class SimArm(Arm):
+    """The UR5 of a :class:`~hal.sim.world.SimWorld`.
+
+    Args:
+        world: the world.
+        envelope: the safety envelope every trajectory must pass.
+    """
+
+    def __init__(self, world: SimWorld, envelope: SafetyEnvelope):
+        self.world = world
+        self.envelope = envelope
+        self._trajectory: JointTrajectory | None = None
+        self._velocities: np.ndarray | None = None
+        self._t0 = 0.0
+        self._status = MotionStatus.IDLE
+        self._hold = self.joint_positions()
+        world.controllers.append(self._control)
+
+    def set_joints(self, q: np.ndarray) -> None:
+        """Place the arm at ``q`` at once (scene set-up only, never during a task)."""
+        for j, value in zip(self.world.arm_joints, q):
+            p.resetJointState(self.world.robot, j, float(value), 0.0, physicsClientId=self.world.client)
+        self._hold = np.asarray(q, dtype=np.float64).copy()
+        self._trajectory = None
+        self._status = MotionStatus.IDLE
+
+    def joint_positions(self) -> np.ndarray:
+        states = p.getJointStates(self.world.robot, self.world.arm_joints, physicsClientId=self.world.client)
+        return np.array([s[0] for s in states])
+
+    def joint_velocities(self) -> np.ndarray:
+        states = p.getJointStates(self.world.robot, self.world.arm_joints, physicsClientId=self.world.client)
+        return np.array([s[1] for s in states])
+
+    def tool0_pose(self) -> np.ndarray:
+        state = p.getLinkState(self.world.robot, self.world.link_index["tool0"], computeForwardKinematics=True, physicsClientId=self.world.client)
+        return pose(matrix_from_quat_xyzw(np.array(state[5])), state[4])
+
+    def execute(self, trajectory: JointTrajectory) -> None:
+        if self._status is MotionStatus.PROTECTIVE_STOP:
+            raise DeviceFault("arm", "in a protective stop: reset it before moving")
+        if self._status is MotionStatus.MOVING:
+            raise DeviceFault("arm", "already executing a trajectory: stop it first")
+        self.envelope.check(trajectory, current=self.joint_positions())
+        self._trajectory = trajectory
+        self._velocities = trajectory.velocities()
+        self._t0 = self.world.time
+        self._status = MotionStatus.MOVING
+
+    def status(self) -> MotionStatus:
+        return self._status
+
+    def stop(self) -> None:
+        if self._status is not MotionStatus.MOVING:
+            return
+        stop = plan_stop(self.joint_positions(), self.joint_velocities(), self.envelope.limits, self.envelope.dt)
+        self._trajectory, self._velocities, self._t0 = stop, stop.velocities(), self.world.time
+        self._status = MotionStatus.STOPPED
+
+    def reset(self) -> None:
+        if self._status is MotionStatus.PROTECTIVE_STOP:
+            self._hold = self.joint_positions()
+            self._status = MotionStatus.IDLE
+
+    def _command(self, q: np.ndarray, v: np.ndarray) -> None:
+        p.setJointMotorControlArray(
+            self.world.robot, self.world.arm_joints, p.POSITION_CONTROL, targetPositions=q.tolist(), targetVelocities=v.tolist(),
+            forces=list(JOINT_TORQUES), positionGains=[0.6] * 6, velocityGains=[1.0] * 6, physicsClientId=self.world.client,
+        )
+
+    def _control(self, t: float) -> None:
+        traj = self._trajectory
+        if traj is None or self._velocities is None:
+            self._command(self._hold, np.zeros(6))
+            return
+        elapsed = t - self._t0
+        k = min(elapsed / traj.dt, len(traj.positions) - 1.0)
+        i = min(int(k), len(traj.positions) - 1)
+        target = traj.at_time(elapsed)
+        velocity = self._velocities[i] if elapsed < traj.duration else np.zeros(6)
+        self._command(target, velocity)
+        error = np.abs(self.joint_positions() - target).max()
+        if error > PROTECTIVE_STOP_ERROR:
+            self._hold = self.joint_positions()
+            self._trajectory = None
+            self._status = MotionStatus.PROTECTIVE_STOP
+            return
+        if elapsed >= traj.duration and (error < 1e-3 or elapsed >= traj.duration + SETTLE_TIME):
+            self._hold = traj.end.copy()
+            self._trajectory = None
+            if self._status is MotionStatus.MOVING:
+                self._status = MotionStatus.SUCCEEDED
+
+
+class SimGripper(Gripper):
+    """The 2F-140 of a :class:`~hal.sim.world.SimWorld`."""
+
+    def __init__(self, world: SimWorld, spec: Robotiq2F140Spec = ROBOTIQ_2F140, initial_width: float | None = None):
+        self.world = world
+        self.spec = spec
+        half = (spec.stroke if initial_width is None else initial_width) / 2
+        for j in world.finger_joints:
+            p.resetJointState(world.robot, j, half, 0.0, physicsClientId=world.client)
+        self._goal = half
+        self._ramp = half
+        self._speed = spec.speed_max
+        self._force = spec.force_max
+        self._status = GripperStatus.ARRIVED
+        self._stalled_for = 0.0
+        world.controllers.append(self._control)
+
+    def move(self, width: float, speed: float, force: float) -> None:
+        s = self.spec
+        for name, value, lo, hi in (("width", width, 0.0, s.stroke), ("speed", speed, s.speed_min, s.speed_max), ("force", force, s.force_min, s.force_max)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo - 1e-12 <= value <= hi + 1e-12):
+                raise ValueError(f"gripper {name} {value!r} is outside the 2F-140's range {lo} to {hi}")
+        self._goal, self._speed, self._force = width / 2, float(speed), float(force)
+        self._ramp = self._half_width()
+        self._stalled_for = 0.0
+        self._status = GripperStatus.MOVING
+
+    def _half_width(self) -> float:
+        states = p.getJointStates(self.world.robot, self.world.finger_joints, physicsClientId=self.world.client)
+        return float(np.mean([st[0] for st in states]))
+
+    def width(self) -> float:
+        states = p.getJointStates(self.world.robot, self.world.finger_joints, physicsClientId=self.world.client)
+        return float(sum(st[0] for st in states))
+
+    def status(self) -> GripperStatus:
+        return self._status
+
+    def _control(self, t: float) -> None:
+        step = self._speed / 2 * TIME_STEP
+        self._ramp = self._goal if abs(self._goal - self._ramp) <= step else self._ramp + math.copysign(step, self._goal - self._ramp)
+        w = self.world
+        p.setJointMotorControlArray(w.robot, w.finger_joints, p.POSITION_CONTROL, targetPositions=[self._ramp] * 2,
+                                    forces=[self._force] * 2, positionGains=[0.3] * 2, velocityGains=[1.0] * 2, physicsClientId=w.client)
+        if self._status is not GripperStatus.MOVING:
+            return
+        states = p.getJointStates(w.robot, w.finger_joints, physicsClientId=w.client)
+        half = np.array([st[0] for st in states])
+        if np.all(np.abs(half - self._goal) < 0.0015):
+            self._status = GripperStatus.ARRIVED
+            return
+        moving = np.abs([st[1] for st in states]).max() > 0.002
+        ramp_done = abs(self._ramp - self._goal) < 1e-12
+        lagging = np.abs(half - self._ramp).max() > 0.004
+        self._stalled_for = 0.0 if moving or not (ramp_done or lagging) else self._stalled_for + TIME_STEP
+        if self._stalled_for >= 0.06:
+            self._status = GripperStatus.OBJECT_DETECTED
+
+
+class SimCamera(Camera):
+    """The wrist D435 of a :class:`~hal.sim.world.SimWorld`.
+
+    Args:
+        world: the world.
+        ground_truth: where the segmentation of each frame is kept (for tests and benchmarks).
+        spec: the sensor's figures (resolution, field of view, range).
+        light: scene light level, 0 to 1 (darkens and adds noise to the colour image).
+        depth_noise: noise coefficient, metres per square metre: sigma(z) = depth_noise * z^2.
+    """
+
+    def __init__(self, world: SimWorld, ground_truth: GroundTruth, spec: D435Spec = D435, light: float = 1.0, depth_noise: float = 0.004):
+        self.world = world
+        self.ground_truth = ground_truth
+        self.spec = spec
+        self.light = light
+        self.depth_noise = depth_noise
+        self.near, self.far = 0.02, 4.0
+        fov_v = math.radians(spec.color_fov_deg[1])
+        f = (spec.height / 2) / math.tan(fov_v / 2)
+        self.intrinsics = CameraIntrinsics(spec.width, spec.height, f, f, (spec.width - 1) / 2, (spec.height - 1) / 2)
+        self._projection = p.computeProjectionMatrixFOV(math.degrees(fov_v), spec.width / spec.height, self.near, self.far)
+        self._last: RGBDFrame | None = None
+        self.renders = 0
+
+    def camera_pose(self) -> np.ndarray:
+        """``T_base_cam`` now (colour optical frame)."""
+        state = p.getLinkState(self.world.robot, self.world.link_index["camera_link"], computeForwardKinematics=True, physicsClientId=self.world.client)
+        return pose(matrix_from_quat_xyzw(np.array(state[5])), state[4])
+
+    def capture(self) -> RGBDFrame:
+        index = int(math.floor(self.world.time * self.spec.fps + 1e-9))
+        if self._last is not None and self._last.index == index:
+            return self._last
+        self._last = self.render(index)
+        return self._last
+
+    def render(self, index: int) -> RGBDFrame:
+        """Render the frame ``index`` (its stamp is ``index / fps``) from the current camera pose."""
+        spec, w = self.spec, self.world
+        T = self.camera_pose()
+        T_gl = T @ np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL camera: y up, looking along -z
+        view = np.linalg.inv(T_gl).T.reshape(-1).tolist()
+        _, _, rgba, zbuf, seg = p.getCameraImage(spec.width, spec.height, view, self._projection, renderer=p.ER_TINY_RENDERER,
+                                                 lightDirection=[0.4, -0.3, 1.0], shadow=0, physicsClientId=w.client)
+        self.renders += 1
+        rng = np.random.default_rng([w.seed, 2, index])
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(spec.height, spec.width, 4)[..., :3].astype(np.float32)
+        rgb = rgb * self.light + rng.normal(0.0, 1.5 + 8.0 * (1.0 - self.light), rgb.shape)
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(spec.height, spec.width)
+        depth = self.far * self.near / (self.far - (self.far - self.near) * zbuf)
+        depth = self._noisy(depth, rng)
+        seg = np.asarray(seg, dtype=np.int64).reshape(spec.height, spec.width)
+        labels = np.full(seg.shape, -1, dtype=np.int32)
+        for i, obj in enumerate(w.objects):
+            labels[seg == obj.body] = i
+        self.ground_truth.segmentations[index] = labels
+        for old in [k for k in self.ground_truth.segmentations if k < index - 8]:
+            del self.ground_truth.segmentations[old]
+        return RGBDFrame(np.clip(rgb, 0, 255).astype(np.uint8), depth.astype(np.float32), self.intrinsics, T, index / spec.fps, index)
+
+    def _noisy(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Stereo-like depth: noise growing with z^2, 1 mm quantisation, holes at discontinuities and out of range."""
+        noisy = depth + rng.normal(0.0, 1.0, depth.shape) * self.depth_noise * depth**2
+        noisy = np.round(noisy * 1000.0) / 1000.0
+        jump = np.zeros(depth.shape, dtype=bool)
+        dx = np.abs(np.diff(depth, axis=1)) > 0.02 * depth[:, 1:]
+        dy = np.abs(np.diff(depth, axis=0)) > 0.02 * depth[1:, :]
+        jump[:, 1:] |= dx
+        jump[1:, :] |= dy
+        shadow = jump & (rng.random(depth.shape) < 0.6)
+        invalid = shadow | (depth < self.spec.min_depth) | (depth > self.spec.max_depth)
+        noisy[invalid] = 0.0
+        return noisy

@@ -1,0 +1,149 @@
+"""Objects to pick: six procedural stand-ins for the thesis' test classes, and user meshes by path.
+
+Each default object is a compound of convex primitives (boxes and
+cylinders), so its collision shape is stable in pybullet, and it keeps the
+hard feature of the class it stands for:
+
+==========  ===================================================================
+bar_clamp   a C-shaped clamp: a bar with two jaws and a screw
+gear_box    a housing with an input and an output shaft
+nozzle      a tapered nozzle standing on a flange: small contact area at its tip
+part_1      a machined U-shaped bracket
+part_3      a stepped block with a boss
+vase        a revolved vase with a narrow neck and a lip
+==========  ===================================================================
+
+All fit the 2F-140 (their graspable widths are 2 to 9 cm), weigh 0.1 to 0.5 kg,
+and have a friction coefficient of 0.5 (plastic or aluminium against the
+rubber pads, whose own coefficient multiplies it in Bullet).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bt_grasp.geometry import pose, rot_x, rot_y
+
+#: Default class names, in the order the bins are laid out.
+DEFAULT_CLASSES = ("bar_clamp", "gear_box", "nozzle", "part_1", "part_3", "vase")
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One convex primitive of an object, in the object's frame (origin on its resting face's centre, z up).
+
+    Attributes:
+        kind: ``box`` (size = full extents) or ``cylinder`` (size = radius, length; axis along local z).
+        size: metres.
+        T_obj_piece: (4, 4) pose of the piece's centre.
+    """
+
+    kind: str
+    size: tuple[float, ...]
+    T_obj_piece: np.ndarray
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """An object class to spawn.
+
+    Attributes:
+        name: the class name.
+        pieces: its primitives (empty for a mesh object).
+        mass: kilograms.
+        friction: lateral friction coefficient.
+        mesh_path: a user mesh (OBJ or STL) instead of pieces.
+        scale: scale of the mesh.
+    """
+
+    name: str
+    pieces: tuple[Piece, ...] = ()
+    mass: float = 0.2
+    friction: float = 0.5
+    mesh_path: Path | None = None
+    scale: float = 1.0
+
+    def to_trimesh(self):  # type: ignore[no-untyped-def]
+        """The object's surface as one trimesh mesh in its frame (for grasp labels and point clouds)."""
+        import trimesh
+
+        if self.mesh_path is not None:
+            mesh = trimesh.load(self.mesh_path, force="mesh")
+            mesh.apply_scale(self.scale)
+            return mesh
+        meshes = []
+        for p in self.pieces:
+            if p.kind == "box":
+                meshes.append(trimesh.creation.box(extents=p.size, transform=p.T_obj_piece))
+            else:
+                meshes.append(trimesh.creation.cylinder(radius=p.size[0], height=p.size[1], sections=24, transform=p.T_obj_piece))
+        return trimesh.util.concatenate(meshes)
+
+
+def _box(size: tuple[float, float, float], at: tuple[float, float, float], R: np.ndarray | None = None) -> Piece:
+    return Piece("box", size, pose(R, at))
+
+
+def _cyl(radius: float, length: float, at: tuple[float, float, float], R: np.ndarray | None = None) -> Piece:
+    return Piece("cylinder", (radius, length), pose(R, at))
+
+
+def default_objects() -> dict[str, ObjectSpec]:
+    """The six default classes by name."""
+    horizontal_x = rot_y(np.pi / 2)
+    horizontal_y = rot_x(np.pi / 2)
+    objects = [
+        ObjectSpec("bar_clamp", (
+            _box((0.14, 0.025, 0.02), (0.0, 0.0, 0.01)),           # the bar
+            _box((0.02, 0.025, 0.07), (-0.06, 0.0, 0.045)),        # fixed jaw
+            _box((0.02, 0.025, 0.055), (0.045, 0.0, 0.0375)),      # sliding jaw
+            _cyl(0.006, 0.05, (0.045, 0.0, 0.075)),                # screw
+        ), mass=0.30),
+        ObjectSpec("gear_box", (
+            _box((0.07, 0.055, 0.045), (0.0, 0.0, 0.0225)),
+            _cyl(0.008, 0.04, (0.055, 0.0, 0.025), horizontal_x),   # output shaft
+            _cyl(0.006, 0.03, (0.0, -0.04, 0.03), horizontal_y),    # input shaft
+        ), mass=0.45),
+        ObjectSpec("nozzle", (
+            _cyl(0.03, 0.012, (0.0, 0.0, 0.006)),                   # flange
+            _cyl(0.02, 0.04, (0.0, 0.0, 0.032)),
+            _cyl(0.014, 0.03, (0.0, 0.0, 0.067)),
+            _cyl(0.008, 0.025, (0.0, 0.0, 0.0945)),                 # the tip
+        ), mass=0.12),
+        ObjectSpec("part_1", (
+            _box((0.08, 0.04, 0.012), (0.0, 0.0, 0.006)),           # base plate
+            _box((0.012, 0.04, 0.05), (-0.034, 0.0, 0.037)),         # two uprights
+            _box((0.012, 0.04, 0.05), (0.034, 0.0, 0.037)),
+        ), mass=0.20),
+        ObjectSpec("part_3", (
+            _box((0.09, 0.05, 0.02), (0.0, 0.0, 0.01)),
+            _box((0.045, 0.05, 0.025), (-0.0225, 0.0, 0.0325)),      # the step
+            _cyl(0.012, 0.02, (0.025, 0.0, 0.03)),                   # boss
+        ), mass=0.35),
+        ObjectSpec("vase", (
+            _cyl(0.035, 0.01, (0.0, 0.0, 0.005)),
+            _cyl(0.042, 0.06, (0.0, 0.0, 0.04)),                     # body
+            _cyl(0.03, 0.015, (0.0, 0.0, 0.0775)),                   # shoulder
+            _cyl(0.016, 0.03, (0.0, 0.0, 0.1)),                      # narrow neck
+            _cyl(0.024, 0.008, (0.0, 0.0, 0.119)),                   # lip
+        ), mass=0.25),
+    ]
+    return {o.name: o for o in objects}
+
+
+def mesh_objects(directory: str | Path, scale: float = 1.0, mass: float = 0.2) -> dict[str, ObjectSpec]:
+    """User meshes (``*.obj``, ``*.stl``) of a directory, one class per file named after its stem.
+
+    Raises:
+        FileNotFoundError: the directory does not exist or holds no mesh.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise FileNotFoundError(f"object directory '{directory}' does not exist")
+    files = sorted(p for p in directory.iterdir() if p.suffix.lower() in (".obj", ".stl"))
+    if not files:
+        raise FileNotFoundError(f"object directory '{directory}' has no .obj or .stl mesh")
+    return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=mass) for p in files}

@@ -1,0 +1,212 @@
+"""Scenes as data: furniture boxes, bins, an object placement region, an observation pose, light.
+
+The packaged scenes are ``tabletop`` and ``printer`` (``hal/sim/scenes/*.yaml``);
+a user writes a new scene file in the same format and passes its path.  All
+positions are in the robot's base frame (z up, the table top at z = 0),
+metres.  Problems are reported like tree files' (``FILE:LINE:COL: key: message``).
+
+Format::
+
+    name: my_cell
+    description: ...
+    furniture:                      # boxes: full extents, centre, colour
+      - {name: table, box: [1.5, 1.3, 0.04], at: [0.25, 0.0, -0.02], rgba: [0.5, 0.4, 0.3, 1]}
+    bins:                           # one per class (or class: any), on the table
+      - {class: vase, at: [0.6, 0.42]}
+    bin_size: [0.17, 0.17, 0.06]    # inner extents and wall height
+    placement:                      # where objects are dropped at random, without overlap
+      lo: [0.38, -0.22]
+      hi: [0.66, 0.22]
+      z: 0.0                        # height of the surface they rest on
+      min_separation: 0.13          # between object centres
+      count: 4                      # objects on the surface (the target and distractors)
+    observe: {eye: [0.52, 0.0, 0.58], target: [0.52, 0.0, 0.0]}   # where the camera looks from and at
+    light: 1.0                      # 0 (dark) to 1 (full light)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from bt_grasp.yamlsrc import Diagnostic, FileErrors, Mark, YList, YMap, load_yaml
+
+PACKAGED = ("tabletop", "printer")
+
+
+class SceneError(FileErrors):
+    """A scene file is malformed; every problem is listed, located."""
+
+
+@dataclass(frozen=True)
+class FurnitureBox:
+    """A static box of the scene: ``size`` full extents and ``at`` centre (metres), ``rgba`` colour."""
+
+    name: str
+    size: tuple[float, float, float]
+    at: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class BinSpec:
+    """A bin for one class (``any`` takes every class), centred at ``at`` (x, y) on the table."""
+
+    cls: str
+    at: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where objects are placed: the rectangle ``lo``-``hi`` (x, y) at height ``z``, centres ``min_separation`` apart."""
+
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    z: float
+    min_separation: float
+    count: int
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A scene, as loaded from its file."""
+
+    name: str
+    description: str
+    furniture: tuple[FurnitureBox, ...]
+    bins: tuple[BinSpec, ...]
+    bin_size: tuple[float, float, float]
+    placement: Placement
+    observe_eye: tuple[float, float, float]
+    observe_target: tuple[float, float, float]
+    light: float
+    file: str
+
+
+class _Reader:
+    def __init__(self, file: str):
+        self.file = file
+        self.diags: list[Diagnostic] = []
+
+    def error(self, mark: Mark, key: str, message: str) -> None:
+        self.diags.append(Diagnostic(self.file, mark.line, mark.column, key, message))
+
+    def get(self, m: YMap, key: str, where: str, kind: str, default: Any = ..., length: int = 0) -> Any:
+        """A value of the mapping ``m``: ``kind`` is ``str``, ``float``, ``int`` or ``vector``."""
+        path = f"{where}.{key}" if where else key
+        if key not in m:
+            if default is ...:
+                self.error(m.mark, where, f"missing '{key}'")
+            return None if default is ... else default
+        value, mark = m[key], m.value_marks.get(key, m.mark)
+        if kind == "vector":
+            if not isinstance(value, list) or len(value) != length or not all(_is_number(v) for v in value):
+                self.error(mark, path, f"must be a list of {length} numbers, got {value!r}")
+                return None
+            return tuple(float(v) for v in value)
+        if kind == "float" and _is_number(value):
+            return float(value)
+        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if kind == "str" and isinstance(value, str):
+            return value
+        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r}")
+        return None
+
+    def check_keys(self, m: YMap, where: str, allowed: tuple[str, ...]) -> None:
+        for key in m:
+            if key not in allowed:
+                self.error(m.key_marks.get(key, m.mark), where, f"unknown key {key!r} (allowed: {', '.join(allowed)})")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def scene_path(name_or_path: str | Path) -> Path:
+    """The file of a packaged scene name, or the given path."""
+    if str(name_or_path) in PACKAGED:
+        return Path(str(resources.files("hal.sim").joinpath("scenes", f"{name_or_path}.yaml")))
+    return Path(name_or_path)
+
+
+def load_scene(name_or_path: str | Path) -> SceneSpec:
+    """Load and validate a scene by packaged name (``tabletop``, ``printer``) or path.
+
+    Raises:
+        SceneError: the file is missing or malformed (every problem, located).
+    """
+    path = scene_path(name_or_path)
+    file = str(name_or_path) if str(name_or_path) in PACKAGED else str(path)
+    if not path.is_file():
+        known = ", ".join(PACKAGED)
+        raise SceneError([Diagnostic(file, 0, 0, "", f"no scene file '{path}' (packaged scenes: {known})")])
+    try:
+        data = load_yaml(path.read_text(encoding="utf-8"), file)
+    except FileErrors as exc:
+        raise SceneError(exc.diagnostics) from None
+    r = _Reader(file)
+    if not isinstance(data, YMap):
+        raise SceneError([Diagnostic(file, 1, 1, "", "a scene file is a mapping")])
+    r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light"))
+    name = r.get(data, "name", "", "str")
+    description = r.get(data, "description", "", "str", "")
+    furniture = []
+    items = data.get("furniture", YList())
+    if not isinstance(items, YList):
+        r.error(data.value_marks.get("furniture", data.mark), "furniture", "must be a list of boxes")
+        items = YList()
+    for i, (item, mark) in enumerate(zip(items, items.item_marks)):
+        where = f"furniture[{i}]"
+        if not isinstance(item, YMap):
+            r.error(mark, where, "must be a mapping {name, box, at, rgba}")
+            continue
+        r.check_keys(item, where, ("name", "box", "at", "rgba"))
+        box = r.get(item, "box", where, "vector", length=3)
+        if box is not None and min(box) <= 0:
+            r.error(item.value_marks["box"], f"{where}.box", f"extents must be positive, got {list(box)}")
+        furniture.append(FurnitureBox(r.get(item, "name", where, "str") or where, box or (1, 1, 1), r.get(item, "at", where, "vector", length=3) or (0, 0, 0),
+                                      r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4) or (0.7, 0.7, 0.7, 1.0)))
+    bins = []
+    items = data.get("bins", YList())
+    if not isinstance(items, YList):
+        r.error(data.value_marks.get("bins", data.mark), "bins", "must be a list of {class, at}")
+        items = YList()
+    for i, (item, mark) in enumerate(zip(items, items.item_marks)):
+        where = f"bins[{i}]"
+        if not isinstance(item, YMap):
+            r.error(mark, where, "must be a mapping {class, at}")
+            continue
+        r.check_keys(item, where, ("class", "at"))
+        bins.append(BinSpec(r.get(item, "class", where, "str") or "any", r.get(item, "at", where, "vector", length=2) or (0, 0)))
+    bin_size = r.get(data, "bin_size", "", "vector", (0.17, 0.17, 0.06), length=3)
+    placement = None
+    pm = data.get("placement")
+    if not isinstance(pm, YMap):
+        r.error(data.value_marks.get("placement", data.mark), "placement", "missing or not a mapping {lo, hi, z, min_separation, count}")
+    else:
+        r.check_keys(pm, "placement", ("lo", "hi", "z", "min_separation", "count"))
+        lo, hi = r.get(pm, "lo", "placement", "vector", length=2), r.get(pm, "hi", "placement", "vector", length=2)
+        if lo is not None and hi is not None and not (lo[0] < hi[0] and lo[1] < hi[1]):
+            r.error(pm.mark, "placement", f"lo {list(lo)} must be below hi {list(hi)} in x and y")
+        count = r.get(pm, "count", "placement", "int", 1)
+        if count is not None and count < 1:
+            r.error(pm.value_marks["count"], "placement.count", f"must be at least 1, got {count}")
+        placement = Placement(lo or (0, 0), hi or (1, 1), r.get(pm, "z", "placement", "float", 0.0) or 0.0,
+                              r.get(pm, "min_separation", "placement", "float", 0.1) or 0.1, count or 1)
+    ob = data.get("observe")
+    eye = target = None
+    if not isinstance(ob, YMap):
+        r.error(data.value_marks.get("observe", data.mark), "observe", "missing or not a mapping {eye, target}")
+    else:
+        r.check_keys(ob, "observe", ("eye", "target"))
+        eye, target = r.get(ob, "eye", "observe", "vector", length=3), r.get(ob, "target", "observe", "vector", length=3)
+    light = r.get(data, "light", "", "float", 1.0)
+    if light is not None and not 0.0 <= light <= 1.0:
+        r.error(data.value_marks["light"], "light", f"must be between 0 and 1, got {light}")
+    if r.diags:
+        raise SceneError(r.diags)
+    assert placement is not None and eye is not None and target is not None
+    return SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file)

@@ -1,0 +1,302 @@
+"""The pybullet world of a simulated cell: furniture, bins, the robot, the objects, and simulated time.
+
+Each :class:`SimWorld` owns its own pybullet client (DIRECT by default), so
+worlds run side by side in one process or many.  Time is simulated: the
+world advances in fixed physics steps of :data:`TIME_STEP` seconds, and
+devices register controllers that run before every step.  Everything random
+(placement, yaw, colours, sensor noise) comes from generators seeded from the
+world's seed, so the same seed gives the same scene, images and outcome.
+
+:class:`GroundTruth` gives tests and benchmarks what the pipeline must never
+see: object poses, which object is where, and the segmentation of a frame.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from bt_grasp.geometry import matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
+from hal.sim.objects import ObjectSpec
+from hal.sim.scene import SceneSpec
+from hal.sim.urdf import ARM_JOINTS, FINGER_JOINTS, robot_urdf
+
+#: Physics step, seconds.
+TIME_STEP = 1.0 / 240.0
+#: Friction of furniture and bins.
+SURFACE_FRICTION = 0.6
+
+
+@dataclass
+class SpawnedObject:
+    """An object in the world: its instance name (``vase``, ``vase_2``), class, body id and spec."""
+
+    name: str
+    cls: str
+    body: int
+    spec: ObjectSpec
+    rgba: tuple[float, float, float, float]
+
+
+class SimWorld:
+    """A simulated cell's physics.
+
+    Args:
+        scene: the scene to build.
+        objects: object classes by name.
+        classes: the classes to place, in order (the first is usually the target);
+            default: ``scene.placement.count`` classes drawn at random.
+        seed: seed of every random choice and of the sensor noise.
+        random_colours: give each object a random colour (else mid grey).
+        gui: open pybullet's window (needs a display).
+    """
+
+    def __init__(
+        self,
+        scene: SceneSpec,
+        objects: Mapping[str, ObjectSpec],
+        classes: Sequence[str] | None = None,
+        seed: int = 0,
+        random_colours: bool = True,
+        gui: bool = False,
+    ):
+        self.scene = scene
+        self.seed = int(seed)
+        self.rng = np.random.default_rng([self.seed, 1])
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
+        self._tmp = tempfile.TemporaryDirectory(prefix="bt_grasp_sim_")
+        self.steps = 0
+        self.controllers: list[Callable[[float], None]] = []
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setTimeStep(TIME_STEP, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=80, physicsClientId=c)
+        self.furniture: dict[str, int] = {}
+        for box in scene.furniture:
+            self.furniture[box.name] = self._static_box(box.size, box.at, box.rgba)
+        self.bins: dict[str, np.ndarray] = {}
+        for b in scene.bins:
+            self._bin(b.cls, b.at)
+        urdf = Path(self._tmp.name) / "robot.urdf"
+        urdf.write_text(robot_urdf())
+        self.robot = p.loadURDF(str(urdf), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        info = [p.getJointInfo(self.robot, i, physicsClientId=c) for i in range(p.getNumJoints(self.robot, physicsClientId=c))]
+        self.joint_index = {j[1].decode(): j[0] for j in info}
+        self.link_index = {j[12].decode(): j[0] for j in info}
+        self.arm_joints = [self.joint_index[n] for n in ARM_JOINTS]
+        self.finger_joints = [self.joint_index[n] for n in FINGER_JOINTS]
+        for j in self.finger_joints:
+            p.changeDynamics(self.robot, j, lateralFriction=1.0, spinningFriction=0.005, rollingFriction=0.0001,
+                             frictionAnchor=True, physicsClientId=c)
+        for j in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
+            p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        self.objects: list[SpawnedObject] = []
+        available = list(objects)
+        if classes is None:
+            picks = self.rng.choice(len(available), size=min(scene.placement.count, len(available)), replace=False)
+            classes = [available[i] for i in picks]
+        unknown = [cl for cl in classes if cl not in objects]
+        if unknown:
+            raise KeyError(f"unknown object class(es) {', '.join(unknown)}; known: {', '.join(available)}")
+        self._place(list(classes), objects, random_colours)
+
+    # ----------------------------------------------------------- building
+    def _static_box(self, size: Sequence[float], at: Sequence[float], rgba: Sequence[float]) -> int:
+        c = self.client
+        half = [s / 2 for s in size]
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba), physicsClientId=c)
+        body = p.createMultiBody(0.0, col, vis, basePosition=list(at), physicsClientId=c)
+        p.changeDynamics(body, -1, lateralFriction=SURFACE_FRICTION, physicsClientId=c)
+        return body
+
+    def _bin(self, cls: str, at: Sequence[float]) -> None:
+        sx, sy, h = self.scene.bin_size
+        wall, x, y = 0.006, at[0], at[1]
+        grey = (0.35, 0.5, 0.35, 1.0)
+        self.furniture[f"bin/{cls}/floor"] = self._static_box((sx, sy, wall), (x, y, wall / 2), grey)
+        for name, size, centre in (
+            ("front", (wall, sy, h), (x - sx / 2, y, h / 2)), ("back", (wall, sy, h), (x + sx / 2, y, h / 2)),
+            ("left", (sx, wall, h), (x, y - sy / 2, h / 2)), ("right", (sx, wall, h), (x, y + sy / 2, h / 2)),
+        ):
+            self.furniture[f"bin/{cls}/{name}"] = self._static_box(size, centre, grey)
+        self.bins[cls] = pose(t=(x, y, h + 0.12))
+
+    def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> int:
+        c = self.client
+        q = quat_xyzw_from_matrix(rot_z(yaw)).tolist()
+        if spec.mesh_path is not None:
+            mesh_file = self._mesh_as_obj(spec)
+            col = p.createCollisionShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[spec.scale] * 3, physicsClientId=c)
+            vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[spec.scale] * 3, rgbaColor=list(rgba), physicsClientId=c)
+            com = [0.0, 0.0, 0.0]
+        else:
+            types, radii, halves, lengths, positions, orientations = [], [], [], [], [], []
+            for piece in spec.pieces:
+                if piece.kind == "box":
+                    types.append(p.GEOM_BOX)
+                    halves.append([s / 2 for s in piece.size])
+                    radii.append(0.0)
+                    lengths.append(0.0)
+                else:
+                    types.append(p.GEOM_CYLINDER)
+                    halves.append([0.0, 0.0, 0.0])
+                    radii.append(piece.size[0])
+                    lengths.append(piece.size[1])
+                positions.append(piece.T_obj_piece[:3, 3].tolist())
+                orientations.append(quat_xyzw_from_matrix(piece.T_obj_piece[:3, :3]).tolist())
+            col = p.createCollisionShapeArray(types, radii=radii, halfExtents=halves, lengths=lengths,
+                                              collisionFramePositions=positions, collisionFrameOrientations=orientations, physicsClientId=c)
+            vis = p.createVisualShapeArray(types, radii=radii, halfExtents=halves, lengths=lengths,
+                                           visualFramePositions=positions, visualFrameOrientations=orientations, physicsClientId=c)
+            com = _centre_of_mass(spec).tolist()
+        body = p.createMultiBody(spec.mass, col, vis, basePosition=list(position), baseOrientation=q,
+                                 baseInertialFramePosition=com, physicsClientId=c)
+        p.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=c)
+        p.changeDynamics(body, -1, lateralFriction=spec.friction, spinningFriction=0.002, rollingFriction=0.0001, physicsClientId=c)
+        return body
+
+    def _mesh_as_obj(self, spec: ObjectSpec) -> str:
+        """The user mesh as an OBJ with its lowest point at z = 0 and its x-y centre at the origin."""
+        import trimesh
+
+        assert spec.mesh_path is not None
+        mesh = trimesh.load(spec.mesh_path, force="mesh")
+        lo, hi = mesh.bounds
+        mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+        out = Path(self._tmp.name) / f"{spec.name}.obj"
+        mesh.export(out)
+        return str(out)
+
+    def _place(self, classes: list[str], objects: Mapping[str, ObjectSpec], random_colours: bool) -> None:
+        pl = self.scene.placement
+        centres: list[np.ndarray] = []
+        counts: dict[str, int] = {}
+        for cls in classes:
+            for _ in range(2000):
+                xy = self.rng.uniform(pl.lo, pl.hi)
+                if all(np.linalg.norm(xy - c) >= pl.min_separation for c in centres):
+                    break
+            else:
+                raise RuntimeError(f"scene '{self.scene.name}': no room for {len(classes)} objects {pl.min_separation} m apart in its placement region")
+            centres.append(xy)
+            counts[cls] = counts.get(cls, 0) + 1
+            name = cls if counts[cls] == 1 else f"{cls}_{counts[cls]}"
+            rgba = (*self.rng.uniform(0.15, 0.95, 3), 1.0) if random_colours else (0.5, 0.5, 0.5, 1.0)
+            yaw = float(self.rng.uniform(-math.pi, math.pi))
+            body = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
+            self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba)))
+        self.settle(0.4)
+
+    # ---------------------------------------------------------- stepping
+    @property
+    def time(self) -> float:
+        """Simulated seconds since the world was built (settling excluded)."""
+        return self.steps * TIME_STEP
+
+    def step(self) -> None:
+        """Run the controllers, then one physics step."""
+        t = self.time
+        for control in self.controllers:
+            control(t)
+        p.stepSimulation(physicsClientId=self.client)
+        self.steps += 1
+
+    def settle(self, seconds: float) -> None:
+        """Let the objects come to rest without advancing the cell's clock."""
+        for _ in range(int(round(seconds / TIME_STEP))):
+            p.stepSimulation(physicsClientId=self.client)
+
+    def close(self) -> None:
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self._tmp.cleanup()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def _centre_of_mass(spec: ObjectSpec) -> np.ndarray:
+    """Volume-weighted centre of the pieces (uniform density), in the object frame."""
+    volumes, centres = [], []
+    for piece in spec.pieces:
+        v = float(np.prod(piece.size)) if piece.kind == "box" else math.pi * piece.size[0] ** 2 * piece.size[1]
+        volumes.append(v)
+        centres.append(piece.T_obj_piece[:3, 3])
+    w = np.array(volumes)
+    return (np.array(centres) * w[:, None]).sum(axis=0) / w.sum()
+
+
+class SimClock:
+    """The cell's clock: simulated seconds; advancing it steps the world's physics."""
+
+    def __init__(self, world: SimWorld):
+        self.world = world
+
+    def now(self) -> float:
+        return self.world.time
+
+    def advance_to(self, t: float) -> None:
+        while self.world.time < t - 1e-9:
+            self.world.step()
+
+
+class GroundTruth:
+    """What only tests and benchmarks may see of a simulated cell (never the pipeline)."""
+
+    def __init__(self, world: SimWorld):
+        self.world = world
+        self.segmentations: dict[int, np.ndarray] = {}
+
+    def object_pose(self, name: str) -> np.ndarray:
+        """``T_base_obj`` (4, 4) of an object by instance name."""
+        obj = self._object(name)
+        position, q = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.world.client)
+        return pose(matrix_from_quat_xyzw(np.array(q)), position)
+
+    def object_names(self) -> list[str]:
+        return [o.name for o in self.world.objects]
+
+    def object_class(self, name: str) -> str:
+        return self._object(name).cls
+
+    def _object(self, name: str) -> SpawnedObject:
+        for o in self.world.objects:
+            if o.name == name:
+                return o
+        raise KeyError(f"no object '{name}' in the scene (objects: {', '.join(self.object_names())})")
+
+    def body_of(self, name: str) -> int:
+        return self._object(name).body
+
+    def in_contact_with_fingers(self, name: str) -> bool:
+        """Whether both fingers touch the object."""
+        w = self.world
+        body = self._object(name).body
+        return all(p.getContactPoints(w.robot, body, linkIndexA=j, physicsClientId=w.client) for j in w.finger_joints)
+
+    def in_bin(self, name: str, cls: str) -> bool:
+        """Whether the object's centre lies inside the footprint of the bin of ``cls``, below its rim."""
+        if cls not in self.world.bins:
+            return False
+        T_bin = self.world.bins[cls]
+        sx, sy, h = self.world.scene.bin_size
+        c = self.object_pose(name)[:3, 3]
+        return bool(abs(c[0] - T_bin[0, 3]) < sx / 2 and abs(c[1] - T_bin[1, 3]) < sy / 2 and c[2] < h + 0.05)
+
+    def segmentation(self, frame_index: int) -> np.ndarray:
+        """(H, W) int32 of a captured frame: the index in :meth:`object_names` of the object seen at each pixel, -1 elsewhere."""
+        try:
+            return self.segmentations[frame_index]
+        except KeyError:
+            raise KeyError(f"no segmentation kept for frame {frame_index} (kept: {sorted(self.segmentations)})") from None
