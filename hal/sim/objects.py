@@ -47,6 +47,27 @@ class Piece:
 
 
 @dataclass(frozen=True)
+class ReferenceGrasp:
+    """A known good grasp of an object class, for scripted picks in tests and benchmarks.
+
+    Attributes:
+        T_obj_grasp: (4, 4) grasp pose in the object frame (grasp frame: z
+            approach, x closing); the listed ones approach from above.
+        width: the object's width between the pads, metres.
+    """
+
+    T_obj_grasp: np.ndarray
+    width: float
+
+
+def _top_grasp(x: float, y: float, z: float, closing_along_y: bool, width: float) -> ReferenceGrasp:
+    R = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # approach -z, closing +x
+    if closing_along_y:
+        R = R @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    return ReferenceGrasp(pose(R, (x, y, z)), width)
+
+
+@dataclass(frozen=True)
 class ObjectSpec:
     """An object class to spawn.
 
@@ -57,6 +78,7 @@ class ObjectSpec:
         friction: lateral friction coefficient.
         mesh_path: a user mesh (OBJ or STL) instead of pieces.
         scale: scale of the mesh.
+        grasps: known good grasps (ground truth for scripted picks; none for a user mesh).
     """
 
     name: str
@@ -65,6 +87,7 @@ class ObjectSpec:
     friction: float = 0.5
     mesh_path: Path | None = None
     scale: float = 1.0
+    grasps: tuple[ReferenceGrasp, ...] = ()
 
     def to_trimesh(self):  # type: ignore[no-untyped-def]
         """The object's surface as one trimesh mesh in its frame (for grasp labels and point clouds)."""
@@ -101,35 +124,35 @@ def default_objects() -> dict[str, ObjectSpec]:
             _box((0.02, 0.025, 0.07), (-0.06, 0.0, 0.045)),        # fixed jaw
             _box((0.02, 0.025, 0.055), (0.045, 0.0, 0.0375)),      # sliding jaw
             _cyl(0.006, 0.05, (0.045, 0.0, 0.075)),                # screw
-        ), mass=0.30),
+        ), mass=0.30, grasps=(_top_grasp(-0.01, 0.0, 0.035, True, 0.025),)),
         ObjectSpec("gear_box", (
             _box((0.07, 0.055, 0.045), (0.0, 0.0, 0.0225)),
             _cyl(0.008, 0.04, (0.055, 0.0, 0.025), horizontal_x),   # output shaft
             _cyl(0.006, 0.03, (0.0, -0.04, 0.03), horizontal_y),    # input shaft
-        ), mass=0.45),
+        ), mass=0.45, grasps=(_top_grasp(0.0, 0.0, 0.038, True, 0.055),)),
         ObjectSpec("nozzle", (
             _cyl(0.03, 0.012, (0.0, 0.0, 0.006)),                   # flange
             _cyl(0.02, 0.04, (0.0, 0.0, 0.032)),
             _cyl(0.014, 0.03, (0.0, 0.0, 0.067)),
             _cyl(0.008, 0.025, (0.0, 0.0, 0.0945)),                 # the tip
-        ), mass=0.12),
+        ), mass=0.12, grasps=(_top_grasp(0.0, 0.0, 0.05, False, 0.04),)),
         ObjectSpec("part_1", (
             _box((0.08, 0.04, 0.012), (0.0, 0.0, 0.006)),           # base plate
             _box((0.012, 0.04, 0.05), (-0.034, 0.0, 0.037)),         # two uprights
             _box((0.012, 0.04, 0.05), (0.034, 0.0, 0.037)),
-        ), mass=0.20),
+        ), mass=0.20, grasps=(_top_grasp(0.0, 0.0, 0.036, True, 0.04),)),
         ObjectSpec("part_3", (
             _box((0.09, 0.05, 0.02), (0.0, 0.0, 0.01)),
             _box((0.045, 0.05, 0.025), (-0.0225, 0.0, 0.0325)),      # the step
             _cyl(0.012, 0.02, (0.025, 0.0, 0.03)),                   # boss
-        ), mass=0.35),
+        ), mass=0.35, grasps=(_top_grasp(-0.0225, 0.0, 0.04, True, 0.05),)),
         ObjectSpec("vase", (
             _cyl(0.035, 0.01, (0.0, 0.0, 0.005)),
             _cyl(0.042, 0.06, (0.0, 0.0, 0.04)),                     # body
             _cyl(0.03, 0.015, (0.0, 0.0, 0.0775)),                   # shoulder
             _cyl(0.016, 0.03, (0.0, 0.0, 0.1)),                      # narrow neck
             _cyl(0.024, 0.008, (0.0, 0.0, 0.119)),                   # lip
-        ), mass=0.25),
+        ), mass=0.25, grasps=(_top_grasp(0.0, 0.0, 0.05, False, 0.084),)),
     ]
     return {o.name: o for o in objects}
 

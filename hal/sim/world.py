@@ -42,6 +42,8 @@ class SpawnedObject:
     body: int
     spec: ObjectSpec
     rgba: tuple[float, float, float, float]
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Centre of mass in the object frame: pybullet reports the base pose at it."""
 
 
 class SimWorld:
@@ -94,7 +96,7 @@ class SimWorld:
         self.finger_joints = [self.joint_index[n] for n in FINGER_JOINTS]
         for j in self.finger_joints:
             p.changeDynamics(self.robot, j, lateralFriction=1.0, spinningFriction=0.005, rollingFriction=0.0001,
-                             frictionAnchor=True, physicsClientId=c)
+                             physicsClientId=c)
         for j in range(-1, p.getNumJoints(self.robot, physicsClientId=c)):
             p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         self.objects: list[SpawnedObject] = []
@@ -129,7 +131,7 @@ class SimWorld:
             self.furniture[f"bin/{cls}/{name}"] = self._static_box(size, centre, grey)
         self.bins[cls] = pose(t=(x, y, h + 0.12))
 
-    def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> int:
+    def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> tuple[int, list[float]]:
         c = self.client
         q = quat_xyzw_from_matrix(rot_z(yaw)).tolist()
         if spec.mesh_path is not None:
@@ -161,7 +163,7 @@ class SimWorld:
                                  baseInertialFramePosition=com, physicsClientId=c)
         p.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=c)
         p.changeDynamics(body, -1, lateralFriction=spec.friction, spinningFriction=0.002, rollingFriction=0.0001, physicsClientId=c)
-        return body
+        return body, com
 
     def _mesh_as_obj(self, spec: ObjectSpec) -> str:
         """The user mesh as an OBJ with its lowest point at z = 0 and its x-y centre at the origin."""
@@ -191,8 +193,8 @@ class SimWorld:
             name = cls if counts[cls] == 1 else f"{cls}_{counts[cls]}"
             rgba = (*self.rng.uniform(0.15, 0.95, 3), 1.0) if random_colours else (0.5, 0.5, 0.5, 1.0)
             yaw = float(self.rng.uniform(-math.pi, math.pi))
-            body = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
-            self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba)))
+            body, com = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
+            self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba), tuple(com)))
         self.settle(0.4)
 
     # ---------------------------------------------------------- stepping
@@ -262,7 +264,8 @@ class GroundTruth:
         """``T_base_obj`` (4, 4) of an object by instance name."""
         obj = self._object(name)
         position, q = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.world.client)
-        return pose(matrix_from_quat_xyzw(np.array(q)), position)
+        T_base_com = pose(matrix_from_quat_xyzw(np.array(q)), position)
+        return T_base_com @ pose(t=-np.array(obj.com))  # pybullet reports the centre of mass
 
     def object_names(self) -> list[str]:
         return [o.name for o in self.world.objects]
