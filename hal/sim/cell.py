@@ -43,6 +43,18 @@ class SimCell(Cell):
         if self.world is not None:
             self.world.close()
 
+    def move_object(self, name: str | None, dx: float, dy: float) -> str:
+        """Shift an object (default: the first placed, usually the target) by (dx, dy) metres; its name."""
+        assert self.world is not None and self.ground_truth is not None
+        name = name or self.world.objects[0].name
+        self.world.shift_object(name, dx, dy)
+        return name
+
+    def set_light(self, level: float) -> None:
+        """Change the scene's light level (0 to 1)."""
+        assert self.world is not None
+        self.world.light = float(level)
+
 
 def observation_joints(kinematics: UR5Kinematics, scene: SceneSpec, q_ref: np.ndarray) -> np.ndarray:
     """Joints that put the wrist camera at the scene's ``observe`` eye, looking at its target.
@@ -99,7 +111,9 @@ def make_sim_cell(
     arm.set_joints(observe)
     gripper = SimGripper(world)
     ground_truth = GroundTruth(world)
-    camera = SimCamera(world, ground_truth, light=spec.light if light is None else light)
+    if light is not None:
+        world.light = float(light)
+    camera = SimCamera(world, ground_truth)
     return SimCell(
         arm=arm, gripper=gripper, camera=camera, clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
         world=world, ground_truth=ground_truth, kinematics=kinematics, observe_joints=observe, scene=spec,

@@ -11,7 +11,7 @@
 * :class:`SimCamera` renders colour, depth and segmentation with pybullet's
   CPU renderer from the camera link's pose, at most once per frame period
   (30 FPS), adds a depth noise model and darkens the colour image with the
-  scene's light level.
+  world's light level.
 """
 
 from __future__ import annotations
@@ -195,15 +195,13 @@ class SimCamera(Camera):
         world: the world.
         ground_truth: where the segmentation of each frame is kept (for tests and benchmarks).
         spec: the sensor's figures (resolution, field of view, range).
-        light: scene light level, 0 to 1 (darkens and adds noise to the colour image).
         depth_noise: noise coefficient, metres per square metre: sigma(z) = depth_noise * z^2.
     """
 
-    def __init__(self, world: SimWorld, ground_truth: GroundTruth, spec: D435Spec = D435, light: float = 1.0, depth_noise: float = 0.004):
+    def __init__(self, world: SimWorld, ground_truth: GroundTruth, spec: D435Spec = D435, depth_noise: float = 0.004):
         self.world = world
         self.ground_truth = ground_truth
         self.spec = spec
-        self.light = light
         self.depth_noise = depth_noise
         self.near, self.far = 0.02, 4.0
         fov_v = math.radians(spec.color_fov_deg[1])
@@ -236,7 +234,8 @@ class SimCamera(Camera):
         self.renders += 1
         rng = np.random.default_rng([w.seed, 2, index])
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(spec.height, spec.width, 4)[..., :3].astype(np.float32)
-        rgb = rgb * self.light + rng.normal(0.0, 1.5 + 8.0 * (1.0 - self.light), rgb.shape)
+        light = w.light  # darker images are noisier too, as a real sensor's gain rises
+        rgb = rgb * light + rng.normal(0.0, 1.5 + 8.0 * (1.0 - light), rgb.shape)
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(spec.height, spec.width)
         depth = self.far * self.near / (self.far - (self.far - self.near) * zbuf)
         depth = self._noisy(depth, rng)

@@ -74,6 +74,8 @@ class SimWorld:
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         self._tmp = tempfile.TemporaryDirectory(prefix="bt_grasp_sim_")
         self.steps = 0
+        self.light = scene.light
+        """Light level, 0 (dark) to 1: the camera darkens its colour image with it."""
         self.controllers: list[Callable[[float], None]] = []
         c = self.client
         p.resetSimulation(physicsClientId=c)
@@ -196,6 +198,15 @@ class SimWorld:
             body, com = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
             self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba), tuple(com)))
         self.settle(0.4)
+
+    def shift_object(self, name: str, dx: float, dy: float) -> None:
+        """Move an object by (dx, dy) metres at once, keeping its height and orientation, at rest."""
+        obj = next((o for o in self.objects if o.name == name), None)
+        if obj is None:
+            raise KeyError(f"no object '{name}' in the scene")
+        position, q = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.client)
+        p.resetBasePositionAndOrientation(obj.body, [position[0] + dx, position[1] + dy, position[2]], q, physicsClientId=self.client)
+        p.resetBaseVelocity(obj.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
 
     # ---------------------------------------------------------- stepping
     @property
