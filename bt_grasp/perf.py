@@ -311,3 +311,55 @@ def ruckig_planning(quick: bool) -> dict[str, Any]:
         "mean_segment_duration_s": round(float(np.mean(durations)), 3),
         "ms_per_cartesian_approach_10_cm": round(t_cart * 1e3, 3),
     }
+
+
+# -------------------------------------------------------------- simulator
+@section("sim")
+def simulator(quick: bool) -> dict[str, Any]:
+    """Simulated seconds per wall second over scripted pick cycles with camera frames, and the time of one RGB-D frame."""
+    from hal.sim.cell import make_sim_cell
+    from hal.sim.objects import DEFAULT_CLASSES
+    from hal.sim.scripted import grip, move_joints, pick, reference_grasp
+
+    classes = DEFAULT_CLASSES[:2] if quick else DEFAULT_CLASSES
+    sim_seconds = wall = render = 0.0
+    frames = 0
+    for i, cls in enumerate(classes):
+        start = time.perf_counter()
+        cell = make_sim_cell("tabletop", seed=i, target=cls)
+        t0 = cell.clock.now()
+
+        def frame() -> None:
+            nonlocal render, frames
+            tick = time.perf_counter()
+            cell.camera.capture()
+            render += time.perf_counter() - tick
+            frames += 1
+
+        frame()  # observe
+        T, width = reference_grasp(cell, cls)
+        pick(cell, T, width)
+        frame()  # verify the hold
+        move_joints(cell, cell.kinematics.ik(_over(cell.bins[cls], T), q_ref=cell.arm.joint_positions()).best()[0])
+        grip(cell, 0.14)
+        frame()  # check the bin
+        move_joints(cell, cell.observe_joints)
+        sim_seconds += cell.clock.now() - t0
+        wall += time.perf_counter() - start
+        cell.close()
+    return {
+        "pick_cycles": len(classes),
+        "frames_per_cycle": frames // len(classes),
+        "simulated_s_per_cycle": round(sim_seconds / len(classes), 2),
+        "wall_s_per_cycle": round(wall / len(classes), 3),
+        "real_time_factor": round(sim_seconds / wall, 1),
+        "ms_per_rgbd_frame_640x480": round(render / frames * 1e3, 1),
+        "target_real_time_factor": 5.0,
+    }
+
+
+def _over(T_bin: Any, T_grasp: Any) -> Any:
+    """The grasp pose moved above a bin (same orientation), 5 cm above its drop height."""
+    T = T_grasp.copy()
+    T[:3, 3] = T_bin[:3, 3] + [0.0, 0.0, 0.05]
+    return T

@@ -99,3 +99,15 @@ def test_ctrl_c_terminates_the_tree_and_exits_cleanly(write_tree, tmp_path):
     assert "result: INVALID [interrupted]" in out
     last = json.loads(log.read_text().splitlines()[-1])
     assert last["event"] == "end" and last["result"]["error"] == "interrupted"
+
+
+def test_sim_snapshot_writes_the_images(tmp_path, capsys):
+    import numpy as np
+
+    assert main(["sim", "snapshot", "--scene", "printer", "--seed", "3", "--target", "vase", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["depth.npy", "depth.png", "overview.png", "rgb.png"]
+    depth = np.load(tmp_path / "depth.npy")
+    assert depth.shape == (480, 640) and depth.dtype == np.float32 and (depth > 0).mean() > 0.5
+    assert "scene printer, seed 3: vase" in capsys.readouterr().out
+    assert main(["sim", "snapshot", "--scene", "nowhere", "--out", str(tmp_path)]) == 2
+    assert main(["sim", "snapshot", "--objects", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2

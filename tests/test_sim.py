@@ -15,7 +15,7 @@ from hal.interfaces import DeviceFault, GripperStatus, MotionStatus
 from hal.sim.cell import make_sim_cell
 from hal.sim.objects import DEFAULT_CLASSES, ObjectSpec, Piece, ReferenceGrasp, default_objects, mesh_objects
 from hal.sim.scene import SceneError, load_scene
-from sim_helpers import grip, move_joints, move_line, pick, reference_grasp, wait
+from hal.sim.scripted import grip, move_joints, move_line, pick, reference_grasp, wait
 
 T_TOOL0_TCP = tcp_in_flange_frame()
 

@@ -81,7 +81,7 @@ class SimWorld:
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0, 0, -9.81, physicsClientId=c)
         p.setTimeStep(TIME_STEP, physicsClientId=c)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=80, physicsClientId=c)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=50, physicsClientId=c)
         self.furniture: dict[str, int] = {}
         for box in scene.furniture:
             self.furniture[box.name] = self._static_box(box.size, box.at, box.rgba)
@@ -226,6 +226,15 @@ class SimWorld:
         """Let the objects come to rest without advancing the cell's clock."""
         for _ in range(int(round(seconds / TIME_STEP))):
             p.stepSimulation(physicsClientId=self.client)
+
+    def render_overview(self, width: int = 960, height: int = 720) -> np.ndarray:
+        """(H, W, 3) uint8 view of the whole cell from above and to the side (for people, not the pipeline)."""
+        view = p.computeViewMatrix(cameraEyePosition=[-0.45, -1.45, 1.3], cameraTargetPosition=[0.45, 0.0, 0.1], cameraUpVector=[0, 0, 1],
+                                   physicsClientId=self.client)
+        projection = p.computeProjectionMatrixFOV(45.0, width / height, 0.05, 6.0, physicsClientId=self.client)
+        _, _, rgba, _, _ = p.getCameraImage(width, height, view, projection, renderer=p.ER_TINY_RENDERER,
+                                            lightDirection=[0.4, -0.3, 1.0], shadow=1, physicsClientId=self.client)
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
