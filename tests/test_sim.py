@@ -268,3 +268,27 @@ def test_default_objects_fit_the_gripper_and_weigh_what_they_should():
         assert isinstance(spec.grasps[0], ReferenceGrasp) and dataclasses.is_dataclass(spec)
         mesh = spec.to_trimesh()
         assert mesh.bounds[0][2] >= -1e-9 and mesh.extents.max() < 0.2
+
+
+def test_scene_furniture_can_be_a_mesh_and_the_camera_mount_is_configurable(tmp_path):
+    import trimesh
+
+    from bt_grasp.specs import D435
+
+    trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(tmp_path / "block.stl")
+    scene = tmp_path / "cell.yaml"
+    scene.write_text(
+        "name: cell\nfurniture:\n  - {name: table, box: [1.2, 1.2, 0.04], at: [0.3, 0, -0.02]}\n"
+        "  - {name: block, mesh: block.stl, at: [0.5, 0.3, 0.05]}\n"
+        "placement: {lo: [0.45, -0.1], hi: [0.55, 0.0], count: 1}\nobserve: {eye: [0.5, 0, 0.5], target: [0.5, 0, 0]}\n"
+    )
+    near = dataclasses.replace(D435, mount_distance=0.18)
+    c = make_sim_cell(scene, seed=0, camera=near)
+    assert "block" in c.world.furniture
+    T_tcp = c.arm.tool0_pose() @ T_TOOL0_TCP
+    cam = c.camera.capture().T_base_cam
+    assert abs((invert(T_tcp) @ cam)[2, 3] + 0.18) < 1e-6  # the camera sits 18 cm behind the TCP
+    c.close()
+    (tmp_path / "bad.yaml").write_text(scene.read_text().replace("block.stl", "missing.stl"))
+    with pytest.raises(SceneError, match="mesh file 'missing.stl' not found"):
+        load_scene(tmp_path / "bad.yaml")

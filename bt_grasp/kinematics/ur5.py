@@ -167,12 +167,12 @@ class UR5Kinematics:
         q, ok = self._closed_form(T, ref)  # (N, 8, 6), (N, 8)
         q = self._wrap(q, ref)
         ok &= np.all((q >= self.lower - 1e-12) & (q <= self.upper + 1e-12), axis=-1)
-        # verify by forward kinematics
-        q_safe = np.where(ok[..., None], q, 0.0)
-        T_check = self.fk_tool0(q_safe)
-        # position, and the x and z axes (which fix the rotation), each within tol
-        err = np.abs(T_check[..., :3, [0, 2, 3]] - T[:, None, :3, [0, 2, 3]]).max(axis=(-1, -2))
-        ok &= err <= tol
+        # verify the candidates by forward kinematics: position, and the x and z
+        # axes (which fix the rotation), each within tol
+        rows, cols = np.nonzero(ok)
+        T_check = self.fk_tool0(q[rows, cols])
+        err = np.abs(T_check[:, :3, [0, 2, 3]] - T[rows][:, :3, [0, 2, 3]]).max(axis=(-1, -2))
+        ok[rows, cols] = err <= tol
         dist = np.where(ok, np.linalg.norm(q - ref[:, None, :], axis=-1), np.inf)
         order = np.argsort(dist, axis=1, kind="stable")
         q = np.take_along_axis(q, order[..., None], axis=1)

@@ -11,6 +11,7 @@ from bt_grasp.collision import camera_pose_in_grasp_frame, tcp_in_flange_frame
 from bt_grasp.geometry import invert, look_at
 from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.motion import SafetyEnvelope
+from bt_grasp.specs import D435, D435Spec
 from hal.interfaces import Cell
 from hal.sim.devices import SimArm, SimCamera, SimGripper
 from hal.sim.objects import ObjectSpec, default_objects
@@ -56,14 +57,14 @@ class SimCell(Cell):
         self.world.light = float(level)
 
 
-def observation_joints(kinematics: UR5Kinematics, scene: SceneSpec, q_ref: np.ndarray) -> np.ndarray:
+def observation_joints(kinematics: UR5Kinematics, scene: SceneSpec, q_ref: np.ndarray, camera: D435Spec = D435) -> np.ndarray:
     """Joints that put the wrist camera at the scene's ``observe`` eye, looking at its target.
 
     Raises:
         ValueError: the observation pose is out of the arm's reach.
     """
     T_base_cam = look_at(np.array(scene.observe_eye), np.array(scene.observe_target))
-    T_base_tcp = T_base_cam @ invert(camera_pose_in_grasp_frame())
+    T_base_tcp = T_base_cam @ invert(camera_pose_in_grasp_frame(camera=camera))
     solutions = kinematics.ik(T_base_tcp, q_ref=q_ref)
     if not solutions.reachable[0]:
         raise ValueError(f"scene '{scene.name}': the observation pose (eye {list(scene.observe_eye)}) is out of the arm's reach")
@@ -79,6 +80,7 @@ def make_sim_cell(
     seed: int = 0,
     light: float | None = None,
     random_colours: bool = True,
+    camera: D435Spec = D435,
     gui: bool = False,
 ) -> SimCell:
     """A simulated cell with the arm at the scene's observation pose and the gripper open.
@@ -92,6 +94,7 @@ def make_sim_cell(
         seed: seed of the scene (placement, colours) and of the sensor noise.
         light: light level 0 to 1 (default: the scene's).
         random_colours: random object colours (else grey).
+        camera: the D435's figures and its mount on the wrist (distance, offset, tilt).
         gui: open pybullet's window.
     """
     spec = scene if isinstance(scene, SceneSpec) else load_scene(scene)
@@ -103,18 +106,17 @@ def make_sim_cell(
         others = [c for c in objects if c != target]
         extra = rng.choice(len(others), size=min(spec.placement.count - 1, len(others)), replace=False) if others else []
         classes = [target] + [others[i] for i in extra]
-    world = SimWorld(spec, objects, classes, seed=seed, random_colours=random_colours, gui=gui)
+    world = SimWorld(spec, objects, classes, seed=seed, random_colours=random_colours, camera=camera, gui=gui)
     kinematics = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
     envelope = SafetyEnvelope(kinematics=kinematics)
     arm = SimArm(world, envelope)
-    observe = observation_joints(kinematics, spec, SIM_HOME)
+    observe = observation_joints(kinematics, spec, SIM_HOME, camera)
     arm.set_joints(observe)
     gripper = SimGripper(world)
     ground_truth = GroundTruth(world)
     if light is not None:
         world.light = float(light)
-    camera = SimCamera(world, ground_truth)
     return SimCell(
-        arm=arm, gripper=gripper, camera=camera, clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
+        arm=arm, gripper=gripper, camera=SimCamera(world, ground_truth, camera), clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
         world=world, ground_truth=ground_truth, kinematics=kinematics, observe_joints=observe, scene=spec,
     )

@@ -9,8 +9,9 @@ Format::
 
     name: my_cell
     description: ...
-    furniture:                      # boxes: full extents, centre, colour
+    furniture:                      # boxes (full extents, centre) or meshes (path relative to the file, origin), colour
       - {name: table, box: [1.5, 1.3, 0.04], at: [0.25, 0.0, -0.02], rgba: [0.5, 0.4, 0.3, 1]}
+      - {name: fixture, mesh: fixture.stl, scale: 0.001, at: [0.5, 0.3, 0.0]}
     bins:                           # one per class (or class: any), on the table
       - {class: vase, at: [0.6, 0.42]}
     bin_size: [0.17, 0.17, 0.06]    # inner extents and wall height
@@ -42,12 +43,17 @@ class SceneError(FileErrors):
 
 @dataclass(frozen=True)
 class FurnitureBox:
-    """A static box of the scene: ``size`` full extents and ``at`` centre (metres), ``rgba`` colour."""
+    """A static part of the scene: a box (``size`` full extents) or a mesh (``mesh`` path, ``scale``), at ``at`` (metres).
+
+    A box's ``at`` is its centre; a mesh's is where its own origin goes.
+    """
 
     name: str
     size: tuple[float, float, float]
     at: tuple[float, float, float]
     rgba: tuple[float, float, float, float]
+    mesh: str | None = None
+    scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -163,12 +169,22 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         if not isinstance(item, YMap):
             r.error(mark, where, "must be a mapping {name, box, at, rgba}")
             continue
-        r.check_keys(item, where, ("name", "box", "at", "rgba"))
-        box = r.get(item, "box", where, "vector", length=3)
-        if box is not None and min(box) <= 0:
-            r.error(item.value_marks["box"], f"{where}.box", f"extents must be positive, got {list(box)}")
+        r.check_keys(item, where, ("name", "box", "mesh", "scale", "at", "rgba"))
+        mesh = None
+        if "mesh" in item:
+            mesh_name = r.get(item, "mesh", where, "str")
+            if mesh_name is not None:
+                mesh = str((path.parent / mesh_name).resolve())
+                if not Path(mesh).is_file():
+                    r.error(item.value_marks["mesh"], f"{where}.mesh", f"mesh file '{mesh_name}' not found (looked for {mesh})")
+            box = (1.0, 1.0, 1.0)
+        else:
+            box = r.get(item, "box", where, "vector", length=3)
+            if box is not None and min(box) <= 0:
+                r.error(item.value_marks["box"], f"{where}.box", f"extents must be positive, got {list(box)}")
         furniture.append(FurnitureBox(r.get(item, "name", where, "str") or where, box or (1, 1, 1), r.get(item, "at", where, "vector", length=3) or (0, 0, 0),
-                                      r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4) or (0.7, 0.7, 0.7, 1.0)))
+                                      r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4) or (0.7, 0.7, 0.7, 1.0),
+                                      mesh, r.get(item, "scale", where, "float", 1.0) or 1.0))
     bins = []
     items = data.get("bins", YList())
     if not isinstance(items, YList):

@@ -23,6 +23,7 @@ import numpy as np
 import pybullet as p
 
 from bt_grasp.geometry import matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
+from bt_grasp.specs import D435, D435Spec
 from hal.sim.objects import ObjectSpec
 from hal.sim.scene import SceneSpec
 from hal.sim.urdf import ARM_JOINTS, FINGER_JOINTS, robot_urdf
@@ -56,6 +57,7 @@ class SimWorld:
             default: ``scene.placement.count`` classes drawn at random.
         seed: seed of every random choice and of the sensor noise.
         random_colours: give each object a random colour (else mid grey).
+        camera: the wrist camera's figures and mount.
         gui: open pybullet's window (needs a display).
     """
 
@@ -66,9 +68,11 @@ class SimWorld:
         classes: Sequence[str] | None = None,
         seed: int = 0,
         random_colours: bool = True,
+        camera: D435Spec = D435,
         gui: bool = False,
     ):
         self.scene = scene
+        self.camera_spec = camera
         self.seed = int(seed)
         self.rng = np.random.default_rng([self.seed, 1])
         self.client = p.connect(p.GUI if gui else p.DIRECT)
@@ -83,13 +87,16 @@ class SimWorld:
         p.setTimeStep(TIME_STEP, physicsClientId=c)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=50, physicsClientId=c)
         self.furniture: dict[str, int] = {}
-        for box in scene.furniture:
-            self.furniture[box.name] = self._static_box(box.size, box.at, box.rgba)
+        for part in scene.furniture:
+            if part.mesh is None:
+                self.furniture[part.name] = self._static_box(part.size, part.at, part.rgba)
+            else:
+                self.furniture[part.name] = self._static_mesh(part.mesh, part.scale, part.at, part.rgba)
         self.bins: dict[str, np.ndarray] = {}
         for b in scene.bins:
             self._bin(b.cls, b.at)
         urdf = Path(self._tmp.name) / "robot.urdf"
-        urdf.write_text(robot_urdf())
+        urdf.write_text(robot_urdf(camera=camera))
         self.robot = p.loadURDF(str(urdf), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         info = [p.getJointInfo(self.robot, i, physicsClientId=c) for i in range(p.getNumJoints(self.robot, physicsClientId=c))]
         self.joint_index = {j[1].decode(): j[0] for j in info}
@@ -121,6 +128,16 @@ class SimWorld:
         p.changeDynamics(body, -1, lateralFriction=SURFACE_FRICTION, physicsClientId=c)
         return body
 
+    def _static_mesh(self, path: str, scale: float, at: Sequence[float], rgba: Sequence[float]) -> int:
+        """A static mesh (concave allowed: static bodies collide with its triangles)."""
+        c = self.client
+        mesh_file = self._as_obj(Path(path), f"furniture_{len(self.furniture)}", recentre=False)
+        col = p.createCollisionShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[scale] * 3, flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[scale] * 3, rgbaColor=list(rgba), physicsClientId=c)
+        body = p.createMultiBody(0.0, col, vis, basePosition=list(at), physicsClientId=c)
+        p.changeDynamics(body, -1, lateralFriction=SURFACE_FRICTION, physicsClientId=c)
+        return body
+
     def _bin(self, cls: str, at: Sequence[float]) -> None:
         sx, sy, h = self.scene.bin_size
         wall, x, y = 0.006, at[0], at[1]
@@ -137,7 +154,8 @@ class SimWorld:
         c = self.client
         q = quat_xyzw_from_matrix(rot_z(yaw)).tolist()
         if spec.mesh_path is not None:
-            mesh_file = self._mesh_as_obj(spec)
+            assert spec.mesh_path is not None
+            mesh_file = self._as_obj(spec.mesh_path, spec.name, recentre=True)
             col = p.createCollisionShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[spec.scale] * 3, physicsClientId=c)
             vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[spec.scale] * 3, rgbaColor=list(rgba), physicsClientId=c)
             com = [0.0, 0.0, 0.0]
@@ -167,15 +185,15 @@ class SimWorld:
         p.changeDynamics(body, -1, lateralFriction=spec.friction, spinningFriction=0.002, rollingFriction=0.0001, physicsClientId=c)
         return body, com
 
-    def _mesh_as_obj(self, spec: ObjectSpec) -> str:
-        """The user mesh as an OBJ with its lowest point at z = 0 and its x-y centre at the origin."""
+    def _as_obj(self, path: Path, name: str, recentre: bool) -> str:
+        """A user mesh (OBJ or STL) as an OBJ pybullet reads; ``recentre`` puts its lowest point at z = 0 and its x-y centre at the origin."""
         import trimesh
 
-        assert spec.mesh_path is not None
-        mesh = trimesh.load(spec.mesh_path, force="mesh")
-        lo, hi = mesh.bounds
-        mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
-        out = Path(self._tmp.name) / f"{spec.name}.obj"
+        mesh = trimesh.load(path, force="mesh")
+        if recentre:
+            lo, hi = mesh.bounds
+            mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+        out = Path(self._tmp.name) / f"{name}.obj"
         mesh.export(out)
         return str(out)
 

@@ -1,0 +1,94 @@
+"""The one grasp type that flows from generation to execution.
+
+Grasp frame (stated once, here): origin at the TCP, the centre between the
+finger pads; z is the approach direction (from the palm towards the object);
+x is the closing direction (the finger baseline); y = z x x, so that the
+rotation is ``R = [b, a x b, a]`` with approach ``a`` and baseline ``b``, as
+in Contact-GraspNet.  A planar grasp is a grasp whose approach is fixed
+(straight down onto the table).
+
+A :class:`GraspSet` holds N grasps as arrays (poses in the base frame,
+widths, scores) and, for every stage that shrank it, how many grasps that
+stage rejected and why.  Stages never invent their own format: they call
+:meth:`GraspSet.keep` or :meth:`GraspSet.sorted_by`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bt_grasp.geometry import check_poses
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """What one stage removed from a grasp set."""
+
+    stage: str
+    count: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class GraspSet:
+    """N grasps in the base frame.
+
+    Attributes:
+        poses: (N, 4, 4) ``T_base_grasp``.
+        widths: (N,) object width between the pads, metres.
+        scores: (N,) quality, higher is better.
+        source: the generator that proposed them.
+        rejections: each stage's rejections so far, in order.
+    """
+
+    poses: np.ndarray
+    widths: np.ndarray
+    scores: np.ndarray
+    source: str = ""
+    rejections: tuple[Rejection, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        n = len(self.poses)
+        if n:
+            check_poses(self.poses, "GraspSet.poses")
+        if self.poses.shape != (n, 4, 4) or self.widths.shape != (n,) or self.scores.shape != (n,):
+            raise ValueError(f"GraspSet arrays disagree: poses {self.poses.shape}, widths {self.widths.shape}, scores {self.scores.shape}")
+
+    @classmethod
+    def empty(cls, source: str = "") -> "GraspSet":
+        return cls(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0), source)
+
+    @classmethod
+    def of(cls, poses: np.ndarray, widths: np.ndarray, scores: np.ndarray | None = None, source: str = "") -> "GraspSet":
+        """A grasp set from array-likes (scores default to 1)."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        widths = np.asarray(widths, dtype=np.float64).reshape(-1)
+        scores = np.ones(len(poses)) if scores is None else np.asarray(scores, dtype=np.float64).reshape(-1)
+        return cls(poses, widths, scores, source)
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def keep(self, mask: np.ndarray, stage: str, reason: str) -> "GraspSet":
+        """The grasps where ``mask`` is true; the others are recorded as rejected by ``stage`` for ``reason``."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (len(self),):
+            raise ValueError(f"stage '{stage}': mask of shape {mask.shape} for {len(self)} grasps")
+        rejected = Rejection(stage, int((~mask).sum()), reason)
+        return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected))
+
+    def sorted_by(self, key: np.ndarray) -> "GraspSet":
+        """The grasps ordered by ascending ``key`` (N,)."""
+        order = np.argsort(np.asarray(key), kind="stable")
+        return GraspSet(self.poses[order], self.widths[order], self.scores[order], self.source, self.rejections)
+
+    def summary(self) -> dict[str, object]:
+        """A small description for logs: count, source, best score, and the rejections."""
+        return {
+            "count": len(self),
+            "source": self.source,
+            "best_score": float(self.scores.max()) if len(self) else None,
+            "rejected": [{"stage": r.stage, "count": r.count, "reason": r.reason} for r in self.rejections],
+        }
