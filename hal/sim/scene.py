@@ -27,6 +27,7 @@ Format::
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -121,6 +122,20 @@ class _Reader:
         self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r}")
         return None
 
+    def mappings(self, data: YMap, key: str, allowed: tuple[str, ...]) -> Iterator[tuple[str, YMap]]:
+        """The items of the list ``data[key]`` that are mappings with only ``allowed`` keys, each with its path."""
+        items = data.get(key, YList())
+        if not isinstance(items, YList):
+            self.error(data.value_marks.get(key, data.mark), key, f"must be a list of mappings {{{', '.join(allowed)}}}")
+            return
+        for i, (item, mark) in enumerate(zip(items, items.item_marks)):
+            where = f"{key}[{i}]"
+            if not isinstance(item, YMap):
+                self.error(mark, where, f"must be a mapping {{{', '.join(allowed)}}}")
+                continue
+            self.check_keys(item, where, allowed)
+            yield where, item
+
     def check_keys(self, m: YMap, where: str, allowed: tuple[str, ...]) -> None:
         for key in m:
             if key not in allowed:
@@ -160,16 +175,7 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     name = r.get(data, "name", "", "str")
     description = r.get(data, "description", "", "str", "")
     furniture = []
-    items = data.get("furniture", YList())
-    if not isinstance(items, YList):
-        r.error(data.value_marks.get("furniture", data.mark), "furniture", "must be a list of boxes")
-        items = YList()
-    for i, (item, mark) in enumerate(zip(items, items.item_marks)):
-        where = f"furniture[{i}]"
-        if not isinstance(item, YMap):
-            r.error(mark, where, "must be a mapping {name, box, at, rgba}")
-            continue
-        r.check_keys(item, where, ("name", "box", "mesh", "scale", "at", "rgba"))
+    for where, item in r.mappings(data, "furniture", ("name", "box", "mesh", "scale", "at", "rgba")):
         mesh = None
         if "mesh" in item:
             mesh_name = r.get(item, "mesh", where, "str")
@@ -186,16 +192,7 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
                                       r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4) or (0.7, 0.7, 0.7, 1.0),
                                       mesh, r.get(item, "scale", where, "float", 1.0) or 1.0))
     bins = []
-    items = data.get("bins", YList())
-    if not isinstance(items, YList):
-        r.error(data.value_marks.get("bins", data.mark), "bins", "must be a list of {class, at}")
-        items = YList()
-    for i, (item, mark) in enumerate(zip(items, items.item_marks)):
-        where = f"bins[{i}]"
-        if not isinstance(item, YMap):
-            r.error(mark, where, "must be a mapping {class, at}")
-            continue
-        r.check_keys(item, where, ("class", "at"))
+    for where, item in r.mappings(data, "bins", ("class", "at")):
         bins.append(BinSpec(r.get(item, "class", where, "str") or "any", r.get(item, "at", where, "vector", length=2) or (0, 0)))
     bin_size = r.get(data, "bin_size", "", "vector", (0.17, 0.17, 0.06), length=3)
     placement = None
