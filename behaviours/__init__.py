@@ -8,10 +8,16 @@ from bt_grasp.tree.registry import Registry
 
 
 def default_registry() -> Registry:
-    """A new registry holding every behaviour that ships with bt-grasp."""
+    """A new registry holding every behaviour that ships with bt-grasp.
+
+    The modules of cell behaviours import the HAL's interfaces (not pybullet);
+    they are imported here, when a registry is made.
+    """
+    from behaviours.cell import CELL_BEHAVIOURS
+    from behaviours.oracle import OracleGrasps
     from behaviours.scripted import SCRIPTED
 
-    return Registry(SCRIPTED)
+    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, OracleGrasps))
 
 
 __all__ = ["default_registry"]

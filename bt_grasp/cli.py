@@ -17,6 +17,8 @@ from typing import Any
 import yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Ticks per second of the cell's clock when a tree runs in the simulated cell.
+SIM_TICK_RATE = 25.0
 
 
 class BadInput(Exception):
@@ -63,21 +65,39 @@ def _load(path: str, args: argparse.Namespace | None = None) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
 
-    if args.tick_rate <= 0:
-        raise BadInput(f"--tick-rate must be positive, got {args.tick_rate}")
+    tick_rate = args.tick_rate or (SIM_TICK_RATE if args.scene else 10.0)
+    if tick_rate <= 0:
+        raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
+    if args.target is not None:
+        args.set = [*args.set, f"target={args.target}"]
     tree = _load(args.tree, args)
     printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=_colour(args.colour, sys.stdout))
     listeners: list[Callable[[dict[str, Any]], None]] = [printer]
     log = RunLog(args.log) if args.log else None
     if log is not None:
         listeners.insert(0, log.event)
-    clock = WallClock() if args.realtime else SimulatedClock()
+    cell = None
+    if args.scene:
+        from hal.sim.cell import make_sim_cell
+        from hal.sim.scene import SceneError
+
+        target = tree.blackboard.get("/target")
+        try:
+            cell = make_sim_cell(args.scene, _object_set(args.objects), target=target, seed=args.seed, light=args.light)
+        except (SceneError, KeyError) as exc:
+            raise BadInput(str(exc).strip('"')) from None
+        cell.events.extend(listeners)
+        clock: Any = cell.clock
+    else:
+        clock = WallClock() if args.realtime else SimulatedClock()
     try:
-        result = Runner(tree, clock, tick_rate=args.tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
-                        seed=args.seed, listeners=listeners).run()
+        result = Runner(tree, clock, tick_rate=tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
+                        seed=args.seed, listeners=listeners, setup_kwargs={"cell": cell} if cell else None).run()
     finally:
         if log is not None:
             log.close()
+        if cell is not None:
+            cell.close()
     return result.exit_code
 
 
@@ -213,13 +233,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run a tree, printing it tick by tick")
     p.add_argument("tree", help="the YAML tree file")
     p.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
-    p.add_argument("--tick-rate", type=float, default=10.0, help="ticks per second of the clock (default 10)")
+    p.add_argument("--tick-rate", type=float, default=None, help=f"ticks per second of the clock (default 10; {SIM_TICK_RATE:g} in a simulated cell)")
     p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
     p.add_argument("--max-time", type=float, default=None, help="stop after this many seconds of the clock")
     p.add_argument("--realtime", action="store_true", help="tick against the wall clock instead of simulated time")
     p.add_argument("--log", help="write the run log (JSONL) to this file")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value (YAML), overriding the file's")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the tree file declares")
+    p.add_argument("--scene", default=None, help="run in the simulated cell: tabletop, printer, or a scene file")
+    p.add_argument("--objects", default="default", help="with --scene: 'default' or a directory of OBJ/STL meshes")
+    p.add_argument("--target", default=None, help="the class to pick (sets the blackboard's target)")
+    p.add_argument("--light", type=float, default=None, help="with --scene: light level 0 to 1")
     text_options(p)
     p.set_defaults(func=cmd_run)
 

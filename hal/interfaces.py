@@ -20,6 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from bt_grasp.collision import Obstacle
 from bt_grasp.motion import JointTrajectory, SafetyEnvelope
 
 
@@ -185,6 +186,8 @@ class Cell:
             advancing it steps the physics.
         bins: class name -> ``T_base_bin`` (4, 4) drop pose above each bin.
         home: (6,) the arm's home joints, radians.
+        obstacles: the cell's known static geometry (table, printer frame,
+            bins) as boxes in the base frame; objects to pick are not in it.
         events: callables given every event the cell reports (injected
             faults, for the run log).
     """
@@ -195,6 +198,7 @@ class Cell:
     clock: Any
     bins: dict[str, np.ndarray] = field(default_factory=dict)
     home: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
+    obstacles: list[Obstacle] = field(default_factory=list)
     events: list[EventSink] = field(default_factory=list)
 
     def report(self, event: dict[str, Any]) -> None:

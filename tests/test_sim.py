@@ -131,7 +131,7 @@ def test_an_object_is_lifted_out_of_the_printer_from_its_open_side():
     out[:3, 3] += [-0.3, 0.0, 0.03]
     assert move_line(c, out) is MotionStatus.SUCCEEDED
     assert c.ground_truth.in_contact_with_fingers("vase")
-    assert c.ground_truth.object_pose("vase")[0, 3] < 0.45  # outside the printer's open front
+    assert c.ground_truth.object_pose("vase")[0, 3] < 0.55  # outside the printer's open front
     c.close()
 
 

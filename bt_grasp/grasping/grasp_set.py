@@ -92,3 +92,22 @@ class GraspSet:
             "best_score": float(self.scores.max()) if len(self) else None,
             "rejected": [{"stage": r.stage, "count": r.count, "reason": r.reason} for r in self.rejections],
         }
+
+
+@dataclass(frozen=True)
+class PlannedGrasp:
+    """The grasp chosen for execution, with the joints that reach it.
+
+    Attributes:
+        T_base_grasp: (4, 4) the grasp pose.
+        width: object width between the pads, metres.
+        q_pregrasp: (6,) joints at the pre-grasp pose (backed off along the approach), radians.
+        q_grasp: (6,) joints at the grasp pose, radians.
+        pregrasp_distance: how far the pre-grasp is backed off, metres.
+    """
+
+    T_base_grasp: np.ndarray
+    width: float
+    q_pregrasp: np.ndarray
+    q_grasp: np.ndarray
+    pregrasp_distance: float

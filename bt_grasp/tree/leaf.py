@@ -43,6 +43,9 @@ class Leaf(py_trees.behaviour.Behaviour):
         params: the parameters a tree file may set.
         reads: the blackboard keys read, as ports.
         writes: the blackboard keys written, as ports.
+        stage: the pipeline stage the behaviour's time counts towards in
+            benchmarks (``observe``, ``detect``, ``generate``, ``filter``,
+            ``collision``, ``ik``, ``motion``, ``gripper``), or ``""``.
 
     Attributes:
         path: the node's path in the tree, ``/root/.../name`` (set by the loader).
@@ -54,6 +57,7 @@ class Leaf(py_trees.behaviour.Behaviour):
     params: ClassVar[tuple[Param, ...]] = ()
     reads: ClassVar[tuple[Port, ...]] = ()
     writes: ClassVar[tuple[Port, ...]] = ()
+    stage: ClassVar[str] = ""
 
     def __init__(self, name: str, params: Mapping[str, Any] | None = None, keys: Mapping[str, str] | None = None):
         super().__init__(name)

@@ -88,6 +88,9 @@ class TickPrinter:
             if not self.quiet and (event["status"] or self.every_tick):
                 self.stream.write(f"tick {event['tick']}  t={event['time']:.3f} s\n")
                 self.stream.write(render_tree(self.nodes, self.states, self.colour) + "\n")
+        elif kind == "fault":
+            if not self.quiet:
+                self.stream.write(f"fault injected: {event['device']} {event['kind']} at t={event['time']:.3f} s {event.get('detail', '')}".rstrip() + "\n")
         elif kind == "end":
             self.stream.write(describe_result(event["result"]) + "\n")
         self.stream.flush()

@@ -118,5 +118,6 @@ def make_sim_cell(
         world.light = float(light)
     return SimCell(
         arm=arm, gripper=gripper, camera=SimCamera(world, ground_truth, camera), clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
+        obstacles=world.obstacles(),
         world=world, ground_truth=ground_truth, kinematics=kinematics, observe_joints=observe, scene=spec,
     )

@@ -33,6 +33,8 @@ JOINT_TORQUES = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
 PROTECTIVE_STOP_ERROR = 0.05
 #: After a trajectory's last sample, how long the arm may take to settle, seconds.
 SETTLE_TIME = 0.25
+#: Physics steps over which fingers that move less than 0.5 mm count as stalled on an object (0.1 s).
+STALL_WINDOW = 24
 
 
 class SimArm(Arm):
@@ -143,7 +145,7 @@ class SimGripper(Gripper):
         self._speed = spec.speed_max
         self._force = spec.force_max
         self._status = GripperStatus.ARRIVED
-        self._stalled_for = 0.0
+        self._recent = []
         world.controllers.append(self._control)
 
     def move(self, width: float, speed: float, force: float) -> None:
@@ -153,7 +155,7 @@ class SimGripper(Gripper):
                 raise ValueError(f"gripper {name} {value!r} is outside the 2F-140's range {lo} to {hi}")
         self._goal, self._speed, self._force = width / 2, float(speed), float(force)
         self._ramp = self._half_width()
-        self._stalled_for = 0.0
+        self._recent: list[np.ndarray] = []
         self._status = GripperStatus.MOVING
 
     def _half_width(self) -> float:
@@ -180,12 +182,12 @@ class SimGripper(Gripper):
         if np.all(np.abs(half - self._goal) < 0.0015):
             self._status = GripperStatus.ARRIVED
             return
-        moving = np.abs([st[1] for st in states]).max() > 0.002
-        ramp_done = abs(self._ramp - self._goal) < 1e-12
-        lagging = np.abs(half - self._ramp).max() > 0.004
-        self._stalled_for = 0.0 if moving or not (ramp_done or lagging) else self._stalled_for + TIME_STEP
-        if self._stalled_for >= 0.06:
-            self._status = GripperStatus.OBJECT_DETECTED
+        # stalled: the fingers moved less than 0.5 mm over the last 0.1 s (contact jitter is not motion)
+        self._recent.append(half)
+        if len(self._recent) > STALL_WINDOW:
+            self._recent.pop(0)
+            if np.abs(self._recent[-1] - self._recent[0]).max() < 0.0005:
+                self._status = GripperStatus.OBJECT_DETECTED
 
 
 class SimCamera(Camera):

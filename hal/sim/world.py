@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
+from bt_grasp.collision import Obstacle
 from bt_grasp.geometry import matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
 from bt_grasp.specs import D435, D435Spec
 from hal.sim.objects import ObjectSpec
@@ -216,6 +217,14 @@ class SimWorld:
             body, com = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
             self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba), tuple(com)))
         self.settle(0.4)
+
+    def obstacles(self) -> list[Obstacle]:
+        """The static geometry (furniture and bins) as boxes in the base frame (meshes by their bounding box)."""
+        out = []
+        for name, body in self.furniture.items():
+            lo, hi = (np.array(v) for v in p.getAABB(body, physicsClientId=self.client))
+            out.append(Obstacle(name, tuple(hi - lo), pose(t=(lo + hi) / 2)))
+        return out
 
     def shift_object(self, name: str, dx: float, dy: float) -> None:
         """Move an object by (dx, dy) metres at once, keeping its height and orientation, at rest."""

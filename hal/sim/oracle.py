@@ -1,0 +1,74 @@
+"""Grasps from the simulator's ground truth: an oracle that benchmarks the cell, not perception.
+
+A pick tree that uses these measures the arm, gripper, motion and physics
+with perfect knowledge of the target; the learned pipelines are measured
+against it.  Grasps are computed from the object's pose and shape: its
+reference grasps when it has them, else a horizontal section of its mesh.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bt_grasp.geometry import pose
+from bt_grasp.specs import ROBOTIQ_2F140
+from hal.sim.world import GroundTruth
+
+#: Top grasps: the TCP stays this high above the object's base, so the fingertips clear the surface, metres.
+MIN_TCP_HEIGHT = ROBOTIQ_2F140.pad_length / 2 + 0.003
+#: Side grasps: the TCP stays this high, so the housing (which spans the pads' width and more) clears the surface, metres.
+MIN_SIDE_HEIGHT = ROBOTIQ_2F140.body_depth / 2 + 0.006
+
+
+def _section(ground_truth: GroundTruth, name: str, z_obj: float) -> np.ndarray:
+    """(K, 3) base-frame points of the object's surface cut by the horizontal plane at height ``z_obj`` of its frame."""
+    spec = next(o.spec for o in ground_truth.world.objects if o.name == name)
+    mesh = spec.to_trimesh()
+    mesh.apply_transform(ground_truth.object_pose(name))
+    z = ground_truth.object_pose(name)[2, 3] + z_obj
+    path = mesh.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0])
+    return np.zeros((0, 3)) if path is None else np.asarray(path.vertices)
+
+
+def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> tuple[np.ndarray, np.ndarray]:
+    """``T_base_grasp`` (N, 4, 4) and widths (N,) for an object by instance name, best first.
+
+    Args:
+        ground_truth: the simulated cell's ground truth.
+        name: the object's instance name.
+        style: ``top`` (approach straight down) or ``side`` (approach along +x,
+            the base frame's forward axis, as through a printer's open front).
+    """
+    spec = next(o.spec for o in ground_truth.world.objects if o.name == name)
+    T_obj = ground_truth.object_pose(name)
+    height = float(spec.to_trimesh().bounds[1][2])
+    if style == "top" and spec.grasps:
+        return np.stack([T_obj @ g.T_obj_grasp for g in spec.grasps]), np.array([g.width for g in spec.grasps])
+    z_grasp = float(spec.grasps[0].T_obj_grasp[2, 3]) if spec.grasps else min(max(0.5 * height, MIN_TCP_HEIGHT), height - 0.005)
+    if style == "side":
+        z_grasp = max(z_grasp, MIN_SIDE_HEIGHT)
+    points = _section(ground_truth, name, min(z_grasp, height - 0.002))
+    if len(points) < 3:
+        return np.zeros((0, 4, 4)), np.zeros(0)
+    centre = points.mean(axis=0)
+    poses, widths = [], []
+    if style == "top":
+        xy = points[:, :2] - centre[:2]
+        _, _, vt = np.linalg.svd(xy, full_matrices=False)
+        closing = np.array([*vt[1], 0.0])  # across the section's narrow side
+        approach = np.array([0.0, 0.0, -1.0])
+        candidates = [(closing, approach)]
+    else:
+        candidates = []
+        for yaw in (0.0, 0.3, -0.3):
+            approach = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            candidates.append((np.cross([0.0, 0.0, 1.0], approach), approach))
+    for closing, approach in candidates:
+        R = np.column_stack([closing, np.cross(approach, closing), approach])
+        along = (points - centre) @ closing
+        width = float(along.max() - along.min())
+        middle = centre + closing * (along.max() + along.min()) / 2
+        middle[2] = max(middle[2], T_obj[2, 3] + MIN_TCP_HEIGHT) if style == "top" else middle[2]
+        poses.append(pose(R, middle))
+        widths.append(width)
+    return np.stack(poses), np.array(widths)
