@@ -65,7 +65,7 @@ def _load(path: str, args: argparse.Namespace | None = None) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
 
-    tick_rate = args.tick_rate or (SIM_TICK_RATE if args.scene else 10.0)
+    tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene else 10.0)
     if tick_rate <= 0:
         raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
     if args.target is not None:
