@@ -83,7 +83,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         target = tree.blackboard.get("/target")
         try:
-            cell = make_sim_cell(args.scene, _object_set(args.objects), target=target, seed=args.seed, light=args.light)
+            cell = make_sim_cell(args.scene, _object_set(args.objects, args.seed), target=target, seed=args.seed, light=args.light)
         except (SceneError, KeyError) as exc:
             raise BadInput(str(exc).strip('"')) from None
         cell.events.extend(listeners)
@@ -178,7 +178,7 @@ def cmd_sim_snapshot(args: argparse.Namespace) -> int:
     if args.gui and not os.environ.get("DISPLAY"):
         raise BadInput("--gui needs a display (DISPLAY is not set)")
     try:
-        cell = make_sim_cell(args.scene, _object_set(args.objects), target=args.target, seed=args.seed, light=args.light, gui=args.gui)
+        cell = make_sim_cell(args.scene, _object_set(args.objects, args.seed), target=args.target, seed=args.seed, light=args.light, gui=args.gui)
     except SceneError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -200,16 +200,50 @@ def cmd_sim_snapshot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _object_set(spec: str) -> Any:
-    """``default`` (the six classes) or a directory of meshes."""
-    from hal.sim.objects import default_objects, mesh_objects
+def _object_set(spec: str, seed: int = 0) -> Any:
+    """``default`` (the six classes), ``random:N`` (pybullet_data's random objects) or a directory of meshes."""
+    from bt_grasp.bench.attempt import _object_set as resolve
 
-    if spec == "default":
-        return default_objects()
     try:
-        return mesh_objects(spec)
-    except FileNotFoundError as exc:
+        return resolve(spec, seed)
+    except (FileNotFoundError, ValueError) as exc:
+        raise BadInput(f"--objects {spec}: {exc}") from None
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from bt_grasp.bench import BenchSettings, run_bench, to_markdown
+    from bt_grasp.tree import TreeError
+    from hal.sim.scene import SceneError, load_scene
+
+    trees = list(args.compare or []) + ([args.tree] if args.tree and not args.compare else [])
+    if not trees:
+        raise BadInput("bench needs --tree TREE or --compare TREE_A TREE_B ...")
+    if args.trials_per_object < 1 or args.workers < 1:
+        raise BadInput("--trials-per-object and --workers must be at least 1")
+    for tree in trees:
+        try:
+            _load(tree)
+        except TreeError as exc:
+            print(str(exc), file=sys.stderr)
+            return EXIT_BAD_INPUT
+    try:
+        load_scene(args.scene)
+    except SceneError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    objects = _object_set(args.objects, args.seed)
+    classes = tuple(args.classes.split(",")) if args.classes else tuple(objects)
+    unknown = [c for c in classes if c not in objects]
+    if unknown:
+        raise BadInput(f"--classes: unknown class(es) {', '.join(unknown)} (known: {', '.join(objects)})")
+    settings = BenchSettings(tuple(trees), args.scene, args.objects, classes, args.trials_per_object, args.seed, args.max_time)
+    try:
+        report = run_bench(settings, args.out, workers=args.workers)
+    except ValueError as exc:
         raise BadInput(str(exc)) from None
+    print(to_markdown(report))
+    print(f"report: {Path(args.out) / 'report.md'} (and report.json, results.jsonl, plots)")
+    return EXIT_OK
 
 
 def cmd_perf(args: argparse.Namespace) -> int:
@@ -268,13 +302,26 @@ def build_parser() -> argparse.ArgumentParser:
     sim = p.add_subparsers(dest="sim_command", required=True, metavar="SIM_COMMAND")
     q = sim.add_parser("snapshot", help="write what the wrist camera sees (RGB, depth) and an overview of the cell")
     q.add_argument("--scene", default="tabletop", help="tabletop, printer, or a scene file (default tabletop)")
-    q.add_argument("--objects", default="default", help="'default' (the six classes) or a directory of OBJ/STL meshes")
+    q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
     q.add_argument("--target", default=None, help="a class that must be in the scene")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--light", type=float, default=None, help="light level 0 to 1 (default: the scene's)")
     q.add_argument("--out", required=True, help="folder to write the images to")
     q.add_argument("--gui", action="store_true", help="also open pybullet's window (needs a display)")
     q.set_defaults(func=cmd_sim_snapshot)
+
+    p = sub.add_parser("bench", help="many seeded pick attempts in the simulated cell, with the thesis' tables")
+    p.add_argument("--tree", help="the tree to bench")
+    p.add_argument("--compare", nargs="+", metavar="TREE", help="several trees on the same seeds, side by side")
+    p.add_argument("--scene", default="tabletop", help="tabletop, printer, or a scene file")
+    p.add_argument("--objects", default="default", help="'default', 'random:N' (pybullet_data's random objects) or a directory of OBJ/STL meshes")
+    p.add_argument("--classes", default=None, help="comma-separated classes to pick (default: every class of the set)")
+    p.add_argument("--trials-per-object", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    p.add_argument("--max-time", type=float, default=120.0, help="simulated seconds per attempt before it is stopped")
+    p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("perf", help="benchmarks, each side by side with its baseline")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")

@@ -94,7 +94,7 @@ class ObjectSpec:
         import trimesh
 
         if self.mesh_path is not None:
-            mesh = trimesh.load(self.mesh_path, force="mesh")
+            mesh = recentred(trimesh.load(self.mesh_path, force="mesh"))
             mesh.apply_scale(self.scale)
             return mesh
         meshes = []
@@ -104,6 +104,13 @@ class ObjectSpec:
             else:
                 meshes.append(trimesh.creation.cylinder(radius=p.size[0], height=p.size[1], sections=24, transform=p.T_obj_piece))
         return trimesh.util.concatenate(meshes)
+
+
+def recentred(mesh):  # type: ignore[no-untyped-def]
+    """The mesh moved so that its lowest point is at z = 0 and its x-y centre at the origin (an object's frame)."""
+    lo, hi = mesh.bounds
+    mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    return mesh
 
 
 def _box(size: tuple[float, float, float], at: tuple[float, float, float], R: np.ndarray | None = None) -> Piece:
@@ -170,3 +177,26 @@ def mesh_objects(directory: str | Path, scale: float = 1.0, mass: float = 0.2) -
     if not files:
         raise FileNotFoundError(f"object directory '{directory}' has no .obj or .stl mesh")
     return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=mass) for p in files}
+
+
+def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
+    """``count`` of pybullet_data's random objects (``random_urdfs/NNN``), chosen by ``seed``, at the scale and mass of their URDFs."""
+    import re
+
+    import pybullet_data
+
+    root = Path(pybullet_data.getDataPath()) / "random_urdfs"
+    folders = sorted(p for p in root.iterdir() if p.is_dir() and (p / f"{p.name}.obj").is_file())
+    if not 1 <= count <= len(folders):
+        raise ValueError(f"random object count must be 1 to {len(folders)}, got {count}")
+    picks = np.random.default_rng([seed, 5]).choice(len(folders), size=count, replace=False)
+    out = {}
+    for i in sorted(picks):
+        folder = folders[i]
+        urdf = (folder / f"{folder.name}.urdf").read_text()
+        scale = re.search(r'scale="([0-9.eE+-]+)', urdf)
+        mass = re.search(r'<mass value="([0-9.eE+-]+)', urdf)
+        name = f"random_{folder.name}"
+        out[name] = ObjectSpec(name, mesh_path=folder / f"{folder.name}.obj", scale=float(scale.group(1)) if scale else 1.0,
+                               mass=float(mass.group(1)) if mass else 0.1)
+    return out

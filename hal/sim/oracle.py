@@ -41,9 +41,9 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
     """
     spec = next(o.spec for o in ground_truth.world.objects if o.name == name)
     T_obj = ground_truth.object_pose(name)
-    height = float(spec.to_trimesh().bounds[1][2])
     if style == "top" and spec.grasps:
         return np.stack([T_obj @ g.T_obj_grasp for g in spec.grasps]), np.array([g.width for g in spec.grasps])
+    height = float(spec.to_trimesh().bounds[1][2])
     z_grasp = float(spec.grasps[0].T_obj_grasp[2, 3]) if spec.grasps else min(max(0.5 * height, MIN_TCP_HEIGHT), height - 0.005)
     if style == "side":
         z_grasp = max(z_grasp, MIN_SIDE_HEIGHT)

@@ -23,6 +23,8 @@ Format::
       count: 4                      # objects on the surface (the target and distractors)
     observe: {eye: [0.52, 0.0, 0.58], target: [0.52, 0.0, 0.0]}   # where the camera looks from and at
     light: 1.0                      # 0 (dark) to 1 (full light)
+    success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`
+    interior: {lo: [0.55, -0.22, 0.06], hi: [0.97, 0.22, 0.54]}   # for `removed`: the box it must leave
 """
 
 from __future__ import annotations
@@ -90,6 +92,8 @@ class SceneSpec:
     observe_target: tuple[float, float, float]
     light: float
     file: str
+    success: str = "bin"
+    interior: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
 
 class _Reader:
@@ -171,7 +175,7 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     r = _Reader(file)
     if not isinstance(data, YMap):
         raise SceneError([Diagnostic(file, 1, 1, "", "a scene file is a mapping")])
-    r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light"))
+    r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light", "success", "interior"))
     name = r.get(data, "name", "", "str")
     description = r.get(data, "description", "", "str", "")
     furniture = []
@@ -219,7 +223,21 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     light = r.get(data, "light", "", "float", 1.0)
     if light is not None and not 0.0 <= light <= 1.0:
         r.error(data.value_marks["light"], "light", f"must be between 0 and 1, got {light}")
+    success = r.get(data, "success", "", "str", "bin")
+    interior = None
+    if success not in ("bin", "removed", None):
+        r.error(data.value_marks["success"], "success", f"must be 'bin' or 'removed', got {success!r}")
+    im = data.get("interior")
+    if isinstance(im, YMap):
+        r.check_keys(im, "interior", ("lo", "hi"))
+        lo3, hi3 = r.get(im, "lo", "interior", "vector", length=3), r.get(im, "hi", "interior", "vector", length=3)
+        interior = (lo3, hi3) if lo3 and hi3 else None
+    elif im is not None:
+        r.error(data.value_marks["interior"], "interior", "must be a mapping {lo, hi}")
+    if success == "removed" and interior is None and "interior" not in data:
+        r.error(data.mark, "interior", "success 'removed' needs 'interior: {lo: [x, y, z], hi: [x, y, z]}', the box the object must leave")
     if r.diags:
         raise SceneError(r.diags)
     assert placement is not None and eye is not None and target is not None
-    return SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file)
+    return SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file,
+                     success or "bin", interior)

@@ -25,7 +25,7 @@ import pybullet as p
 from bt_grasp.collision import Obstacle
 from bt_grasp.geometry import matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
 from bt_grasp.specs import D435, D435Spec
-from hal.sim.objects import ObjectSpec
+from hal.sim.objects import ObjectSpec, recentred
 from hal.sim.scene import SceneSpec
 from hal.sim.urdf import ARM_JOINTS, FINGER_JOINTS, robot_urdf
 
@@ -192,8 +192,7 @@ class SimWorld:
 
         mesh = trimesh.load(path, force="mesh")
         if recentre:
-            lo, hi = mesh.bounds
-            mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+            mesh = recentred(mesh)
         out = Path(self._tmp.name) / f"{name}.obj"
         mesh.export(out)
         return str(out)

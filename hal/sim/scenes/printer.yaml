@@ -28,3 +28,5 @@ observe:
   eye: [0.40, 0.0, 0.36]
   target: [0.74, 0.0, 0.12]
 light: 0.9
+success: removed
+interior: {lo: [0.55, -0.21, 0.06], hi: [0.96, 0.21, 0.52]}

@@ -21,3 +21,4 @@ observe:
   eye: [0.52, 0.0, 0.58]
   target: [0.52, 0.0, 0.0]
 light: 1.0
+success: bin

@@ -1,0 +1,219 @@
+"""One bench attempt: a pure function of (tree, scene, object set, seed, object, index), run in a worker.
+
+The attempt builds its own simulated cell (its own pybullet client), runs the
+tree to the end against the cell's simulated clock, and judges the outcome
+from the simulator's ground truth after the tree has finished, never from
+the tree's own status:
+
+* ``bin`` scenes (the table): success when the requested object lies in its
+  class' bin;
+* ``removed`` scenes (the printer): success when the requested object is
+  held by both fingers with its centre outside the scene's interior box.
+
+Picking another object instead is ``wrong_object``; a run that ends with
+``detection_miss`` is a recognition failure; grasp failures are the others
+where the object was found but not delivered.
+
+Time is counted as a real cell would spend it: sensing is the camera's
+frame period for every frame used; computation is the measured wall time of
+the behaviours' own code (the motion behaviours' planning included, rendering
+excluded); motion is the simulated duration of arm and gripper actions.
+Workers import the libraries once before their first attempt
+(:func:`warm_up`), so that no attempt's computation counts an import.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: Stages whose busy time is computation.
+COMPUTE_STAGES = ("detect", "generate", "filter", "collision", "ik", "plan")
+#: Stages whose simulated duration is motion.
+MOTION_STAGES = ("motion", "gripper")
+#: Error codes that mean the object was found but not delivered.
+GRASP_FAILURE_CODES = ("slip", "no_grasp", "all_in_collision", "no_ik_solution", "none")
+
+
+@dataclass(frozen=True)
+class AttemptSpec:
+    """Everything an attempt depends on.
+
+    Attributes:
+        tree: path of the tree file.
+        scene: packaged scene name or scene file.
+        objects: object set: ``default``, ``random:N`` (pybullet_data's random
+            objects) or a directory of meshes.
+        target: the class to pick.
+        index: the attempt's number for this object, from 0.
+        seed: the bench's seed.
+        max_time: simulated seconds before the attempt is stopped.
+        tick_rate: ticks per simulated second.
+    """
+
+    tree: str
+    scene: str
+    objects: str
+    target: str
+    index: int
+    seed: int
+    max_time: float = 120.0
+    tick_rate: float = 25.0
+
+    @property
+    def attempt_seed(self) -> int:
+        """The seed of this attempt's cell: the same for every tree, so trees compare on equal scenes."""
+        return zlib.crc32(f"{self.seed}/{self.scene}/{self.objects}/{self.target}/{self.index}".encode())
+
+
+@dataclass
+class AttemptResult:
+    """What one attempt did (one line of ``results.jsonl``)."""
+
+    tree: str
+    object: str
+    index: int
+    seed: int
+    outcome: str
+    error: str
+    node: str
+    message: str
+    ticks: int
+    sim_time: float
+    frames: int
+    sensing_s: float
+    computation_s: float
+    motion_s: float
+    stages: dict[str, float] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    @property
+    def attempt_s(self) -> float:
+        """The attempt's duration as a real cell would spend it: sensing + computation + motion."""
+        return self.sensing_s + self.computation_s + self.motion_s
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class _StageClock:
+    """Listens to a run's events: frames used, and the simulated time each motion-stage node spends running."""
+
+    def __init__(self, stage_of: dict[str, str]):
+        self.stage_of = stage_of
+        self.started: dict[str, float] = {}
+        self.motion: dict[str, float] = {}
+        self.frames: set[int] = set()
+
+    def __call__(self, event: dict[str, Any]) -> None:
+        if event["event"] != "tick":
+            return
+        t = event["time"]
+        for path, status, _ in event["status"]:
+            stage = self.stage_of.get(path, "")
+            if stage not in MOTION_STAGES:
+                continue
+            if status == "RUNNING":
+                self.started.setdefault(path, t)
+            elif path in self.started:
+                self.motion[stage] = self.motion.get(stage, 0.0) + t - self.started.pop(path)
+        for _, value in event["writes"]:
+            if isinstance(value, dict) and value.get("type") == "RGBDFrame":
+                self.frames.add(int(value["index"]))
+
+
+def _held(truth: Any, name: str) -> bool:
+    return bool(truth.in_contact_with_fingers(name))
+
+
+def judge(cell: Any, target: str, error: str) -> str:
+    """The outcome of an attempt from the ground truth: success, wrong_object, recognition_failure, grasp_failure, or the error code."""
+    truth = cell.ground_truth
+    names = truth.object_names()
+    target_name = next(n for n in names if truth.object_class(n) == target)
+    others = [n for n in names if n != target_name]
+    scene = cell.scene
+    if scene.success == "removed":
+        lo, hi = scene.interior
+
+        def delivered(n: str) -> bool:
+            c = truth.object_pose(n)[:3, 3]
+            return _held(truth, n) and not all(lo[k] <= c[k] <= hi[k] for k in range(3))
+    else:
+
+        def delivered(n: str) -> bool:
+            cls = truth.object_class(n)
+            return truth.in_bin(n, cls) or any(truth.in_bin(n, b) for b in cell.bins) or _held(truth, n)
+
+    if scene.success == "removed" and delivered(target_name) or scene.success != "removed" and truth.in_bin(target_name, target):
+        return "success"
+    if any(delivered(n) for n in others):
+        return "wrong_object"
+    if error == "detection_miss":
+        return "recognition_failure"
+    if error in GRASP_FAILURE_CODES:
+        return "grasp_failure"
+    return error
+
+
+def _object_set(spec: str, seed: int) -> Any:
+    from hal.sim.objects import default_objects, mesh_objects, random_objects
+
+    if spec == "default":
+        return default_objects()
+    if spec.startswith("random:"):
+        return random_objects(int(spec.split(":", 1)[1]), seed)
+    return mesh_objects(spec)
+
+
+def warm_up() -> None:
+    """Import what attempts use (scipy, trimesh, the compiled collision kernel), once per worker process."""
+    import numpy as np
+    import scipy.interpolate  # noqa: F401  (Cartesian time parameterisation)
+    import scipy.spatial  # noqa: F401
+    import trimesh  # noqa: F401
+
+    from bt_grasp.collision import check_grasps, robotiq_2f140
+
+    check_grasps(np.eye(4)[None], np.zeros((1, 3)), robotiq_2f140(0.1))
+
+
+def run_attempt(spec: AttemptSpec) -> AttemptResult:
+    """Run one attempt in this process and judge it (the function the bench's workers call)."""
+    from behaviours import default_registry
+    from bt_grasp.tree import Runner, load_tree
+    from hal.sim.cell import make_sim_cell
+
+    start = time.perf_counter()
+    registry = default_registry()
+    tree = load_tree(spec.tree, registry, blackboard={"target": spec.target})
+    stage_of = {n.path: getattr(registry.get(n.type).cls, "stage", "") for n in tree.nodes if n.kind == "behaviour"}
+    cell = make_sim_cell(spec.scene, _object_set(spec.objects, spec.seed), target=spec.target, seed=spec.attempt_seed)
+    clock = _StageClock(stage_of)
+    try:
+        result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=spec.attempt_seed,
+                        listeners=[clock], setup_kwargs={"cell": cell}).run()
+        outcome = judge(cell, spec.target, result.error.value)
+    finally:
+        cell.close()
+    stages: dict[str, float] = {}
+    for path, stats in result.stats.items():
+        stage = stage_of.get(path, "")
+        if stage in MOTION_STAGES:
+            stage = "plan"  # a motion behaviour's own time is planning (IK, ruckig, collision checks); its motion is simulated
+        if stage in COMPUTE_STAGES:
+            stages[stage] = stages.get(stage, 0.0) + stats.busy_s
+    fps = 30.0
+    stages["observe"] = len(clock.frames) / fps
+    stages.update(clock.motion)
+    return AttemptResult(
+        tree=Path(spec.tree).stem, object=spec.target, index=spec.index, seed=spec.attempt_seed, outcome=outcome,
+        error=result.error.value, node=result.node, message=result.message, ticks=result.ticks, sim_time=round(result.time, 6),
+        frames=len(clock.frames), sensing_s=round(stages["observe"], 6),
+        computation_s=round(sum(v for k, v in stages.items() if k in COMPUTE_STAGES), 6),
+        motion_s=round(sum(v for k, v in stages.items() if k in MOTION_STAGES), 6),
+        stages={k: round(v, 6) for k, v in sorted(stages.items())}, wall_s=round(time.perf_counter() - start, 3),
+    )

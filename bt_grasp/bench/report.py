@@ -1,0 +1,170 @@
+"""The bench's report: the thesis' tables from the attempts' records, as a dict, markdown, and plots.
+
+* per object (Table 3.4's form): attempts, successes, grasp failures,
+  recognition failures, wrong objects, and other failures by error code;
+* overall success with a 95% Wilson interval, and MPPH (mean picks per hour
+  = success rate x attempts per hour) with the split of an attempt's time
+  into sensing, computation and motion (Table 3.5's form);
+* time per stage: median and 95th percentile;
+* with several trees, one side-by-side table (Table 4.1's form).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.bench.attempt import COMPUTE_STAGES, MOTION_STAGES
+
+STAGE_ORDER = ("observe", "detect", "generate", "filter", "collision", "ik", "plan", "motion", "gripper")
+KNOWN_OUTCOMES = ("success", "grasp_failure", "recognition_failure", "wrong_object")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a success proportion (0, 0 for n = 0)."""
+    if n == 0:
+        return 0.0, 0.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    objects = sorted({r["object"] for r in records})
+    per_object = {}
+    for obj in objects:
+        rs = [r for r in records if r["object"] == obj]
+        outcomes = Counter(r["outcome"] for r in rs)
+        per_object[obj] = {
+            "attempts": len(rs),
+            "success": outcomes["success"],
+            "grasp_failure": outcomes["grasp_failure"],
+            "recognition_failure": outcomes["recognition_failure"],
+            "wrong_object": outcomes["wrong_object"],
+            "other": {k: v for k, v in sorted(outcomes.items()) if k not in KNOWN_OUTCOMES},
+        }
+    n = len(records)
+    successes = sum(1 for r in records if r["outcome"] == "success")
+    lo, hi = wilson_interval(successes, n)
+    sensing = float(np.mean([r["sensing_s"] for r in records])) if n else 0.0
+    computation = float(np.mean([r["computation_s"] for r in records])) if n else 0.0
+    motion = float(np.mean([r["motion_s"] for r in records])) if n else 0.0
+    attempt = sensing + computation + motion
+    rate = successes / n if n else 0.0
+    stages = {}
+    for stage in STAGE_ORDER:
+        values = [r["stages"].get(stage, 0.0) for r in records if stage in r["stages"]]
+        if values:
+            stages[stage] = {"median_s": float(np.median(values)), "p95_s": float(np.percentile(values, 95))}
+    computation_per_attempt = [r["computation_s"] for r in records]
+    return {
+        "attempts": n,
+        "successes": successes,
+        "success_rate": rate,
+        "success_ci95": [lo, hi],
+        "mpph": rate * 3600.0 / attempt if attempt > 0 else 0.0,
+        "attempt_time_s": {"sensing": sensing, "computation": computation, "motion": motion, "total": attempt},
+        "median_computation_s": float(np.median(computation_per_attempt)) if n else 0.0,
+        "stages": stages,
+        "per_object": per_object,
+    }
+
+
+def build_report(records: Sequence[dict[str, Any]], settings: dict[str, Any]) -> dict[str, Any]:
+    """The report of a bench: one section per tree, in the order of ``settings['trees']``."""
+    trees = [Path(t).stem for t in settings["trees"]]
+    return {"settings": settings, "trees": {t: _tree_report([r for r in records if r["tree"] == t]) for t in trees}}
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}%"
+
+
+def to_markdown(report: dict[str, Any]) -> str:
+    """The report as markdown tables."""
+    s = report["settings"]
+    lines = [f"# bt-grasp bench: {s['scene']}, objects {s['objects']}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
+    for tree, r in report["trees"].items():
+        lo, hi = r["success_ci95"]
+        t = r["attempt_time_s"]
+        lines += [
+            f"## {tree}", "",
+            f"Success {r['successes']}/{r['attempts']} = {_pct(r['success_rate'])} (95% CI {_pct(lo)} to {_pct(hi)}); "
+            f"MPPH {r['mpph']:.0f}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms", "",
+            "| object | attempts | success | grasp failure | recognition failure | wrong object | other |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for obj, o in r["per_object"].items():
+            other = ", ".join(f"{k} {v}" for k, v in o["other"].items()) or "-"
+            lines.append(f"| {obj} | {o['attempts']} | {o['success']} | {o['grasp_failure']} | {o['recognition_failure']} | {o['wrong_object']} | {other} |")
+        lines += [
+            "", "| time per attempt | sensing | computation | motion | total |", "|---|---|---|---|---|",
+            f"| mean, s | {t['sensing']:.3f} | {t['computation']:.3f} | {t['motion']:.3f} | {t['total']:.3f} |",
+            "", "| stage | median, ms | 95th percentile, ms |", "|---|---|---|",
+        ]
+        for stage, v in r["stages"].items():
+            kind = "sim" if stage in MOTION_STAGES else "frames" if stage == "observe" else "wall" if stage in COMPUTE_STAGES else ""
+            lines.append(f"| {stage} ({kind}) | {1000 * v['median_s']:.1f} | {1000 * v['p95_s']:.1f} |")
+        lines.append("")
+    if len(report["trees"]) > 1:
+        lines += ["## Comparison", "", "| tree | success | 95% CI | MPPH | median computation, ms |", "|---|---|---|---|---|"]
+        for tree, r in report["trees"].items():
+            lo, hi = r["success_ci95"]
+            lines.append(f"| {tree} | {_pct(r['success_rate'])} | {_pct(lo)} to {_pct(hi)} | {r['mpph']:.0f} | {1000 * r['median_computation_s']:.1f} |")
+        objects = sorted({o for r in report["trees"].values() for o in r["per_object"]})
+        lines += ["", "| object | " + " | ".join(report["trees"]) + " |", "|---|" + "---|" * len(report["trees"])]
+        for obj in objects:
+            cells = []
+            for r in report["trees"].values():
+                o = r["per_object"].get(obj)
+                cells.append(f"{o['success']}/{o['attempts']}" if o else "-")
+            lines.append(f"| {obj} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: Path) -> list[Path]:
+    """``cumulative_successes.png`` (per object, against attempt number) and ``stage_times.png``; their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for tree in report["trees"]:
+        rs = [r for r in records if r["tree"] == tree]
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for obj in sorted({r["object"] for r in rs}):
+            ordered = sorted((r for r in rs if r["object"] == obj), key=lambda r: r["index"])
+            ax.step(range(1, len(ordered) + 1), np.cumsum([r["outcome"] == "success" for r in ordered]), where="post", label=obj)
+        ax.set_xlabel("attempt")
+        ax.set_ylabel("cumulative successes")
+        ax.set_title(f"{tree}: successes per object")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+        path = out / f"cumulative_successes_{tree}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+        stages = report["trees"][tree]["stages"]
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        names = list(stages)
+        ax.bar(names, [1000 * stages[n]["median_s"] for n in names], label="median")
+        ax.scatter(names, [1000 * stages[n]["p95_s"] for n in names], color="black", marker="_", s=200, label="95th percentile", zorder=3)
+        ax.set_ylabel("ms per attempt")
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_title(f"{tree}: time per stage (motion: simulated; computation: wall)")
+        ax.legend(fontsize=7)
+        path = out / f"stage_times_{tree}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
