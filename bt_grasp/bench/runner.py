@@ -119,7 +119,10 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     if limit is not None:
         todo = todo[:limit]
     progress = Progress(len(settings.specs()), len(done), sum(r["outcome"] == "success" for r in records), stream)
+    torn = results_path.is_file() and results_path.stat().st_size > 0 and not results_path.read_bytes().endswith(b"\n")
     with results_path.open("a", encoding="utf-8") as sink:
+        if torn:
+            sink.write("\n")  # end the line a killed run was writing, so the next record starts cleanly
 
         def record(result: Any) -> None:
             row = result.to_dict()

@@ -1,0 +1,91 @@
+"""The bench: a small real bench in the simulated cell, resuming after a kill, and the report's arithmetic."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import pytest
+
+from bt_grasp.bench import AttemptResult, BenchSettings, build_report, read_results, run_bench, to_markdown, wilson_interval
+from conftest import REPO
+
+ORACLE = str(REPO / "trees" / "oracle_tabletop.yaml")
+DETERMINISTIC = ("tree", "object", "index", "seed", "outcome", "error", "node", "message", "ticks", "sim_time", "frames", "sensing_s", "motion_s")
+
+
+def small(**kwargs) -> BenchSettings:
+    return BenchSettings((ORACLE,), "tabletop", "default", ("vase", "part_3"), 2, 7, **kwargs)
+
+
+def test_a_small_bench_on_two_workers_reports_what_its_records_say(tmp_path):
+    report = run_bench(small(), tmp_path, workers=2)
+    records = read_results(tmp_path / "results.jsonl")
+    assert len(records) == 4 and {(r["object"], r["index"]) for r in records} == {(o, i) for o in ("vase", "part_3") for i in (0, 1)}
+    r = report["trees"]["oracle_tabletop"]
+    outcomes = Counter(rec["outcome"] for rec in records)
+    assert r["attempts"] == 4 and r["successes"] == outcomes["success"] >= 3
+    for obj in ("vase", "part_3"):
+        rows = [rec for rec in records if rec["object"] == obj]
+        assert r["per_object"][obj]["attempts"] == 2
+        assert r["per_object"][obj]["success"] == sum(rec["outcome"] == "success" for rec in rows)
+    mean_total = sum(rec["sensing_s"] + rec["computation_s"] + rec["motion_s"] for rec in records) / 4
+    assert r["attempt_time_s"]["total"] == pytest.approx(mean_total)
+    assert r["mpph"] == pytest.approx(r["success_rate"] * 3600 / mean_total)
+    assert all(rec["frames"] >= 1 and rec["sensing_s"] == pytest.approx(rec["frames"] / 30, abs=1e-5) for rec in records)
+    assert all(rec["motion_s"] > 2.0 and 0 < rec["computation_s"] < rec["wall_s"] for rec in records)
+    assert (tmp_path / "report.md").read_text().startswith("# bt-grasp bench: tabletop")
+    assert json.loads((tmp_path / "report.json").read_text())["trees"]["oracle_tabletop"]["attempts"] == 4
+    assert {p.name for p in tmp_path.glob("*.png")} == {"cumulative_successes_oracle_tabletop.png", "stage_times_oracle_tabletop.png"}
+
+
+def test_a_killed_bench_resumes_to_the_same_report(tmp_path):
+    whole = run_bench(small(), tmp_path / "whole", workers=1)
+    partial = tmp_path / "partial"
+    run_bench(small(), partial, workers=1, limit=1)  # "killed" after one attempt
+    with (partial / "results.jsonl").open("a") as fh:
+        fh.write('{"tree": "oracle_tabl')  # and the line being written when it died is torn
+    resumed = run_bench(small(), partial, workers=1)
+    a = {(r["object"], r["index"]): {k: r[k] for k in DETERMINISTIC} for r in read_results(tmp_path / "whole" / "results.jsonl")}
+    b = {(r["object"], r["index"]): {k: r[k] for k in DETERMINISTIC} for r in read_results(partial / "results.jsonl")}
+    assert a == b
+    for key in ("attempts", "successes", "success_rate", "success_ci95", "per_object"):
+        assert resumed["trees"]["oracle_tabletop"][key] == whole["trees"]["oracle_tabletop"][key]
+    for key in ("sensing", "motion"):
+        assert resumed["trees"]["oracle_tabletop"]["attempt_time_s"][key] == pytest.approx(whole["trees"]["oracle_tabletop"]["attempt_time_s"][key])
+    with pytest.raises(ValueError, match="other settings"):
+        run_bench(small(max_time=30.0), partial, workers=1)
+
+
+def test_wilson_interval_matches_known_values():
+    assert wilson_interval(0, 0) == (0.0, 0.0)
+    lo, hi = wilson_interval(68, 100)
+    assert lo == pytest.approx(0.5833, abs=1e-3) and hi == pytest.approx(0.7628, abs=1e-3)
+    lo, hi = wilson_interval(20, 20)
+    assert hi == 1.0 and lo == pytest.approx(0.8389, abs=1e-3)
+
+
+def _record(tree, obj, index, outcome, error="none", computation=0.05, motion=6.0, frames=2):
+    return AttemptResult(tree, obj, index, index, outcome, error, "", "", 100, motion + 1, frames, frames / 30, computation, motion,
+                         {"observe": frames / 30, "ik": computation, "motion": motion}).to_dict()
+
+
+def test_report_tables_and_comparison():
+    records = [
+        _record("a", "vase", 0, "success"), _record("a", "vase", 1, "grasp_failure", "slip"),
+        _record("a", "nozzle", 0, "recognition_failure", "detection_miss"), _record("a", "nozzle", 1, "motion_aborted", "motion_aborted"),
+        _record("b", "vase", 0, "success"), _record("b", "vase", 1, "success"),
+        _record("b", "nozzle", 0, "wrong_object"), _record("b", "nozzle", 1, "success"),
+    ]
+    settings = {"trees": ["trees/a.yaml", "trees/b.yaml"], "scene": "tabletop", "objects": "default", "trials_per_object": 2, "seed": 0}
+    report = build_report(records, settings)
+    a, b = report["trees"]["a"], report["trees"]["b"]
+    assert a["per_object"]["vase"] == {"attempts": 2, "success": 1, "grasp_failure": 1, "recognition_failure": 0, "wrong_object": 0, "other": {}}
+    assert a["per_object"]["nozzle"]["other"] == {"motion_aborted": 1}
+    assert b["success_rate"] == 0.75 and b["per_object"]["nozzle"]["wrong_object"] == 1
+    per_attempt = 2 / 30 + 0.05 + 6.0
+    assert b["mpph"] == pytest.approx(0.75 * 3600 / per_attempt)
+    assert b["stages"]["ik"]["median_s"] == pytest.approx(0.05)
+    text = to_markdown(report)
+    assert "| vase | 2 | 1 | 1 | 0 | 0 | - |" in text and "| nozzle | 2 | 0 | 0 | 1 | 0 | motion_aborted 1 |" in text
+    assert "## Comparison" in text and "| b | 75.0% |" in text and "| vase | 1/2 | 2/2 |" in text
