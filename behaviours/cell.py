@@ -45,6 +45,12 @@ class CellLeaf(Leaf):
             raise RuntimeError(f"behaviour '{self.path}' ({type(self).__name__}) needs a cell: run the tree with a simulated or real cell")
 
 
+def arm_checker(cell: Any) -> ArmCollisionChecker | None:
+    """The arm and the fully open gripper against the cell's known obstacles (None when it knows none)."""
+    obstacles = getattr(cell, "obstacles", [])
+    return ArmCollisionChecker(obstacles, cell.kinematics, robotiq_2f140(ROBOTIQ_2F140.stroke)) if obstacles else None
+
+
 class Observe(CellLeaf):
     """Take the camera's latest aligned RGB-D frame."""
 
@@ -78,8 +84,7 @@ class MotionLeaf(CellLeaf):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        obstacles = getattr(self.cell, "obstacles", [])
-        self._checker = ArmCollisionChecker(obstacles, self.cell.kinematics, robotiq_2f140(ROBOTIQ_2F140.stroke)) if obstacles else None
+        self._checker = arm_checker(self.cell)
 
     def plan(self) -> JointTrajectory:
         """The trajectory to execute, from the arm's current joints."""
@@ -250,12 +255,34 @@ class VerifyHold(CellLeaf):
 
 
 class SelectReachable(CellLeaf):
-    """Keep the grasps whose grasp and pre-grasp poses the arm reaches; choose the best of them."""
+    """Choose the best grasp whose grasp and pre-grasp the arm reaches, and whose approach clears the cell's obstacles.
 
-    params = (Param("pregrasp_distance", float, 0.12, "how far the pre-grasp backs off along the approach, metres", minimum=0.0),)
+    The approach is checked at the pre-grasp, the grasp and points between
+    (the arm's links and the open gripper against the known static geometry).
+    """
+
+    params = (
+        Param("pregrasp_distance", float, 0.12, "how far the pre-grasp backs off along the approach, metres", minimum=0.0),
+        Param("approach_checks", int, 4, "poses checked along the approach for collisions (0: none)", minimum=0),
+    )
     reads = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
     writes = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"),)
     stage = "ik"
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self._checker = arm_checker(self.cell)
+
+    def _approach_clear(self, T_grasp: np.ndarray, q_grasp: np.ndarray, d: float) -> bool:
+        if self._checker is None or self.param["approach_checks"] == 0:
+            return True
+        kin = self.cell.kinematics
+        for s in np.linspace(0.0, 1.0, self.param["approach_checks"] + 1):
+            T = T_grasp @ pose(t=(0.0, 0.0, -d * s))
+            q = kin.ik(T, q_ref=q_grasp).best()[0]
+            if np.isnan(q).any() or self._checker.collisions(q):
+                return False
+        return True
 
     def update(self) -> Status:
         grasps = self.read("grasps")
@@ -263,16 +290,17 @@ class SelectReachable(CellLeaf):
             return self.fail(ErrorCode.NO_GRASP, "no grasp to choose from")
         kin, q = self.cell.kinematics, self.cell.arm.joint_positions()
         d = self.param["pregrasp_distance"]
-        back = pose(t=(0.0, 0.0, -d))
         at_grasp = kin.ik(grasps.poses, q_ref=q)
-        at_pregrasp = kin.ik(grasps.poses @ back, q_ref=q)
+        at_pregrasp = kin.ik(grasps.poses @ pose(t=(0.0, 0.0, -d)), q_ref=q)
         reachable = at_grasp.reachable & at_pregrasp.reachable
         if not reachable.any():
             return self.fail(ErrorCode.NO_IK_SOLUTION, f"none of {len(grasps)} grasps is reachable")
-        i = int(np.argmax(reachable))
-        self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), at_pregrasp.best()[i], at_grasp.best()[i], d))
-        self.feedback_message = f"grasp {i + 1} of {len(grasps)} ({int(reachable.sum())} reachable)"
-        return Status.SUCCESS
+        for i in np.flatnonzero(reachable):
+            if self._approach_clear(grasps.poses[i], at_grasp.best()[i], d):
+                self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), at_pregrasp.best()[i], at_grasp.best()[i], d))
+                self.feedback_message = f"grasp {i + 1} of {len(grasps)} ({int(reachable.sum())} reachable)"
+                return Status.SUCCESS
+        return self.fail(ErrorCode.ALL_IN_COLLISION, f"every reachable grasp ({int(reachable.sum())} of {len(grasps)}) hits the cell on its approach")
 
 
 CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, Grip, VerifyHold, SelectReachable)

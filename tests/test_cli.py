@@ -111,3 +111,20 @@ def test_sim_snapshot_writes_the_images(tmp_path, capsys):
     assert "scene printer, seed 3: vase" in capsys.readouterr().out
     assert main(["sim", "snapshot", "--scene", "nowhere", "--out", str(tmp_path)]) == 2
     assert main(["sim", "snapshot", "--objects", str(tmp_path / "none"), "--out", str(tmp_path)]) == 2
+
+
+def test_bench_refuses_bad_input(tmp_path, capsys, write_tree):
+    bad = write_tree("root:\n  behaviour: Nope\n")
+    assert main(["bench", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--tree", str(bad), "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--tree", EXAMPLE, "--scene", "nowhere", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--tree", EXAMPLE, "--classes", "teapot", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--tree", EXAMPLE, "--objects", "random:0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "bench needs --tree" in err and "unknown behaviour 'Nope'" in err and "unknown class(es) teapot" in err
+
+
+def test_run_in_the_simulated_cell(capsys):
+    code = main(["run", str(REPO / "trees" / "oracle_tabletop.yaml"), "--scene", "tabletop", "--target", "nozzle", "--seed", "1", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0 and out.startswith("result: SUCCESS")

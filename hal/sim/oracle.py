@@ -60,9 +60,11 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
         candidates = [(closing, approach)]
     else:
         candidates = []
-        for yaw in (0.0, 0.3, -0.3):
-            approach = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-            candidates.append((np.cross([0.0, 0.0, 1.0], approach), approach))
+        for pitch in (0.0, 0.35):  # level, then tilted down so that the wrist rises behind the gripper
+            for yaw in (0.0, 0.3, -0.3):
+                approach = np.array([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), -np.sin(pitch)])
+                closing = np.cross([0.0, 0.0, 1.0], approach)
+                candidates.append((closing / np.linalg.norm(closing), approach))
     for closing, approach in candidates:
         R = np.column_stack([closing, np.cross(approach, closing), approach])
         along = (points - centre) @ closing
