@@ -20,12 +20,16 @@ MIN_TCP_HEIGHT = ROBOTIQ_2F140.pad_length / 2 + 0.003
 MIN_SIDE_HEIGHT = ROBOTIQ_2F140.body_depth / 2 + 0.006
 
 
-def _section(ground_truth: GroundTruth, name: str, z_obj: float) -> np.ndarray:
-    """(K, 3) base-frame points of the object's surface cut by the horizontal plane at height ``z_obj`` of its frame."""
+def _world_mesh(ground_truth: GroundTruth, name: str):  # type: ignore[no-untyped-def]
+    """The object's surface in the base frame, as it lies now (it may have tipped over)."""
     spec = next(o.spec for o in ground_truth.world.objects if o.name == name)
     mesh = spec.to_trimesh()
     mesh.apply_transform(ground_truth.object_pose(name))
-    z = ground_truth.object_pose(name)[2, 3] + z_obj
+    return mesh
+
+
+def _section(mesh, z: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """(K, 3) points where the horizontal plane at height ``z`` (base frame) cuts the surface."""
     path = mesh.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0])
     return np.zeros((0, 3)) if path is None else np.asarray(path.vertices)
 
@@ -41,13 +45,16 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
     """
     spec = next(o.spec for o in ground_truth.world.objects if o.name == name)
     T_obj = ground_truth.object_pose(name)
-    if style == "top" and spec.grasps:
+    upright = T_obj[2, 2] > 0.99
+    if style == "top" and spec.grasps and upright:
         return np.stack([T_obj @ g.T_obj_grasp for g in spec.grasps]), np.array([g.width for g in spec.grasps])
-    height = float(spec.to_trimesh().bounds[1][2])
-    z_grasp = float(spec.grasps[0].T_obj_grasp[2, 3]) if spec.grasps else min(max(0.5 * height, MIN_TCP_HEIGHT), height - 0.005)
+    mesh = _world_mesh(ground_truth, name)
+    base, top = float(mesh.bounds[0][2]), float(mesh.bounds[1][2])
+    height = top - base
+    z_grasp = float(spec.grasps[0].T_obj_grasp[2, 3]) if spec.grasps and upright else min(max(0.5 * height, MIN_TCP_HEIGHT), height - 0.005)
     if style == "side":
         z_grasp = max(z_grasp, MIN_SIDE_HEIGHT)
-    points = _section(ground_truth, name, min(z_grasp, height - 0.002))
+    points = _section(mesh, base + min(z_grasp, height - 0.002))
     if len(points) < 3:
         return np.zeros((0, 4, 4)), np.zeros(0)
     centre = points.mean(axis=0)
@@ -70,7 +77,7 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
         along = (points - centre) @ closing
         width = float(along.max() - along.min())
         middle = centre + closing * (along.max() + along.min()) / 2
-        middle[2] = max(middle[2], T_obj[2, 3] + MIN_TCP_HEIGHT) if style == "top" else middle[2]
+        middle[2] = max(middle[2], base + MIN_TCP_HEIGHT) if style == "top" else middle[2]
         poses.append(pose(R, middle))
         widths.append(width)
     return np.stack(poses), np.array(widths)

@@ -118,6 +118,7 @@ class SimWorld:
         if unknown:
             raise KeyError(f"unknown object class(es) {', '.join(unknown)}; known: {', '.join(available)}")
         self._place(list(classes), objects, random_colours)
+        self._assign_bins(list(objects))
 
     # ----------------------------------------------------------- building
     def _static_box(self, size: Sequence[float], at: Sequence[float], rgba: Sequence[float]) -> int:
@@ -150,6 +151,13 @@ class SimWorld:
         ):
             self.furniture[f"bin/{cls}/{name}"] = self._static_box(size, centre, grey)
         self.bins[cls] = pose(t=(x, y, h + 0.12))
+
+    def _assign_bins(self, classes: list[str]) -> None:
+        """Give every class of the object set a bin: its own where the scene names it, else the scene's unclaimed bins in order."""
+        free = [c for c in self.bins if c not in classes and c != "any"]
+        for cls in classes:
+            if cls not in self.bins and free:
+                self.bins[cls] = self.bins[free.pop(0)]
 
     def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> tuple[int, list[float]]:
         c = self.client
