@@ -1,0 +1,168 @@
+"""Planar (4-DoF) grasps from depth images: GG-CNN's pre- and post-processing, and grasps in the base frame.
+
+Image conventions: pixel ``(row, col)`` = ``(v, u)``, u to the right, v down,
+as the camera's x and y.  A planar grasp in the image has a centre, an angle
+``theta`` in (-pi/2, pi/2] of its closing direction ``(cos theta, -sin theta)``
+in (u, v) (counter-clockwise as the image is displayed), and a width in
+pixels.  GG-CNN's maps are the grasp quality, ``cos 2 theta``, ``sin 2
+theta`` (the gripper is symmetric) and the width divided by
+:data:`WIDTH_SCALE_PX`.
+
+Pre-processing (as the thesis describes it): a ``WINDOW`` x ``WINDOW`` crop,
+invalid depth filled from the nearest valid pixel, the mean subtracted and
+the result clipped to [-1, 1].  Post-processing: Gaussian smoothing of the
+quality map (and lighter smoothing of angle and width), then the top k
+local maxima, each turned into a top-down grasp in the base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from bt_grasp.geometry import pose
+from bt_grasp.grasping.grasp_set import GraspSet
+
+#: GG-CNN's input size, pixels.
+WINDOW = 300
+#: Width maps are stored as width / WIDTH_SCALE_PX (the published range is 0-150 px).
+WIDTH_SCALE_PX = 150.0
+
+
+@dataclass(frozen=True)
+class CropWindow:
+    """A square region of a full image: rows ``top`` to ``top + size``, columns ``left`` to ``left + size``."""
+
+    top: int
+    left: int
+    size: int = WINDOW
+
+    def contains(self, row: float, col: float, margin: int = 0) -> bool:
+        return self.top + margin <= row < self.top + self.size - margin and self.left + margin <= col < self.left + self.size - margin
+
+    def crop(self, image: np.ndarray) -> np.ndarray:
+        return image[self.top:self.top + self.size, self.left:self.left + self.size]
+
+
+def crop_window(shape: tuple[int, ...], centre_row: float, centre_col: float, size: int = WINDOW) -> CropWindow:
+    """The ``size`` window centred as near (row, col) as the image (H, W, ...) allows.
+
+    Raises:
+        ValueError: the image is smaller than the window.
+    """
+    h, w = shape[:2]
+    if h < size or w < size:
+        raise ValueError(f"image of {h}x{w} pixels is smaller than the {size}x{size} window")
+    top = int(round(min(max(centre_row - size / 2, 0), h - size)))
+    left = int(round(min(max(centre_col - size / 2, 0), w - size)))
+    return CropWindow(top, left, size)
+
+
+def inpaint_depth(depth: np.ndarray) -> np.ndarray:
+    """Depth (H, W) with every invalid pixel (0 or non-finite) set to the nearest valid pixel's depth.
+
+    Raises:
+        ValueError: no pixel is valid (a depth image full of holes).
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    invalid = ~np.isfinite(depth) | (depth <= 0)
+    if invalid.all():
+        raise ValueError(f"depth image of {depth.shape[0]}x{depth.shape[1]} pixels has no valid pixel")
+    if not invalid.any():
+        return depth.copy()
+    _, (rows, cols) = ndimage.distance_transform_edt(invalid, return_indices=True)
+    return depth[rows, cols]
+
+
+def normalise_depth(depth: np.ndarray) -> np.ndarray:
+    """GG-CNN's input normalisation: the mean subtracted, clipped to [-1, 1] (float32)."""
+    return np.clip(depth - depth.mean(), -1.0, 1.0).astype(np.float32)
+
+
+def selective_depth(depth: np.ndarray, empty_depth: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """The live depth inside ``keep`` (the requested object's mask or box), the empty workspace's (I_0) elsewhere.
+
+    GG-CNN then sees only the requested object on an empty table, so it
+    cannot propose a grasp on another object.  Pixels of I_0 that are
+    invalid take the live depth (a hole in I_0 must not become a pit).
+    """
+    keep = np.asarray(keep, dtype=bool)
+    if depth.shape != empty_depth.shape or keep.shape != depth.shape:
+        raise ValueError(f"depth {depth.shape}, empty workspace {empty_depth.shape} and mask {keep.shape} must have one shape")
+    out = np.where(keep, depth, empty_depth)
+    holes = ~keep & (empty_depth <= 0)
+    out[holes] = depth[holes]
+    return out.astype(np.float32)
+
+
+def postprocess(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray, sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed quality, angle (radians) and width (pixels) maps from GG-CNN's raw outputs (each (S, S))."""
+    q = ndimage.gaussian_filter(np.asarray(quality, dtype=np.float32), sigma)
+    angle = ndimage.gaussian_filter(np.arctan2(sin2, cos2) / 2.0, 1.0)
+    w = ndimage.gaussian_filter(np.asarray(width, dtype=np.float32) * WIDTH_SCALE_PX, 1.0)
+    return q, angle, w
+
+
+def local_maxima(quality: np.ndarray, k: int, min_distance: int = 8, threshold: float = 0.1) -> np.ndarray:
+    """(n, 2) ``(row, col)`` of up to ``k`` local maxima of the quality map above ``threshold``, best first."""
+    peaks = (quality == ndimage.maximum_filter(quality, size=2 * min_distance + 1)) & (quality > threshold)
+    rows, cols = np.nonzero(peaks)
+    order = np.argsort(-quality[rows, cols], kind="stable")[:k]
+    return np.column_stack([rows[order], cols[order]])
+
+
+def planar_grasps(
+    peaks: np.ndarray,
+    quality: np.ndarray,
+    angle: np.ndarray,
+    width_px: np.ndarray,
+    crop_depth: np.ndarray,
+    window: CropWindow,
+    K: np.ndarray,
+    T_base_cam: np.ndarray,
+    surface_z: float,
+    depth_offset: float = 0.02,
+    min_tcp_height: float = 0.0355,
+) -> GraspSet:
+    """Top-down grasps in the base frame from image peaks.
+
+    Args:
+        peaks: (n, 2) rows and columns in the crop.
+        quality, angle, width_px: the post-processed maps of the crop.
+        crop_depth: the crop's (inpainted) depth, metres.
+        window: where the crop is in the full image.
+        K: (3, 3) camera matrix of the full image.
+        T_base_cam: (4, 4) camera pose at capture time.
+        surface_z: height of the surface the objects stand on, base frame, metres.
+        depth_offset: how far below the grasped surface point the TCP goes, metres.
+        min_tcp_height: the least TCP height above the surface (fingertips clear it), metres.
+
+    Returns:
+        One grasp per peak (approach straight down, closing along the image
+        angle projected onto the table), width in metres, score the quality.
+    """
+    poses, widths, scores = [], [], []
+    R_base_cam = T_base_cam[:3, :3]
+    for row, col in np.asarray(peaks, dtype=int):
+        z = float(crop_depth[row, col])
+        u, v = col + window.left, row + window.top
+        point = T_base_cam @ np.array([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z, 1.0])
+        theta = float(angle[row, col])
+        closing = R_base_cam @ np.array([np.cos(theta), -np.sin(theta), 0.0])
+        closing[2] = 0.0
+        norm = np.linalg.norm(closing)
+        if norm < 1e-6:
+            continue
+        closing /= norm
+        approach = np.array([0.0, 0.0, -1.0])
+        R = np.column_stack([closing, np.cross(approach, closing), approach])
+        tcp = point[:3].copy()
+        tcp[2] = max(tcp[2] - depth_offset, surface_z + min_tcp_height)
+        poses.append(pose(R, tcp))
+        widths.append(float(width_px[row, col]) * z / K[0, 0])
+        scores.append(float(quality[row, col]))
+    if not poses:
+        return GraspSet.empty("ggcnn")
+    return GraspSet.of(np.stack(poses), np.array(widths), np.array(scores), source="ggcnn")
