@@ -15,9 +15,10 @@ def default_registry() -> Registry:
     """
     from behaviours.cell import CELL_BEHAVIOURS
     from behaviours.oracle import OracleGrasps
+    from behaviours.planar import PLANAR_BEHAVIOURS
     from behaviours.scripted import SCRIPTED
 
-    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, OracleGrasps))
+    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, OracleGrasps, *PLANAR_BEHAVIOURS))
 
 
 __all__ = ["default_registry"]

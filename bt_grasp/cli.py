@@ -246,6 +246,46 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_dataset_grasps(args: argparse.Namespace) -> int:
+    from bt_grasp.datasets.grasps import generate
+
+    _object_set(args.objects, args.seed)  # a bad set is bad input before any work
+    meta = generate(args.out, args.objects, args.images, args.seed, stream=sys.stderr)
+    print(json.dumps(meta))
+    return EXIT_OK
+
+
+def cmd_dataset_detection(args: argparse.Namespace) -> int:
+    from bt_grasp.datasets.detection import generate
+
+    _object_set(args.objects, args.seed)
+    summary = generate(args.out, args.objects, args.images, args.seed, args.clutter, stream=sys.stderr)
+    print(json.dumps(summary))
+    return EXIT_OK
+
+
+def cmd_train_detector(args: argparse.Namespace) -> int:
+    from bt_grasp.detection.train import train
+
+    try:
+        metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
+    except FileNotFoundError as exc:
+        raise BadInput(str(exc)) from None
+    print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
+    return EXIT_OK
+
+
+def cmd_train_ggcnn(args: argparse.Namespace) -> int:
+    from bt_grasp.grasping.train_ggcnn import train
+
+    try:
+        metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
+    except FileNotFoundError as exc:
+        raise BadInput(str(exc)) from None
+    print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
+    return EXIT_OK
+
+
 def cmd_perf(args: argparse.Namespace) -> int:
     from bt_grasp import perf
 
@@ -322,6 +362,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-time", type=float, default=120.0, help="simulated seconds per attempt before it is stopped")
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("dataset", help="generate training data in the simulated cell")
+    ds = p.add_subparsers(dest="dataset_command", required=True, metavar="DATASET")
+    q = ds.add_parser("grasps", help="depth crops with antipodal planar grasp labels, for GG-CNN")
+    q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
+    q.add_argument("--images", type=int, default=400)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
+    q.set_defaults(func=cmd_dataset_grasps)
+    q = ds.add_parser("detection", help="RGB-D images with instance masks, boxes and classes (COCO-style)")
+    q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
+    q.add_argument("--images", type=int, default=1000)
+    q.add_argument("--clutter", type=int, default=2, help="most pybullet_data random objects added as unlabelled clutter")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
+    q.set_defaults(func=cmd_dataset_detection)
+
+    p = sub.add_parser("train", help="train a network on a generated data set, on the CPU")
+    tr = p.add_subparsers(dest="train_command", required=True, metavar="NETWORK")
+    q = tr.add_parser("ggcnn", help="GG-CNN on a 'dataset grasps' folder")
+    q.add_argument("--data", required=True)
+    q.add_argument("--out", default="weights/ggcnn.pt")
+    q.add_argument("--epochs", type=int, default=10)
+    q.add_argument("--batch-size", type=int, default=8)
+    q.add_argument("--lr", type=float, default=1e-3)
+    q.add_argument("--seed", type=int, default=0)
+    q.set_defaults(func=cmd_train_ggcnn)
+    q = tr.add_parser("detector", help="the RGB-D segmentation detector on a 'dataset detection' folder")
+    q.add_argument("--data", required=True)
+    q.add_argument("--out", default="weights/detector.pt")
+    q.add_argument("--epochs", type=int, default=12)
+    q.add_argument("--batch-size", type=int, default=8)
+    q.add_argument("--lr", type=float, default=2e-3)
+    q.add_argument("--seed", type=int, default=0)
+    q.set_defaults(func=cmd_train_detector)
 
     p = sub.add_parser("perf", help="benchmarks, each side by side with its baseline")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")

@@ -292,3 +292,13 @@ def test_scene_furniture_can_be_a_mesh_and_the_camera_mount_is_configurable(tmp_
     (tmp_path / "bad.yaml").write_text(scene.read_text().replace("block.stl", "missing.stl"))
     with pytest.raises(SceneError, match="mesh file 'missing.stl' not found"):
         load_scene(tmp_path / "bad.yaml")
+
+
+def test_closing_a_world_twice_leaves_a_newer_world_alone():
+    first = make_sim_cell("tabletop", seed=0)
+    first.close()
+    second = make_sim_cell("tabletop", seed=1)  # may reuse the first world's client id
+    first.close()
+    first.world.__del__()
+    assert second.ground_truth.object_pose(second.ground_truth.object_names()[0]).shape == (4, 4)
+    second.close()

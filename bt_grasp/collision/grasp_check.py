@@ -153,3 +153,22 @@ def crop_to_grasps(points_base: np.ndarray, T_base_grasp: np.ndarray, model: Gri
     centres = T[:, :3, :3] @ centre + T[:, :3, 3]
     near = cKDTree(centres).query(points_base, distance_upper_bound=radius + margin)[0]
     return points_base[np.isfinite(near)]
+
+
+def clear_at_opening(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: np.ndarray, margin: float = 0.04,
+                     stroke: float = 0.14, camera: bool = True) -> np.ndarray:
+    """(N,) whether each grasp, with its fingers opened to its width plus ``margin``, touches no point of the cloud.
+
+    The opening is the one the gripper approaches with, so the pads clear the
+    object itself; grasps are checked in groups of equal opening (rounded to 1 cm).
+    """
+    from bt_grasp.collision.gripper import robotiq_2f140
+
+    T_base_grasp = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+    openings = np.round(np.minimum(np.asarray(widths) + margin, stroke), 2)
+    clear = np.ones(len(T_base_grasp), dtype=bool)
+    for opening in np.unique(openings):
+        group = openings == opening
+        model = robotiq_2f140(float(opening)) if camera else robotiq_2f140(float(opening), camera=None)
+        clear[group] = ~check_grasps(T_base_grasp[group], points_base, model, validate=False).collides
+    return clear

@@ -97,6 +97,24 @@ def selective_depth(depth: np.ndarray, empty_depth: np.ndarray, keep: np.ndarray
     return out.astype(np.float32)
 
 
+def plane_depth(shape: tuple[int, int], K: np.ndarray, T_base_cam: np.ndarray, z: float) -> np.ndarray:
+    """(H, W) depth of the horizontal plane at height ``z`` (base frame) seen from ``T_base_cam``; 0 where it is not in view.
+
+    This is the empty workspace's depth image (the thesis' I_0) for a table
+    at a known height, computed rather than captured, so the robot needs no
+    picture of the empty table and the camera may move.
+    """
+    h, w = shape
+    v, u = np.mgrid[0:h, 0:w]
+    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((h, w))], axis=-1)  # z = 1
+    rays = rays_cam @ T_base_cam[:3, :3].T
+    origin_z = T_base_cam[2, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = (z - origin_z) / rays[..., 2]  # along the optical axis, since the rays have unit z in the camera
+    depth[~np.isfinite(depth) | (depth <= 0)] = 0.0
+    return depth.astype(np.float32)
+
+
 def postprocess(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray, sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smoothed quality, angle (radians) and width (pixels) maps from GG-CNN's raw outputs (each (S, S))."""
     q = ndimage.gaussian_filter(np.asarray(quality, dtype=np.float32), sigma)

@@ -76,7 +76,7 @@ class SimWorld:
         self.camera_spec = camera
         self.seed = int(seed)
         self.rng = np.random.default_rng([self.seed, 1])
-        self.client = p.connect(p.GUI if gui else p.DIRECT)
+        self.client: int | None = p.connect(p.GUI if gui else p.DIRECT)
         self._tmp = tempfile.TemporaryDirectory(prefix="bt_grasp_sim_")
         self.steps = 0
         self.light = scene.light
@@ -271,8 +271,11 @@ class SimWorld:
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
 
     def close(self) -> None:
-        if self.client is not None and p.isConnected(self.client):
-            p.disconnect(self.client)
+        """Disconnect the world's pybullet client (once: its id may be reused by a later world)."""
+        if self.client is not None:
+            if p.isConnected(self.client):
+                p.disconnect(self.client)
+            self.client = None
         self._tmp.cleanup()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit

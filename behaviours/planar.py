@@ -1,0 +1,187 @@
+"""GG-CNN grasp generation as a behaviour: from the latest frame to a ranked GraspSet in the base frame."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from behaviours.cell import CellLeaf, MotionLeaf
+from bt_grasp.grasping.planar import crop_window, inpaint_depth, local_maxima, normalise_depth, plane_depth, planar_grasps, postprocess, selective_depth
+from bt_grasp.motion import JointTrajectory, PlanningError
+from bt_grasp.tree.errors import ErrorCode
+from bt_grasp.tree.spec import Param, Port
+
+
+class PlanarGrasps(CellLeaf):
+    """Top-down grasps from GG-CNN on a 300x300 depth window, the k best local maxima of its quality map.
+
+    With a ``mask`` (the requested object's pixels, from detection), the
+    depth GG-CNN sees is the live depth on the mask and the empty table
+    elsewhere (computed from the table's known height), and the window is
+    centred on the mask: GG-CNN cannot propose a grasp on another object.
+    """
+
+    params = (
+        Param("weights", str, "weights/ggcnn.pt", "GG-CNN weights file (from 'bt-grasp train ggcnn')"),
+        Param("top_k", int, 10, "grasps returned, best first", minimum=1),
+        Param("min_quality", float, 0.05, "least smoothed quality of a grasp", minimum=0.0),
+        Param("depth_offset", float, 0.02, "how far below the grasped surface the TCP goes, metres", minimum=0.0),
+        Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
+    )
+    reads = (
+        Port("frame", "frame", "the RGB-D frame"),
+        Port("mask", "target_mask", "(H, W) bool pixels of the requested object", optional=True),
+    )
+    writes = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
+    stage = "generate"
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        import torch
+
+        from bt_grasp.grasping.ggcnn import load_ggcnn
+
+        self.model = load_ggcnn(self.param["weights"]).to(memory_format=torch.channels_last)
+        self._torch = torch
+
+    def update(self) -> Status:
+        frame = self.read("frame")
+        K = frame.intrinsics.matrix
+        depth = frame.depth
+        mask = self.read("mask", None)
+        if mask is not None:
+            rows, cols = np.nonzero(mask)
+            if len(rows) == 0:
+                return self.fail(ErrorCode.DETECTION_MISS, "the target's mask is empty")
+            empty = plane_depth(depth.shape, K, frame.T_base_cam, self.param["table_z"])
+            depth = selective_depth(depth, empty, mask)
+            window = crop_window(depth.shape, rows.mean(), cols.mean())
+        else:
+            window = crop_window(depth.shape, depth.shape[0] / 2, depth.shape[1] / 2)
+        try:
+            crop = inpaint_depth(window.crop(depth))
+        except ValueError as exc:
+            return self.fail(ErrorCode.CAMERA_FAULT, f"no usable depth in the GG-CNN window: {exc}")
+        x = self._torch.from_numpy(normalise_depth(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
+        with self._torch.inference_mode():
+            q, cos2, sin2, width = (o[0, 0].contiguous().numpy() for o in self.model(x))
+        quality, angle, width_px = postprocess(q, cos2, sin2, width)
+        peaks = local_maxima(quality, self.param["top_k"], threshold=self.param["min_quality"])
+        grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.param["table_z"], self.param["depth_offset"])
+        if len(grasps) == 0:
+            return self.fail(ErrorCode.NO_GRASP, f"GG-CNN found no grasp above quality {self.param['min_quality']}")
+        self.write("grasps", grasps)
+        self.feedback_message = f"{len(grasps)} grasps, best quality {grasps.scores[0]:.2f}"
+        return Status.SUCCESS
+
+
+class Detect(CellLeaf):
+    """Find the requested class in the latest frame; its mask goes to the blackboard."""
+
+    params = (
+        Param("weights", str, "weights/detector.pt", "detector weights file (from 'bt-grasp train detector')"),
+        Param("min_score", float, 0.5, "least score of a detection", minimum=0.0, maximum=1.0),
+    )
+    reads = (Port("frame", "frame", "the RGB-D frame"), Port("target", "target", "the requested class"))
+    writes = (
+        Port("mask", "target_mask", "(H, W) bool pixels of the requested object"),
+        Port("detections", "detections", "every detection of the frame"),
+    )
+    stage = "detect"
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        from bt_grasp.detection import SegmentationDetector
+
+        self.detector = SegmentationDetector(self.param["weights"], min_score=self.param["min_score"])
+
+    def update(self) -> Status:
+        frame, target = self.read("frame"), self.read("target")
+        if target not in self.detector.classes:
+            return self.fail(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
+        detections = self.detector.detect(frame.rgb, frame.depth)
+        self.write("detections", detections)
+        mine = [d for d in detections if d.cls == target]
+        if not mine:
+            seen = ", ".join(sorted({d.cls for d in detections})) or "nothing"
+            return self.fail(ErrorCode.DETECTION_MISS, f"no {target} in frame {frame.index} (saw {seen})")
+        self.write("mask", mine[0].mask)
+        self.feedback_message = f"{target} at {mine[0].box} ({mine[0].score:.2f})"
+        return Status.SUCCESS
+
+
+class InWindow(CellLeaf):
+    """Succeed when the target's mask fits in one GG-CNN window with a margin; fail otherwise (so a fallback realigns)."""
+
+    params = (Param("margin", int, 20, "pixels the mask must stay inside the window's and the image's edges", minimum=0),)
+    reads = (Port("mask", "target_mask", "(H, W) bool pixels of the requested object"),)
+    stage = "detect"
+
+    def update(self) -> Status:
+        mask = self.read("mask")
+        rows, cols = np.nonzero(mask)
+        m, (h, w) = self.param["margin"], mask.shape
+        window = crop_window(mask.shape, rows.mean(), cols.mean())
+        fits = window.contains(rows.min(), cols.min(), m) and window.contains(rows.max(), cols.max(), m)
+        fits = fits and rows.min() >= m and cols.min() >= m and rows.max() < h - m and cols.max() < w - m
+        if fits:
+            self.feedback_message = "the target fits the window"
+            return Status.SUCCESS
+        return self.fail(ErrorCode.FAILED, "the target is not inside the GG-CNN window")
+
+
+class Realign(MotionLeaf):
+    """Move the camera over the target: the observation pose's view, re-centred on the target's pixels."""
+
+    reads = (Port("frame", "frame", "the frame the mask is from"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"))
+
+    def plan(self) -> JointTrajectory:
+        from bt_grasp.collision import camera_pose_in_grasp_frame
+        from bt_grasp.geometry import invert, look_at
+        from bt_grasp.perception import depth_to_points
+
+        frame, mask = self.read("frame"), self.read("mask")
+        points = depth_to_points(frame.depth, frame.intrinsics.matrix, mask)
+        if len(points) == 0:
+            raise PlanningError("the target's mask has no valid depth")
+        target = frame.T_base_cam[:3, :3] @ np.median(points, axis=0) + frame.T_base_cam[:3, 3]
+        scene = self.cell.scene
+        offset = np.array(scene.observe_eye) - np.array(scene.observe_target)
+        T_tcp = look_at(target + offset, target) @ invert(camera_pose_in_grasp_frame())
+        solutions = self.cell.kinematics.ik(T_tcp, q_ref=self.joints())
+        if not solutions.reachable[0]:
+            raise PlanningError("the view over the target is out of reach")
+        return self.joints_to(solutions.best()[0])
+
+
+class FilterCollisions(CellLeaf):
+    """Drop the grasps whose open gripper would touch the scene seen in the frame (neighbours, the table, bins)."""
+
+    params = (
+        Param("opening_margin", float, 0.04, "opening beyond the grasp's width, metres", minimum=0.0),
+        Param("voxel", float, 0.004, "voxel size of the cloud, metres", minimum=0.001),
+    )
+    reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))
+    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
+    stage = "collision"
+
+    def update(self) -> Status:
+        from bt_grasp.collision import clear_at_opening, crop_to_grasps, robotiq_2f140
+        from bt_grasp.perception import depth_to_points, voxel_downsample
+
+        frame, grasps = self.read("frame"), self.read("grasps")
+        cloud = depth_to_points(frame.depth, frame.intrinsics.matrix)
+        cloud = voxel_downsample(cloud @ frame.T_base_cam[:3, :3].T + frame.T_base_cam[:3, 3], self.param["voxel"])
+        cloud = crop_to_grasps(cloud, grasps.poses, robotiq_2f140(0.14), margin=0.0)
+        clear = clear_at_opening(grasps.poses, grasps.widths, cloud, self.param["opening_margin"])
+        kept = grasps.keep(clear, "collision", "the open gripper touches the scene")
+        if len(kept) == 0:
+            return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps touch the scene ({len(cloud)} points checked)")
+        self.write("kept", kept)
+        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
+        return Status.SUCCESS
+
+
+PLANAR_BEHAVIOURS = (PlanarGrasps, Detect, InWindow, Realign, FilterCollisions)

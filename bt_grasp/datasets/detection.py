@@ -1,0 +1,94 @@
+"""``bt-grasp dataset detection``: RGB-D images of the cell with instance masks, boxes and classes (COCO-style).
+
+Each image is a tabletop scene of 1 to 4 objects of the set at random, with
+random colours per object (so that a detector learns shape, not paint), a
+random table colour, a random light level, pybullet_data random objects as
+clutter (labelled as background), and the wrist camera at a random pose
+around the observation pose.  Annotations come from the simulator's
+segmentation.
+
+``OUT/images/NNNNN.png`` (RGB), ``OUT/depth/NNNNN.npy`` (float16 metres),
+``OUT/labels/NNNNN.png`` (uint8 instance ids: 0 background, i + 1 the i-th
+annotation of the image) and ``OUT/annotations.json``: ``images``,
+``annotations`` (``bbox`` [x, y, w, h] in pixels, ``area``, ``category_id``,
+``instance``) and ``categories``, as COCO lays them out.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Most objects (labelled and clutter) in one scene: what the tabletop's placement region holds.
+MAX_OBJECTS = 5
+
+
+def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, stream: Any = None) -> dict[str, Any]:
+    """Write ``images`` annotated images under ``out``; the data set's summary."""
+    from PIL import Image
+
+    from bt_grasp.bench.attempt import _object_set
+    from bt_grasp.datasets.grasps import random_view
+    from hal.sim.cell import make_sim_cell
+    from hal.sim.objects import random_objects
+
+    out = Path(out)
+    for sub in ("images", "depth", "labels"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    object_set = _object_set(objects, seed)
+    classes = list(object_set)
+    distractors = random_objects(20, seed + 1) if clutter else {}
+    categories = [{"id": i + 1, "name": c} for i, c in enumerate(classes)]
+    category_of = {c: i + 1 for i, c in enumerate(classes)}
+    records, annotations = [], []
+    start = time.perf_counter()
+    for i in range(images):
+        rng = np.random.default_rng([seed, 10, i])
+        count = int(rng.integers(1, 5))
+        chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
+        n_clutter = int(rng.integers(0, max(min(clutter, MAX_OBJECTS - len(chosen)), 0) + 1)) if clutter else 0
+        extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
+        cell = make_sim_cell("tabletop", {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
+                             light=float(rng.uniform(0.35, 1.0)))
+        try:
+            import pybullet as p
+
+            table = cell.world.furniture["table"]
+            p.changeVisualShape(table, -1, rgbaColor=[*rng.uniform(0.25, 0.85, 3), 1.0], physicsClientId=cell.world.client)
+            random_view(cell, rng)
+            frame = cell.camera.render(0)
+            seg = cell.ground_truth.segmentation(0)
+            names = cell.ground_truth.object_names()
+        finally:
+            cell.close()
+        labels = np.zeros(seg.shape, np.uint8)
+        stem = f"{i:05d}"
+        n_ann = 0
+        for index, name in enumerate(names):
+            cls = next((c for c in chosen if name == c or name.startswith(f"{c}_")), None)
+            pixels = seg == index
+            if cls is None or pixels.sum() < 30:
+                continue
+            n_ann += 1
+            labels[pixels] = n_ann
+            rows, cols = np.nonzero(pixels)
+            x0, y0, x1, y1 = int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1
+            annotations.append({"id": len(annotations) + 1, "image_id": i, "category_id": category_of[cls], "instance": n_ann,
+                                "bbox": [x0, y0, x1 - x0, y1 - y0], "area": int(pixels.sum()), "iscrowd": 0})
+        Image.fromarray(frame.rgb).save(out / "images" / f"{stem}.png")
+        np.save(out / "depth" / f"{stem}.npy", frame.depth.astype(np.float16))
+        Image.fromarray(labels).save(out / "labels" / f"{stem}.png")
+        records.append({"id": i, "file_name": f"images/{stem}.png", "depth_file": f"depth/{stem}.npy", "label_file": f"labels/{stem}.png",
+                        "width": int(frame.rgb.shape[1]), "height": int(frame.rgb.shape[0])})
+        if stream is not None and (i + 1) % max(images // 10, 1) == 0:
+            stream.write(f"{i + 1}/{images} images, {len(annotations)} objects\n")
+            stream.flush()
+    (out / "annotations.json").write_text(json.dumps({"images": records, "annotations": annotations, "categories": categories}))
+    summary = {"objects": objects, "images": images, "seed": seed, "clutter": clutter, "annotations": len(annotations),
+               "seconds": round(time.perf_counter() - start, 1)}
+    (out / "meta.json").write_text(json.dumps(summary, indent=2))
+    return summary

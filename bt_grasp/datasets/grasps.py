@@ -1,0 +1,190 @@
+"""``bt-grasp dataset grasps``: depth crops with planar grasp labels for GG-CNN, from the simulated cell.
+
+Each sample is a scene of the tabletop cell (1 to 4 objects of the set, at
+random, with random colours) seen by the wrist camera from a random pose
+around the observation pose, with the sensor's noise.  Labels come from the
+simulator's ground truth by antipodal analysis of the object meshes
+(:mod:`bt_grasp.grasping.antipodal`): at a contact height of half the
+object (at most 3 cm, at least 5 mm), every horizontal closing line whose
+outermost contacts lie within the friction cone, whose width fits the
+gripper, and whose fingers (the gripper model at the opening) touch neither
+the table nor another object.  Each good grasp marks a small disk of the
+crop with quality 1, its image angle and its width in pixels.
+
+``OUT/grasps.npz`` holds ``depth`` (N, 300, 300) float16 metres (0 where
+invalid), ``quality`` uint8, ``angle`` float16 radians, ``width`` float16
+pixels, and ``meta.json`` the settings and counts.  ``check_labels`` runs a
+sample of the labelled grasps (and of rejected ones) in the simulator and
+reports how often each holds.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.collision import clear_at_opening
+from bt_grasp.geometry import pose
+from bt_grasp.grasping.antipodal import PlanarGraspLabels, antipodal_grasps
+from bt_grasp.grasping.planar import WINDOW, crop_window
+from bt_grasp.perception import depth_to_points
+
+#: Radius of the disk each labelled grasp marks in the maps, pixels.
+LABEL_RADIUS = 2
+#: The TCP's least height above the table for a top-down grasp (fingertips clear it), metres.
+MIN_TCP_HEIGHT = 0.0355
+
+
+@dataclass(frozen=True)
+class LabelledGrasp:
+    """A labelled grasp of one sample, in the base frame: centre at the TCP, closing direction, width, object."""
+
+    T_base_grasp: np.ndarray
+    width: float
+    object: str
+
+
+def _contact_height(base: float, top: float) -> float:
+    return base + float(np.clip(0.5 * (top - base), 0.005, 0.03))
+
+
+def object_grasps(cell: Any, name: str, scene_points: np.ndarray) -> tuple[PlanarGraspLabels, np.ndarray]:
+    """Antipodal grasps of one object whose fingers clear the table and the other objects, and their TCP poses (N, 4, 4)."""
+    spec = next(o.spec for o in cell.world.objects if o.name == name)
+    mesh = spec.to_trimesh()
+    mesh.apply_transform(cell.ground_truth.object_pose(name))
+    base, top = float(mesh.bounds[0][2]), float(mesh.bounds[1][2])
+    labels = antipodal_grasps(mesh, _contact_height(base, top))
+    if len(labels) == 0:
+        return labels, np.zeros((0, 4, 4))
+    approach = np.array([0.0, 0.0, -1.0])
+    poses = np.repeat(np.eye(4)[None], len(labels), axis=0)
+    for i, (c, b) in enumerate(zip(labels.centres, labels.closing)):
+        tcp = c.copy()
+        tcp[2] = max(c[2], base + MIN_TCP_HEIGHT)
+        poses[i] = pose(np.column_stack([b, np.cross(approach, b), approach]), tcp)
+    keep = clear_at_opening(poses, labels.widths, scene_points, margin=0.01, camera=False)
+    return PlanarGraspLabels(labels.centres[keep], labels.closing[keep], labels.widths[keep]), poses[keep]
+
+
+def scene_cloud(cell: Any, exclude: str, density: int = 3000) -> np.ndarray:
+    """Points of the table top (around the objects) and of every object but ``exclude``, base frame."""
+    rng = np.random.default_rng(0)
+    pl = cell.scene.placement
+    table = np.column_stack([rng.uniform(pl.lo[0] - 0.15, pl.hi[0] + 0.15, 4000), rng.uniform(pl.lo[1] - 0.15, pl.hi[1] + 0.15, 4000), np.full(4000, pl.z)])
+    parts = [table]
+    for obj in cell.world.objects:
+        if obj.name == exclude:
+            continue
+        mesh = obj.spec.to_trimesh()
+        mesh.apply_transform(cell.ground_truth.object_pose(obj.name))
+        parts.append(np.asarray(mesh.sample(density, seed=0)))
+    return np.concatenate(parts)
+
+
+def label_maps(frame: Any, window: Any, seg: np.ndarray, cell: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[LabelledGrasp]]:
+    """Quality, angle and width maps of the crop, and the labelled grasps (base frame)."""
+    K = frame.intrinsics.matrix
+    crop_seg = window.crop(seg)
+    crop_depth = window.crop(frame.depth)
+    rows, cols = np.nonzero(crop_seg >= 0)
+    quality = np.zeros((window.size, window.size), np.uint8)
+    angle = np.zeros((window.size, window.size), np.float32)
+    width = np.zeros((window.size, window.size), np.float32)
+    grasps: list[LabelledGrasp] = []
+    yy, xx = np.mgrid[-LABEL_RADIUS:LABEL_RADIUS + 1, -LABEL_RADIUS:LABEL_RADIUS + 1]
+    disk = (yy**2 + xx**2) <= LABEL_RADIUS**2
+    T_cam_base = np.linalg.inv(frame.T_base_cam)
+    for index, obj in enumerate(cell.world.objects):
+        mine = (crop_seg == index) & (crop_depth > 0)
+        if mine.sum() < 20:
+            continue
+        labels, poses = object_grasps(cell, obj.name, scene_cloud(cell, obj.name))
+        if len(labels) == 0:
+            continue
+        r, c = np.nonzero(mine)
+        z = crop_depth[r, c]
+        pts_cam = depth_to_points(window.crop(frame.depth) * mine, _crop_K(K, window))
+        pts = pts_cam @ frame.T_base_cam[:3, :3].T + frame.T_base_cam[:3, 3]
+        for centre, closing, w, T in zip(labels.centres, labels.closing, labels.widths, poses):
+            nearest = int(np.argmin(np.linalg.norm(pts[:, :2] - centre[:2], axis=1)))
+            if np.linalg.norm(pts[nearest, :2] - centre[:2]) > 0.004:
+                continue  # the grasp centre is not seen from this pose
+            row, col, depth = r[nearest], c[nearest], z[nearest]
+            b_cam = T_cam_base[:3, :3] @ closing
+            theta = float(np.arctan2(-b_cam[1], b_cam[0]))
+            theta = (theta + np.pi / 2) % np.pi - np.pi / 2
+            r0, r1 = max(row - LABEL_RADIUS, 0), min(row + LABEL_RADIUS + 1, window.size)
+            c0, c1 = max(col - LABEL_RADIUS, 0), min(col + LABEL_RADIUS + 1, window.size)
+            d = disk[r0 - row + LABEL_RADIUS:r1 - row + LABEL_RADIUS, c0 - col + LABEL_RADIUS:c1 - col + LABEL_RADIUS]
+            quality[r0:r1, c0:c1][d] = 1
+            angle[r0:r1, c0:c1][d] = theta
+            width[r0:r1, c0:c1][d] = w * K[0, 0] / depth
+            grasps.append(LabelledGrasp(T, float(w), obj.name))
+    del rows, cols
+    return quality, angle, width, grasps
+
+
+def _crop_K(K: np.ndarray, window: Any) -> np.ndarray:
+    Kc = K.copy()
+    Kc[0, 2] -= window.left
+    Kc[1, 2] -= window.top
+    return Kc
+
+
+def random_view(cell: Any, rng: np.random.Generator) -> None:
+    """Put the camera at a random pose around the scene's observation pose (set-up only)."""
+    from bt_grasp.geometry import look_at, invert
+    from bt_grasp.collision import camera_pose_in_grasp_frame
+
+    scene = cell.scene
+    eye = np.array(scene.observe_eye) + rng.uniform([-0.06, -0.06, -0.1], [0.06, 0.06, 0.06])
+    target = np.array(scene.observe_target) + np.append(rng.uniform(-0.04, 0.04, 2), 0.0)
+    T_tcp = look_at(eye, target) @ invert(camera_pose_in_grasp_frame())
+    q = cell.kinematics.ik(T_tcp, q_ref=cell.observe_joints).best()[0]
+    if not np.isnan(q).any():
+        cell.arm.set_joints(q)
+
+
+def generate(out: str | Path, objects: str = "default", images: int = 200, seed: int = 0, stream: Any = None) -> dict[str, Any]:
+    """Write ``images`` samples to ``OUT/grasps.npz`` and ``OUT/meta.json``; the meta data."""
+    from bt_grasp.bench.attempt import _object_set
+    from hal.sim.cell import make_sim_cell
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    object_set = _object_set(objects, seed)
+    classes = list(object_set)
+    depth, quality, angle, width = [], [], [], []
+    total = 0
+    start = time.perf_counter()
+    for i in range(images):
+        rng = np.random.default_rng([seed, i])
+        count = int(rng.integers(1, 5))
+        chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
+        cell = make_sim_cell("tabletop", object_set, classes=chosen, seed=int(rng.integers(2**31)))
+        try:
+            random_view(cell, rng)
+            frame = cell.camera.render(0)
+            window = crop_window(frame.depth.shape, frame.depth.shape[0] / 2, frame.depth.shape[1] / 2)
+            q, a, w, grasps = label_maps(frame, window, cell.ground_truth.segmentation(0), cell)
+        finally:
+            cell.close()
+        depth.append(window.crop(frame.depth).astype(np.float16))
+        quality.append(q)
+        angle.append(a.astype(np.float16))
+        width.append(w.astype(np.float16))
+        total += len(grasps)
+        if stream is not None and (i + 1) % max(images // 10, 1) == 0:
+            stream.write(f"{i + 1}/{images} images, {total} labelled grasps\n")
+            stream.flush()
+    np.savez_compressed(out / "grasps.npz", depth=np.stack(depth), quality=np.stack(quality), angle=np.stack(angle), width=np.stack(width))
+    meta = {"objects": objects, "images": images, "seed": seed, "window": WINDOW, "labelled_grasps": total,
+            "seconds": round(time.perf_counter() - start, 1), "label_radius_px": LABEL_RADIUS}
+    (out / "meta.json").write_text(json.dumps(meta, indent=2))
+    return meta

@@ -1,0 +1,155 @@
+"""Instance detection: the detector interface, and a compact RGB-D detector trained here.
+
+A :class:`Detector` returns, for an aligned RGB-D frame, one
+:class:`Detection` per object: its class, score, box and mask.  The default,
+:class:`SegmentationDetector`, is a small encoder-decoder (about 0.1 M
+parameters) that labels every pixel of a quarter-resolution RGB-D image
+with a class (or background); instances are the connected regions of each
+class, upsampled back to the full image.  In this cell's scenes instances
+of one class stand apart (placement keeps them 13 cm apart), so connected
+regions separate them; a user with touching objects plugs in another
+detector through the same interface (for example torchvision's Mask R-CNN
+with their own weights).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from scipy import ndimage
+
+#: The detector works at the frame's size divided by this.
+DOWNSCALE = 4
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detected object.
+
+    Attributes:
+        cls: class name.
+        score: confidence in [0, 1].
+        box: (x0, y0, x1, y1) pixels of the full image, x1 and y1 exclusive.
+        mask: (H, W) bool pixels of the object in the full image.
+    """
+
+    cls: str
+    score: float
+    box: tuple[int, int, int, int]
+    mask: np.ndarray
+
+
+class Detector(Protocol):
+    """What the pipeline needs of a detector."""
+
+    classes: tuple[str, ...]
+
+    def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
+        """Detections in an aligned frame: rgb (H, W, 3) uint8, depth (H, W) float32 metres (0 invalid)."""
+        ...
+
+
+def network_input(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """(4, H/4, W/4) float32: RGB in [0, 1] and depth relative to its median, each averaged over 4x4 blocks."""
+    h, w = depth.shape
+    hh, ww = h // DOWNSCALE, w // DOWNSCALE
+    rgb = rgb[: hh * DOWNSCALE, : ww * DOWNSCALE].astype(np.float32) / 255.0
+    d = depth[: hh * DOWNSCALE, : ww * DOWNSCALE].astype(np.float32)
+    valid = d > 0
+    median = float(np.median(d[valid])) if valid.any() else 0.0
+    rel = np.where(valid, np.clip((median - d) * 10.0, -1.0, 1.0), 0.0)  # height above the typical surface, 10 cm = 1
+    stack = np.concatenate([rgb, rel[..., None]], axis=-1).reshape(hh, DOWNSCALE, ww, DOWNSCALE, 4).mean(axis=(1, 3))
+    return np.ascontiguousarray(stack.transpose(2, 0, 1))
+
+
+def build_network(classes: int) -> Any:
+    """The encoder-decoder: 4 input channels, ``classes + 1`` output logits (0 is background)."""
+    import torch
+    from torch import nn
+
+    def block(a: int, b: int) -> nn.Module:
+        return nn.Sequential(nn.Conv2d(a, b, 3, padding=1), nn.BatchNorm2d(b), nn.ReLU(inplace=True),
+                             nn.Conv2d(b, b, 3, padding=1), nn.BatchNorm2d(b), nn.ReLU(inplace=True))
+
+    class SegNet(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.e1, self.e2, self.e3 = block(4, 16), block(16, 32), block(32, 64)
+            self.pool = nn.MaxPool2d(2)
+            self.u2, self.d2 = nn.ConvTranspose2d(64, 32, 2, stride=2), block(64, 32)
+            self.u1, self.d1 = nn.ConvTranspose2d(32, 16, 2, stride=2), block(32, 16)
+            self.head = nn.Conv2d(16, classes + 1, 1)
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            h, w = x.shape[-2:]
+            pad_h, pad_w = (-h) % 4, (-w) % 4
+            x = nn.functional.pad(x, (0, pad_w, 0, pad_h))
+            e1 = self.e1(x)
+            e2 = self.e2(self.pool(e1))
+            e3 = self.e3(self.pool(e2))
+            d2 = self.d2(torch.cat([self.u2(e3), e2], dim=1))
+            d1 = self.d1(torch.cat([self.u1(d2), e1], dim=1))
+            return self.head(d1)[..., :h, :w]
+
+    return SegNet()
+
+
+class SegmentationDetector:
+    """The default detector (see the module's description).
+
+    Args:
+        weights: a file written by ``bt-grasp train detector`` (classes inside).
+        min_area: least area of an instance, full-image pixels.
+        min_score: least mean class probability of an instance.
+    """
+
+    def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5):
+        import torch
+
+        path = Path(weights)
+        if not path.is_file():
+            raise FileNotFoundError(f"detector weights '{path}' not found: train them with 'bt-grasp train detector --data DIR --out {path}'")
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(state, dict) or "classes" not in state or "model" not in state:
+            raise ValueError(f"'{path}' is not a detector file written by 'bt-grasp train detector'")
+        self.classes = tuple(state["classes"])
+        self.net = build_network(len(self.classes))
+        self.net.load_state_dict(state["model"])
+        self.net.eval()
+        self.min_area, self.min_score = min_area, min_score
+        self._torch = torch
+
+    def probabilities(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """(C + 1, H/4, W/4) per-pixel class probabilities (0 is background)."""
+        x = self._torch.from_numpy(network_input(rgb, depth)[None])
+        with self._torch.inference_mode():
+            return self._torch.softmax(self.net(x), dim=1)[0].numpy()
+
+    def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
+        probs = self.probabilities(rgb, depth)
+        return instances(probs, self.classes, depth.shape, self.min_area, self.min_score)
+
+
+def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int], min_area: int = 150, min_score: float = 0.5) -> list[Detection]:
+    """Detections from per-pixel class probabilities: the connected regions of each class, best first."""
+    labels = probs.argmax(axis=0)
+    out: list[Detection] = []
+    h, w = shape
+    for k, cls in enumerate(classes, start=1):
+        regions, count = ndimage.label(labels == k)
+        for r in range(1, count + 1):
+            small = regions == r
+            if small.sum() * DOWNSCALE * DOWNSCALE < min_area:
+                continue
+            score = float(probs[k][small].mean())
+            if score < min_score:
+                continue
+            mask = np.zeros((h, w), dtype=bool)
+            up = np.kron(small, np.ones((DOWNSCALE, DOWNSCALE), dtype=bool))
+            mask[: up.shape[0], : up.shape[1]] = up[:h, :w]
+            rows, cols = np.nonzero(mask)
+            out.append(Detection(cls, score, (int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1), mask))
+    return sorted(out, key=lambda d: -d.score)

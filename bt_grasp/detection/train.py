@@ -1,0 +1,174 @@
+"""``bt-grasp train detector``: train the segmentation detector on a ``dataset detection`` folder, on the CPU.
+
+Per-pixel cross-entropy at quarter resolution (background weighted down),
+Adam, flips for augmentation; the last 10% of the images are held out.
+Metrics on the held-out images: box AP at IoU 0.5 and averaged over IoU
+0.5:0.95 (COCO's 101-point interpolated precision), per class and mean, and
+the CPU inference time per frame.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.detection.detector import DOWNSCALE, Detection, instances, network_input
+
+
+def load_detection_set(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The images' records and the annotations file of a data set folder.
+
+    Raises:
+        FileNotFoundError: naming the command that makes one.
+    """
+    path = Path(path)
+    file = path / "annotations.json"
+    if not file.is_file():
+        raise FileNotFoundError(f"no detection data set at '{path}': make one with 'bt-grasp dataset detection --out {path}'")
+    coco = json.loads(file.read_text())
+    return coco["images"], coco
+
+
+def _sample(root: Path, record: dict[str, Any], coco: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(root / record["file_name"]).convert("RGB"))
+    depth = np.load(root / record["depth_file"]).astype(np.float32)
+    inst = np.asarray(Image.open(root / record["label_file"]))
+    classes = np.zeros(inst.shape, np.int64)
+    for ann in coco["annotations_by_image"].get(record["id"], []):
+        classes[inst == ann["instance"]] = ann["category_id"]
+    h, w = depth.shape
+    hh, ww = h // DOWNSCALE, w // DOWNSCALE
+    # the label of a block is its most frequent class (background unless an object covers half of it)
+    blocks = classes[: hh * DOWNSCALE, : ww * DOWNSCALE].reshape(hh, DOWNSCALE, ww, DOWNSCALE).transpose(0, 2, 1, 3).reshape(hh, ww, -1)
+    counts = np.stack([(blocks == k).sum(axis=2) for k in range(len(coco["categories"]) + 1)], axis=2)
+    target = counts.argmax(axis=2)
+    return network_input(rgb, depth), target, rgb, depth
+
+
+def box_iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float:
+    ix = max(0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def average_precision(detections: list[list[Detection]], truths: list[list[tuple[str, tuple[int, int, int, int]]]], cls: str, iou: float) -> float:
+    """COCO-style AP (101-point interpolation) of one class at one IoU threshold."""
+    scored = []
+    n_true = sum(1 for t in truths for c, _ in t if c == cls)
+    if n_true == 0:
+        return float("nan")
+    for image, (dets, trues) in enumerate(zip(detections, truths)):
+        for d in dets:
+            if d.cls == cls:
+                scored.append((d.score, image, d.box))
+    scored.sort(key=lambda s: -s[0])
+    used: set[tuple[int, int]] = set()
+    tp = []
+    for _, image, box in scored:
+        best, best_j = 0.0, -1
+        for j, (c, tbox) in enumerate(truths[image]):
+            if c == cls and (image, j) not in used:
+                v = box_iou(box, tbox)
+                if v > best:
+                    best, best_j = v, j
+        if best >= iou:
+            used.add((image, best_j))
+            tp.append(1)
+        else:
+            tp.append(0)
+    if not tp:
+        return 0.0
+    tp_cum = np.cumsum(tp)
+    precision = tp_cum / np.arange(1, len(tp) + 1)
+    recall = tp_cum / n_true
+    envelope = np.maximum.accumulate(precision[::-1])[::-1]
+    points = np.linspace(0, 1, 101)
+    return float(np.mean([envelope[recall >= r].max() if (recall >= r).any() else 0.0 for r in points]))
+
+
+def train(data_dir: str | Path, out: str | Path, epochs: int = 12, batch_size: int = 8, lr: float = 2e-3, seed: int = 0,
+          stream: Any = None) -> dict[str, Any]:
+    """Train the detector; write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics."""
+    import torch
+
+    from bt_grasp.detection.detector import build_network
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    root = Path(data_dir)
+    records, coco = load_detection_set(root)
+    by_image: dict[int, list[dict[str, Any]]] = {}
+    for ann in coco["annotations"]:
+        by_image.setdefault(ann["image_id"], []).append(ann)
+    coco["annotations_by_image"] = by_image
+    classes = tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
+    samples = [_sample(root, r, coco) for r in records]
+    n_val = max(int(round(0.1 * len(samples))), 1)
+    train_set, val_set = samples[:-n_val], samples[-n_val:]
+    x = np.stack([s[0] for s in train_set]).astype(np.float32)
+    y = np.stack([s[1] for s in train_set]).astype(np.int64)
+    net = build_network(len(classes))
+    optimiser = torch.optim.Adam(net.parameters(), lr=lr)
+    weight = torch.ones(len(classes) + 1)
+    weight[0] = 0.2
+    start = time.perf_counter()
+    history = []
+    for epoch in range(epochs):
+        net.train()
+        order = rng.permutation(len(x))
+        losses = []
+        for i in range(0, len(order), batch_size):
+            b = order[i:i + batch_size]
+            xb, yb = x[b], y[b]
+            if rng.integers(2):
+                xb, yb = xb[..., ::-1], yb[..., ::-1]
+            if rng.integers(2):
+                xb, yb = xb[..., ::-1, :], yb[..., ::-1, :]
+            logits = net(torch.from_numpy(np.ascontiguousarray(xb)))
+            loss = torch.nn.functional.cross_entropy(logits, torch.from_numpy(np.ascontiguousarray(yb)), weight=weight)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(float(loss.detach()))
+        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses))})
+        if stream is not None:
+            stream.write(f"epoch {epoch + 1}/{epochs}: loss {np.mean(losses):.4f}\n")
+            stream.flush()
+    seconds = time.perf_counter() - start
+    net.eval()
+    detections, truths, infer = [], [], []
+    for (xin, _, rgb, depth), record in zip(val_set, records[-n_val:]):
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            probs = torch.softmax(net(torch.from_numpy(network_input(rgb, depth)[None])), dim=1)[0].numpy()
+        dets = instances(probs, classes, depth.shape)
+        infer.append(time.perf_counter() - t0)
+        detections.append(dets)
+        truths.append([(classes[a["category_id"] - 1], (a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]))
+                       for a in by_image.get(record["id"], [])])
+    per_class = {}
+    for cls in classes:
+        ap50 = average_precision(detections, truths, cls, 0.5)
+        aps = [average_precision(detections, truths, cls, t) for t in np.arange(0.5, 0.96, 0.05)]
+        ap = float("nan") if np.isnan(aps).all() else float(np.nanmean(aps))
+        per_class[cls] = {"ap50": None if np.isnan(ap50) else round(ap50, 4), "ap50_95": None if np.isnan(ap) else round(ap, 4)}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"model": net.state_dict(), "classes": list(classes)}, out)
+    metrics = {
+        "images": len(samples), "held_out": n_val, "epochs": epochs, "seed": seed, "classes": list(classes),
+        "parameters": int(sum(p.numel() for p in net.parameters())), "train_seconds": round(seconds, 1),
+        "map50": round(float(np.mean([v["ap50"] for v in per_class.values() if v["ap50"] is not None] or [0.0])), 4),
+        "map50_95": round(float(np.mean([v["ap50_95"] for v in per_class.values() if v["ap50_95"] is not None] or [0.0])), 4),
+        "per_class": per_class, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
+    }
+    out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
+    return metrics

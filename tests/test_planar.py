@@ -1,0 +1,121 @@
+"""Planar grasps: pre- and post-processing, the image-to-base transform, selectivity, antipodal labels, GG-CNN."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from bt_grasp.geometry import look_at
+from bt_grasp.grasping.antipodal import antipodal_grasps
+from bt_grasp.grasping.planar import (
+    WINDOW, crop_window, inpaint_depth, local_maxima, normalise_depth, plane_depth, planar_grasps, postprocess, selective_depth,
+)
+
+K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
+
+
+def test_window_and_inpainting():
+    w = crop_window((480, 640), 240, 320)
+    assert (w.top, w.left, w.size) == (90, 170, WINDOW)
+    assert crop_window((480, 640), 10, 630) == type(w)(0, 340, WINDOW)  # clamped inside the image
+    with pytest.raises(ValueError, match="smaller than"):
+        crop_window((200, 640), 100, 100)
+    depth = np.full((5, 5), 0.5, np.float32)
+    depth[2, 2] = 0.0
+    depth[0, :] = 0.7
+    depth[1, 0] = 0.7
+    depth[0, 0] = np.nan
+    filled = inpaint_depth(depth)
+    assert filled[2, 2] == pytest.approx(0.5) and filled[0, 0] == pytest.approx(0.7)
+    with pytest.raises(ValueError, match="no valid pixel"):
+        inpaint_depth(np.zeros((4, 4)))
+    x = normalise_depth(np.array([[0.0, 10.0], [0.5, 0.5]], np.float32))
+    assert x.max() == 1.0 and x.dtype == np.float32
+
+
+def test_postprocessing_smooths_and_finds_local_maxima():
+    q = np.zeros((100, 100), np.float32)
+    q[20, 30] = 1.0
+    q[70, 60] = 0.8
+    q[72, 62] = 0.7  # next to the second: smoothing merges them into one broad, stronger peak
+    cos2 = np.full_like(q, np.cos(2 * 0.3))
+    sin2 = np.full_like(q, np.sin(2 * 0.3))
+    qs, angle, width = postprocess(q, cos2, sin2, np.full_like(q, 0.2), sigma=2.0)
+    assert qs.max() < 1.0 and angle[20, 30] == pytest.approx(0.3, abs=1e-5) and width[0, 0] == pytest.approx(30.0)
+    peaks = local_maxima(qs, k=5, min_distance=8, threshold=0.001)
+    assert peaks.tolist() == [[71, 61], [20, 30]]
+
+
+def test_a_pixel_becomes_a_top_down_grasp_in_the_base_frame():
+    # a camera 0.5 m above the table looking straight down; image x (u) along base -y
+    T_base_cam = look_at(np.array([0.5, 0.0, 0.5]), np.array([0.5, 0.0, 0.0]))
+    window = crop_window((480, 640), 240, 320)
+    depth = plane_depth((480, 640), K, T_base_cam, 0.03)  # an object top 3 cm above the table everywhere
+    crop = window.crop(depth)
+    row, col = 150 + 20, 150 - 10  # 20 px down and 10 px left of the centre pixel (239.5, 319.5) + 0.5
+    angle = np.zeros((WINDOW, WINDOW))  # closing along image u
+    width = np.full((WINDOW, WINDOW), 60.0)  # pixels
+    grasps = planar_grasps(np.array([[row, col]]), np.ones((WINDOW, WINDOW)), angle, width, crop, window, K, T_base_cam, surface_z=0.0,
+                           depth_offset=0.01)
+    T = grasps.poses[0]
+    u, v = col + window.left, row + window.top
+    z = 0.47
+    expected = T_base_cam @ np.array([(u - K[0, 2]) * z / 600, (v - K[1, 2]) * z / 600, z, 1.0])
+    np.testing.assert_allclose(T[:2, 3], expected[:2], atol=1e-9)
+    assert T[2, 3] == pytest.approx(0.0355)  # 3 cm - 1 cm would put the fingertips into the table
+    np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(T[:3, 0], T_base_cam[:3, 0], atol=1e-12)  # closing along the camera's x
+    assert grasps.widths[0] == pytest.approx(60 * 0.47 / 600)
+
+
+def test_plane_depth_is_the_empty_table():
+    T_base_cam = look_at(np.array([0.5, 0.1, 0.6]), np.array([0.55, 0.0, 0.0]))
+    depth = plane_depth((480, 640), K, T_base_cam, 0.0)
+    v, u = 100, 500
+    z = depth[v, u]
+    p = T_base_cam @ np.array([(u - K[0, 2]) * z / 600, (v - K[1, 2]) * z / 600, z, 1.0])
+    assert p[2] == pytest.approx(0.0, abs=1e-6)  # float32 depth
+
+
+def test_selective_depth_keeps_only_the_masked_object():
+    live = np.full((4, 4), 0.5, np.float32)
+    live[0, 0], live[3, 3] = 0.45, 0.44  # two objects
+    empty = np.full((4, 4), 0.5, np.float32)
+    empty[1, 1] = 0.0  # a hole in I_0
+    keep = np.zeros((4, 4), bool)
+    keep[0, 0] = True
+    out = selective_depth(live, empty, keep)
+    assert out[0, 0] == pytest.approx(0.45) and out[3, 3] == pytest.approx(0.5) and out[1, 1] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="one shape"):
+        selective_depth(live, empty[:3], keep)
+
+
+def test_antipodal_grasps_on_a_box_and_a_cylinder():
+    box = trimesh.creation.box(extents=(0.06, 0.04, 0.05))
+    labels = antipodal_grasps(box, 0.0)
+    angles = np.degrees(np.arctan2(labels.closing[:, 1], labels.closing[:, 0])) % 180
+    across = np.isclose(angles, 90, atol=12)
+    along = np.isclose(angles, 0, atol=12) | np.isclose(angles, 180, atol=12)
+    assert across.any() and along.any() and (across | along).all()
+    assert np.allclose(labels.widths[across], 0.04, atol=0.002) and np.allclose(labels.widths[along], 0.06, atol=0.002)
+    cylinder = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48)
+    labels = antipodal_grasps(cylinder, 0.0, friction=0.5)
+    assert len(labels) > 20 and labels.widths.max() == pytest.approx(0.06, abs=0.001)
+    off_axis = np.linalg.norm(labels.centres[:, :2], axis=1)
+    assert off_axis.max() < 0.03 * np.sin(np.arctan(0.5)) + 0.002  # within the friction cone of the axis
+    assert len(antipodal_grasps(trimesh.creation.box(extents=(0.2, 0.2, 0.05)), 0.0, max_width=0.13)) == 0  # too wide
+
+
+def test_ggcnn_has_the_published_size_and_shapes():
+    torch = pytest.importorskip("torch")
+    from bt_grasp.grasping.ggcnn import GGCNN, PUBLISHED_PARAMETERS, load_ggcnn, parameter_count
+
+    model = GGCNN()
+    assert parameter_count(model) == PUBLISHED_PARAMETERS == 62_420
+    outputs = model(torch.zeros(2, 1, WINDOW, WINDOW))
+    assert [tuple(o.shape) for o in outputs] == [(2, 1, WINDOW, WINDOW)] * 4
+    with pytest.raises(ValueError, match=r"\(B, 1, H, W\)"):
+        model(torch.zeros(1, WINDOW, WINDOW))
+    with pytest.raises(FileNotFoundError, match="bt-grasp train ggcnn"):
+        load_ggcnn("nowhere.pt")
