@@ -184,4 +184,56 @@ class FilterCollisions(CellLeaf):
         return Status.SUCCESS
 
 
-PLANAR_BEHAVIOURS = (PlanarGrasps, Detect, InWindow, Realign, FilterCollisions)
+
+
+class SaveDecision(CellLeaf):
+    """Write an annotated image of the decision: detections, the GG-CNN window, kept and chosen grasps (for people)."""
+
+    params = (Param("out", str, "out/decisions", "folder for the images"),)
+    reads = (
+        Port("frame", "frame", "the RGB-D frame"),
+        Port("detections", "detections", "the detections of the frame", optional=True),
+        Port("mask", "target_mask", "the target's pixels", optional=True),
+        Port("grasps", "grasps", "candidate grasps", optional=True),
+        Port("grasp", "grasp", "the chosen grasp", optional=True),
+    )
+
+    def update(self) -> Status:
+        from pathlib import Path
+
+        from PIL import Image, ImageDraw
+
+        frame = self.read("frame")
+        image = Image.fromarray(frame.rgb)
+        draw = ImageDraw.Draw(image)
+        for d in self.read("detections", None) or []:
+            draw.rectangle(d.box, outline=(255, 255, 0), width=2)
+            draw.text((d.box[0] + 2, max(d.box[1] - 12, 0)), f"{d.cls} {d.score:.2f}", fill=(255, 255, 0))
+        mask = self.read("mask", None)
+        if mask is not None and mask.any():
+            rows, cols = np.nonzero(mask)
+            w = crop_window(mask.shape, rows.mean(), cols.mean())
+            draw.rectangle((w.left, w.top, w.left + w.size, w.top + w.size), outline=(0, 160, 255), width=1)
+        K, T_cam_base = frame.intrinsics.matrix, np.linalg.inv(frame.T_base_cam)
+
+        def pixel(p: np.ndarray) -> tuple[float, float]:
+            c = T_cam_base[:3, :3] @ p + T_cam_base[:3, 3]
+            return (K[0, 0] * c[0] / c[2] + K[0, 2], K[1, 1] * c[1] / c[2] + K[1, 2])
+
+        grasps = self.read("grasps", None)
+        chosen = self.read("grasp", None)
+        items = [] if grasps is None else [(T, w, (255, 80, 80)) for T, w in zip(grasps.poses, grasps.widths)]
+        if chosen is not None:
+            items.append((chosen.T_base_grasp, chosen.width, (0, 255, 0)))
+        for T, width, colour in items:
+            a, b = T[:3, 3] - T[:3, 0] * width / 2, T[:3, 3] + T[:3, 0] * width / 2
+            draw.line([pixel(a), pixel(b)], fill=colour, width=3 if colour == (0, 255, 0) else 1)
+        folder = Path(self.param["out"])
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"decision_{frame.index:05d}.png"
+        image.save(path)
+        self.feedback_message = f"wrote {path}"
+        return Status.SUCCESS
+
+
+PLANAR_BEHAVIOURS = (PlanarGrasps, Detect, InWindow, Realign, FilterCollisions, SaveDecision)

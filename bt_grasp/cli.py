@@ -251,6 +251,11 @@ def cmd_dataset_grasps(args: argparse.Namespace) -> int:
 
     _object_set(args.objects, args.seed)  # a bad set is bad input before any work
     meta = generate(args.out, args.objects, args.images, args.seed, stream=sys.stderr)
+    if args.check:
+        from bt_grasp.datasets.grasps import check_labels
+
+        meta["label_check"] = check_labels(args.check, args.objects, args.seed)
+        (Path(args.out) / "meta.json").write_text(json.dumps(meta, indent=2))
     print(json.dumps(meta))
     return EXIT_OK
 
@@ -271,6 +276,10 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
     except FileNotFoundError as exc:
         raise BadInput(str(exc)) from None
+    from bt_grasp.model_card import write_model_card
+
+    write_model_card(args.out, "RGB-D segmentation detector", args.data, metrics,
+                     "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.")
     print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
     return EXIT_OK
 
@@ -282,6 +291,10 @@ def cmd_train_ggcnn(args: argparse.Namespace) -> int:
         metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
     except FileNotFoundError as exc:
         raise BadInput(str(exc)) from None
+    from bt_grasp.model_card import write_model_card
+
+    write_model_card(args.out, "GG-CNN (62,420 parameters)", args.data, metrics,
+                     "Labels: antipodal analysis of the object meshes (friction 0.5, fingers clear of the table and neighbours).")
     print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
     return EXIT_OK
 
@@ -368,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = ds.add_parser("grasps", help="depth crops with antipodal planar grasp labels, for GG-CNN")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
     q.add_argument("--images", type=int, default=400)
+    q.add_argument("--check", type=int, default=0, metavar="N", help="also try N labelled and rejected grasps in the simulator")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
     q.set_defaults(func=cmd_dataset_grasps)

@@ -9,6 +9,7 @@ description: Selective planar pick with a detector and GG-CNN; realignment, retr
 params:
   detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
   ggcnn: {type: str, default: weights/ggcnn.pt, doc: "GG-CNN weights"}
+  decisions: {type: str, default: out/decisions, doc: "folder for the annotated images of each decision"}
 blackboard:
   target: vase
 root:
@@ -46,6 +47,8 @@ root:
           - behaviour: FilterCollisions
           - behaviour: SelectReachable
             params: {pregrasp_distance: 0.12}
+          - behaviour: SaveDecision
+            params: {out: $decisions}
           - behaviour: Grip
             name: open_for_grasp
             params: {action: pre_grasp}

@@ -188,3 +188,62 @@ def generate(out: str | Path, objects: str = "default", images: int = 200, seed:
             "seconds": round(time.perf_counter() - start, 1), "label_radius_px": LABEL_RADIUS}
     (out / "meta.json").write_text(json.dumps(meta, indent=2))
     return meta
+
+
+def check_labels(trials: int = 20, objects: str = "default", seed: int = 0) -> dict[str, Any]:
+    """Try labelled grasps, and grasps the analysis rejected, in the simulator; how often each lifts its object.
+
+    Each trial builds a one-object scene, draws one labelled grasp and one
+    rejected candidate (the same centre turned 45 degrees, when the analysis
+    rejects that), and runs each as a scripted top-down pick in a fresh copy
+    of the scene: a success is the object 15 cm up and between the fingers.
+    """
+    from bt_grasp.bench.attempt import _object_set
+    from hal.sim.cell import make_sim_cell
+    from hal.sim.scripted import pick
+
+    object_set = _object_set(objects, seed)
+    classes = list(object_set)
+    results = {"labelled": [], "rejected": []}
+    for i in range(trials):
+        rng = np.random.default_rng([seed, 20, i])
+        cls = classes[i % len(classes)]
+        scene_seed = int(rng.integers(2**31))
+
+        def trial(T: np.ndarray, width: float) -> bool:
+            cell = make_sim_cell("tabletop", object_set, classes=[cls], seed=scene_seed)
+            try:
+                z0 = cell.ground_truth.object_pose(cls)[2, 3]
+                try:
+                    pick(cell, T, width)
+                except RuntimeError:
+                    return False
+                return bool(cell.ground_truth.object_pose(cls)[2, 3] - z0 > 0.15 and cell.ground_truth.in_contact_with_fingers(cls))
+            finally:
+                cell.close()
+
+        probe = make_sim_cell("tabletop", object_set, classes=[cls], seed=scene_seed)
+        try:
+            labels, poses = object_grasps(probe, cls, scene_cloud(probe, cls))
+            spec = probe.world.objects[0].spec
+            mesh = spec.to_trimesh()
+            mesh.apply_transform(probe.ground_truth.object_pose(cls))
+        finally:
+            probe.close()
+        if len(labels) == 0:
+            continue
+        k = int(rng.integers(len(labels)))
+        results["labelled"].append(trial(poses[k], float(labels.widths[k])))
+        turned = poses[k].copy()
+        c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+        turned[:3, :2] = turned[:3, :2] @ np.array([[c, -s], [s, c]])
+        b = turned[:3, 0]
+        same_line = np.abs(labels.closing @ b) > np.cos(np.radians(6))
+        near = np.linalg.norm(labels.centres[:, :2] - poses[k][:2, 3], axis=1) < 0.005
+        if not (same_line & near).any():  # the analysis rejects the turned grasp
+            results["rejected"].append(trial(turned, 0.13))
+    lab, rej = results["labelled"], results["rejected"]
+    return {
+        "trials": trials, "labelled_tried": len(lab), "labelled_success_rate": round(float(np.mean(lab)), 3) if lab else None,
+        "rejected_tried": len(rej), "rejected_success_rate": round(float(np.mean(rej)), 3) if rej else None,
+    }

@@ -1,0 +1,37 @@
+"""Model cards: the data, the command, the time and the metrics of a trained weights file, beside it."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def write_model_card(weights: str | Path, title: str, data_dir: str | Path, metrics: dict[str, Any], notes: str = "") -> Path:
+    """Write ``<weights>.md`` from the data set's ``meta.json``, the command line, and the metrics; its path."""
+    weights = Path(weights)
+    meta_file = Path(data_dir) / "meta.json"
+    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+    command = "bt-grasp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "bt-grasp" else "(called from Python)"
+    shown = {k: v for k, v in metrics.items() if k not in ("history", "per_class")}
+    lines = [
+        f"# {title}", "",
+        f"Weights: `{weights.name}` ({weights.stat().st_size / 1024:.0f} KiB), loaded with `torch.load(..., weights_only=True)`.", "",
+        "## Data", "",
+        f"Generated in the simulated cell by `bt-grasp dataset` with: `{json.dumps(meta)}`." if meta else f"From `{data_dir}`.", "",
+        "## Command", "", f"    {command}", "",
+        "## Training", "",
+        f"{metrics.get('train_seconds', '?')} s on this machine's CPU (2 cores), seed {metrics.get('seed', '?')}.", "",
+        "## Metrics (held-out split)", "", "| metric | value |", "|---|---|",
+    ]
+    lines += [f"| {k} | {v} |" for k, v in shown.items()]
+    if "per_class" in metrics:
+        lines += ["", "| class | AP@0.5 | AP@0.5:0.95 |", "|---|---|---|"]
+        lines += [f"| {c} | {v['ap50']} | {v['ap50_95']} |" for c, v in metrics["per_class"].items()]
+    if notes:
+        lines += ["", "## Notes", "", notes]
+    card = weights.with_suffix(".md")
+    card.write_text("\n".join(lines) + "\n")
+    return card

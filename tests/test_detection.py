@@ -1,0 +1,70 @@
+"""The detector's instance grouping and metrics, and the data set generators (small, in the simulated cell)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bt_grasp.detection.detector import DOWNSCALE, Detection, instances, network_input
+from bt_grasp.detection.train import average_precision, box_iou
+
+
+def test_instances_are_connected_regions_of_a_class():
+    probs = np.zeros((3, 30, 40))
+    probs[0] = 1.0
+    probs[:, 2:8, 2:8] = [[[0.0]], [[0.9]], [[0.1]]]  # a class-1 blob
+    probs[:, 20:26, 30:38] = [[[0.0]], [[0.8]], [[0.2]]]  # another class-1 blob
+    probs[:, 12:18, 12:20] = [[[0.1]], [[0.2]], [[0.7]]]  # a class-2 blob
+    probs[:, 28:29, 0:1] = [[[0.0]], [[0.0]], [[1.0]]]  # a speck: too small
+    found = instances(probs, ("a", "b"), (120, 160), min_area=100, min_score=0.5)
+    assert [(d.cls, round(d.score, 2)) for d in found] == [("a", 0.9), ("a", 0.8), ("b", 0.7)]
+    first = found[0]
+    assert first.box == (2 * DOWNSCALE, 2 * DOWNSCALE, 8 * DOWNSCALE, 8 * DOWNSCALE) and first.mask.sum() == 36 * DOWNSCALE**2
+
+
+def test_network_input_is_quarter_resolution_rgbd():
+    rgb = np.full((480, 640, 3), 255, np.uint8)
+    depth = np.full((480, 640), 0.5, np.float32)
+    depth[:40, :40] = 0.45  # 5 cm above the table
+    depth[100:104, 100:104] = 0.0
+    x = network_input(rgb, depth)
+    assert x.shape == (4, 120, 160) and x.dtype == np.float32
+    assert x[:3].max() == pytest.approx(1.0) and x[3, 0, 0] == pytest.approx(0.5) and x[3, 60, 80] == pytest.approx(0.0)
+
+
+def test_box_iou_and_average_precision():
+    assert box_iou((0, 0, 10, 10), (0, 0, 10, 10)) == 1.0 and box_iou((0, 0, 10, 10), (5, 0, 15, 10)) == pytest.approx(1 / 3)
+    mask = np.zeros((2, 2), bool)
+    truths = [[("a", (0, 0, 10, 10))], [("a", (20, 20, 30, 30))]]
+    perfect = [[Detection("a", 0.9, (0, 0, 10, 10), mask)], [Detection("a", 0.8, (20, 20, 30, 30), mask)]]
+    assert average_precision(perfect, truths, "a", 0.5) == pytest.approx(1.0)
+    half = [[Detection("a", 0.9, (0, 0, 10, 10), mask)], [Detection("a", 0.95, (50, 50, 60, 60), mask)]]
+    assert 0.2 < average_precision(half, truths, "a", 0.5) < 0.6  # one hit, one false positive ranked first
+    assert np.isnan(average_precision(perfect, truths, "b", 0.5))
+
+
+def test_detection_data_set_is_coco_like(tmp_path):
+    from bt_grasp.datasets.detection import generate
+
+    summary = generate(tmp_path, images=3, seed=1)
+    coco = json.loads((tmp_path / "annotations.json").read_text())
+    assert summary["images"] == 3 and len(coco["images"]) == 3 and len(coco["categories"]) == 6
+    assert coco["annotations"] and all(a["bbox"][2] > 0 and a["area"] > 0 for a in coco["annotations"])
+    from PIL import Image
+
+    labels = np.asarray(Image.open(tmp_path / coco["images"][0]["label_file"]))
+    ids = {a["instance"] for a in coco["annotations"] if a["image_id"] == 0}
+    assert set(np.unique(labels)) - {0} == ids
+
+
+def test_grasp_data_set_has_labelled_maps(tmp_path):
+    from bt_grasp.datasets.grasps import generate
+
+    meta = generate(tmp_path, images=2, seed=3)
+    with np.load(tmp_path / "grasps.npz") as data:
+        assert data["depth"].shape == (2, 300, 300) and data["quality"].dtype == np.uint8
+        q = data["quality"]
+        assert q.sum() > 0 and meta["labelled_grasps"] > 0
+        assert np.abs(data["angle"][q > 0]).max() <= np.pi / 2 + 1e-3 and (data["width"][q > 0] > 0).all()
