@@ -157,24 +157,39 @@ class Realign(MotionLeaf):
 
 
 class FilterCollisions(CellLeaf):
-    """Drop the grasps whose open gripper would touch the scene seen in the frame (neighbours, the table, bins)."""
+    """Drop the grasps whose open gripper would touch the scene seen in the frame (neighbours, the table, bins).
+
+    The cloud is the frame's depth around the grasps (the region their
+    gripper can reach, every ``stride``-th pixel), back-projected into the
+    base frame.
+    """
 
     params = (
         Param("opening_margin", float, 0.04, "opening beyond the grasp's width, metres", minimum=0.0),
-        Param("voxel", float, 0.004, "voxel size of the cloud, metres", minimum=0.001),
+        Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
+        Param("reach_px", int, 200, "pixels around the grasps' centres that the gripper can touch", minimum=10),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))
     writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
     stage = "collision"
 
     def update(self) -> Status:
-        from bt_grasp.collision import clear_at_opening, crop_to_grasps, robotiq_2f140
-        from bt_grasp.perception import depth_to_points, voxel_downsample
+        from bt_grasp.collision import clear_at_opening
+        from bt_grasp.perception import depth_to_points
 
         frame, grasps = self.read("frame"), self.read("grasps")
-        cloud = depth_to_points(frame.depth, frame.intrinsics.matrix)
-        cloud = voxel_downsample(cloud @ frame.T_base_cam[:3, :3].T + frame.T_base_cam[:3, 3], self.param["voxel"])
-        cloud = crop_to_grasps(cloud, grasps.poses, robotiq_2f140(0.14), margin=0.0)
+        K, T = frame.intrinsics.matrix, frame.T_base_cam
+        T_cam_base = np.linalg.inv(T)
+        centres = grasps.poses[:, :3, 3] @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
+        u, v = K[0, 0] * centres[:, 0] / centres[:, 2] + K[0, 2], K[1, 1] * centres[:, 1] / centres[:, 2] + K[1, 2]
+        r = self.param["reach_px"]
+        h, w = frame.depth.shape
+        top, bottom = max(int(v.min()) - r, 0), min(int(v.max()) + r, h)
+        left, right = max(int(u.min()) - r, 0), min(int(u.max()) + r, w)
+        s = self.param["stride"]
+        region = frame.depth[top:bottom:s, left:right:s]
+        Kr = np.array([[K[0, 0] / s, 0, (K[0, 2] - left) / s], [0, K[1, 1] / s, (K[1, 2] - top) / s], [0, 0, 1]])
+        cloud = depth_to_points(region, Kr) @ T[:3, :3].T + T[:3, 3]
         clear = clear_at_opening(grasps.poses, grasps.widths, cloud, self.param["opening_margin"])
         kept = grasps.keep(clear, "collision", "the open gripper touches the scene")
         if len(kept) == 0:
@@ -182,8 +197,6 @@ class FilterCollisions(CellLeaf):
         self.write("kept", kept)
         self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
         return Status.SUCCESS
-
-
 
 
 class SaveDecision(CellLeaf):

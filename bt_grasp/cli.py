@@ -269,34 +269,30 @@ def cmd_dataset_detection(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_train_detector(args: argparse.Namespace) -> int:
-    from bt_grasp.detection.train import train
+def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str) -> int:
+    """Run a training function with the command's options, write the model card, print the metrics."""
+    from bt_grasp.model_card import write_model_card
 
     try:
         metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
     except FileNotFoundError as exc:
         raise BadInput(str(exc)) from None
-    from bt_grasp.model_card import write_model_card
-
-    write_model_card(args.out, "RGB-D segmentation detector", args.data, metrics,
-                     "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.")
+    write_model_card(args.out, title, args.data, metrics, notes)
     print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
     return EXIT_OK
+
+
+def cmd_train_detector(args: argparse.Namespace) -> int:
+    from bt_grasp.detection.train import train
+
+    return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.")
 
 
 def cmd_train_ggcnn(args: argparse.Namespace) -> int:
     from bt_grasp.grasping.train_ggcnn import train
 
-    try:
-        metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
-    except FileNotFoundError as exc:
-        raise BadInput(str(exc)) from None
-    from bt_grasp.model_card import write_model_card
-
-    write_model_card(args.out, "GG-CNN (62,420 parameters)", args.data, metrics,
-                     "Labels: antipodal analysis of the object meshes (friction 0.5, fingers clear of the table and neighbours).")
-    print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
-    return EXIT_OK
+    return _train(args, train, "GG-CNN (62,420 parameters)",
+                  "Labels: antipodal analysis of the object meshes (friction 0.5, fingers clear of the table and neighbours).")
 
 
 def cmd_perf(args: argparse.Namespace) -> int:
@@ -395,22 +391,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train a network on a generated data set, on the CPU")
     tr = p.add_subparsers(dest="train_command", required=True, metavar="NETWORK")
-    q = tr.add_parser("ggcnn", help="GG-CNN on a 'dataset grasps' folder")
-    q.add_argument("--data", required=True)
-    q.add_argument("--out", default="weights/ggcnn.pt")
-    q.add_argument("--epochs", type=int, default=10)
-    q.add_argument("--batch-size", type=int, default=8)
-    q.add_argument("--lr", type=float, default=1e-3)
-    q.add_argument("--seed", type=int, default=0)
-    q.set_defaults(func=cmd_train_ggcnn)
-    q = tr.add_parser("detector", help="the RGB-D segmentation detector on a 'dataset detection' folder")
-    q.add_argument("--data", required=True)
-    q.add_argument("--out", default="weights/detector.pt")
-    q.add_argument("--epochs", type=int, default=12)
-    q.add_argument("--batch-size", type=int, default=8)
-    q.add_argument("--lr", type=float, default=2e-3)
-    q.add_argument("--seed", type=int, default=0)
-    q.set_defaults(func=cmd_train_detector)
+    for name, help_text, default_out, epochs, lr, func in (
+        ("ggcnn", "GG-CNN on a 'dataset grasps' folder", "weights/ggcnn.pt", 10, 1e-3, cmd_train_ggcnn),
+        ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 2e-3, cmd_train_detector),
+    ):
+        q = tr.add_parser(name, help=help_text)
+        q.add_argument("--data", required=True)
+        q.add_argument("--out", default=default_out)
+        q.add_argument("--epochs", type=int, default=epochs)
+        q.add_argument("--batch-size", type=int, default=8)
+        q.add_argument("--lr", type=float, default=lr)
+        q.add_argument("--seed", type=int, default=0)
+        q.set_defaults(func=func)
 
     p = sub.add_parser("perf", help="benchmarks, each side by side with its baseline")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")

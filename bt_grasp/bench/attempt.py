@@ -170,15 +170,22 @@ def _object_set(spec: str, seed: int) -> Any:
 
 
 def warm_up() -> None:
-    """Import what attempts use (scipy, trimesh, the compiled collision kernel), once per worker process."""
+    """Import what attempts use (scipy, trimesh, torch, the compiled collision kernel) and run each network once, per worker process."""
     import numpy as np
     import scipy.interpolate  # noqa: F401  (Cartesian time parameterisation)
     import scipy.spatial  # noqa: F401
     import trimesh  # noqa: F401
 
+    import torch
+
     from bt_grasp.collision import check_grasps, robotiq_2f140
+    from bt_grasp.detection.detector import build_network
+    from bt_grasp.grasping.ggcnn import GGCNN
 
     check_grasps(np.eye(4)[None], np.zeros((1, 3)), robotiq_2f140(0.1))
+    with torch.inference_mode():  # the CPU kernels of the networks are built on their first call
+        GGCNN().eval().to(memory_format=torch.channels_last)(torch.zeros(1, 1, 300, 300).contiguous(memory_format=torch.channels_last))
+        build_network(6).eval()(torch.zeros(1, 4, 120, 160))
 
 
 def run_attempt(spec: AttemptSpec) -> AttemptResult:

@@ -21,6 +21,8 @@ import numpy as np
 
 from bt_grasp.bench.attempt import COMPUTE_STAGES, MOTION_STAGES
 
+#: The stages that decide the grasp (the thesis' computation: detection to IK, motion planning excluded).
+DECISION_STAGES = ("detect", "generate", "filter", "collision", "ik")
 STAGE_ORDER = ("observe", "detect", "generate", "filter", "collision", "ik", "plan", "motion", "gripper")
 KNOWN_OUTCOMES = ("success", "grasp_failure", "recognition_failure", "wrong_object")
 
@@ -63,6 +65,7 @@ def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if values:
             stages[stage] = {"median_s": float(np.median(values)), "p95_s": float(np.percentile(values, 95))}
     computation_per_attempt = [r["computation_s"] for r in records]
+    decision = [sum(r["stages"].get(k, 0.0) for k in DECISION_STAGES) for r in records]
     return {
         "attempts": n,
         "successes": successes,
@@ -71,6 +74,7 @@ def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "mpph": rate * 3600.0 / attempt if attempt > 0 else 0.0,
         "attempt_time_s": {"sensing": sensing, "computation": computation, "motion": motion, "total": attempt},
         "median_computation_s": float(np.median(computation_per_attempt)) if n else 0.0,
+        "median_decision_s": float(np.median(decision)) if n else 0.0,
         "stages": stages,
         "per_object": per_object,
     }
@@ -96,7 +100,8 @@ def to_markdown(report: dict[str, Any]) -> str:
         lines += [
             f"## {tree}", "",
             f"Success {r['successes']}/{r['attempts']} = {_pct(r['success_rate'])} (95% CI {_pct(lo)} to {_pct(hi)}); "
-            f"MPPH {r['mpph']:.0f}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms", "",
+            f"MPPH {r['mpph']:.0f}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms "
+            f"(detection to IK: {1000 * r['median_decision_s']:.1f} ms; the rest is motion planning)", "",
             "| object | attempts | success | grasp failure | recognition failure | wrong object | other |",
             "|---|---|---|---|---|---|---|",
         ]

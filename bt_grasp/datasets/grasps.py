@@ -9,7 +9,8 @@ object (at most 3 cm, at least 5 mm), every horizontal closing line whose
 outermost contacts lie within the friction cone, whose width fits the
 gripper, and whose fingers (the gripper model at the opening) touch neither
 the table nor another object.  Each good grasp marks a small disk of the
-crop with quality 1, its image angle and its width in pixels.
+crop with quality 1, its image angle and its width in pixels; where disks
+overlap, the narrowest grasp is kept, so that each pixel has one angle.
 
 ``OUT/grasps.npz`` holds ``depth`` (N, 300, 300) float16 metres (0 where
 invalid), ``quality`` uint8, ``angle`` float16 radians, ``width`` float16
@@ -111,7 +112,10 @@ def label_maps(frame: Any, window: Any, seg: np.ndarray, cell: Any) -> tuple[np.
         z = crop_depth[r, c]
         pts_cam = depth_to_points(window.crop(frame.depth) * mine, _crop_K(K, window))
         pts = pts_cam @ frame.T_base_cam[:3, :3].T + frame.T_base_cam[:3, 3]
-        for centre, closing, w, T in zip(labels.centres, labels.closing, labels.widths, poses):
+        # widest first, so that where labels overlap the narrowest grasp (the most stable) is the one kept:
+        # a pixel then has one angle, which a network can learn, instead of an average of many
+        order = np.argsort(-labels.widths, kind="stable")
+        for centre, closing, w, T in zip(labels.centres[order], labels.closing[order], labels.widths[order], poses[order]):
             nearest = int(np.argmin(np.linalg.norm(pts[:, :2] - centre[:2], axis=1)))
             if np.linalg.norm(pts[nearest, :2] - centre[:2]) > 0.004:
                 continue  # the grasp centre is not seen from this pose

@@ -1,7 +1,9 @@
 """``bt-grasp train ggcnn``: train GG-CNN on a grasp data set, on the CPU, reproducibly.
 
-Training follows the published recipe: the four maps (quality, cos 2 theta,
-sin 2 theta, width / 150 px) regressed with mean squared error, Adam; the
+Training follows the published recipe, the four maps (quality, cos 2 theta,
+sin 2 theta, width / 150 px) regressed with mean squared error and Adam,
+except that angle and width are regressed only where a grasp is labelled
+(see :func:`grasp_loss`); the
 inputs are the pre-processed crops (inpainted, mean subtracted, clipped),
 augmented with the eight flips and quarter turns of the square (the angle
 maps transformed with them).  The held-out split is the last 10% of the
@@ -42,7 +44,7 @@ def prepare(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     q = data["quality"].astype(np.float32)
     a = data["angle"].astype(np.float32)
     w = data["width"].astype(np.float32)
-    y = np.stack([q, np.cos(2 * a) * q, np.sin(2 * a) * q, np.clip(w / WIDTH_SCALE_PX, 0.0, 1.0) * q], axis=1)
+    y = np.stack([q, np.cos(2 * a) * q, np.sin(2 * a) * q, np.clip(w / WIDTH_SCALE_PX, 0.0, 1.0) * q], axis=1)  # zero where unlabelled
     return x.astype(np.float32), y.astype(np.float32)
 
 
@@ -139,8 +141,7 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 20, batch_size: i
             batch = order[i:i + batch_size]
             xb, yb = augment(x[batch], y[batch], int(rng.integers(4)), bool(rng.integers(2)))
             outputs = model(torch.from_numpy(xb).contiguous(memory_format=torch.channels_last))
-            target = torch.from_numpy(yb)
-            loss = sum(torch.nn.functional.mse_loss(o, target[:, k:k + 1]) for k, o in enumerate(outputs))
+            loss = grasp_loss(outputs, torch.from_numpy(yb))
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -163,6 +164,24 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 20, batch_size: i
     return metrics
 
 
+def grasp_loss(outputs: Any, target: Any) -> Any:
+    """MSE of the quality map everywhere, and of cos 2 theta, sin 2 theta and width where a grasp is labelled.
+
+    Regressing the angle and width maps on every pixel (as the published
+    recipe does with dense rectangle labels) drives them to zero under
+    sparse labels; regressing them where the quality label is 1 lets the
+    quality head say where and the others say how.
+    """
+    import torch
+
+    quality = torch.nn.functional.mse_loss(outputs[0], target[:, 0:1])
+    labelled = target[:, 0:1] > 0
+    if not labelled.any():
+        return quality
+    rest = sum(torch.nn.functional.mse_loss(outputs[k][labelled], target[:, k:k + 1][labelled]) for k in (1, 2, 3))
+    return quality + rest
+
+
 def predict(model: Any, x: np.ndarray, batch: int = 8) -> np.ndarray:
     """(N, 4, S, S) raw outputs of the model on inputs (N, 1, S, S)."""
     import torch
@@ -177,7 +196,10 @@ def predict(model: Any, x: np.ndarray, batch: int = 8) -> np.ndarray:
 
 
 def evaluate_loss(model: Any, x: np.ndarray, y: np.ndarray) -> float:
+    """:func:`grasp_loss` over a held-out set."""
     import torch
 
-    outputs = predict(model, x)
-    return float(sum(np.mean((outputs[:, k] - y[:, k]) ** 2) for k in range(4))) if len(x) else 0.0
+    if not len(x):
+        return 0.0
+    outputs = torch.from_numpy(predict(model, x))
+    return float(grasp_loss(tuple(outputs[:, k:k + 1] for k in range(4)), torch.from_numpy(y)))
