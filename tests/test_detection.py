@@ -68,3 +68,21 @@ def test_grasp_data_set_has_labelled_maps(tmp_path):
         q = data["quality"]
         assert q.sum() > 0 and meta["labelled_grasps"] > 0
         assert np.abs(data["angle"][q > 0]).max() <= np.pi / 2 + 1e-3 and (data["width"][q > 0] > 0).all()
+
+
+def test_the_shipped_detector_finds_the_objects_of_a_scene():
+    from bt_grasp.detection import SegmentationDetector
+    from conftest import REPO
+    from hal.sim.cell import make_sim_cell
+
+    detector = SegmentationDetector(REPO / "weights" / "detector.pt")
+    cell = make_sim_cell("tabletop", seed=3, target="vase")
+    frame = cell.camera.capture()
+    seg = cell.ground_truth.segmentation(frame.index)
+    found = detector.detect(frame.rgb, frame.depth)
+    vase = next(d for d in found if d.cls == "vase")
+    truth = seg == cell.ground_truth.object_names().index("vase")
+    assert (vase.mask & truth).sum() / (vase.mask | truth).sum() > 0.5
+    cell.close()
+    with pytest.raises(FileNotFoundError, match="bt-grasp train detector"):
+        SegmentationDetector(REPO / "weights" / "nowhere.pt")
