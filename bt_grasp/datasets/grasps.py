@@ -93,7 +93,6 @@ def label_maps(frame: Any, window: Any, seg: np.ndarray, cell: Any) -> tuple[np.
     K = frame.intrinsics.matrix
     crop_seg = window.crop(seg)
     crop_depth = window.crop(frame.depth)
-    rows, cols = np.nonzero(crop_seg >= 0)
     quality = np.zeros((window.size, window.size), np.uint8)
     angle = np.zeros((window.size, window.size), np.float32)
     width = np.zeros((window.size, window.size), np.float32)
@@ -130,7 +129,6 @@ def label_maps(frame: Any, window: Any, seg: np.ndarray, cell: Any) -> tuple[np.
             angle[r0:r1, c0:c1][d] = theta
             width[r0:r1, c0:c1][d] = w * K[0, 0] / depth
             grasps.append(LabelledGrasp(T, float(w), obj.name))
-    del rows, cols
     return quality, angle, width, grasps
 
 

@@ -23,7 +23,7 @@ import pybullet as p
 
 from bt_grasp.geometry import matrix_from_quat_xyzw, pose
 from bt_grasp.motion import JointTrajectory, SafetyEnvelope, plan_stop
-from bt_grasp.specs import D435, ROBOTIQ_2F140, UR5, D435Spec, Robotiq2F140Spec
+from bt_grasp.specs import D435, ROBOTIQ_2F140, D435Spec, Robotiq2F140Spec
 from hal.interfaces import Arm, Camera, CameraIntrinsics, DeviceFault, Gripper, GripperStatus, MotionStatus, RGBDFrame
 from hal.sim.world import TIME_STEP, GroundTruth, SimWorld
 
