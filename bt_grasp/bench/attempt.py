@@ -159,7 +159,8 @@ def judge(cell: Any, target: str, error: str) -> str:
     return error
 
 
-def _object_set(spec: str, seed: int) -> Any:
+def resolve_object_set(spec: str, seed: int) -> Any:
+    """Object classes by name: ``default``, ``random:N`` (pybullet_data's random objects) or a directory of meshes."""
     from hal.sim.objects import default_objects, mesh_objects, random_objects
 
     if spec == "default":
@@ -198,7 +199,7 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     registry = default_registry()
     tree = load_tree(spec.tree, registry, blackboard={"target": spec.target})
     stage_of = {n.path: getattr(registry.get(n.type).cls, "stage", "") for n in tree.nodes if n.kind == "behaviour"}
-    cell = make_sim_cell(spec.scene, _object_set(spec.objects, spec.seed), target=spec.target, seed=spec.attempt_seed)
+    cell = make_sim_cell(spec.scene, resolve_object_set(spec.objects, spec.seed), target=spec.target, seed=spec.attempt_seed)
     clock = _StageClock(stage_of)
     try:
         result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=spec.attempt_seed,

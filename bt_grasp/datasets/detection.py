@@ -31,7 +31,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     """Write ``images`` annotated images under ``out``; the data set's summary."""
     from PIL import Image
 
-    from bt_grasp.bench.attempt import _object_set
+    from bt_grasp.bench.attempt import resolve_object_set
     from bt_grasp.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
     from hal.sim.objects import random_objects
@@ -39,7 +39,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     out = Path(out)
     for sub in ("images", "depth", "labels"):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    object_set = _object_set(objects, seed)
+    object_set = resolve_object_set(objects, seed)
     classes = list(object_set)
     distractors = random_objects(20, seed + 1) if clutter else {}
     categories = [{"id": i + 1, "name": c} for i, c in enumerate(classes)]

@@ -155,12 +155,12 @@ def random_view(cell: Any, rng: np.random.Generator) -> None:
 
 def generate(out: str | Path, objects: str = "default", images: int = 200, seed: int = 0, stream: Any = None) -> dict[str, Any]:
     """Write ``images`` samples to ``OUT/grasps.npz`` and ``OUT/meta.json``; the meta data."""
-    from bt_grasp.bench.attempt import _object_set
+    from bt_grasp.bench.attempt import resolve_object_set
     from hal.sim.cell import make_sim_cell
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    object_set = _object_set(objects, seed)
+    object_set = resolve_object_set(objects, seed)
     classes = list(object_set)
     depth, quality, angle, width = [], [], [], []
     total = 0
@@ -200,11 +200,11 @@ def check_labels(trials: int = 20, objects: str = "default", seed: int = 0) -> d
     rejects that), and runs each as a scripted top-down pick in a fresh copy
     of the scene: a success is the object 15 cm up and between the fingers.
     """
-    from bt_grasp.bench.attempt import _object_set
+    from bt_grasp.bench.attempt import resolve_object_set
     from hal.sim.cell import make_sim_cell
     from hal.sim.scripted import pick
 
-    object_set = _object_set(objects, seed)
+    object_set = resolve_object_set(objects, seed)
     classes = list(object_set)
     results = {"labelled": [], "rejected": []}
     for i in range(trials):
