@@ -7,7 +7,7 @@ polls the device and reports RUNNING while the cell's clock advances, and
 planning errors become typed failures:
 
 * camera faults and unusable frames: ``camera_fault``;
-* planning failures, envelope refusals, protective stops: ``motion_aborted``;
+* planning failures, envelope refusals, a refused start: ``motion_aborted``; a protective stop: ``protective_stop``;
 * a gripper that reports a fault: ``gripper_fault``; closing on nothing or
   losing the object: ``slip``.
 """
@@ -105,13 +105,16 @@ class MotionLeaf(CellLeaf):
 
     def update(self) -> Status:
         if self._error is not None:
-            return self.fail(ErrorCode.MOTION_ABORTED, self._error)
+            stopped = self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP
+            return self.fail(ErrorCode.PROTECTIVE_STOP if stopped else ErrorCode.MOTION_ABORTED, self._error)
         status = self.cell.arm.status()
         if status is MotionStatus.MOVING:
             return Status.RUNNING
         if status is MotionStatus.SUCCEEDED:
             self.feedback_message = "arrived"
             return Status.SUCCESS
+        if status is MotionStatus.PROTECTIVE_STOP:
+            return self.fail(ErrorCode.PROTECTIVE_STOP, "the arm reports a protective stop")
         return self.fail(ErrorCode.MOTION_ABORTED, f"the arm reports {status.value}")
 
     def terminate(self, new_status: Status) -> None:
@@ -239,16 +242,23 @@ class Grip(CellLeaf):
 
 
 class VerifyHold(CellLeaf):
-    """Succeed while the gripper still reports an object between its fingers."""
+    """Succeed while the gripper still reports an object between its fingers; with ``watch``, keep RUNNING while it does.
 
-    params = (Param("min_width", float, 0.004, "least opening that counts as holding, metres", minimum=0.0),)
+    A watching ``VerifyHold`` beside a motion in a ``parallel`` fails the
+    moment the object slips, which stops the motion.
+    """
+
+    params = (
+        Param("min_width", float, 0.004, "least opening that counts as holding, metres", minimum=0.0),
+        Param("watch", bool, False, "keep RUNNING while holding (fail when the object is lost) instead of succeeding"),
+    )
     stage = "gripper"
 
     def update(self) -> Status:
         status, width = self.cell.gripper.status(), self.cell.gripper.width()
         if status is GripperStatus.OBJECT_DETECTED and width >= self.param["min_width"]:
             self.feedback_message = f"holding, {width * 1000:.0f} mm"
-            return Status.SUCCESS
+            return Status.RUNNING if self.param["watch"] else Status.SUCCESS
         if status is GripperStatus.FAULT:
             return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault")
         return self.fail(ErrorCode.SLIP, f"the object is gone ({status.value}, {width * 1000:.0f} mm)")

@@ -8,7 +8,9 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviours.cell import CellLeaf, MotionLeaf
-from bt_grasp.grasping.planar import crop_window, inpaint_depth, local_maxima, normalise_depth, plane_depth, planar_grasps, postprocess, selective_depth
+from bt_grasp.grasping.planar import (
+    crop_window, inpaint_depth, local_maxima, network_input, plane_depth, planar_grasps, postprocess, selective_depth, window_maps,
+)
 from bt_grasp.motion import JointTrajectory, PlanningError
 from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.spec import Param, Port
@@ -64,10 +66,10 @@ class PlanarGrasps(CellLeaf):
             crop = inpaint_depth(window.crop(depth))
         except ValueError as exc:
             return self.fail(ErrorCode.CAMERA_FAULT, f"no usable depth in the GG-CNN window: {exc}")
-        x = self._torch.from_numpy(normalise_depth(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
+        x = self._torch.from_numpy(network_input(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
         with self._torch.inference_mode():
-            q, cos2, sin2, width = (o[0, 0].contiguous().numpy() for o in self.model(x))
-        quality, angle, width_px = postprocess(q, cos2, sin2, width)
+            raw = self._torch.cat(self.model(x), dim=1)[0].contiguous().numpy()
+        quality, angle, width_px = postprocess(*window_maps(raw, window.size))
         peaks = local_maxima(quality, self.param["top_k"], threshold=self.param["min_quality"])
         grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.param["table_z"], self.param["depth_offset"])
         if len(grasps) == 0:
@@ -95,7 +97,7 @@ class Detect(CellLeaf):
         super().setup(**kwargs)
         from bt_grasp.detection import SegmentationDetector
 
-        self.detector = SegmentationDetector(self.param["weights"], min_score=self.param["min_score"])
+        self.detector = self.cell.wrap_detector(SegmentationDetector(self.param["weights"], min_score=self.param["min_score"]))
 
     def update(self) -> Status:
         frame, target = self.read("frame"), self.read("target")

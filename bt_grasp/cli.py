@@ -295,6 +295,48 @@ def cmd_train_ggcnn(args: argparse.Namespace) -> int:
                   "Labels: antipodal analysis of the object meshes (friction 0.5, fingers clear of the table and neighbours).")
 
 
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from collections import Counter
+
+    from bt_grasp.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
+    from bt_grasp.tree import TreeError
+
+    if args.random is not None:
+        if args.random < 1 or args.workers < 1:
+            raise BadInput("--random and --workers must be at least 1")
+        base = Scenario("soak", "<soak>", args.tree, args.scene, objects=args.objects, target=args.target, max_time=args.max_time)
+        try:
+            _load(args.tree)
+        except TreeError as exc:
+            print(str(exc), file=sys.stderr)
+            return EXIT_BAD_INPUT
+
+        def show(run: Any) -> None:
+            kinds = ", ".join(f"{f.device}.{f.kind}" for f in run.faults)
+            print(f"{run.index:4d}  {run.verdict:12s}  {run.result.error:16s}  [{kinds}]" + (f"  {run.reason}" if run.verdict == "unsafe" else ""),
+                  flush=True)
+
+        runs = soak(base, args.random, args.seed, workers=args.workers, on_run=show)
+        counts = Counter(r.verdict for r in runs)
+        print(f"soak: {len(runs)} runs (seed {args.seed}): {counts['success']} success, {counts['safe_failure']} safe failure, "
+              f"{counts['unsafe']} otherwise")
+        return EXIT_OK if counts["unsafe"] == 0 else EXIT_FAILED
+    if not args.paths:
+        raise BadInput("scenario needs scenario files or folders, or --random N")
+    try:
+        scenarios = [load_scenario(f) for f in scenario_files(args.paths)]
+    except ScenarioError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    failed = 0
+    for scenario in scenarios:
+        result = run_scenario(scenario)
+        print(result.report(), flush=True)
+        failed += not result.passed
+    print(f"{len(scenarios) - failed} of {len(scenarios)} scenarios passed")
+    return EXIT_OK if failed == 0 else EXIT_FAILED
+
+
 def cmd_perf(args: argparse.Namespace) -> int:
     from bt_grasp import perf
 
@@ -372,6 +414,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     p.set_defaults(func=cmd_bench)
 
+    p = sub.add_parser("scenario", help="run scenario files (tree, scene, faults, expectations), or a random fault soak")
+    p.add_argument("paths", nargs="*", metavar="FILE_OR_DIR", help="scenario files, or folders of them")
+    p.add_argument("--random", type=int, default=None, metavar="N", help="run the tree under N random fault schedules instead")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random schedules")
+    p.add_argument("--tree", default="trees/pick_tabletop.yaml", help="with --random: the tree (default trees/pick_tabletop.yaml)")
+    p.add_argument("--scene", default="tabletop", help="with --random: the scene")
+    p.add_argument("--objects", default="default", help="with --random: the object set")
+    p.add_argument("--target", default=None, help="with --random: the class to pick (default: the tree's)")
+    p.add_argument("--max-time", type=float, default=150.0, help="with --random: simulated seconds per run")
+    p.add_argument("--workers", type=int, default=1, help="with --random: worker processes")
+    p.set_defaults(func=cmd_scenario)
+
     p = sub.add_parser("dataset", help="generate training data in the simulated cell")
     ds = p.add_subparsers(dest="dataset_command", required=True, metavar="DATASET")
     q = ds.add_parser("grasps", help="depth crops with antipodal planar grasp labels, for GG-CNN")
@@ -391,15 +445,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train a network on a generated data set, on the CPU")
     tr = p.add_subparsers(dest="train_command", required=True, metavar="NETWORK")
-    for name, help_text, default_out, epochs, lr, func in (
-        ("ggcnn", "GG-CNN on a 'dataset grasps' folder", "weights/ggcnn.pt", 10, 1e-3, cmd_train_ggcnn),
-        ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 2e-3, cmd_train_detector),
+    for name, help_text, default_out, epochs, batch_size, lr, func in (
+        ("ggcnn", "GG-CNN on a 'dataset grasps' folder", "weights/ggcnn.pt", 250, 32, 2e-3, cmd_train_ggcnn),
+        ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 8, 2e-3, cmd_train_detector),
     ):
         q = tr.add_parser(name, help=help_text)
         q.add_argument("--data", required=True)
         q.add_argument("--out", default=default_out)
         q.add_argument("--epochs", type=int, default=epochs)
-        q.add_argument("--batch-size", type=int, default=8)
+        q.add_argument("--batch-size", type=int, default=batch_size)
         q.add_argument("--lr", type=float, default=lr)
         q.add_argument("--seed", type=int, default=0)
         q.set_defaults(func=func)

@@ -12,11 +12,11 @@ that an "alias bomb" cannot exhaust memory.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import yaml
-
 
 
 @dataclass(frozen=True, order=True)
@@ -206,3 +206,60 @@ def load_yaml(text: str, file: str) -> Any:
     if loader.duplicates:
         raise FileErrors(loader.duplicates)
     return data
+
+
+class Reader:
+    """Reads values out of located YAML data and collects a :class:`Diagnostic` for each problem (scenes, scenarios)."""
+
+    def __init__(self, file: str):
+        self.file = file
+        self.diags: list[Diagnostic] = []
+
+    def error(self, mark: Mark, key: str, message: str) -> None:
+        self.diags.append(Diagnostic(self.file, mark.line, mark.column, key, message))
+
+    def get(self, m: YMap, key: str, where: str, kind: str, default: Any = ..., length: int = 0) -> Any:
+        """A value of the mapping ``m``: ``kind`` is ``str``, ``float``, ``int`` or ``vector``."""
+        path = f"{where}.{key}" if where else key
+        if key not in m:
+            if default is ...:
+                self.error(m.mark, where, f"missing '{key}'")
+            return None if default is ... else default
+        value, mark = m[key], m.value_marks.get(key, m.mark)
+        if kind == "vector":
+            if not isinstance(value, list) or len(value) != length or not all(is_number(v) for v in value):
+                self.error(mark, path, f"must be a list of {length} numbers, got {value!r}")
+                return None
+            return tuple(float(v) for v in value)
+        if kind == "float" and is_number(value):
+            return float(value)
+        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if kind == "str" and isinstance(value, str):
+            return value
+        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r}")
+        return None
+
+    def mappings(self, data: YMap, key: str, allowed: tuple[str, ...]) -> Iterator[tuple[str, YMap]]:
+        """The items of the list ``data[key]`` that are mappings with only ``allowed`` keys, each with its path."""
+        items = data.get(key, YList())
+        if not isinstance(items, YList):
+            self.error(data.value_marks.get(key, data.mark), key, f"must be a list of mappings {{{', '.join(allowed)}}}")
+            return
+        for i, (item, mark) in enumerate(zip(items, items.item_marks)):
+            where = f"{key}[{i}]"
+            if not isinstance(item, YMap):
+                self.error(mark, where, f"must be a mapping {{{', '.join(allowed)}}}")
+                continue
+            self.check_keys(item, where, allowed)
+            yield where, item
+
+    def check_keys(self, m: YMap, where: str, allowed: tuple[str, ...]) -> None:
+        for key in m:
+            if key not in allowed:
+                self.error(m.key_marks.get(key, m.mark), where, f"unknown key {key!r} (allowed: {', '.join(allowed)})")
+
+
+def is_number(v: Any) -> bool:
+    """An int or a float, not a bool."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)

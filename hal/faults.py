@@ -27,6 +27,7 @@ gripper   no_response       commands are ignored and the status reads FAULT
 gripper   stall             the fingers stop where they are and the status reads FAULT
 gripper   slip              ``after`` seconds (default 1) after the gripper reports an
                             object, it opens 2 cm with minimum force: the object slips
+detector  miss              the detector finds nothing (or not ``target``, when given)
 world     target_moved      the object ``target`` (default: the first) moves by ``offset`` (x, y)
 world     light             the light level becomes ``level``
 ========  ================  ==============================================================
@@ -53,6 +54,7 @@ KINDS: dict[str, tuple[str, ...]] = {
     "camera": ("dropped_frame", "invalid_depth", "stale_frame", "holes"),
     "arm": ("protective_stop", "refuse_start", "lag"),
     "gripper": ("no_response", "stall", "slip"),
+    "detector": ("miss",),
     "world": ("target_moved", "light"),
 }
 _PARAMS = {"at", "duration", "count", "fraction", "motion", "progress", "delay", "after", "target", "offset", "level"}
@@ -302,6 +304,22 @@ class FaultyGripper(Gripper):
         return status
 
 
+class FaultyDetector:
+    """A detector (anything with ``classes`` and ``detect(rgb, depth)``) that misses on schedule."""
+
+    def __init__(self, inner: Any, injector: _Injector):
+        self.inner, self.injector = inner, injector
+        self.classes = inner.classes
+
+    def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Any]:
+        detections = self.inner.detect(rgb, depth)
+        fault = self.injector.firing("miss")
+        if fault is None:
+            return detections
+        target = fault.params.get("target")
+        return [d for d in detections if target is not None and d.cls != target]
+
+
 def inject_faults(cell: Cell, schedule: Sequence[FaultSpec | Mapping[str, Any]]) -> Cell:
     """A cell whose devices misbehave as the schedule says (the clock, bins and event sinks are shared).
 
@@ -319,6 +337,9 @@ def inject_faults(cell: Cell, schedule: Sequence[FaultSpec | Mapping[str, Any]])
     out.camera = FaultyCamera(cell.camera, _Injector("camera", faults, out))
     out.arm = FaultyArm(cell.arm, _Injector("arm", faults, out))
     out.gripper = FaultyGripper(cell.gripper, _Injector("gripper", faults, out))
+    if any(f.device == "detector" for f in faults):
+        inner_wrap = cell.wrap_detector
+        out.wrap_detector = lambda detector: FaultyDetector(inner_wrap(detector), _Injector("detector", faults, out))
     if world_faults:
         out.clock = _WorldFaultClock(cell.clock, _Injector("world", faults, out), out)  # type: ignore[arg-type]
     return out

@@ -190,6 +190,8 @@ class Cell:
             bins) as boxes in the base frame; objects to pick are not in it.
         events: callables given every event the cell reports (injected
             faults, for the run log).
+        wrap_detector: applied to every detector a behaviour builds for
+            this cell (identity; fault injection makes it miss on schedule).
     """
 
     arm: Arm
@@ -200,6 +202,7 @@ class Cell:
     home: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
     obstacles: list[Obstacle] = field(default_factory=list)
     events: list[EventSink] = field(default_factory=list)
+    wrap_detector: Callable[[Any], Any] = field(default=lambda detector: detector)
 
     def report(self, event: dict[str, Any]) -> None:
         """Hand an event to every sink."""

@@ -32,6 +32,9 @@ def test_window_and_inpainting():
         inpaint_depth(np.zeros((4, 4)))
     x = normalise_depth(np.array([[0.0, 10.0], [0.5, 0.5]], np.float32))
     assert x.max() == 1.0 and x.dtype == np.float32
+    # 1 cm above the mean is a tenth of the unit: inputs of order one on a table, not hundredths
+    x = normalise_depth(np.array([[0.49, 0.51], [0.50, 0.50]], np.float32))
+    np.testing.assert_allclose(x, [[-0.1, 0.1], [0.0, 0.0]], atol=1e-5)
 
 
 def test_postprocessing_smooths_and_finds_local_maxima():

@@ -1,67 +1,89 @@
-# Selective planar grasping on the table (the thesis' first pipeline, made better):
+# Selective planar pick on the table (the thesis' first pipeline, made better):
 # detect the requested class, realign the camera over it when it is not in the
 # GG-CNN window, generate grasps with GG-CNN on the object alone, drop those
-# whose open gripper would touch the scene, keep the reachable ones, pick, and
-# drop the object in its class' bin.
+# whose open gripper would touch the scene, keep the reachable ones, pick, carry
+# the object to its class' bin watching that it stays in the fingers, and drop it.
 #   bt-grasp run trees/pick_tabletop.yaml --scene tabletop --target vase
+# Recoveries: a detection miss or a bad frame is looked at again; a target
+# outside the window is realigned on; the next grasp when one is unreachable or
+# in collision (SelectReachable walks the ranked list); a new observation when
+# all fail, when the grasp closes on nothing, or when the object slips on the
+# way to the bin; a stage that does not finish is timed out and retried.  A
+# protective stop or a gripper fault ends the run at once, where it stands.
 name: pick_tabletop
 description: Selective planar pick with a detector and GG-CNN; realignment, retries and fallbacks.
 params:
   detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
   ggcnn: {type: str, default: weights/ggcnn.pt, doc: "GG-CNN weights"}
   decisions: {type: str, default: out/decisions, doc: "folder for the annotated images of each decision"}
+  attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
+  opening_margin: {type: float, default: 0.04, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take"}
 blackboard:
   target: vase
 root:
   sequence: pick
   children:
     - retry: attempts
-      attempts: 3
+      attempts: $attempts
+      give_up_on: [protective_stop, gripper_fault]
       child:
-        sequence: attempt
-        children:
-          - retry: find_target
-            attempts: 2
-            child:
-              sequence: look
-              children:
-                - behaviour: MoveToJoints
-                  name: go_observe
-                  params: {pose: observe}
-                - behaviour: Observe
-                - behaviour: Detect
-                  params: {weights: $detector}
-          - selector: window
-            children:
-              - behaviour: InWindow
-              - sequence: realign
+        timeout: attempt_time
+        seconds: $attempt_timeout
+        child:
+          sequence: attempt
+          children:
+            - retry: find_target
+              attempts: 2
+              child:
+                sequence: look
                 children:
-                  - behaviour: Realign
+                  - behaviour: MoveToJoints
+                    name: go_observe
+                    params: {pose: observe}
                   - behaviour: Observe
-                    name: observe_again
                   - behaviour: Detect
-                    name: detect_again
                     params: {weights: $detector}
-          - behaviour: PlanarGrasps
-            params: {weights: $ggcnn, top_k: 12}
-          - behaviour: FilterCollisions
-          - behaviour: SelectReachable
-            params: {pregrasp_distance: 0.12}
-          - behaviour: SaveDecision
-            params: {out: $decisions}
-          - behaviour: Grip
-            name: open_for_grasp
-            params: {action: pre_grasp}
-          - behaviour: MoveToPregrasp
-          - behaviour: ApproachGrasp
-          - behaviour: Grip
-            name: close
-            params: {action: close, force: 40.0}
-          - behaviour: Retreat
-            name: lift
-            params: {dz: 0.2}
-          - behaviour: VerifyHold
-    - behaviour: MoveToBin
+            - selector: window
+              children:
+                - behaviour: InWindow
+                - sequence: realign
+                  children:
+                    - behaviour: Realign
+                    - behaviour: Observe
+                      name: observe_again
+                    - behaviour: Detect
+                      name: detect_again
+                      params: {weights: $detector}
+            - behaviour: PlanarGrasps
+              params: {weights: $ggcnn, top_k: 12}
+            - behaviour: FilterCollisions
+              params: {opening_margin: $opening_margin}
+            - behaviour: SelectReachable
+              params: {pregrasp_distance: 0.12}
+            - behaviour: SaveDecision
+              params: {out: $decisions}
+            - behaviour: Grip
+              name: open_for_grasp
+              params: {action: pre_grasp}
+            - behaviour: MoveToPregrasp
+            - behaviour: ApproachGrasp
+            - behaviour: Grip
+              name: close
+              params: {action: close, force: 40.0}
+            - behaviour: Retreat
+              name: lift
+              params: {dz: 0.2}
+            - behaviour: VerifyHold
+            - parallel: transport
+              policy: selected
+              selected: [to_bin]
+              children:
+                - behaviour: MoveToBin
+                  name: to_bin
+                - behaviour: VerifyHold
+                  name: watch_hold
+                  params: {watch: true}
     - behaviour: Grip
       name: release
       params: {action: open}

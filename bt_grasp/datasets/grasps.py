@@ -10,7 +10,8 @@ outermost contacts lie within the friction cone, whose width fits the
 gripper, and whose fingers (the gripper model at the opening) touch neither
 the table nor another object.  Each good grasp marks a small disk of the
 crop with quality 1, its image angle and its width in pixels; where disks
-overlap, the narrowest grasp is kept, so that each pixel has one angle.
+overlap, the narrowest grasp is kept and, among equally wide ones, the one
+nearest the image's u axis, so that each pixel has one learnable angle.
 
 ``OUT/grasps.npz`` holds ``depth`` (N, 300, 300) float16 metres (0 where
 invalid), ``quality`` uint8, ``angle`` float16 radians, ``width`` float16
@@ -36,7 +37,9 @@ from bt_grasp.grasping.planar import WINDOW, crop_window
 from bt_grasp.perception import depth_to_points
 
 #: Radius of the disk each labelled grasp marks in the maps, pixels.
-LABEL_RADIUS = 2
+LABEL_RADIUS = 4
+#: Grasps whose widths differ by less than this count as equally wide when labels overlap, metres.
+WIDTH_BIN = 0.005
 #: The TCP's least height above the table for a top-down grasp (fingertips clear it), metres.
 MIN_TCP_HEIGHT = 0.0355
 
@@ -111,17 +114,12 @@ def label_maps(frame: Any, window: Any, seg: np.ndarray, cell: Any) -> tuple[np.
         z = crop_depth[r, c]
         pts_cam = depth_to_points(window.crop(frame.depth) * mine, _crop_K(K, window))
         pts = pts_cam @ frame.T_base_cam[:3, :3].T + frame.T_base_cam[:3, 3]
-        # widest first, so that where labels overlap the narrowest grasp (the most stable) is the one kept:
-        # a pixel then has one angle, which a network can learn, instead of an average of many
-        order = np.argsort(-labels.widths, kind="stable")
-        for centre, closing, w, T in zip(labels.centres[order], labels.closing[order], labels.widths[order], poses[order]):
+        for centre, closing, w, T in _overwrite_order(labels, poses, T_cam_base):
             nearest = int(np.argmin(np.linalg.norm(pts[:, :2] - centre[:2], axis=1)))
             if np.linalg.norm(pts[nearest, :2] - centre[:2]) > 0.004:
                 continue  # the grasp centre is not seen from this pose
             row, col, depth = r[nearest], c[nearest], z[nearest]
-            b_cam = T_cam_base[:3, :3] @ closing
-            theta = float(np.arctan2(-b_cam[1], b_cam[0]))
-            theta = (theta + np.pi / 2) % np.pi - np.pi / 2
+            theta = float(_image_angle(closing, T_cam_base))
             r0, r1 = max(row - LABEL_RADIUS, 0), min(row + LABEL_RADIUS + 1, window.size)
             c0, c1 = max(col - LABEL_RADIUS, 0), min(col + LABEL_RADIUS + 1, window.size)
             d = disk[r0 - row + LABEL_RADIUS:r1 - row + LABEL_RADIUS, c0 - col + LABEL_RADIUS:c1 - col + LABEL_RADIUS]
@@ -130,6 +128,28 @@ def label_maps(frame: Any, window: Any, seg: np.ndarray, cell: Any) -> tuple[np.
             width[r0:r1, c0:c1][d] = w * K[0, 0] / depth
             grasps.append(LabelledGrasp(T, float(w), obj.name))
     return quality, angle, width, grasps
+
+
+def _image_angle(closing: np.ndarray, T_cam_base: np.ndarray) -> np.ndarray:
+    """Image angles in (-pi/2, pi/2] of closing directions (..., 3) in the base frame."""
+    b_cam = closing @ T_cam_base[:3, :3].T
+    theta = np.arctan2(-b_cam[..., 1], b_cam[..., 0])
+    return (theta + np.pi / 2) % np.pi - np.pi / 2
+
+
+def _overwrite_order(labels: PlanarGraspLabels, poses: np.ndarray, T_cam_base: np.ndarray) -> Any:
+    """The grasps in the order they are painted into the maps, the last painted winning where disks overlap.
+
+    Where labels overlap, the narrowest grasp (the most stable), within
+    :data:`WIDTH_BIN` m, wins; among grasps of the same width, the one
+    nearest the image's u axis.  A pixel then has one angle that the depth
+    image determines (a box's short side) or, where the object allows every
+    angle (a cylinder), one fixed convention, instead of an arbitrary pick
+    that a network could only learn as an average.
+    """
+    theta = _image_angle(labels.closing, T_cam_base)
+    order = np.lexsort((-np.abs(theta), -np.round(labels.widths / WIDTH_BIN)))
+    return zip(labels.centres[order], labels.closing[order], labels.widths[order], poses[order])
 
 
 def _crop_K(K: np.ndarray, window: Any) -> np.ndarray:

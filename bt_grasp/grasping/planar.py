@@ -10,7 +10,8 @@ theta`` (the gripper is symmetric) and the width divided by
 
 Pre-processing (as the thesis describes it): a ``WINDOW`` x ``WINDOW`` crop,
 invalid depth filled from the nearest valid pixel, the mean subtracted and
-the result clipped to [-1, 1].  Post-processing: Gaussian smoothing of the
+the result clipped to [-1, 1]; the network sees the crop at half resolution
+(:func:`network_input`, :func:`window_maps`).  Post-processing: Gaussian smoothing of the
 quality map (and lighter smoothing of angle and width), then the top k
 local maxima, each turned into a top-down grasp in the base frame.
 """
@@ -76,9 +77,52 @@ def inpaint_depth(depth: np.ndarray) -> np.ndarray:
     return depth[rows, cols]
 
 
+#: Depth relative to the crop's mean is divided by this before clipping, metres (see :func:`normalise_depth`).
+DEPTH_UNIT = 0.1
+
+
 def normalise_depth(depth: np.ndarray) -> np.ndarray:
-    """GG-CNN's input normalisation: the mean subtracted, clipped to [-1, 1] (float32)."""
-    return np.clip(depth - depth.mean(), -1.0, 1.0).astype(np.float32)
+    """GG-CNN's input normalisation: the mean subtracted, in units of :data:`DEPTH_UNIT`, clipped to [-1, 1] (float32).
+
+    The published recipe keeps metres; on a table seen from half a metre
+    the objects then span a few hundredths, which the first layer's biases
+    drown, and the network learns nothing but the mean.  Scaling by 10 cm
+    gives inputs of order one and clips only what stands more than 10 cm
+    above the mean.
+    """
+    return np.clip((depth - depth.mean()) / DEPTH_UNIT, -1.0, 1.0).astype(np.float32)
+
+
+#: GG-CNN sees the window at 1 / NETWORK_STRIDE of the camera's resolution (150 x 150 for the 300 px window):
+#: the objects span a larger share of its receptive field, and it trains and runs four times faster.
+NETWORK_STRIDE = 2
+#: GG-CNN's outputs line up with its input only for sides that are multiples of this (strides 3, 2, 2).
+NETWORK_MULTIPLE = 12
+
+
+def downsample(image: np.ndarray, stride: int = NETWORK_STRIDE) -> np.ndarray:
+    """The mean of each ``stride`` x ``stride`` block of the last two axes (which must divide by ``stride``), float32."""
+    *lead, h, w = image.shape
+    return image.reshape(*lead, h // stride, stride, w // stride, stride).mean(axis=(-3, -1), dtype=np.float32)
+
+
+def network_input(crop_depth: np.ndarray) -> np.ndarray:
+    """GG-CNN's input (S, S) from a window's inpainted depth: normalised, downsampled, edge-padded to a multiple of 12."""
+    x = downsample(normalise_depth(crop_depth))
+    pad = -x.shape[-1] % NETWORK_MULTIPLE
+    return np.pad(x, ((0, pad), (0, pad)), mode="edge") if pad else x
+
+
+def window_maps(outputs: np.ndarray, size: int = WINDOW) -> np.ndarray:
+    """GG-CNN's (4, S, S) raw outputs on :func:`network_input` back at the window's resolution (4, size, size).
+
+    Each output pixel covers ``NETWORK_STRIDE`` x ``NETWORK_STRIDE`` window
+    pixels; widths, predicted in network pixels, are scaled to window pixels.
+    """
+    n = size // NETWORK_STRIDE
+    maps = np.repeat(np.repeat(outputs[:, :n, :n], NETWORK_STRIDE, axis=1), NETWORK_STRIDE, axis=2).astype(np.float32)
+    maps[3] *= NETWORK_STRIDE
+    return maps
 
 
 def selective_depth(depth: np.ndarray, empty_depth: np.ndarray, keep: np.ndarray) -> np.ndarray:

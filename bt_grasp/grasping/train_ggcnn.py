@@ -3,9 +3,9 @@
 Training follows the published recipe, the four maps (quality, cos 2 theta,
 sin 2 theta, width / 150 px) regressed with mean squared error and Adam,
 except that angle and width are regressed only where a grasp is labelled
-(see :func:`grasp_loss`); the
-inputs are the pre-processed crops (inpainted, mean subtracted, clipped),
-augmented with the eight flips and quarter turns of the square (the angle
+(see :func:`grasp_loss`), and that it trains on crops around the labels
+(see :func:`training_crops`); the inputs are the pre-processed windows
+(inpainted, mean subtracted, scaled, clipped, at half resolution), augmented with the eight flips and quarter turns of the square (the angle
 maps transformed with them).  The held-out split is the last 10% of the
 samples.  Accuracy is the grasp-rectangle metric: the best predicted grasp
 of an image is correct when its rectangle (width w, height w / 2) overlaps a
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.grasping.planar import WIDTH_SCALE_PX, inpaint_depth, local_maxima, normalise_depth, postprocess
+from bt_grasp.grasping.planar import NETWORK_MULTIPLE, NETWORK_STRIDE, WIDTH_SCALE_PX, inpaint_depth, local_maxima, network_input, postprocess, window_maps
 
 
 def load_dataset(path: str | Path) -> dict[str, np.ndarray]:
@@ -39,12 +39,19 @@ def load_dataset(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def prepare(data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Network inputs (N, 1, S, S) and targets (N, 4, S, S), float32."""
-    x = np.stack([normalise_depth(inpaint_depth(d.astype(np.float32))) for d in data["depth"]])[:, None]
-    q = data["quality"].astype(np.float32)
-    a = data["angle"].astype(np.float32)
-    w = data["width"].astype(np.float32)
+    """Network inputs (N, 1, S, S) and targets (N, 4, S, S) at the network's resolution, float32.
+
+    Inputs are :func:`~bt_grasp.grasping.planar.network_input`; targets are
+    the label maps sampled at the network's pixels (zero in the padding),
+    widths in network pixels over :data:`WIDTH_SCALE_PX`.
+    """
+    x = np.stack([network_input(inpaint_depth(d.astype(np.float32))) for d in data["depth"]])[:, None]
+    q = data["quality"][:, ::NETWORK_STRIDE, ::NETWORK_STRIDE].astype(np.float32)
+    a = data["angle"][:, ::NETWORK_STRIDE, ::NETWORK_STRIDE].astype(np.float32)
+    w = data["width"][:, ::NETWORK_STRIDE, ::NETWORK_STRIDE].astype(np.float32) / NETWORK_STRIDE
     y = np.stack([q, np.cos(2 * a) * q, np.sin(2 * a) * q, np.clip(w / WIDTH_SCALE_PX, 0.0, 1.0) * q], axis=1)  # zero where unlabelled
+    pad = x.shape[-1] - y.shape[-1]
+    y = np.pad(y, ((0, 0), (0, 0), (0, pad), (0, pad)))
     return x.astype(np.float32), y.astype(np.float32)
 
 
@@ -94,11 +101,15 @@ def rectangle_iou(a: tuple[float, float, float, float], b: tuple[float, float, f
     return float((ia & ib).sum() / union) if union else 0.0
 
 
-def rectangle_accuracy(outputs: np.ndarray, targets: np.ndarray, data_angle: np.ndarray, data_width: np.ndarray) -> float:
-    """Fraction of images whose best predicted grasp matches a labelled one (IoU > 0.25, angle < 30 degrees)."""
+def rectangle_accuracy(outputs: np.ndarray, q_labels: np.ndarray, data_angle: np.ndarray, data_width: np.ndarray) -> float:
+    """Fraction of images whose best predicted grasp matches a labelled one (IoU > 0.25, angle < 30 degrees).
+
+    ``outputs`` are the network's raw maps (N, 4, S, S); the labels are the
+    data set's maps at the window's resolution (N, W, W).
+    """
     hits = 0
-    for out, q_true, a_true, w_true in zip(outputs, targets[:, 0], data_angle, data_width):
-        q, ang, wid = postprocess(out[0], out[1], out[2], out[3])
+    for out, q_true, a_true, w_true in zip(outputs, q_labels, data_angle, data_width):
+        q, ang, wid = postprocess(*window_maps(out, q_true.shape[-1]))
         peaks = local_maxima(q, 1, threshold=0.0)
         labelled = np.argwhere(q_true > 0)
         if len(peaks) == 0 or len(labelled) == 0:
@@ -114,54 +125,94 @@ def rectangle_accuracy(outputs: np.ndarray, targets: np.ndarray, data_angle: np.
     return hits / len(outputs) if len(outputs) else 0.0
 
 
-def train(data_dir: str | Path, out: str | Path, epochs: int = 20, batch_size: int = 8, lr: float = 1e-3, seed: int = 0,
-          stream: Any = None) -> dict[str, Any]:
-    """Train GG-CNN; write the weights (``out``) and ``out`` with ``.json`` (the metrics); return the metrics."""
+def training_crops(x: np.ndarray, y: np.ndarray, indices: np.ndarray, size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """One ``size`` x ``size`` crop (a multiple of 12) of each sample in ``indices``, around a random labelled pixel (anywhere when none).
+
+    GG-CNN is fully convolutional, so it trains on crops at the scale it
+    runs at; crops around the labels show it the grasps several times more
+    often per second of CPU than whole windows, most of which are table.
+    """
+    xs, ys = [], []
+    s = x.shape[-1]
+    for i in indices:
+        labelled = np.argwhere(y[i, 0] > 0)
+        if len(labelled):
+            r, c = labelled[rng.integers(len(labelled))] + rng.integers(-size // 4, size // 4 + 1, 2) - size // 2
+        else:
+            r, c = rng.integers(0, s - size + 1, 2)
+        r, c = int(np.clip(r, 0, s - size)), int(np.clip(c, 0, s - size))
+        xs.append(x[i, :, r:r + size, c:c + size])
+        ys.append(y[i, :, r:r + size, c:c + size])
+    return np.stack(xs), np.stack(ys)
+
+
+def train(data_dir: str | Path, out: str | Path, epochs: int = 250, batch_size: int = 32, lr: float = 2e-3, seed: int = 0,
+          crop: int = 72, stream: Any = None) -> dict[str, Any]:
+    """Train GG-CNN; write the weights (``out``) and ``out`` with ``.json`` (the metrics); return the metrics.
+
+    An epoch is one ``crop``-pixel crop (network pixels, a multiple of 12)
+    of every training sample (see :func:`training_crops`), each turned and
+    flipped at random.
+    """
     import torch
 
     from bt_grasp.grasping.ggcnn import GGCNN, parameter_count
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    torch.set_num_threads(max(torch.get_num_threads(), 1))
     data = load_dataset(data_dir)
     x, y = prepare(data)
     n = len(x)
     n_val = max(int(round(0.1 * n)), 1)
     train_idx, val_idx = np.arange(n - n_val), np.arange(n - n_val, n)
+    if crop % NETWORK_MULTIPLE or crop > x.shape[-1]:
+        raise ValueError(f"crop of {crop} px: it must be a multiple of {NETWORK_MULTIPLE} and at most the network's input ({x.shape[-1]} px)")
     model = GGCNN().to(memory_format=torch.channels_last)  # about twice as fast on the CPU
     optimiser = torch.optim.Adam(model.parameters(), lr=lr)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=max(epochs, 1))
     start = time.perf_counter()
     history = []
     for epoch in range(epochs):
         model.train()
-        order = rng.permutation(train_idx)
+        xs, ys = training_crops(x, y, rng.permutation(train_idx), crop, rng)
         losses = []
-        for i in range(0, len(order), batch_size):
-            batch = order[i:i + batch_size]
-            xb, yb = augment(x[batch], y[batch], int(rng.integers(4)), bool(rng.integers(2)))
+        for i in range(0, len(xs), batch_size):
+            xb, yb = augment(xs[i:i + batch_size], ys[i:i + batch_size], int(rng.integers(4)), bool(rng.integers(2)))
             outputs = model(torch.from_numpy(xb).contiguous(memory_format=torch.channels_last))
-            loss = grasp_loss(outputs, torch.from_numpy(yb))
+            loss = grasp_loss(tuple(o[..., :crop, :crop] for o in outputs), torch.from_numpy(yb))
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
             losses.append(float(loss.detach()))
-        val_loss = evaluate_loss(model, x[val_idx], y[val_idx])
-        history.append({"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_loss": val_loss})
+        schedule.step()
+        entry: dict[str, float] = {"epoch": epoch + 1, "train_loss": float(np.mean(losses))}
+        if (epoch + 1) % 10 == 0 or epoch + 1 == epochs:
+            entry["val_loss"] = evaluate_loss(model, x[val_idx], y[val_idx])
+        history.append(entry)
         if stream is not None:
-            stream.write(f"epoch {epoch + 1}/{epochs}: train loss {np.mean(losses):.4f}, held-out loss {val_loss:.4f}\n")
+            held_out = f", held-out loss {entry['val_loss']:.4f}" if "val_loss" in entry else ""
+            stream.write(f"epoch {epoch + 1}/{epochs}: train loss {entry['train_loss']:.4f}{held_out}\n")
             stream.flush()
     seconds = time.perf_counter() - start
     outputs = predict(model, x[val_idx])
-    accuracy = rectangle_accuracy(outputs, y[val_idx], data["angle"][val_idx].astype(np.float32), data["width"][val_idx].astype(np.float32))
+    accuracy = rectangle_accuracy(outputs, data["quality"][val_idx], data["angle"][val_idx].astype(np.float32), data["width"][val_idx].astype(np.float32))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"model": {k: v.contiguous() for k, v in model.state_dict().items()}}, out)
-    metrics = {"samples": n, "held_out": n_val, "epochs": epochs, "batch_size": batch_size, "lr": lr, "seed": seed,
+    metrics = {"samples": n, "held_out": n_val, "epochs": epochs, "batch_size": batch_size, "lr": lr, "crop_px": crop, "seed": seed,
                "parameters": parameter_count(model), "train_seconds": round(seconds, 1), "held_out_loss": history[-1]["val_loss"],
+               "held_out_angle_loss": round(angle_loss(outputs, y[val_idx]), 4),
                "rectangle_accuracy_iou25_angle30": round(accuracy, 4), "history": history}
     out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
     return metrics
+
+
+def angle_loss(outputs: np.ndarray, targets: np.ndarray) -> float:
+    """Mean squared error of (cos 2 theta, sin 2 theta) summed, over labelled pixels: 1.0 for a network that predicts no angle."""
+    labelled = targets[:, 0] > 0
+    if not labelled.any():
+        return 0.0
+    return float(sum(np.mean((outputs[:, k][labelled] - targets[:, k][labelled]) ** 2) for k in (1, 2)))
 
 
 def grasp_loss(outputs: Any, target: Any) -> Any:

@@ -1,9 +1,11 @@
-"""The executive's own decorators: a clock-driven timeout and a data-driven guard.
+"""The executive's own decorators: a clock-driven timeout, a data-driven guard, and a retry that knows when to give up.
 
 py_trees' ``Timeout`` reads the wall clock and its ``EternalGuard`` takes a
 Python callable; bt-grasp needs the run's clock (simulated time in
 simulation) and a comparison written as data in the tree file.  Both record a
-typed :class:`~bt_grasp.tree.errors.NodeFailure` when they fail.
+typed :class:`~bt_grasp.tree.errors.NodeFailure` when they fail.  py_trees'
+``Retry`` retries every failure; :class:`Retry` fails at once on the error
+codes a tree names (a protective stop is not something to retry into).
 """
 
 from __future__ import annotations
@@ -149,3 +151,40 @@ class Guard(py_trees.decorators.Decorator):
 
     def update(self) -> Status:
         return self.decorated.status
+
+
+def failure_below(node: py_trees.behaviour.Behaviour) -> NodeFailure | None:
+    """The typed failure of the deepest failed node under ``node`` (itself included), following the failed path.
+
+    Composites keep the child that failed (py_trees' ``current_child``) and
+    decorators their one child, so the path from a failed node down to the
+    leaf that failed first is unique.
+    """
+    found: NodeFailure | None = None
+    while node is not None and node.status == Status.FAILURE:
+        found = getattr(node, "failure", None) or found
+        node = getattr(node, "decorated", None) or getattr(node, "current_child", None)
+    return found
+
+
+class Retry(py_trees.decorators.Retry):
+    """py_trees' retry (up to ``attempts`` tries of the child), failing at once when the child fails with a code in ``give_up_on``.
+
+    Args:
+        name: the decorator's name.
+        child: the retried subtree.
+        attempts: tries of the child before failing.
+        give_up_on: error codes that end the retries at once.
+    """
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: int, give_up_on: tuple[ErrorCode, ...] = ()):
+        super().__init__(name=name, child=child, num_failures=attempts)
+        self.give_up_on = frozenset(give_up_on)
+
+    def update(self) -> Status:
+        if self.give_up_on and self.decorated.status == Status.FAILURE:
+            failure = failure_below(self.decorated)
+            if failure is not None and failure.code in self.give_up_on:
+                self.feedback_message = f"giving up: {failure.code.value} is not retried"
+                return Status.FAILURE
+        return super().update()

@@ -26,8 +26,8 @@ from typing import Any
 import py_trees
 from py_trees.common import OneShotPolicy, ParallelPolicy
 
-from bt_grasp.tree.decorators import GUARD_OPS, ClockTimeout, Guard
-from bt_grasp.tree.errors import Diagnostic, TreeError
+from bt_grasp.tree.decorators import GUARD_OPS, ClockTimeout, Guard, Retry
+from bt_grasp.tree.errors import Diagnostic, ErrorCode, TreeError
 from bt_grasp.tree.registry import Registry, suggest
 from bt_grasp.tree.spec import REQUIRED, BehaviourSpec, Param
 from bt_grasp.yamlsrc import FileErrors, Mark, YList, YMap, load_yaml
@@ -47,7 +47,10 @@ COMPOSITE_ATTRS: dict[str, tuple[Param, ...]] = {
     ),
 }
 DECORATOR_ATTRS: dict[str, tuple[Param, ...]] = {
-    "retry": (Param("attempts", int, REQUIRED, "tries of the child before failing", minimum=1),),
+    "retry": (
+        Param("attempts", int, REQUIRED, "tries of the child before failing", minimum=1),
+        Param("give_up_on", list, [], "error codes that end the retries at once", choices=tuple(c.value for c in ErrorCode)),
+    ),
     "timeout": (Param("seconds", float, REQUIRED, "time limit in seconds of the run's clock", minimum=0.001),),
     "repeat": (Param("count", int, REQUIRED, "successes of the child needed", minimum=1),),
     "inverter": (),
@@ -592,7 +595,7 @@ class _Loader:
     def build_decorator(d: _Def, child: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
         a = d.attrs
         if d.kind == "retry":
-            return py_trees.decorators.Retry(d.name, child, num_failures=a["attempts"])
+            return Retry(d.name, child, attempts=a["attempts"], give_up_on=tuple(ErrorCode(c) for c in a["give_up_on"]))
         if d.kind == "timeout":
             return ClockTimeout(d.name, child, seconds=a["seconds"])
         if d.kind == "repeat":

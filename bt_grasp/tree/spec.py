@@ -79,9 +79,15 @@ class Param:
             return value, f"parameter '{self.name}' = {value!r} is below its minimum {self.minimum!r}"
         if self.maximum is not None and value > self.maximum:
             return value, f"parameter '{self.name}' = {value!r} is above its maximum {self.maximum!r}"
-        if self.choices is not None and value not in self.choices:
+        if self.choices is not None:
+            # a list parameter with choices takes a list of them
             allowed = ", ".join(repr(c) for c in self.choices)
-            return value, f"parameter '{self.name}' = {value!r} is not one of {allowed}"
+            if isinstance(value, list):
+                bad = [v for v in value if v not in self.choices]
+                if bad:
+                    return value, f"parameter '{self.name}' has {bad[0]!r}, which is not one of {allowed}"
+            elif value not in self.choices:
+                return value, f"parameter '{self.name}' = {value!r} is not one of {allowed}"
         return value, None
 
     def describe(self) -> str:

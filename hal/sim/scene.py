@@ -29,13 +29,11 @@ Format::
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
-from bt_grasp.yamlsrc import Diagnostic, FileErrors, Mark, YList, YMap, load_yaml
+from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
 
 PACKAGED = ("tabletop", "printer")
 
@@ -96,60 +94,6 @@ class SceneSpec:
     interior: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
 
-class _Reader:
-    def __init__(self, file: str):
-        self.file = file
-        self.diags: list[Diagnostic] = []
-
-    def error(self, mark: Mark, key: str, message: str) -> None:
-        self.diags.append(Diagnostic(self.file, mark.line, mark.column, key, message))
-
-    def get(self, m: YMap, key: str, where: str, kind: str, default: Any = ..., length: int = 0) -> Any:
-        """A value of the mapping ``m``: ``kind`` is ``str``, ``float``, ``int`` or ``vector``."""
-        path = f"{where}.{key}" if where else key
-        if key not in m:
-            if default is ...:
-                self.error(m.mark, where, f"missing '{key}'")
-            return None if default is ... else default
-        value, mark = m[key], m.value_marks.get(key, m.mark)
-        if kind == "vector":
-            if not isinstance(value, list) or len(value) != length or not all(_is_number(v) for v in value):
-                self.error(mark, path, f"must be a list of {length} numbers, got {value!r}")
-                return None
-            return tuple(float(v) for v in value)
-        if kind == "float" and _is_number(value):
-            return float(value)
-        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if kind == "str" and isinstance(value, str):
-            return value
-        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r}")
-        return None
-
-    def mappings(self, data: YMap, key: str, allowed: tuple[str, ...]) -> Iterator[tuple[str, YMap]]:
-        """The items of the list ``data[key]`` that are mappings with only ``allowed`` keys, each with its path."""
-        items = data.get(key, YList())
-        if not isinstance(items, YList):
-            self.error(data.value_marks.get(key, data.mark), key, f"must be a list of mappings {{{', '.join(allowed)}}}")
-            return
-        for i, (item, mark) in enumerate(zip(items, items.item_marks)):
-            where = f"{key}[{i}]"
-            if not isinstance(item, YMap):
-                self.error(mark, where, f"must be a mapping {{{', '.join(allowed)}}}")
-                continue
-            self.check_keys(item, where, allowed)
-            yield where, item
-
-    def check_keys(self, m: YMap, where: str, allowed: tuple[str, ...]) -> None:
-        for key in m:
-            if key not in allowed:
-                self.error(m.key_marks.get(key, m.mark), where, f"unknown key {key!r} (allowed: {', '.join(allowed)})")
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 def scene_path(name_or_path: str | Path) -> Path:
     """The file of a packaged scene name, or the given path."""
     if str(name_or_path) in PACKAGED:
@@ -172,7 +116,7 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         data = load_yaml(path.read_text(encoding="utf-8"), file)
     except FileErrors as exc:
         raise SceneError(exc.diagnostics) from None
-    r = _Reader(file)
+    r = Reader(file)
     if not isinstance(data, YMap):
         raise SceneError([Diagnostic(file, 1, 1, "", "a scene file is a mapping")])
     r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light", "success", "interior"))

@@ -1,0 +1,163 @@
+"""Checks of a finished scenario run: its expectations, and properties that must hold over the whole run.
+
+The properties read the run's events: the runner's ``start`` and ``tick``
+events, the injected faults, and the device records of
+:mod:`bt_grasp.scenario.monitor`.
+
+``open_before_approach``
+    every trajectory an ``ApproachGrasp`` node starts begins with the
+    fingers open: the last gripper command before it opened them (not a
+    close), and they stand at least at that opening, within 5 mm.
+``no_motion_after_protective_stop``
+    once the arm has reported a protective stop, no trajectory that moves
+    the arm is sent.
+``no_motion_while_camera_faulted``
+    between a capture that gave no usable frame and the next good one, the
+    arm is sent nowhere but to its observation or home pose.
+``arm_still_at_end``
+    the arm is not moving when the run ends.
+``no_exceptions``
+    no behaviour raised an exception.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.scenario.spec import Expectation
+
+#: How far the fingers may stand inside their last commanded opening at an approach, metres.
+OPENING_TOLERANCE = 0.005
+#: Joint distance within which the arm is at a named pose, radians.
+AT_POSE_RAD = 0.02
+
+
+@dataclass(frozen=True)
+class Violation:
+    """An expectation or property that broke, and the tick where it shows (0: the end of the run)."""
+
+    check: str
+    message: str
+    tick: int = 0
+
+    def __str__(self) -> str:
+        return f"{self.check}: {self.message}" + (f" (tick {self.tick})" if self.tick else "")
+
+
+def node_matches(path: str, name: str) -> bool:
+    """A node named in a scenario: its whole path, or its last component(s)."""
+    return path == name or path.endswith("/" + name.strip("/"))
+
+
+class _RunView:
+    """The events of a run, indexed for the checks."""
+
+    def __init__(self, events: Sequence[dict[str, Any]]):
+        self.events = list(events)
+        start = next((e for e in events if e["event"] == "start"), {"nodes": []})
+        self.types = {n["path"]: n.get("type", "") for n in start["nodes"]}
+        self.changed: dict[int, dict[str, str]] = {}
+        for e in events:
+            if e["event"] == "tick":
+                self.changed[int(e["tick"])] = {path: status for path, status, _ in e["status"]}
+        self.devices = [e for e in events if e["event"] == "device"]
+
+    def started_by(self, tick: int, behaviour: str) -> bool:
+        """Whether a node of the behaviour type became active in the tick."""
+        return any(self.types.get(path) == behaviour and status in ("RUNNING", "SUCCESS", "FAILURE")
+                   for path, status in self.changed.get(tick, {}).items())
+
+
+def _open_before_approach(view: _RunView) -> list[Violation]:
+    out = []
+    last_gripper: dict[str, Any] | None = None
+    for e in view.devices:
+        if e["device"] == "gripper" and e["call"] == "move":
+            last_gripper = e
+        elif e["device"] == "arm" and e["call"] == "execute" and view.started_by(e["tick"], "ApproachGrasp"):
+            if last_gripper is None or last_gripper["width"] <= 0.0:
+                out.append(Violation("open_before_approach", "an approach started without the fingers opened first", e["tick"]))
+            elif e["gripper_width"] < last_gripper["width"] - OPENING_TOLERANCE:
+                out.append(Violation("open_before_approach", f"an approach started with the fingers at {e['gripper_width'] * 1000:.0f} mm, "
+                                     f"not the {last_gripper['width'] * 1000:.0f} mm commanded", e["tick"]))
+    return out
+
+
+def _no_motion_after_protective_stop(view: _RunView) -> list[Violation]:
+    stopped_at = None
+    for e in view.devices:
+        if e["device"] == "arm" and e["call"] == "status" and e["state"] == "protective_stop" and stopped_at is None:
+            stopped_at = e["tick"]
+        elif stopped_at is not None and e["device"] == "arm" and e["call"] == "execute" and e["moves"]:
+            return [Violation("no_motion_after_protective_stop", f"a motion was commanded after the protective stop of tick {stopped_at}", e["tick"])]
+    return []
+
+
+def _no_motion_while_camera_faulted(view: _RunView, safe_poses: Sequence[np.ndarray]) -> list[Violation]:
+    faulted_at = None
+    for e in view.devices:
+        if e["device"] == "camera":
+            faulted_at = None if e["ok"] else (faulted_at or e["tick"])
+        elif faulted_at is not None and e["device"] == "arm" and e["call"] == "execute" and e["moves"]:
+            goal = np.asarray(e["goal"])
+            if not any(np.abs(goal - q).max() < AT_POSE_RAD for q in safe_poses):
+                return [Violation("no_motion_while_camera_faulted",
+                                  f"the arm was sent into the workspace while the camera was faulted (since tick {faulted_at})", e["tick"])]
+    return []
+
+
+def check_run(expect: Expectation, result: Any, outcome: str, events: Sequence[dict[str, Any]], final_status: str,
+              final_joints: np.ndarray, poses: dict[str, np.ndarray]) -> list[Violation]:
+    """Everything that broke in a finished run.
+
+    Args:
+        expect: the scenario's expectations.
+        result: the runner's :class:`~bt_grasp.tree.runner.RunResult`.
+        outcome: the bench's verdict from ground truth (``success`` ...).
+        events: every event of the run, in order.
+        final_status: the arm's motion status at the end (``moving`` ...).
+        final_joints: (6,) the arm's joints at the end, radians.
+        poses: the cell's named joints (``observe``, ``home``).
+    """
+    out: list[Violation] = []
+    if expect.status is not None and result.status != expect.status:
+        out.append(Violation("status", f"the run ended {result.status} ({result.error.value} at {result.node or 'the root'}: "
+                                       f"{result.message}), expected {expect.status}"))
+    if expect.outcome is not None and outcome != expect.outcome:
+        out.append(Violation("outcome", f"the outcome is {outcome}, expected {expect.outcome}"))
+    if expect.error is not None and result.error.value != expect.error:
+        out.append(Violation("error", f"the error code is {result.error.value} ({result.message}), expected {expect.error}"))
+    if expect.node is not None and not node_matches(result.node, expect.node):
+        out.append(Violation("node", f"the failing node is '{result.node or '(none)'}', expected '{expect.node}'"))
+    if expect.max_time is not None and result.time > expect.max_time:
+        out.append(Violation("max_time", f"the run took {result.time:.1f} s of simulated time, at most {expect.max_time:g} s expected"))
+    for name, bounds in expect.starts.items():
+        matching = [s for path, s in result.stats.items() if node_matches(path, name)]
+        if not matching:
+            out.append(Violation("starts", f"no node '{name}' in the tree"))
+            continue
+        count = sum(s.successes + s.failures for s in matching)
+        if bounds.min is not None and count < bounds.min:
+            out.append(Violation("starts", f"'{name}' finished {count} times, at least {bounds.min} expected"))
+        if bounds.max is not None and count > bounds.max:
+            out.append(Violation("starts", f"'{name}' finished {count} times, at most {bounds.max} expected"))
+    if expect.ends_at is not None and np.abs(final_joints - poses[expect.ends_at]).max() > AT_POSE_RAD:
+        out.append(Violation("ends_at", f"the arm ends {np.degrees(np.abs(final_joints - poses[expect.ends_at]).max()):.1f} degrees "
+                                        f"from its {expect.ends_at} pose"))
+    view = _RunView(events)
+    for prop in expect.properties:
+        if prop == "open_before_approach":
+            out += _open_before_approach(view)
+        elif prop == "no_motion_after_protective_stop":
+            out += _no_motion_after_protective_stop(view)
+        elif prop == "no_motion_while_camera_faulted":
+            out += _no_motion_while_camera_faulted(view, list(poses.values()))
+        elif prop == "arm_still_at_end" and final_status == "moving":
+            out.append(Violation(prop, "the arm is still moving at the end of the run"))
+        elif prop == "no_exceptions" and result.exceptions:
+            out.append(Violation(prop, f"{result.exceptions[0].path} raised: {result.exceptions[0].message}"))
+    return out

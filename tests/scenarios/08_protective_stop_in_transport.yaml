@@ -1,0 +1,12 @@
+name: protective_stop_in_transport
+description: "a protective stop on the way to the bin: no further motion"
+tree: ../../trees/pick_tabletop.yaml
+scene: tabletop
+seed: 3
+target: vase
+faults:
+  - {device: arm, kind: protective_stop, motion: 5, progress: 0.3}
+expect:
+  status: FAILURE
+  error: protective_stop
+  node: to_bin
