@@ -88,7 +88,7 @@ class Detect(CellLeaf):
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("target", "target", "the requested class"))
     writes = (
-        Port("mask", "target_mask", "(H, W) bool pixels of the requested object"),
+        Port("mask", "target_mask", "(H, W) bool pixels of the requested object (None after a miss)"),
         Port("detections", "detections", "every detection of the frame"),
     )
     stage = "detect"
@@ -107,6 +107,7 @@ class Detect(CellLeaf):
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:
+            self.write("mask", None)  # an older mask belongs to another frame
             seen = ", ".join(sorted({d.cls for d in detections})) or "nothing"
             return self.fail(ErrorCode.DETECTION_MISS, f"no {target} in frame {frame.index} (saw {seen})")
         self.write("mask", mine[0].mask)
@@ -123,6 +124,8 @@ class InWindow(CellLeaf):
 
     def update(self) -> Status:
         mask = self.read("mask")
+        if mask is None:
+            return self.fail(ErrorCode.DETECTION_MISS, "the target was not detected in the latest frame")
         rows, cols = np.nonzero(mask)
         m, (h, w) = self.param["margin"], mask.shape
         window = crop_window(mask.shape, rows.mean(), cols.mean())
@@ -135,7 +138,14 @@ class InWindow(CellLeaf):
 
 
 class Realign(MotionLeaf):
-    """Move the camera over the target: the observation pose's view, re-centred on the target's pixels."""
+    """Move the camera over the target: the observation pose's view, re-centred on the target's pixels.
+
+    When that view is out of the arm's reach, nearer views along the same
+    line of sight are tried (:attr:`VIEW_SCALES` of the observation distance).
+    """
+
+    #: Camera distances tried, as fractions of the observation pose's distance to its target.
+    VIEW_SCALES = (1.0, 0.85, 0.7)
 
     reads = (Port("frame", "frame", "the frame the mask is from"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"))
 
@@ -151,25 +161,32 @@ class Realign(MotionLeaf):
         target = frame.T_base_cam[:3, :3] @ np.median(points, axis=0) + frame.T_base_cam[:3, 3]
         scene = self.cell.scene
         offset = np.array(scene.observe_eye) - np.array(scene.observe_target)
-        T_tcp = look_at(target + offset, target) @ invert(camera_pose_in_grasp_frame())
-        solutions = self.cell.kinematics.ik(T_tcp, q_ref=self.joints())
-        if not solutions.reachable[0]:
-            raise PlanningError("the view over the target is out of reach")
-        return self.joints_to(solutions.best()[0])
+        for scale in self.VIEW_SCALES:  # the observation's view first, then nearer ones, which the arm reaches further out
+            T_tcp = look_at(target + scale * offset, target) @ invert(camera_pose_in_grasp_frame())
+            solutions = self.cell.kinematics.ik(T_tcp, q_ref=self.joints())
+            if solutions.reachable[0]:
+                self.feedback_message = f"view at {scale:.0%} of the observation distance"
+                return self.joints_to(solutions.best()[0])
+        raise PlanningError(f"no view over the target at {', '.join(f'{s:.0%}' for s in self.VIEW_SCALES)} of the observation distance is in reach")
 
 
 class FilterCollisions(CellLeaf):
-    """Drop the grasps whose open gripper would touch the scene seen in the frame (neighbours, the table, bins).
+    """Drop the grasps whose open gripper would touch the scene seen in the frame (neighbours, bins, the object itself).
 
     The cloud is the frame's depth around the grasps (the region their
     gripper can reach, every ``stride``-th pixel), back-projected into the
-    base frame.
+    base frame, less the table itself: a planar grasp's height is clamped
+    so that the fingertips clear the table (see
+    :data:`~bt_grasp.grasping.planar.MIN_TCP_HEIGHT`), and the sensor's
+    noise on the table would otherwise reject every low grasp.
     """
 
     params = (
         Param("opening_margin", float, 0.04, "opening beyond the grasp's width, metres", minimum=0.0),
         Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
         Param("reach_px", int, 200, "pixels around the grasps' centres that the gripper can touch", minimum=10),
+        Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
+        Param("table_tolerance", float, 0.01, "points this close above the table are the table, metres", minimum=0.0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))
     writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
@@ -192,6 +209,7 @@ class FilterCollisions(CellLeaf):
         region = frame.depth[top:bottom:s, left:right:s]
         Kr = np.array([[K[0, 0] / s, 0, (K[0, 2] - left) / s], [0, K[1, 1] / s, (K[1, 2] - top) / s], [0, 0, 1]])
         cloud = depth_to_points(region, Kr) @ T[:3, :3].T + T[:3, 3]
+        cloud = cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]]
         clear = clear_at_opening(grasps.poses, grasps.widths, cloud, self.param["opening_margin"])
         kept = grasps.keep(clear, "collision", "the open gripper touches the scene")
         if len(kept) == 0:

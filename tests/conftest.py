@@ -48,3 +48,40 @@ def run_tree(tree: LoadedTree, **kwargs: Any) -> tuple[RunResult, str]:
     out = io.StringIO()
     result = Runner(tree, listeners=[TickPrinter(out)], **kwargs).run()
     return result, out.getvalue()
+
+
+# ------------------------------------------------------------------ scenario files
+SCENARIOS = REPO / "tests" / "scenarios"
+
+
+class ScenarioFailed(Exception):
+    """A scenario's expectations broke; the message is the scenario's report."""
+
+
+def pytest_collect_file(parent: pytest.Collector, file_path: Path) -> pytest.Collector | None:
+    """Each ``tests/scenarios/*.yaml`` file is one test (what ``bt-grasp scenario`` runs)."""
+    if file_path.suffix == ".yaml" and file_path.parent == SCENARIOS:
+        return ScenarioFile.from_parent(parent, path=file_path)
+    return None
+
+
+class ScenarioFile(pytest.File):
+    def collect(self):  # type: ignore[no-untyped-def]
+        yield ScenarioItem.from_parent(self, name=self.path.stem)
+
+
+class ScenarioItem(pytest.Item):
+    def runtest(self) -> None:
+        from bt_grasp.scenario import load_scenario, run_scenario
+
+        result = run_scenario(load_scenario(self.path))
+        if not result.passed:
+            raise ScenarioFailed(result.report())
+
+    def repr_failure(self, excinfo, style=None):  # type: ignore[no-untyped-def]
+        if isinstance(excinfo.value, ScenarioFailed):
+            return str(excinfo.value)
+        return super().repr_failure(excinfo, style)
+
+    def reportinfo(self):  # type: ignore[no-untyped-def]
+        return self.path, 0, f"scenario {self.name}"

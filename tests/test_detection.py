@@ -86,3 +86,26 @@ def test_the_shipped_detector_finds_the_objects_of_a_scene():
     cell.close()
     with pytest.raises(FileNotFoundError, match="bt-grasp train detector"):
         SegmentationDetector(REPO / "weights" / "nowhere.pt")
+
+
+def test_folding_batch_norm_keeps_the_outputs():
+    import copy
+
+    import torch
+
+    from bt_grasp.detection.detector import build_network, fuse_batch_norm
+
+    torch.manual_seed(0)
+    net = build_network(3)
+    for m in net.modules():  # statistics and affine terms far from the identity
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.uniform_(-1, 1)
+            m.running_var.uniform_(0.5, 2)
+            m.weight.data.uniform_(0.5, 1.5)
+            m.bias.data.uniform_(-0.5, 0.5)
+    net.eval()
+    fused = fuse_batch_norm(copy.deepcopy(net))
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+    x = torch.randn(2, 4, 30, 40)
+    with torch.inference_mode():
+        torch.testing.assert_close(fused(x), net(x), rtol=1e-4, atol=1e-4)

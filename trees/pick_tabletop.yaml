@@ -5,7 +5,8 @@
 # the object to its class' bin watching that it stays in the fingers, and drop it.
 #   bt-grasp run trees/pick_tabletop.yaml --scene tabletop --target vase
 # Recoveries: a detection miss or a bad frame is looked at again; a target
-# outside the window is realigned on; the next grasp when one is unreachable or
+# outside the window is realigned on (or, when no view over it is in reach,
+# taken from the first view if it is wholly in the image); the next grasp when one is unreachable or
 # in collision (SelectReachable walks the ranked list); a new observation when
 # all fail, when the grasp closes on nothing, or when the object slips on the
 # way to the bin; a stage that does not finish is timed out and retried.  A
@@ -55,6 +56,9 @@ root:
                     - behaviour: Detect
                       name: detect_again
                       params: {weights: $detector}
+                - behaviour: InWindow
+                  name: whole_in_view
+                  params: {margin: 2}
             - behaviour: PlanarGrasps
               params: {weights: $ggcnn, top_k: 12}
             - behaviour: FilterCollisions

@@ -33,15 +33,13 @@ import numpy as np
 from bt_grasp.collision import clear_at_opening
 from bt_grasp.geometry import pose
 from bt_grasp.grasping.antipodal import PlanarGraspLabels, antipodal_grasps
-from bt_grasp.grasping.planar import WINDOW, crop_window
+from bt_grasp.grasping.planar import MIN_TCP_HEIGHT, WINDOW, crop_window
 from bt_grasp.perception import depth_to_points
 
 #: Radius of the disk each labelled grasp marks in the maps, pixels.
 LABEL_RADIUS = 4
 #: Grasps whose widths differ by less than this count as equally wide when labels overlap, metres.
 WIDTH_BIN = 0.005
-#: The TCP's least height above the table for a top-down grasp (fingertips clear it), metres.
-MIN_TCP_HEIGHT = 0.0355
 
 
 @dataclass(frozen=True)

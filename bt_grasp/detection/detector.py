@@ -53,16 +53,28 @@ class Detector(Protocol):
 
 
 def network_input(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """(4, H/4, W/4) float32: RGB in [0, 1] and depth relative to its median, each averaged over 4x4 blocks."""
+    """(4, H/4, W/4) float32: RGB in [0, 1] and depth relative to its median, each averaged over 4x4 blocks.
+
+    The median is taken over every 4th pixel of every 4th row (a sample of
+    the whole image, as good a statistic at a sixteenth of the cost).
+    """
     h, w = depth.shape
     hh, ww = h // DOWNSCALE, w // DOWNSCALE
-    rgb = rgb[: hh * DOWNSCALE, : ww * DOWNSCALE].astype(np.float32) / 255.0
     d = depth[: hh * DOWNSCALE, : ww * DOWNSCALE].astype(np.float32)
-    valid = d > 0
-    median = float(np.median(d[valid])) if valid.any() else 0.0
-    rel = np.where(valid, np.clip((median - d) * 10.0, -1.0, 1.0), 0.0)  # height above the typical surface, 10 cm = 1
-    stack = np.concatenate([rgb, rel[..., None]], axis=-1).reshape(hh, DOWNSCALE, ww, DOWNSCALE, 4).mean(axis=(1, 3))
-    return np.ascontiguousarray(stack.transpose(2, 0, 1))
+    sample = d[::DOWNSCALE, ::DOWNSCALE]
+    valid_sample = sample[sample > 0]
+    median = float(np.median(valid_sample)) if valid_sample.size else 0.0
+    rel = np.where(d > 0, np.clip((median - d) * 10.0, -1.0, 1.0), 0.0).astype(np.float32)  # height above the typical surface, 10 cm = 1
+    out = np.empty((4, hh, ww), dtype=np.float32)
+    out[:3] = np.moveaxis(_block_sum(rgb[: hh * DOWNSCALE, : ww * DOWNSCALE].astype(np.uint16)), -1, 0) / (255.0 * DOWNSCALE * DOWNSCALE)
+    out[3] = _block_sum(rel) / (DOWNSCALE * DOWNSCALE)
+    return out
+
+
+def _block_sum(image: np.ndarray) -> np.ndarray:
+    """Sums over DOWNSCALE x DOWNSCALE blocks of an (H, W, ...) image, by adding slices (numpy's reductions over short strided axes are slow)."""
+    rows = sum(image[k::DOWNSCALE] for k in range(DOWNSCALE))
+    return sum(rows[:, k::DOWNSCALE] for k in range(DOWNSCALE))
 
 
 def build_network(classes: int) -> Any:
@@ -97,6 +109,30 @@ def build_network(classes: int) -> Any:
     return SegNet()
 
 
+def fuse_batch_norm(net: Any) -> Any:
+    """The network (in eval mode) with every convolution followed by batch norm folded into one convolution (same outputs, fewer passes)."""
+    from torch import nn
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    for module in list(net.modules()):
+        if isinstance(module, nn.Sequential):
+            layers = list(module)
+            fused: list[nn.Module] = []
+            i = 0
+            while i < len(layers):
+                if i + 1 < len(layers) and isinstance(layers[i], nn.Conv2d) and isinstance(layers[i + 1], nn.BatchNorm2d):
+                    fused.append(fuse_conv_bn_eval(layers[i], layers[i + 1]))
+                    i += 2
+                else:
+                    fused.append(layers[i])
+                    i += 1
+            for name in list(module._modules):
+                del module._modules[name]
+            for k, layer in enumerate(fused):
+                module.add_module(str(k), layer)
+    return net
+
+
 class SegmentationDetector:
     """The default detector (see the module's description).
 
@@ -116,15 +152,15 @@ class SegmentationDetector:
         if not isinstance(state, dict) or "classes" not in state or "model" not in state:
             raise ValueError(f"'{path}' is not a detector file written by 'bt-grasp train detector'")
         self.classes = tuple(state["classes"])
-        self.net = build_network(len(self.classes))
-        self.net.load_state_dict(state["model"])
-        self.net.eval()
+        net = build_network(len(self.classes))
+        net.load_state_dict(state["model"])
+        self.net = fuse_batch_norm(net.eval()).to(memory_format=torch.channels_last)  # about a quarter faster on the CPU
         self.min_area, self.min_score = min_area, min_score
         self._torch = torch
 
     def probabilities(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """(C + 1, H/4, W/4) per-pixel class probabilities (0 is background)."""
-        x = self._torch.from_numpy(network_input(rgb, depth)[None])
+        x = self._torch.from_numpy(network_input(rgb, depth)[None]).contiguous(memory_format=self._torch.channels_last)
         with self._torch.inference_mode():
             return self._torch.softmax(self.net(x), dim=1)[0].numpy()
 
@@ -138,18 +174,22 @@ def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int
     labels = probs.argmax(axis=0)
     out: list[Detection] = []
     h, w = shape
+    present = np.bincount(labels.ravel(), minlength=len(classes) + 1)
     for k, cls in enumerate(classes, start=1):
-        regions, count = ndimage.label(labels == k)
-        for r in range(1, count + 1):
-            small = regions == r
+        if present[k] * DOWNSCALE * DOWNSCALE < min_area:
+            continue
+        regions, _ = ndimage.label(labels == k)
+        for r, box in enumerate(ndimage.find_objects(regions), start=1):
+            small = regions[box] == r
             if small.sum() * DOWNSCALE * DOWNSCALE < min_area:
                 continue
-            score = float(probs[k][small].mean())
+            score = float(probs[k][box][small].mean())
             if score < min_score:
                 continue
+            top, left = box[0].start * DOWNSCALE, box[1].start * DOWNSCALE
+            up = np.repeat(np.repeat(small, DOWNSCALE, axis=0), DOWNSCALE, axis=1)[: h - top, : w - left]
             mask = np.zeros((h, w), dtype=bool)
-            up = np.kron(small, np.ones((DOWNSCALE, DOWNSCALE), dtype=bool))
-            mask[: up.shape[0], : up.shape[1]] = up[:h, :w]
-            rows, cols = np.nonzero(mask)
-            out.append(Detection(cls, score, (int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1), mask))
+            mask[top:top + up.shape[0], left:left + up.shape[1]] = up
+            rows, cols = np.nonzero(up.any(axis=1))[0], np.nonzero(up.any(axis=0))[0]
+            out.append(Detection(cls, score, (left + int(cols.min()), top + int(rows.min()), left + int(cols.max()) + 1, top + int(rows.max()) + 1), mask))
     return sorted(out, key=lambda d: -d.score)

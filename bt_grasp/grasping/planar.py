@@ -25,11 +25,14 @@ from scipy import ndimage
 
 from bt_grasp.geometry import pose
 from bt_grasp.grasping.grasp_set import GraspSet
+from bt_grasp.specs import ROBOTIQ_2F140
 
 #: GG-CNN's input size, pixels.
 WINDOW = 300
 #: Width maps are stored as width / WIDTH_SCALE_PX (the published range is 0-150 px).
 WIDTH_SCALE_PX = 150.0
+#: A top-down grasp's TCP stays this high above the surface under the object, so that the fingertips clear it, metres.
+MIN_TCP_HEIGHT = ROBOTIQ_2F140.pad_length / 2 + 0.003
 
 
 @dataclass(frozen=True)
@@ -186,7 +189,7 @@ def planar_grasps(
     T_base_cam: np.ndarray,
     surface_z: float,
     depth_offset: float = 0.02,
-    min_tcp_height: float = 0.0355,
+    min_tcp_height: float = MIN_TCP_HEIGHT,
 ) -> GraspSet:
     """Top-down grasps in the base frame from image peaks.
 

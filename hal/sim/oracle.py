@@ -11,11 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from bt_grasp.geometry import pose
+from bt_grasp.grasping.planar import MIN_TCP_HEIGHT
 from bt_grasp.specs import ROBOTIQ_2F140
 from hal.sim.world import GroundTruth
 
-#: Top grasps: the TCP stays this high above the object's base, so the fingertips clear the surface, metres.
-MIN_TCP_HEIGHT = ROBOTIQ_2F140.pad_length / 2 + 0.003
 #: Side grasps: the TCP stays this high, so the housing (which spans the pads' width and more) clears the surface, metres.
 MIN_SIDE_HEIGHT = ROBOTIQ_2F140.body_depth / 2 + 0.006
 

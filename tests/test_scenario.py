@@ -1,0 +1,162 @@
+"""Scenario files, the checks over a run, the retry that gives up, and the detector fault (no simulation needed)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from bt_grasp.scenario import PROPERTIES, ScenarioError, load_scenario
+from bt_grasp.scenario.checks import check_run
+from bt_grasp.scenario.run import classify, random_schedule
+from bt_grasp.scenario.spec import Expectation
+from bt_grasp.tree.errors import ErrorCode
+from hal.faults import FaultSpec, FaultyDetector, _Injector
+from tests.conftest import REPO, run_tree
+
+TREE = (REPO / "trees" / "pick_tabletop.yaml").as_posix()
+
+
+def write(tmp_path, text: str):
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_scenario_file_loads_with_its_defaults(tmp_path):
+    s = load_scenario(write(tmp_path, f"tree: {TREE}\ntarget: vase\nfaults:\n  - {{device: detector, kind: miss, count: 1}}\n"
+                                      "expect:\n  status: SUCCESS\n  starts: {{Detect: {{min: 2}}}}\n".replace("{{", "{").replace("}}", "}")))
+    assert s.name == "s" and s.scene == "tabletop" and s.faults == (FaultSpec("detector", "miss", count=1),)
+    assert s.expect.properties == PROPERTIES and s.expect.starts["Detect"].min == 2
+
+
+@pytest.mark.parametrize("text, message", [
+    ("tree: nowhere.yaml\nexpect: {}\n", "s.yaml:1:7: tree: no tree file 'nowhere.yaml'"),
+    (f"tree: {TREE}\n", "s.yaml:1:1: missing 'expect'"),
+    (f"tree: {TREE}\nexpect: {{}}\nsped: 3\n", "s.yaml:3:1: unknown key 'sped'"),
+    (f"tree: {TREE}\nexpect: {{error: oops}}\n", "s.yaml:2:17: expect.error: unknown error code 'oops'"),
+    (f"tree: {TREE}\nexpect: {{status: DONE}}\n", "s.yaml:2:18: expect.status: must be SUCCESS or FAILURE"),
+    (f"tree: {TREE}\nexpect: {{properties: [arm_happy]}}\n", "expect.properties: unknown property 'arm_happy'"),
+    (f"tree: {TREE}\nexpect: {{starts: {{Detect: {{min: 3, max: 1}}}}}}\n", "expect.starts.Detect: min 3 is above max 1"),
+    (f"tree: {TREE}\nfaults:\n  - {{device: camera, kind: melt}}\nexpect: {{}}\n", "s.yaml:3:5: faults[0]: "),
+    (f"tree: {TREE}\nmax_time: -1\nexpect: {{}}\n", "s.yaml:2:11: max_time: must be positive"),
+    ("- just\n- a list\n", "a scenario file is a mapping"),
+])
+def test_malformed_scenario_files_get_located_errors(tmp_path, text, message):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(write(tmp_path, text))
+    assert message in str(info.value)
+
+
+def test_every_problem_of_a_file_is_reported_at_once(tmp_path):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(write(tmp_path, "tree: nowhere.yaml\nseed: x\nexpect: {error: oops}\n"))
+    assert len(info.value.diagnostics) == 3
+
+
+def _result(status="FAILURE", error=ErrorCode.PROTECTIVE_STOP, node="/pick/a/ApproachGrasp"):
+    return SimpleNamespace(status=status, error=error, node=node, message="m", time=10.0, stats={}, exceptions=[])
+
+
+def _events(*device_events):
+    start = {"event": "start", "nodes": [{"path": "/pick/a/ApproachGrasp", "type": "ApproachGrasp"}, {"path": "/pick/go", "type": "MoveToJoints"}]}
+    ticks = [{"event": "tick", "tick": k, "status": [["/pick/a/ApproachGrasp", "RUNNING", ""]] if k == 5 else []} for k in range(1, 10)]
+    return [start, *device_events, *ticks]
+
+
+def _execute(tick, moves=True, width=0.1, goal=(1.0,) * 6):
+    return {"event": "device", "device": "arm", "call": "execute", "tick": tick, "moves": moves, "gripper_width": width, "goal": list(goal)}
+
+
+POSES = {"observe": np.zeros(6), "home": np.full(6, 0.5)}
+
+
+def checks(events, props, result=None):
+    expect = Expectation(status=None, properties=props)
+    return check_run(expect, result or _result(), "grasp_failure", events, "idle", np.zeros(6), POSES)
+
+
+def test_motion_after_a_protective_stop_is_caught():
+    stop = {"event": "device", "device": "arm", "call": "status", "tick": 3, "state": "protective_stop"}
+    assert checks(_events(stop, _execute(4, moves=False)), ("no_motion_after_protective_stop",)) == []
+    broke = checks(_events(stop, _execute(4)), ("no_motion_after_protective_stop",))
+    assert [v.check for v in broke] == ["no_motion_after_protective_stop"] and broke[0].tick == 4
+
+
+def test_an_approach_with_closed_fingers_is_caught():
+    opened = {"event": "device", "device": "gripper", "call": "move", "tick": 4, "width": 0.1}
+    closed = {"event": "device", "device": "gripper", "call": "move", "tick": 4, "width": 0.0}
+    assert checks(_events(opened, _execute(5, width=0.099)), ("open_before_approach",)) == []
+    assert checks(_events(opened, _execute(5, width=0.05)), ("open_before_approach",))[0].tick == 5
+    assert checks(_events(opened, closed, _execute(5)), ("open_before_approach",))[0].check == "open_before_approach"
+    assert checks(_events(closed, _execute(6)), ("open_before_approach",)) == []  # not an approach
+
+
+def test_motion_into_the_workspace_while_the_camera_is_faulted_is_caught():
+    bad = {"event": "device", "device": "camera", "call": "capture", "tick": 2, "ok": False}
+    good = {"event": "device", "device": "camera", "call": "capture", "tick": 4, "ok": True}
+    prop = ("no_motion_while_camera_faulted",)
+    assert checks(_events(bad, _execute(3, goal=POSES["observe"])), prop) == []  # back to the observation pose is allowed
+    assert checks(_events(bad, _execute(3)), prop)[0].tick == 3
+    assert checks(_events(bad, good, _execute(5)), prop) == []
+
+
+def test_expectations_name_what_broke():
+    expect = Expectation(status="SUCCESS", error="none", node="Detect", ends_at="home", properties=())
+    broke = check_run(expect, _result(), "grasp_failure", _events(), "idle", np.zeros(6), POSES)
+    assert [v.check for v in broke] == ["status", "error", "node", "ends_at"]
+    assert "expected SUCCESS" in str(broke[0]) and "protective_stop" in str(broke[1])
+
+
+def test_retry_gives_up_at_once_on_the_codes_it_names(load):
+    text = """
+    root:
+      retry: r
+      attempts: 3
+      give_up_on: [protective_stop]
+      child:
+        behaviour: Fail
+        params: {code: CODE}
+    """
+    result, _ = run_tree(load(text.replace("CODE", "protective_stop")))
+    assert result.error is ErrorCode.PROTECTIVE_STOP and result.stats["/r/Fail"].failures == 1
+    result, _ = run_tree(load(text.replace("CODE", "slip")))
+    assert result.error is ErrorCode.SLIP and result.stats["/r/Fail"].failures == 3
+
+
+def test_retry_give_up_on_names_real_codes(load):
+    from bt_grasp.tree import TreeError
+
+    with pytest.raises(TreeError, match="'explode', which is not one of"):
+        load("root:\n  retry: r\n  attempts: 2\n  give_up_on: [explode]\n  child:\n    behaviour: Succeed\n")
+
+
+def test_the_detector_fault_misses_as_often_as_told():
+    cell = SimpleNamespace(clock=SimpleNamespace(now=lambda: 0.0), reported=[])
+    cell.report = cell.reported.append
+    inner = SimpleNamespace(classes=["vase", "nozzle"], detect=lambda rgb, depth: [SimpleNamespace(cls="vase"), SimpleNamespace(cls="nozzle")])
+    only_vase = FaultyDetector(inner, _Injector("detector", [FaultSpec("detector", "miss", count=1, params={"target": "vase"})], cell))
+    assert [d.cls for d in only_vase.detect(None, None)] == ["nozzle"]
+    assert [d.cls for d in only_vase.detect(None, None)] == ["vase", "nozzle"]
+    everything = FaultyDetector(inner, _Injector("detector", [FaultSpec("detector", "miss")], cell))
+    assert everything.detect(None, None) == [] and everything.classes == ["vase", "nozzle"]
+    assert [e["kind"] for e in cell.reported] == ["miss", "miss"]
+
+
+def test_random_schedules_are_seeded_and_valid():
+    a = random_schedule(np.random.default_rng([1, 2]))
+    assert a == random_schedule(np.random.default_rng([1, 2])) and 1 <= len(a) <= 3
+
+
+def test_soak_classification():
+    def res(**kw):
+        base = dict(crash="", violations=[], status="FAILURE", outcome="grasp_failure", error="camera_fault", message="m")
+        return SimpleNamespace(**{**base, **kw})
+
+    camera = [FaultSpec("camera", "dropped_frame")]
+    assert classify(res(), camera) == ("safe_failure", "camera_fault")
+    assert classify(res(error="gripper_fault"), camera)[0] == "unsafe"
+    assert classify(res(error="limit"), camera)[1].startswith("hang")
+    assert classify(res(status="SUCCESS", outcome="success"), camera)[0] == "success"
+    assert classify(res(status="SUCCESS", outcome="grasp_failure"), camera)[0] == "unsafe"
