@@ -170,8 +170,21 @@ def resolve_object_set(spec: str, seed: int) -> Any:
     return mesh_objects(spec)
 
 
-def warm_up() -> None:
-    """Import what attempts use (scipy, trimesh, torch, the compiled collision kernel) and run each network once, per worker process."""
+def worker_threads(workers: int) -> int:
+    """torch threads for each of ``workers`` processes sharing this machine's cores."""
+    import os
+
+    return max((os.cpu_count() or 1) // max(workers, 1), 1)
+
+
+def warm_up(threads: int | None = None) -> None:
+    """Import what attempts use (scipy, trimesh, torch, the compiled collision kernel) and run each network once, per worker process.
+
+    Args:
+        threads: torch's intra-op threads in this process (None: torch's
+            default, one per core; workers sharing the cores should split
+            them, or every network call waits on the others' threads).
+    """
     import numpy as np
     import scipy.interpolate  # noqa: F401  (Cartesian time parameterisation)
     import scipy.spatial  # noqa: F401
@@ -179,6 +192,8 @@ def warm_up() -> None:
 
     import torch
 
+    if threads is not None:
+        torch.set_num_threads(max(int(threads), 1))
     from bt_grasp.collision import check_grasps, robotiq_2f140
     from bt_grasp.detection.detector import build_network
     from bt_grasp.grasping.ggcnn import GGCNN

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from bt_grasp.bench.attempt import AttemptSpec, run_attempt, warm_up
+from bt_grasp.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
 from bt_grasp.bench.report import build_report, to_markdown, write_plots
 
 
@@ -137,7 +137,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
                 record(attempt(spec))
         else:
             context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=warm_up) as pool:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=warm_up, initargs=(worker_threads(workers),)) as pool:
                 pending: set[Future[Any]] = {pool.submit(attempt, spec) for spec in todo}
                 try:
                     while pending:

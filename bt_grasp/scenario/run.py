@@ -210,6 +210,8 @@ def soak(base: Scenario, runs: int, seed: int = 0, workers: int = 1, on_run: Cal
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    from bt_grasp.bench.attempt import warm_up, worker_threads
+
     jobs = []
     for i in range(runs):
         rng = np.random.default_rng([seed, i])
@@ -221,7 +223,8 @@ def soak(base: Scenario, runs: int, seed: int = 0, workers: int = 1, on_run: Cal
         runs_iter: Any = map(_soak_run, jobs)
         pool = None
     else:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=warm_up,
+                                   initargs=(worker_threads(workers),))
         runs_iter = pool.map(_soak_run, jobs)
     try:
         for run in runs_iter:

@@ -141,7 +141,7 @@ class SimGripper(Gripper):
         for j in world.finger_joints:
             p.resetJointState(world.robot, j, half, 0.0, physicsClientId=world.client)
         self._goal = half
-        self._ramp = half
+        self._ramp = np.array([half, half])
         self._speed = spec.speed_max
         self._force = spec.force_max
         self._status = GripperStatus.ARRIVED
@@ -154,13 +154,14 @@ class SimGripper(Gripper):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and lo - 1e-12 <= value <= hi + 1e-12):
                 raise ValueError(f"gripper {name} {value!r} is outside the 2F-140's range {lo} to {hi}")
         self._goal, self._speed, self._force = width / 2, float(speed), float(force)
-        self._ramp = self._half_width()
+        # each finger's target ramps from where that finger is: an object held off-centre is not pushed on opening
+        self._ramp = self._finger_positions()
         self._recent: list[np.ndarray] = []
         self._status = GripperStatus.MOVING
 
-    def _half_width(self) -> float:
+    def _finger_positions(self) -> np.ndarray:
         states = p.getJointStates(self.world.robot, self.world.finger_joints, physicsClientId=self.world.client)
-        return float(np.mean([st[0] for st in states]))
+        return np.array([st[0] for st in states])
 
     def width(self) -> float:
         states = p.getJointStates(self.world.robot, self.world.finger_joints, physicsClientId=self.world.client)
@@ -171,9 +172,9 @@ class SimGripper(Gripper):
 
     def _control(self, t: float) -> None:
         step = self._speed / 2 * TIME_STEP
-        self._ramp = self._goal if abs(self._goal - self._ramp) <= step else self._ramp + math.copysign(step, self._goal - self._ramp)
+        self._ramp = self._ramp + np.clip(self._goal - self._ramp, -step, step)
         w = self.world
-        p.setJointMotorControlArray(w.robot, w.finger_joints, p.POSITION_CONTROL, targetPositions=[self._ramp] * 2,
+        p.setJointMotorControlArray(w.robot, w.finger_joints, p.POSITION_CONTROL, targetPositions=list(self._ramp),
                                     forces=[self._force] * 2, positionGains=[0.3] * 2, velocityGains=[1.0] * 2, physicsClientId=w.client)
         if self._status is not GripperStatus.MOVING:
             return
