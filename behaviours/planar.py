@@ -9,7 +9,14 @@ from py_trees.common import Status
 
 from behaviours.cell import CellLeaf, MotionLeaf
 from bt_grasp.grasping.planar import (
-    crop_window, inpaint_depth, local_maxima, network_input, plane_depth, planar_grasps, postprocess, selective_depth, window_maps,
+    crop_window,
+    grasp_maps,
+    inpaint_depth,
+    local_maxima,
+    network_input,
+    planar_grasps,
+    plane_depth,
+    selective_depth,
 )
 from bt_grasp.motion import JointTrajectory, PlanningError
 from bt_grasp.tree.errors import ErrorCode
@@ -69,7 +76,7 @@ class PlanarGrasps(CellLeaf):
         x = self._torch.from_numpy(network_input(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
         with self._torch.inference_mode():
             raw = self._torch.cat(self.model(x), dim=1)[0].contiguous().numpy()
-        quality, angle, width_px = postprocess(*window_maps(raw, window.size))
+        quality, angle, width_px = grasp_maps(raw, window.size)
         peaks = local_maxima(quality, self.param["top_k"], threshold=self.param["min_quality"])
         grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.param["table_z"], self.param["depth_offset"])
         if len(grasps) == 0:

@@ -122,3 +122,17 @@ def test_ggcnn_has_the_published_size_and_shapes():
         model(torch.zeros(1, WINDOW, WINDOW))
     with pytest.raises(FileNotFoundError, match="bt-grasp train ggcnn"):
         load_ggcnn("nowhere.pt")
+
+
+def test_grasp_maps_come_back_at_window_resolution_with_single_pixel_peaks():
+    from bt_grasp.grasping.planar import NETWORK_STRIDE, grasp_maps
+
+    n = WINDOW // NETWORK_STRIDE
+    raw = np.zeros((4, n + 6, n + 6), np.float32)  # the network's padded output
+    raw[0, 40, 60] = 1.0
+    raw[1], raw[2], raw[3] = np.cos(2 * 0.4), np.sin(2 * 0.4), 0.1
+    q, angle, width = grasp_maps(raw)
+    assert q.shape == angle.shape == width.shape == (WINDOW, WINDOW)
+    peaks = local_maxima(q, k=10, threshold=0.001)
+    assert peaks.tolist() == [[80, 120]]  # the 2 x 2 plateau of one network pixel, counted once
+    assert angle[80, 120] == pytest.approx(0.4, abs=1e-5) and width[80, 120] == pytest.approx(0.1 * 150 * NETWORK_STRIDE)

@@ -69,7 +69,7 @@ root:
               params: {out: $decisions}
             - behaviour: Grip
               name: open_for_grasp
-              params: {action: pre_grasp}
+              params: {action: pre_grasp, speed: 0.25}   # no contact: the 2F-140's full speed
             - behaviour: MoveToPregrasp
             - behaviour: ApproachGrasp
             - behaviour: Grip
@@ -90,7 +90,7 @@ root:
                   params: {watch: true}
     - behaviour: Grip
       name: release
-      params: {action: open}
+      params: {action: open, speed: 0.25}
     - behaviour: MoveToJoints
       name: back_to_observe
       params: {pose: observe}

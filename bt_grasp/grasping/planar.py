@@ -11,7 +11,7 @@ theta`` (the gripper is symmetric) and the width divided by
 Pre-processing (as the thesis describes it): a ``WINDOW`` x ``WINDOW`` crop,
 invalid depth filled from the nearest valid pixel, the mean subtracted and
 the result clipped to [-1, 1]; the network sees the crop at half resolution
-(:func:`network_input`, :func:`window_maps`).  Post-processing: Gaussian smoothing of the
+(:func:`network_input`, :func:`grasp_maps`).  Post-processing: Gaussian smoothing of the
 quality map (and lighter smoothing of angle and width), then the top k
 local maxima, each turned into a top-down grasp in the base frame.
 """
@@ -116,16 +116,18 @@ def network_input(crop_depth: np.ndarray) -> np.ndarray:
     return np.pad(x, ((0, pad), (0, pad)), mode="edge") if pad else x
 
 
-def window_maps(outputs: np.ndarray, size: int = WINDOW) -> np.ndarray:
-    """GG-CNN's (4, S, S) raw outputs on :func:`network_input` back at the window's resolution (4, size, size).
+def grasp_maps(outputs: np.ndarray, size: int = WINDOW, sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Post-processed quality, angle (radians) and width (window pixels) maps (each (size, size)) from GG-CNN's raw outputs.
 
-    Each output pixel covers ``NETWORK_STRIDE`` x ``NETWORK_STRIDE`` window
-    pixels; widths, predicted in network pixels, are scaled to window pixels.
+    ``outputs`` are the network's (4, S, S) maps on :func:`network_input`.
+    They are post-processed (:func:`postprocess`, ``sigma`` in window
+    pixels) at the network's resolution, then each value covers its
+    ``NETWORK_STRIDE`` x ``NETWORK_STRIDE`` window pixels (a peak is then a
+    small plateau, which :func:`local_maxima` counts once).
     """
     n = size // NETWORK_STRIDE
-    maps = np.repeat(np.repeat(outputs[:, :n, :n], NETWORK_STRIDE, axis=1), NETWORK_STRIDE, axis=2).astype(np.float32)
-    maps[3] *= NETWORK_STRIDE
-    return maps
+    q, angle, width = postprocess(*outputs[:, :n, :n], sigma=sigma / NETWORK_STRIDE)
+    return tuple(np.repeat(np.repeat(m, NETWORK_STRIDE, axis=0), NETWORK_STRIDE, axis=1) for m in (q, angle, width * NETWORK_STRIDE))  # type: ignore[return-value]
 
 
 def selective_depth(depth: np.ndarray, empty_depth: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -152,30 +154,45 @@ def plane_depth(shape: tuple[int, int], K: np.ndarray, T_base_cam: np.ndarray, z
     picture of the empty table and the camera may move.
     """
     h, w = shape
-    v, u = np.mgrid[0:h, 0:w]
-    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((h, w))], axis=-1)  # z = 1
-    rays = rays_cam @ T_base_cam[:3, :3].T
+    R = T_base_cam[:3, :3]
+    # the base-frame height change along the ray of pixel (u, v), whose camera z is 1: separable in u and v
+    rays_z = (R[2, 1] * (np.arange(h) - K[1, 2]) / K[1, 1] + R[2, 2])[:, None] + (R[2, 0] * (np.arange(w) - K[0, 2]) / K[0, 0])[None, :]
     origin_z = T_base_cam[2, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
-        depth = (z - origin_z) / rays[..., 2]  # along the optical axis, since the rays have unit z in the camera
+        depth = (z - origin_z) / rays_z  # along the optical axis, since the rays have unit z in the camera
     depth[~np.isfinite(depth) | (depth <= 0)] = 0.0
     return depth.astype(np.float32)
 
 
 def postprocess(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray, sigma: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed quality, angle (radians) and width (pixels) maps from GG-CNN's raw outputs (each (S, S))."""
+    """Smoothed quality, angle (radians) and width (pixels) maps from GG-CNN's raw outputs (each (S, S)).
+
+    Quality is smoothed with a Gaussian of ``sigma`` pixels, angle and width
+    with half of it.
+    """
     q = ndimage.gaussian_filter(np.asarray(quality, dtype=np.float32), sigma)
-    angle = ndimage.gaussian_filter(np.arctan2(sin2, cos2) / 2.0, 1.0)
-    w = ndimage.gaussian_filter(np.asarray(width, dtype=np.float32) * WIDTH_SCALE_PX, 1.0)
+    angle = ndimage.gaussian_filter(np.arctan2(sin2, cos2) / 2.0, sigma / 2)
+    w = ndimage.gaussian_filter(np.asarray(width, dtype=np.float32) * WIDTH_SCALE_PX, sigma / 2)
     return q, angle, w
 
 
 def local_maxima(quality: np.ndarray, k: int, min_distance: int = 8, threshold: float = 0.1) -> np.ndarray:
-    """(n, 2) ``(row, col)`` of up to ``k`` local maxima of the quality map above ``threshold``, best first."""
+    """(n, 2) ``(row, col)`` of up to ``k`` local maxima of the quality map above ``threshold``, best first.
+
+    A maximum is a pixel that no pixel within ``min_distance`` exceeds; of
+    maxima closer than ``min_distance`` to a better one (a plateau), only
+    the better (or, for equals, the first in row order) is kept.
+    """
     peaks = (quality == ndimage.maximum_filter(quality, size=2 * min_distance + 1)) & (quality > threshold)
     rows, cols = np.nonzero(peaks)
-    order = np.argsort(-quality[rows, cols], kind="stable")[:k]
-    return np.column_stack([rows[order], cols[order]])
+    order = np.argsort(-quality[rows, cols], kind="stable")
+    kept: list[tuple[int, int]] = []
+    for r, c in zip(rows[order], cols[order]):
+        if all(max(abs(r - kr), abs(c - kc)) > min_distance for kr, kc in kept):
+            kept.append((int(r), int(c)))
+            if len(kept) == k:
+                break
+    return np.array(kept, dtype=int).reshape(-1, 2)
 
 
 def planar_grasps(

@@ -21,7 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.grasping.planar import NETWORK_MULTIPLE, NETWORK_STRIDE, WIDTH_SCALE_PX, inpaint_depth, local_maxima, network_input, postprocess, window_maps
+from bt_grasp.grasping.planar import (
+    NETWORK_MULTIPLE,
+    NETWORK_STRIDE,
+    WIDTH_SCALE_PX,
+    grasp_maps,
+    inpaint_depth,
+    local_maxima,
+    network_input,
+)
 
 
 def load_dataset(path: str | Path) -> dict[str, np.ndarray]:
@@ -109,7 +117,7 @@ def rectangle_accuracy(outputs: np.ndarray, q_labels: np.ndarray, data_angle: np
     """
     hits = 0
     for out, q_true, a_true, w_true in zip(outputs, q_labels, data_angle, data_width):
-        q, ang, wid = postprocess(*window_maps(out, q_true.shape[-1]))
+        q, ang, wid = grasp_maps(out, q_true.shape[-1])
         peaks = local_maxima(q, 1, threshold=0.0)
         labelled = np.argwhere(q_true > 0)
         if len(peaks) == 0 or len(labelled) == 0:
