@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -92,6 +93,7 @@ class Detect(CellLeaf):
     params = (
         Param("weights", str, "weights/detector.pt", "detector weights file (from 'bt-grasp train detector')"),
         Param("min_score", float, 0.5, "least score of a detection", minimum=0.0, maximum=1.0),
+        Param("min_range", float, 0.22, "pixels nearer the camera than this are the gripper's own fingers, not objects, metres", minimum=0.0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("target", "target", "the requested class"))
     writes = (
@@ -110,7 +112,7 @@ class Detect(CellLeaf):
         frame, target = self.read("frame"), self.read("target")
         if target not in self.detector.classes:
             return self.fail(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
-        detections = self.detector.detect(frame.rgb, frame.depth)
+        detections = [d for d in (self._beyond_fingers(d, frame.depth) for d in self.detector.detect(frame.rgb, frame.depth)) if d is not None]
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:
@@ -120,6 +122,21 @@ class Detect(CellLeaf):
         self.write("mask", mine[0].mask)
         self.feedback_message = f"{target} at {mine[0].box} ({mine[0].score:.2f})"
         return Status.SUCCESS
+
+
+    #: Least pixels of a detection once the fingers are taken out of it.
+    MIN_PIXELS = 150
+
+    def _beyond_fingers(self, detection: Any, depth: np.ndarray) -> Any:
+        """The detection without its pixels nearer than ``min_range`` (the fingers in the wrist camera's view); None when little is left."""
+        near = (depth > 0) & (depth < self.param["min_range"]) & detection.mask
+        if not near.any():
+            return detection
+        mask = detection.mask & ~near
+        if mask.sum() < self.MIN_PIXELS:
+            return None
+        rows, cols = np.nonzero(mask)
+        return dataclasses.replace(detection, mask=mask, box=(int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1))
 
 
 class InWindow(CellLeaf):
