@@ -27,9 +27,13 @@ gripper   no_response       commands are ignored and the status reads FAULT
 gripper   stall             the fingers stop where they are and the status reads FAULT
 gripper   slip              ``after`` seconds (default 1) after the gripper reports an
                             object, it opens 2 cm with minimum force: the object slips
+                            (every hold while the fault lasts, or ``count`` holds)
 detector  miss              the detector finds nothing (or not ``target``, when given)
 world     target_moved      the object ``target`` (default: the first) moves by ``offset`` (x, y)
 world     light             the light level becomes ``level``
+world     fence             walls ``height`` (default 8 cm) high stand ``gap`` (default 2 cm)
+                            around ``target`` (default: the first) until ``duration`` ends:
+                            every top-down grasp of it is in collision
 ========  ================  ==============================================================
 
 World faults need a cell that can change its world (the simulated cell).
@@ -55,9 +59,9 @@ KINDS: dict[str, tuple[str, ...]] = {
     "arm": ("protective_stop", "refuse_start", "lag"),
     "gripper": ("no_response", "stall", "slip"),
     "detector": ("miss",),
-    "world": ("target_moved", "light"),
+    "world": ("target_moved", "light", "fence"),
 }
-_PARAMS = {"at", "duration", "count", "fraction", "motion", "progress", "delay", "after", "target", "offset", "level"}
+_PARAMS = {"at", "duration", "count", "fraction", "motion", "progress", "delay", "after", "target", "offset", "level", "gap", "height"}
 
 
 @dataclass(frozen=True)
@@ -91,7 +95,7 @@ class FaultSpec:
         unknown = set(entry) - _PARAMS - {"device", "kind"}
         if unknown:
             raise ValueError(f"{where}: unknown key(s) {', '.join(sorted(unknown))} (allowed: {', '.join(sorted(_PARAMS))})")
-        for key in ("at", "duration", "fraction", "progress", "delay", "after", "level"):
+        for key in ("at", "duration", "fraction", "progress", "delay", "after", "level", "gap", "height"):
             if key in entry and (not isinstance(entry[key], (int, float)) or isinstance(entry[key], bool) or entry[key] < 0):
                 raise ValueError(f"{where}: '{key}' must be a non-negative number, got {entry[key]!r}")
         for key in ("count", "motion"):
@@ -116,6 +120,10 @@ class WorldControl(Protocol):
     def move_object(self, name: str | None, dx: float, dy: float) -> str: ...
 
     def set_light(self, level: float) -> None: ...
+
+    def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int]]: ...
+
+    def remove_fence(self, walls: list[int]) -> None: ...
 
 
 class _Injector:
@@ -296,8 +304,9 @@ class FaultyGripper(Gripper):
             now = inj.now()
             self._holding_since = now if self._holding_since is None else self._holding_since
             for i, f in enumerate(inj.faults):
-                if f.kind == "slip" and now >= f.at and i not in inj.calls and now - self._holding_since >= float(f.params.get("after", 1.0)):
-                    inj.calls[i] = 1
+                slips = inj.calls.get(i, 0)
+                if f.kind == "slip" and f.active(now) and slips < (f.count or math.inf) and now - self._holding_since >= float(f.params.get("after", 1.0)):
+                    inj.calls[i] = slips + 1
                     inj.report(i, f, f"after holding {now - self._holding_since:.3f} s")
                     self.inner.move(min(self.inner.width() + 0.02, 0.14), 0.1, self.force_min)
                     self._slipped = True
@@ -331,8 +340,8 @@ def inject_faults(cell: Cell, schedule: Sequence[FaultSpec | Mapping[str, Any]])
     """
     faults = [f if isinstance(f, FaultSpec) else FaultSpec.from_dict(f, f"faults[{i}]") for i, f in enumerate(schedule)]
     world_faults = [f for f in faults if f.device == "world"]
-    if world_faults and not (hasattr(cell, "move_object") and hasattr(cell, "set_light")):
-        raise ValueError("world faults (target_moved, light) need a cell that controls its world: the simulated cell")
+    if world_faults and not all(hasattr(cell, m) for m in ("move_object", "set_light", "fence_object", "remove_fence")):
+        raise ValueError("world faults (target_moved, light, fence) need a cell that controls its world: the simulated cell")
     out = dataclasses.replace(cell)
     out.camera = FaultyCamera(cell.camera, _Injector("camera", faults, out))
     out.arm = FaultyArm(cell.arm, _Injector("arm", faults, out))
@@ -351,17 +360,23 @@ class _WorldFaultClock:
     def __init__(self, inner: Any, injector: _Injector, cell: Any):
         self.inner, self.injector, self.cell = inner, injector, cell
         self.done: set[int] = set()
+        self.fences: dict[int, list[int]] = {}  # fault index -> walls standing
 
     def now(self) -> float:
         return float(self.inner.now())
 
     def advance_to(self, t: float) -> None:
         self.inner.advance_to(t)
+        for i in [i for i in self.fences if not self.injector.faults[i].active(self.now())]:
+            self.cell.remove_fence(self.fences.pop(i))
         for i, f in enumerate(self.injector.faults):
             if i in self.done or self.now() < f.at:
                 continue
             self.done.add(i)
-            if f.kind == "target_moved":
+            if f.kind == "fence":
+                name, self.fences[i] = self.cell.fence_object(f.params.get("target"), float(f.params.get("gap", 0.02)), float(f.params.get("height", 0.08)))
+                self.injector.report(i, f, f"walls around {name}" + (f" for {f.duration:g} s" if math.isfinite(f.duration) else ""))
+            elif f.kind == "target_moved":
                 dx, dy = (float(v) for v in f.params.get("offset", (0.05, 0.0)))
                 name = self.cell.move_object(f.params.get("target"), dx, dy)
                 self.injector.report(i, f, f"{name} moved by ({dx}, {dy}) m")

@@ -141,7 +141,7 @@ FAULT_CODES: dict[str, frozenset[str]] = {
     "lag": frozenset({"timeout", "motion_aborted"}),
     "no_response": frozenset({"gripper_fault", "timeout"}), "stall": frozenset({"gripper_fault", "slip"}),
     "slip": frozenset({"slip"}), "miss": frozenset({"detection_miss"}),
-    "target_moved": frozenset(), "light": frozenset(),
+    "target_moved": frozenset(), "light": frozenset(), "fence": frozenset({"all_in_collision"}),
 }
 
 
@@ -160,6 +160,7 @@ def random_schedule(rng: np.random.Generator) -> list[FaultSpec]:
         lambda: {"device": "world", "kind": "target_moved", "at": float(rng.uniform(0.5, 12)),
                  "offset": [float(v) for v in rng.uniform(-0.06, 0.06, 2)]},
         lambda: {"device": "world", "kind": "light", "level": float(rng.uniform(0.15, 1.0))},
+        lambda: {"device": "world", "kind": "fence", "at": float(rng.uniform(0, 5)), "duration": float(rng.choice([3.0, 1e9]))},
     ]
     count = int(rng.integers(1, 4))
     return [FaultSpec.from_dict(makers[int(k)](), f"random[{i}]") for i, k in enumerate(rng.choice(len(makers), count, replace=False))]

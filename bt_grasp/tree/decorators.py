@@ -156,14 +156,17 @@ class Guard(py_trees.decorators.Decorator):
 def failure_below(node: py_trees.behaviour.Behaviour) -> NodeFailure | None:
     """The typed failure of the deepest failed node under ``node`` (itself included), following the failed path.
 
-    Composites keep the child that failed (py_trees' ``current_child``) and
-    decorators their one child, so the path from a failed node down to the
-    leaf that failed first is unique.
+    Sequences and selectors keep the child that failed (py_trees'
+    ``current_child``), decorators have one child, and a parallel's failed
+    child is the one whose status is FAILURE.
     """
     found: NodeFailure | None = None
     while node is not None and node.status == Status.FAILURE:
         found = getattr(node, "failure", None) or found
-        node = getattr(node, "decorated", None) or getattr(node, "current_child", None)
+        below = getattr(node, "decorated", None) or getattr(node, "current_child", None)
+        if below is None or below.status != Status.FAILURE:  # a parallel: the child that failed
+            below = next((c for c in getattr(node, "children", ()) if c.status == Status.FAILURE), None)
+        node = below
     return found
 
 

@@ -51,6 +51,17 @@ class SimCell(Cell):
         self.world.shift_object(name, dx, dy)
         return name
 
+    def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int]]:
+        """Walls around an object (default: the first placed), ``gap`` metres from it; its name and the walls' handles."""
+        assert self.world is not None
+        name = name or self.world.objects[0].name
+        return name, self.world.fence_object(name, gap, height)
+
+    def remove_fence(self, walls: list[int]) -> None:
+        """Take a fence of :meth:`fence_object` away."""
+        assert self.world is not None
+        self.world.remove_bodies(walls)
+
     def set_light(self, level: float) -> None:
         """Change the scene's light level (0 to 1)."""
         assert self.world is not None

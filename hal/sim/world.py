@@ -242,6 +242,22 @@ class SimWorld:
         p.resetBasePositionAndOrientation(obj.body, [position[0] + dx, position[1] + dy, position[2]], q, physicsClientId=self.client)
         p.resetBaseVelocity(obj.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
 
+    def fence_object(self, name: str, gap: float = 0.02, height: float = 0.08, thickness: float = 0.01) -> list[int]:
+        """Four static walls around an object's footprint, ``gap`` metres from it: no gripper finger fits beside it. Their bodies."""
+        obj = next((o for o in self.objects if o.name == name), None)
+        if obj is None:
+            raise KeyError(f"no object '{name}' in the scene")
+        lo, hi = (np.asarray(v) for v in p.getAABB(obj.body, physicsClientId=self.client))
+        (cx, cy), (hx, hy) = (lo[:2] + hi[:2]) / 2, (hi[:2] - lo[:2]) / 2 + gap
+        z, grey = self.scene.placement.z + height / 2, (0.6, 0.6, 0.6, 1.0)
+        return [self._static_box((thickness, 2 * (hy + thickness), height), (cx + sx * (hx + thickness / 2), cy, z), grey) for sx in (-1, 1)] + \
+               [self._static_box((2 * hx, thickness, height), (cx, cy + sy * (hy + thickness / 2), z), grey) for sy in (-1, 1)]
+
+    def remove_bodies(self, bodies: Sequence[int]) -> None:
+        """Take bodies (a fence) out of the world."""
+        for body in bodies:
+            p.removeBody(body, physicsClientId=self.client)
+
     # ---------------------------------------------------------- stepping
     @property
     def time(self) -> float:

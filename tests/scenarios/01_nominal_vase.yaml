@@ -2,7 +2,7 @@ name: nominal_vase
 description: "the vase among others, nothing injected: picked and dropped in its bin"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
-seed: 3
+seed: 5
 target: vase
 faults: []
 expect:

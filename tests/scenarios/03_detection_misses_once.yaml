@@ -3,7 +3,7 @@ description: "the detector misses once; the retry sees the target"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: detector, kind: miss, count: 1}
 expect:

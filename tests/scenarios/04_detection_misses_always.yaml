@@ -3,7 +3,7 @@ description: "the detector never finds the target: a clean failure, the arm at i
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: detector, kind: miss}
 expect:

@@ -3,9 +3,9 @@ description: "the target is pushed to the edge of the view before the first fram
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
-  - {device: world, kind: target_moved, at: 0.0, offset: [0.0, 0.17]}
+  - {device: world, kind: target_moved, at: 0.0, offset: [0.0, 0.28]}
 expect:
   status: SUCCESS
   outcome: success

@@ -3,7 +3,7 @@ description: "the target moves while the arm approaches it: the grasp closes on 
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: world, kind: target_moved, at: 1.2, offset: [0.06, 0.0]}
 expect:

@@ -3,7 +3,7 @@ description: "a protective stop half-way down the approach: the run stops there 
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: arm, kind: protective_stop, motion: 3, progress: 0.5}
 expect:

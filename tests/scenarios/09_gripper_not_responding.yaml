@@ -3,7 +3,7 @@ description: "the gripper ignores its commands from the start: a gripper fault b
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: gripper, kind: no_response}
 expect:

@@ -3,7 +3,7 @@ description: "the fingers stall on the first command"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: gripper, kind: stall}
 expect:

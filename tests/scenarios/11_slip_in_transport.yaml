@@ -3,7 +3,7 @@ description: "the object slips out of the fingers on the way to the bin: the dro
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: part_3
 faults:
   - {device: gripper, kind: slip, after: 1.0, count: 1}
 expect:

@@ -3,7 +3,7 @@ description: "the camera drops one frame: the tree looks again"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: camera, kind: dropped_frame, count: 1}
 expect:

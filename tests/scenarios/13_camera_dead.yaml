@@ -3,7 +3,7 @@ description: "the camera gives no frame at all: a camera fault, and the arm neve
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: camera, kind: dropped_frame}
 expect:

@@ -3,7 +3,7 @@ description: "one frame with no valid depth: rejected, and the next one used"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: camera, kind: invalid_depth, count: 1}
 expect:

@@ -3,7 +3,7 @@ description: "depth is never valid: a camera fault, the arm at its observation p
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: camera, kind: invalid_depth}
 expect:

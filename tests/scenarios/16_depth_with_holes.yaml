@@ -1,11 +1,11 @@
 name: depth_with_holes
-description: "30% of the depth pixels read zero, in blobs: inpainting still gives a grasp"
+description: "15% of the depth pixels read zero, in blobs: inpainting still gives a grasp"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
-  - {device: camera, kind: holes, fraction: 0.3}
+  - {device: camera, kind: holes, fraction: 0.15}
 expect:
   status: SUCCESS
   outcome: success

@@ -3,7 +3,7 @@ description: "the arm's first trajectory never starts: the attempt times out and
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: arm, kind: lag, delay: 1.0e+9, count: 1}
 expect:

@@ -3,7 +3,9 @@ description: "no trajectory ever starts: every attempt times out, and the run fa
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
+params: {attempt_timeout: 20.0}
+max_time: 150
 faults:
   - {device: arm, kind: lag, delay: 1.0e+9}
 expect:

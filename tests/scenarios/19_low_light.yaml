@@ -3,7 +3,7 @@ description: "the light drops to a quarter: the detector, trained on varied ligh
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
+target: nozzle
 faults:
   - {device: world, kind: light, level: 0.25}
 expect:

@@ -1,11 +1,13 @@
 name: every_grasp_in_collision
-description: "with the fingers opened wide the grasps of the crowded target all touch a neighbour: new observations, then a clean failure"
+description: "walls stand around the target for good: every grasp is in collision, the tree looks again, then fails cleanly"
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: vase
-faults: []
+target: nozzle
+faults:
+  - {device: world, kind: fence}
 expect:
   status: FAILURE
   error: all_in_collision
-  starts: {look/Observe: {min: 3}}
+  starts: {look/Observe: {min: 3, max: 3}}
+  ends_at: observe
