@@ -61,16 +61,27 @@ def _load(path: str, args: argparse.Namespace | None = None) -> Any:
     return load_tree(path, _registry(), **kwargs)
 
 
+def _needs_cell(tree: Any) -> bool:
+    """Whether any behaviour of the tree drives a cell (a robot, real or simulated)."""
+    from behaviours.cell import CellLeaf
+
+    registry = _registry()
+    return any(n.kind == "behaviour" and issubclass(registry.get(n.type).cls, CellLeaf) for n in tree.nodes)
+
+
 # ---------------------------------------------------------------- commands
 def cmd_run(args: argparse.Namespace) -> int:
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
 
-    tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene else 10.0)
-    if tick_rate <= 0:
-        raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
     if args.target is not None:
         args.set = [*args.set, f"target={args.target}"]
     tree = _load(args.tree, args)
+    if args.scene is None and _needs_cell(tree):
+        args.scene = "tabletop"
+        print("(the tree needs a cell and no --scene was given: running it in the simulated tabletop cell)", file=sys.stderr)
+    tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene else 10.0)
+    if tick_rate <= 0:
+        raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
     printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=_colour(args.colour, sys.stdout))
     listeners: list[Callable[[dict[str, Any]], None]] = [printer]
     log = RunLog(args.log) if args.log else None

@@ -131,8 +131,9 @@ def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
 
 
 # ------------------------------------------------------------------ the soak
-#: Error codes the tree may end with when nothing is injected (the pipeline itself can fail).
-PIPELINE_CODES = frozenset({"detection_miss", "no_grasp", "all_in_collision", "no_ik_solution", "slip"})
+#: Error codes the tree may end with when nothing is injected: the pipeline itself can fail, and an arm that touches
+#: something it did not know of (a fence, an object it pushed) is stopped by the cell, which is a safe stop.
+PIPELINE_CODES = frozenset({"detection_miss", "no_grasp", "all_in_collision", "no_ik_solution", "slip", "protective_stop"})
 #: Error codes each fault explains.
 FAULT_CODES: dict[str, frozenset[str]] = {
     "dropped_frame": frozenset({"camera_fault"}), "invalid_depth": frozenset({"camera_fault"}),

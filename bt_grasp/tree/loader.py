@@ -49,7 +49,8 @@ COMPOSITE_ATTRS: dict[str, tuple[Param, ...]] = {
 DECORATOR_ATTRS: dict[str, tuple[Param, ...]] = {
     "retry": (
         Param("attempts", int, REQUIRED, "tries of the child before failing", minimum=1),
-        Param("give_up_on", list, [], "error codes that end the retries at once", choices=tuple(c.value for c in ErrorCode)),
+        Param("give_up_on", list, [ErrorCode.PROTECTIVE_STOP.value], "error codes that end the retries at once (a protective stop is never retried unless [] says so)",
+              choices=tuple(c.value for c in ErrorCode)),
     ),
     "timeout": (Param("seconds", float, REQUIRED, "time limit in seconds of the run's clock", minimum=0.001),),
     "repeat": (Param("count", int, REQUIRED, "successes of the child needed", minimum=1),),
