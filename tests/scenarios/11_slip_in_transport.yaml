@@ -5,7 +5,7 @@ scene: tabletop
 seed: 3
 target: part_3
 faults:
-  - {device: gripper, kind: slip, after: 1.0, count: 1}
+  - {device: gripper, kind: slip, after: 0.6, count: 1}
 expect:
   status: SUCCESS
   outcome: success
