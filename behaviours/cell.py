@@ -75,7 +75,8 @@ class MotionLeaf(CellLeaf):
     """Base of behaviours that plan a trajectory in ``initialise`` and wait for the arm in ``update``.
 
     Every planned trajectory is checked against the cell's known obstacles
-    (arm links and the open gripper, every few samples) before it is sent.
+    (arm links and the open gripper, every few samples) before it is sent,
+    and nothing is sent to an arm in a protective stop.
     """
 
     stage = "motion"
@@ -92,6 +93,9 @@ class MotionLeaf(CellLeaf):
 
     def initialise(self) -> None:
         self._error: str | None = None
+        if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:  # never command an arm that stopped itself, whatever the tree
+            self._error = "the arm is in a protective stop: a person must reset it before it moves again"
+            return
         try:
             trajectory = self.plan()
             if self._checker is not None:

@@ -88,9 +88,14 @@ root:
                 - behaviour: VerifyHold
                   name: watch_hold
                   params: {watch: true}
-    - behaviour: Grip
-      name: release
-      params: {action: open, speed: 0.25}
-    - behaviour: MoveToJoints
-      name: back_to_observe
-      params: {pose: observe}
+    - timeout: finish_time
+      seconds: 20.0
+      child:
+        sequence: finish
+        children:
+          - behaviour: Grip
+            name: release
+            params: {action: open, speed: 0.25}
+          - behaviour: MoveToJoints
+            name: back_to_observe
+            params: {pose: observe}
