@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
@@ -112,7 +111,7 @@ class Detect(CellLeaf):
         frame, target = self.read("frame"), self.read("target")
         if target not in self.detector.classes:
             return self.fail(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
-        detections = [d for d in (self._beyond_fingers(d, frame.depth) for d in self.detector.detect(frame.rgb, frame.depth)) if d is not None]
+        detections = self.detector.detect(*self._without_fingers(frame.rgb, frame.depth))
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:
@@ -124,19 +123,19 @@ class Detect(CellLeaf):
         return Status.SUCCESS
 
 
-    #: Least pixels of a detection once the fingers are taken out of it.
-    MIN_PIXELS = 150
-
-    def _beyond_fingers(self, detection: Any, depth: np.ndarray) -> Any:
-        """The detection without its pixels nearer than ``min_range`` (the fingers in the wrist camera's view); None when little is left."""
-        near = (depth > 0) & (depth < self.param["min_range"]) & detection.mask
+    def _without_fingers(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame with the pixels nearer than ``min_range`` (the gripper's own fingers in the wrist camera's view)
+        painted as the typical surface: the median depth and colour of the rest (from every 4th pixel)."""
+        near = (depth > 0) & (depth < self.param["min_range"])
         if not near.any():
-            return detection
-        mask = detection.mask & ~near
-        if mask.sum() < self.MIN_PIXELS:
-            return None
-        rows, cols = np.nonzero(mask)
-        return dataclasses.replace(detection, mask=mask, box=(int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1))
+            return rgb, depth
+        far = ~near[::4, ::4] & (depth[::4, ::4] > 0)
+        if not far.any():
+            return rgb, depth
+        rgb, depth = rgb.copy(), depth.copy()
+        depth[near] = np.median(depth[::4, ::4][far])
+        rgb[near] = np.median(rgb[::4, ::4][far], axis=0).astype(rgb.dtype)
+        return rgb, depth
 
 
 class InWindow(CellLeaf):

@@ -3,7 +3,7 @@ description: "15% of the depth pixels read zero, in blobs: inpainting still give
 tree: ../../trees/pick_tabletop.yaml
 scene: tabletop
 seed: 3
-target: nozzle
+target: bar_clamp
 faults:
   - {device: camera, kind: holes, fraction: 0.15}
 expect:
