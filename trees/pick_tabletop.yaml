@@ -60,7 +60,7 @@ root:
                   name: whole_in_view
                   params: {margin: 2}
             - behaviour: PlanarGrasps
-              params: {weights: $ggcnn, top_k: 12}
+              params: {weights: $ggcnn, top_k: 24, min_quality: 0.02}
             - behaviour: FilterCollisions
               params: {opening_margin: $opening_margin}
             - behaviour: SelectReachable
