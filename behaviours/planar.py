@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 from py_trees.common import Status
+from scipy import ndimage
 
 from behaviours.cell import CellLeaf, MotionLeaf
 from bt_grasp.grasping.planar import (
@@ -29,7 +30,9 @@ class PlanarGrasps(CellLeaf):
     With a ``mask`` (the requested object's pixels, from detection), the
     depth GG-CNN sees is the live depth on the mask and the empty table
     elsewhere (computed from the table's known height), and the window is
-    centred on the mask: GG-CNN cannot propose a grasp on another object.
+    centred on the mask, and grasp centres are kept on the mask (and
+    ``mask_margin`` pixels around it): GG-CNN cannot propose a grasp on
+    another object, nor on the table beside the target.
     """
 
     params = (
@@ -38,6 +41,7 @@ class PlanarGrasps(CellLeaf):
         Param("min_quality", float, 0.05, "least smoothed quality of a grasp", minimum=0.0),
         Param("depth_offset", float, 0.02, "how far below the grasped surface the TCP goes, metres", minimum=0.0),
         Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
+        Param("mask_margin", int, 0, "pixels around the mask where a grasp centre may also lie", minimum=0),
     )
     reads = (
         Port("frame", "frame", "the RGB-D frame"),
@@ -77,6 +81,9 @@ class PlanarGrasps(CellLeaf):
         with self._torch.inference_mode():
             raw = self._torch.cat(self.model(x), dim=1)[0].contiguous().numpy()
         quality, angle, width_px = grasp_maps(raw, window.size)
+        if mask is not None:  # grasps on the object only: GG-CNN may still see a weak grasp in the flat table around it
+            keep, margin = window.crop(mask), self.param["mask_margin"]
+            quality = quality * (ndimage.binary_dilation(keep, iterations=margin) if margin else keep)  # (iterations=0 dilates without end)
         peaks = local_maxima(quality, self.param["top_k"], threshold=self.param["min_quality"])
         grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.param["table_z"], self.param["depth_offset"])
         if len(grasps) == 0:

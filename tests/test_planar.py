@@ -11,6 +11,7 @@ from bt_grasp.grasping.antipodal import antipodal_grasps
 from bt_grasp.grasping.planar import (
     WINDOW, crop_window, inpaint_depth, local_maxima, normalise_depth, plane_depth, planar_grasps, postprocess, selective_depth,
 )
+from tests.conftest import REPO
 
 K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
 
@@ -136,3 +137,51 @@ def test_grasp_maps_come_back_at_window_resolution_with_single_pixel_peaks():
     peaks = local_maxima(q, k=10, threshold=0.001)
     assert peaks.tolist() == [[80, 120]]  # the 2 x 2 plateau of one network pixel, counted once
     assert angle[80, 120] == pytest.approx(0.4, abs=1e-5) and width[80, 120] == pytest.approx(0.1 * 150 * NETWORK_STRIDE)
+
+
+def _run_leaf(load, text, blackboard, cell):
+    from bt_grasp.tree import Runner
+
+    tree = load(text, blackboard=blackboard)
+    runner = Runner(tree, setup_kwargs={"cell": cell})
+    return runner.run(), runner.blackboard
+
+
+def test_the_realignment_decision(load):
+    """InWindow succeeds for a mask that fits one window with its margin, and fails (so the tree realigns) otherwise."""
+    tree = "root:\n  behaviour: InWindow\n  params: {margin: 20}\n"
+    mask = np.zeros((480, 640), bool)
+    mask[200:260, 300:380] = True
+    assert _run_leaf(load, tree, {"target_mask": mask}, cell=object())[0].succeeded
+    edge = np.zeros((480, 640), bool)
+    edge[200:260, 5:80] = True  # touches the image's left edge: part of the object may be out of view
+    assert not _run_leaf(load, tree, {"target_mask": edge}, cell=object())[0].succeeded
+    wide = np.zeros((480, 640), bool)
+    wide[200:260, 100:420] = True  # wider than a 300 px window
+    assert not _run_leaf(load, tree, {"target_mask": wide}, cell=object())[0].succeeded
+    result, _ = _run_leaf(load, tree, {"target_mask": None}, cell=object())  # the last detection missed
+    assert result.error.value == "detection_miss"
+
+
+def test_grasps_are_generated_on_the_requested_object_only(load):
+    """With the target's mask (from the simulator's ground truth), every GG-CNN grasp lands on the target, none on a neighbour."""
+    from bt_grasp.bench.attempt import resolve_object_set
+    from hal.sim.cell import make_sim_cell
+
+    cell = make_sim_cell("tabletop", resolve_object_set("default", 0), target="vase", seed=4)
+    try:
+        frame = cell.camera.capture()
+        seg = cell.ground_truth.segmentation(frame.index)
+        names = [o.name for o in cell.world.objects]
+        mask = seg == names.index("vase")
+        result, bb = _run_leaf(load, f"root:\n  behaviour: PlanarGrasps\n  params: {{weights: {REPO / 'weights' / 'ggcnn.pt'}, top_k: 24, min_quality: 0.02}}\n",
+                               {"frame": frame, "target_mask": mask}, cell)
+        assert result.succeeded
+        grasps = bb.get("/grasps")
+        vase = cell.ground_truth.object_pose("vase")[:2, 3]
+        others = [cell.ground_truth.object_pose(n)[:2, 3] for n in names if n != "vase"]
+        for centre in grasps.poses[:, :2, 3]:
+            assert np.linalg.norm(centre - vase) < 0.05  # within the vase's 4.2 cm radius, and its outline seen from an angle
+            assert all(np.linalg.norm(centre - o) > 0.08 for o in others)
+    finally:
+        cell.close()

@@ -5,7 +5,7 @@ scene: tabletop
 seed: 3
 target: nozzle
 faults:
-  - {device: world, kind: target_moved, at: 0.0, offset: [0.0, 0.28]}
+  - {device: world, kind: target_moved, at: 0.0, offset: [0.0, 0.29]}
 expect:
   status: SUCCESS
   outcome: success
