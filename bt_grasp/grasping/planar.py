@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from bt_grasp.geometry import pose
 from bt_grasp.grasping.grasp_set import GraspSet
 from bt_grasp.specs import ROBOTIQ_2F140
 
@@ -225,26 +224,24 @@ def planar_grasps(
         One grasp per peak (approach straight down, closing along the image
         angle projected onto the table), width in metres, score the quality.
     """
-    poses, widths, scores = [], [], []
-    R_base_cam = T_base_cam[:3, :3]
-    for row, col in np.asarray(peaks, dtype=int):
-        z = float(crop_depth[row, col])
-        u, v = col + window.left, row + window.top
-        point = T_base_cam @ np.array([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z, 1.0])
-        theta = float(angle[row, col])
-        closing = R_base_cam @ np.array([np.cos(theta), -np.sin(theta), 0.0])
-        closing[2] = 0.0
-        norm = np.linalg.norm(closing)
-        if norm < 1e-6:
-            continue
-        closing /= norm
-        approach = np.array([0.0, 0.0, -1.0])
-        R = np.column_stack([closing, np.cross(approach, closing), approach])
-        tcp = point[:3].copy()
-        tcp[2] = max(tcp[2] - depth_offset, surface_z + min_tcp_height)
-        poses.append(pose(R, tcp))
-        widths.append(float(width_px[row, col]) * z / K[0, 0])
-        scores.append(float(quality[row, col]))
-    if not poses:
+    peaks = np.asarray(peaks, dtype=int).reshape(-1, 2)
+    rows, cols = peaks[:, 0], peaks[:, 1]
+    z = crop_depth[rows, cols].astype(np.float64)
+    u, v = cols + window.left, rows + window.top
+    points_cam = np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+    points = points_cam @ T_base_cam[:3, :3].T + T_base_cam[:3, 3]
+    theta = angle[rows, cols].astype(np.float64)
+    closing = np.column_stack([np.cos(theta), -np.sin(theta), np.zeros_like(theta)]) @ T_base_cam[:3, :3].T
+    closing[:, 2] = 0.0
+    norm = np.linalg.norm(closing, axis=1)
+    ok = norm >= 1e-6  # a closing direction along the optical axis has no horizontal part
+    if not ok.any():
         return GraspSet.empty("ggcnn")
-    return GraspSet.of(np.stack(poses), np.array(widths), np.array(scores), source="ggcnn")
+    closing = closing[ok] / norm[ok, None]
+    approach = np.broadcast_to([0.0, 0.0, -1.0], closing.shape)
+    poses = np.repeat(np.eye(4)[None], int(ok.sum()), axis=0)
+    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = closing, np.cross(approach, closing), approach
+    poses[:, :3, 3] = points[ok]
+    poses[:, 2, 3] = np.maximum(points[ok, 2] - depth_offset, surface_z + min_tcp_height)
+    widths = width_px[rows, cols][ok].astype(np.float64) * z[ok] / K[0, 0]
+    return GraspSet.of(poses, widths, quality[rows, cols][ok].astype(np.float64), source="ggcnn")
