@@ -185,3 +185,17 @@ def test_grasps_are_generated_on_the_requested_object_only(load):
             assert all(np.linalg.norm(centre - o) > 0.08 for o in others)
     finally:
         cell.close()
+
+
+def test_inpainting_is_the_nearest_valid_pixel_for_small_and_large_holes():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.4, 0.6, (120, 160)).astype(np.float32)
+    depth[50:54, 70:75] = 0.0  # a small hole: the bounding-box path
+    big = depth.copy()
+    big[10:110, 20:150] = 0.0  # holes wider than the margin: the whole-image path
+    big[60, 80] = 0.45
+    for d in (depth, big):
+        _, (rows, cols) = ndimage.distance_transform_edt(d <= 0, return_indices=True)
+        np.testing.assert_array_equal(inpaint_depth(d), d[rows, cols])

@@ -63,6 +63,10 @@ def crop_window(shape: tuple[int, ...], centre_row: float, centre_col: float, si
     return CropWindow(top, left, size)
 
 
+#: Pixels around the holes that :func:`inpaint_depth` looks at before it falls back to the whole image.
+INPAINT_MARGIN = 12
+
+
 def inpaint_depth(depth: np.ndarray) -> np.ndarray:
     """Depth (H, W) with every invalid pixel (0 or non-finite) set to the nearest valid pixel's depth.
 
@@ -75,6 +79,18 @@ def inpaint_depth(depth: np.ndarray) -> np.ndarray:
         raise ValueError(f"depth image of {depth.shape[0]}x{depth.shape[1]} pixels has no valid pixel")
     if not invalid.any():
         return depth.copy()
+    out = depth.copy()
+    # the transform on the invalid pixels' bounding box and a margin: where every hole has a valid pixel nearer than the
+    # margin (the usual case), that is the whole image's answer; otherwise the whole image
+    r, c = np.nonzero(invalid)
+    m = INPAINT_MARGIN
+    r0, r1, c0, c1 = max(r.min() - m, 0), min(r.max() + m + 1, depth.shape[0]), max(c.min() - m, 0), min(c.max() + m + 1, depth.shape[1])
+    sub = invalid[r0:r1, c0:c1]
+    if not sub.all():
+        dist, (rows, cols) = ndimage.distance_transform_edt(sub, return_indices=True)
+        if dist.max() < m:
+            out[r0:r1, c0:c1] = depth[r0:r1, c0:c1][rows, cols]
+            return out
     _, (rows, cols) = ndimage.distance_transform_edt(invalid, return_indices=True)
     return depth[rows, cols]
 
