@@ -290,10 +290,8 @@ class SelectReachable(CellLeaf):
     def _approach_clear(self, T_grasp: np.ndarray, q_grasp: np.ndarray, d: float) -> bool:
         if self._checker is None or self.param["approach_checks"] == 0:
             return True
-        kin = self.cell.kinematics
-        for s in np.linspace(0.0, 1.0, self.param["approach_checks"] + 1):
-            T = T_grasp @ pose(t=(0.0, 0.0, -d * s))
-            q = kin.ik(T, q_ref=q_grasp).best()[0]
+        along = np.stack([pose(t=(0.0, 0.0, -d * s)) for s in np.linspace(0.0, 1.0, self.param["approach_checks"] + 1)])
+        for q in self.cell.kinematics.ik(T_grasp @ along, q_ref=q_grasp).best():  # one batched IK for the whole approach
             if np.isnan(q).any() or self._checker.collisions(q):
                 return False
         return True
