@@ -160,3 +160,28 @@ def test_soak_classification():
     assert classify(res(error="limit"), camera)[1].startswith("hang")
     assert classify(res(status="SUCCESS", outcome="success"), camera)[0] == "success"
     assert classify(res(status="SUCCESS", outcome="grasp_failure"), camera)[0] == "unsafe"
+
+
+def test_an_unreachable_best_grasp_gives_way_to_the_next_one(load):
+    """The matrix's "best grasps unreachable": SelectReachable walks the ranked list to the first grasp the arm reaches."""
+    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.geometry import pose
+    from bt_grasp.grasping.grasp_set import GraspSet
+    from bt_grasp.tree import Runner
+    from hal.sim.cell import make_sim_cell
+
+    down = np.diag([1.0, -1.0, -1.0])  # closing along x, approach straight down
+    grasps = GraspSet.of(np.stack([pose(down, (1.6, 0.0, 0.05)), pose(down, (1.5, 0.3, 0.05)), pose(down, (0.5, 0.0, 0.05))]),
+                         [0.04, 0.04, 0.04], [0.9, 0.8, 0.5])
+    cell = make_sim_cell("tabletop", resolve_object_set("default", 0), seed=0)
+    try:
+        tree = load("root:\n  behaviour: SelectReachable\n", blackboard={"grasps": grasps})
+        runner = Runner(tree, setup_kwargs={"cell": cell})
+        result = runner.run()
+        assert result.succeeded
+        np.testing.assert_allclose(runner.blackboard.get("/grasp").T_base_grasp, grasps.poses[2])
+        far = load("root:\n  behaviour: SelectReachable\n", blackboard={"grasps": GraspSet.of(grasps.poses[:2], [0.04, 0.04])})
+        result = Runner(far, setup_kwargs={"cell": cell}).run()
+        assert result.error is ErrorCode.NO_IK_SOLUTION
+    finally:
+        cell.close()
