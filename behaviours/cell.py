@@ -31,6 +31,8 @@ from hal.interfaces import DeviceFault, GripperStatus, MotionStatus
 
 #: Gripper speed (m/s) and force (N) when the tree does not say.
 DEFAULT_SPEED, DEFAULT_FORCE = 0.1, 40.0
+#: Least fraction of valid depth pixels of a usable frame (Observe's default).
+MIN_VALID_DEPTH = 0.05
 #: Extra opening before a grasp, beyond the object's width, metres.
 OPENING_MARGIN = 0.04
 
@@ -54,7 +56,7 @@ def arm_checker(cell: Any) -> ArmCollisionChecker | None:
 class Observe(CellLeaf):
     """Take the camera's latest aligned RGB-D frame."""
 
-    params = (Param("min_valid", float, 0.05, "least fraction of valid depth pixels for a usable frame", minimum=0.0, maximum=1.0),)
+    params = (Param("min_valid", float, MIN_VALID_DEPTH, "least fraction of valid depth pixels for a usable frame", minimum=0.0, maximum=1.0),)
     writes = (Port("frame", "frame", "the RGB-D frame (colour, depth in metres, intrinsics, T_base_cam)"),)
     stage = "observe"
 

@@ -10,7 +10,7 @@ from typing import Any
 
 
 def write_model_card(weights: str | Path, title: str, data_dir: str | Path, metrics: dict[str, Any], notes: str = "") -> Path:
-    """Write ``<weights>.md`` from the data set's ``meta.json``, the command line, and the metrics; its path."""
+    """Write ``<weights>.card.md`` from the data set's ``meta.json``, the command line, and the metrics; its path."""
     weights = Path(weights)
     meta_file = Path(data_dir) / "meta.json"
     meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
@@ -22,7 +22,7 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path, metr
         "## Data", "",
         f"Generated in the simulated cell by `bt-grasp dataset` with: `{json.dumps(meta)}`." if meta else f"From `{data_dir}`.", "",
         "## Command", "", f"    {command}", "",
-        "## Training", "",
+        "## Training time", "",
         f"{metrics.get('train_seconds', '?')} s on this machine's CPU (2 cores), seed {metrics.get('seed', '?')}.", "",
         "## Metrics (held-out split)", "", "| metric | value |", "|---|---|",
     ]
@@ -32,6 +32,6 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path, metr
         lines += [f"| {c} | {v['ap50']} | {v['ap50_95']} |" for c, v in metrics["per_class"].items()]
     if notes:
         lines += ["", "## Notes", "", notes]
-    card = weights.with_suffix(".md")
+    card = weights.with_suffix(".card.md")
     card.write_text("\n".join(lines) + "\n")
     return card

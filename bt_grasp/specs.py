@@ -85,6 +85,13 @@ class Robotiq2F140Spec:
     body_depth: float = 0.070
     finger_thickness: float = 0.020
 
+    def check_command(self, width: float, speed: float, force: float) -> None:
+        """Raise ``ValueError`` naming the first of a command's opening (m), speed (m/s) or force (N) outside the gripper's ranges."""
+        for name, value, lo, hi in (("width", width, 0.0, self.stroke), ("speed", speed, self.speed_min, self.speed_max),
+                                    ("force", force, self.force_min, self.force_max)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo - 1e-12 <= value <= hi + 1e-12):
+                raise ValueError(f"gripper {name} {value!r} is outside the 2F-140's range {lo} to {hi}")
+
 
 @dataclass(frozen=True)
 class D435Spec:

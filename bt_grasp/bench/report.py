@@ -134,6 +134,16 @@ def to_markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """Write a figure to ``path`` and close it; the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: Path) -> list[Path]:
     """``cumulative_successes.png`` (per object, against attempt number) and ``stage_times.png``; their paths."""
     import matplotlib
@@ -153,11 +163,7 @@ def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: 
         ax.set_title(f"{tree}: successes per object")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-        path = out / f"cumulative_successes_{tree}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, out / f"cumulative_successes_{tree}.png"))
         stages = report["trees"][tree]["stages"]
         fig, ax = plt.subplots(figsize=(6, 3.5))
         names = list(stages)
@@ -167,9 +173,5 @@ def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: 
         ax.set_yscale("symlog", linthresh=1.0)
         ax.set_title(f"{tree}: time per stage (motion: simulated; computation: wall)")
         ax.legend(fontsize=7)
-        path = out / f"stage_times_{tree}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, out / f"stage_times_{tree}.png"))
     return paths

@@ -15,13 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from behaviours.cell import MIN_VALID_DEPTH
 from bt_grasp.motion import JointTrajectory
 from hal.interfaces import Arm, Camera, Cell, DeviceFault, Gripper, GripperStatus, MotionStatus, RGBDFrame
 
 #: Joint displacement below which a trajectory does not move the arm, radians.
 STILL_RAD = 1e-4
-#: Least fraction of valid depth pixels of a usable frame (as the Observe behaviour's default).
-MIN_VALID_DEPTH = 0.05
 
 
 class _Tap:

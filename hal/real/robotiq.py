@@ -166,9 +166,7 @@ class Robotiq2F140(Gripper):
     # ----------------------------------------------------------------- HAL
     def move(self, width: float, speed: float, force: float) -> None:
         s = self.spec
-        for name, value, lo, hi in (("width", width, 0.0, s.stroke), ("speed", speed, s.speed_min, s.speed_max), ("force", force, s.force_min, s.force_max)):
-            if not (isinstance(value, (int, float)) and lo - 1e-12 <= value <= hi + 1e-12):
-                raise ValueError(f"gripper {name} {value!r} is outside the 2F-140's range {lo} to {hi}")
+        s.check_command(width, speed, force)
         self.connection.set(POS=self.position_of(width), SPE=self._register(speed, s.speed_min, s.speed_max),
                             FOR=self._register(force, s.force_min, s.force_max), GTO=1)
 

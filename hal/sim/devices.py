@@ -149,10 +149,7 @@ class SimGripper(Gripper):
         world.controllers.append(self._control)
 
     def move(self, width: float, speed: float, force: float) -> None:
-        s = self.spec
-        for name, value, lo, hi in (("width", width, 0.0, s.stroke), ("speed", speed, s.speed_min, s.speed_max), ("force", force, s.force_min, s.force_max)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo - 1e-12 <= value <= hi + 1e-12):
-                raise ValueError(f"gripper {name} {value!r} is outside the 2F-140's range {lo} to {hi}")
+        self.spec.check_command(width, speed, force)
         self._goal, self._speed, self._force = width / 2, float(speed), float(force)
         # each finger's target ramps from where that finger is: an object held off-centre is not pushed on opening
         self._ramp = self._finger_positions()
