@@ -304,14 +304,15 @@ class SelectReachable(CellLeaf):
             return self.fail(ErrorCode.NO_GRASP, "no grasp to choose from")
         kin, q = self.cell.kinematics, self.cell.arm.joint_positions()
         d = self.param["pregrasp_distance"]
-        at_grasp = kin.ik(grasps.poses, q_ref=q)
-        at_pregrasp = kin.ik(grasps.poses @ pose(t=(0.0, 0.0, -d)), q_ref=q)
-        reachable = at_grasp.reachable & at_pregrasp.reachable
+        n = len(grasps)
+        both = kin.ik(np.concatenate([grasps.poses, grasps.poses @ pose(t=(0.0, 0.0, -d))]), q_ref=q)  # grasps, then pre-grasps: one batch
+        reachable = both.reachable[:n] & both.reachable[n:]
         if not reachable.any():
             return self.fail(ErrorCode.NO_IK_SOLUTION, f"none of {len(grasps)} grasps is reachable")
+        q_grasp, q_pregrasp = both.best()[:n], both.best()[n:]
         for i in np.flatnonzero(reachable):
-            if self._approach_clear(grasps.poses[i], at_grasp.best()[i], d):
-                self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), at_pregrasp.best()[i], at_grasp.best()[i], d))
+            if self._approach_clear(grasps.poses[i], q_grasp[i], d):
+                self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), q_pregrasp[i], q_grasp[i], d))
                 self.feedback_message = f"grasp {i + 1} of {len(grasps)} ({int(reachable.sum())} reachable)"
                 return Status.SUCCESS
         return self.fail(ErrorCode.ALL_IN_COLLISION, f"every reachable grasp ({int(reachable.sum())} of {len(grasps)}) hits the cell on its approach")

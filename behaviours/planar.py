@@ -54,9 +54,9 @@ class PlanarGrasps(CellLeaf):
         super().setup(**kwargs)
         import torch
 
-        from bt_grasp.grasping.ggcnn import load_ggcnn
+        from bt_grasp.grasping.ggcnn import InferenceGGCNN, load_ggcnn
 
-        self.model = load_ggcnn(self.param["weights"]).to(memory_format=torch.channels_last)
+        self.model = InferenceGGCNN(load_ggcnn(self.param["weights"])).to(memory_format=torch.channels_last)
         self._torch = torch
 
     def update(self) -> Status:
@@ -79,7 +79,7 @@ class PlanarGrasps(CellLeaf):
             return self.fail(ErrorCode.CAMERA_FAULT, f"no usable depth in the GG-CNN window: {exc}")
         x = self._torch.from_numpy(network_input(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
         with self._torch.inference_mode():
-            raw = self._torch.cat(self.model(x), dim=1)[0].contiguous().numpy()
+            raw = self.model(x)[0].contiguous().numpy()
         quality, angle, width_px = grasp_maps(raw, window.size)
         if mask is not None:  # grasps on the object only: GG-CNN may still see a weak grasp in the flat table around it
             keep, margin = window.crop(mask), self.param["mask_margin"]
@@ -139,9 +139,11 @@ class Detect(CellLeaf):
         far = ~near[::4, ::4] & (depth[::4, ::4] > 0)
         if not far.any():
             return rgb, depth
+        colours = np.ascontiguousarray(rgb[::4, ::4][far].T)  # (3, N): a median per contiguous row is 2x faster than over axis 0
         rgb, depth = rgb.copy(), depth.copy()
         depth[near] = np.median(depth[::4, ::4][far])
-        rgb[near] = np.median(rgb[::4, ::4][far], axis=0).astype(rgb.dtype)
+        for k, value in enumerate(np.median(colours, axis=1).astype(rgb.dtype)):
+            rgb[..., k][near] = value  # per channel: 7x faster than assigning (H, W, 3) pixels through a (H, W) mask
         return rgb, depth
 
 

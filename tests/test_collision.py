@@ -145,6 +145,50 @@ def test_gripper_parts_are_checked_on_the_flange():
     assert invert(T_tcp).shape == (4, 4)
 
 
+def _shape_points(shape, margin: float, n: int = 9) -> np.ndarray:
+    """(M, 3) points filling a link shape (grown by ``margin``), in the shape's frame."""
+    g = np.linspace(-0.5, 0.5, n)
+    grid = np.stack(np.meshgrid(g, g, g), axis=-1).reshape(-1, 3)
+    if shape.kind == "box":
+        return grid * (np.array(shape.size) + 2 * margin)
+    radius, length = shape.size[0] + margin, shape.size[1] + 2 * margin
+    points = grid * (2 * radius, 2 * radius, length)
+    return points[np.hypot(points[:, 0], points[:, 1]) <= radius]
+
+
+def test_the_bounding_sphere_prefilter_misses_no_contact():
+    """Over random configurations and tilted boxes the checker reports what pairwise FCL does, less pairs that cannot touch.
+
+    A pair the prefilter skips is shown apart independently: no point filling the part lies in the box.  (FCL's box-box
+    test reports some such pairs in contact: the prefilter also removes those false positives.)
+    """
+    rng = np.random.default_rng(3)
+    kin = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+    obstacles = [TABLE, WALL] + [Obstacle(f"box{i}", tuple(rng.uniform(0.05, 0.4, 3)), pose(R, rng.uniform(-0.6, 0.6, 3)))
+                                 for i, R in enumerate(random_rotations(8, rng))]
+    margin = 0.01
+    checker = ArmCollisionChecker(obstacles, kin, robotiq_2f140(0.1), margin=margin)
+    request, found = fcl.CollisionRequest(), 0
+    for q in rng.uniform(-np.pi, np.pi, (60, 6)):
+        every = {}
+        for shape, obj, T in zip(checker.shapes, checker._moving, checker.shape_poses(q)):
+            obj.setTransform(fcl.Transform(np.ascontiguousarray(T[:3, :3]), T[:3, 3].copy()))
+            for obstacle in obstacles:
+                R, t = np.ascontiguousarray(obstacle.T_base_box[:3, :3]), obstacle.T_base_box[:3, 3].copy()
+                other = fcl.CollisionObject(fcl.Box(*obstacle.size), fcl.Transform(R, t))
+                if fcl.collide(obj, other, request, fcl.CollisionResult()):
+                    every[(shape.name, obstacle.name)] = (shape, T, obstacle)
+        hits = checker.collisions(q)
+        assert [pair for pair in every if pair in hits] == hits
+        for pair in set(every) - set(hits):
+            shape, T, obstacle = every[pair]
+            points = _shape_points(shape, margin) @ T[:3, :3].T + T[:3, 3]
+            local = (points - obstacle.T_base_box[:3, 3]) @ obstacle.T_base_box[:3, :3]
+            assert not (np.abs(local) <= np.array(obstacle.size) / 2).all(axis=1).any(), pair
+        found += len(hits)
+    assert found > 20  # the cases do touch
+
+
 # ------------------------------------------------------------ cloud helpers
 def test_voxel_downsample_keeps_one_centroid_per_voxel():
     from bt_grasp.perception import voxel_downsample

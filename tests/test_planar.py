@@ -125,6 +125,24 @@ def test_ggcnn_has_the_published_size_and_shapes():
         load_ggcnn("nowhere.pt")
 
 
+def test_the_inference_form_of_ggcnn_gives_the_same_maps():
+    """InferenceGGCNN (sub-pixel last layer, merged heads) equals GGCNN on trained weights, at the window's and another size."""
+    torch = pytest.importorskip("torch")
+    from torch import nn
+
+    from bt_grasp.grasping.ggcnn import InferenceGGCNN, load_ggcnn, subpixel_weights
+
+    model = load_ggcnn(REPO / "weights" / "ggcnn.pt")
+    fast = InferenceGGCNN(model)
+    gen = torch.Generator().manual_seed(0)
+    for shape in [(1, 1, 156, 156), (2, 1, 72, 96)]:
+        x = torch.rand(shape, generator=gen)
+        with torch.inference_mode():
+            assert torch.allclose(fast(x), torch.cat(model(x), dim=1), atol=1e-5)
+    with pytest.raises(ValueError, match="kernel 5, stride 2"):
+        subpixel_weights(nn.ConvTranspose2d(8, 16, 5, stride=2, padding=2))
+
+
 def test_grasp_maps_come_back_at_window_resolution_with_single_pixel_peaks():
     from bt_grasp.grasping.planar import NETWORK_STRIDE, grasp_maps
 

@@ -123,6 +123,12 @@ class ArmCollisionChecker:
         self._moving = [fcl.CollisionObject(self._geometry(s, margin), fcl.Transform()) for s in shapes]
         self._static = [fcl.CollisionObject(fcl.Box(*o.size), _fcl_transform(np.asarray(o.T_base_box, dtype=np.float64))) for o in self.obstacles]
         self._request = fcl.CollisionRequest()
+        # A conservative prefilter: only a shape whose bounding sphere meets an obstacle's axis-aligned box goes to FCL.
+        self._radii = np.array([self._bounding_radius(s, margin) for s in shapes])
+        boxes = [(np.asarray(o.T_base_box, dtype=np.float64), np.asarray(o.size, dtype=np.float64) / 2) for o in self.obstacles]
+        reach = np.array([np.abs(T[:3, :3]) @ half for T, half in boxes]).reshape(-1, 3)
+        centres = np.array([T[:3, 3] for T, _ in boxes]).reshape(-1, 3)
+        self._aabb_lo, self._aabb_hi = centres - reach, centres + reach
 
     @staticmethod
     def _geometry(shape: LinkShape, margin: float) -> fcl.CollisionGeometry:
@@ -133,6 +139,14 @@ class ArmCollisionChecker:
             return fcl.Box(*(np.array(shape.size) + 2 * margin))
         raise ValueError(f"link shape '{shape.name}' has unknown kind {shape.kind!r}")
 
+    @staticmethod
+    def _bounding_radius(shape: LinkShape, margin: float) -> float:
+        """Radius of the sphere around the shape's centre that holds the shape grown by ``margin``."""
+        if shape.kind == "cylinder":
+            radius, length = shape.size
+            return float(np.hypot(radius + margin, length / 2 + margin))
+        return float(np.linalg.norm(np.array(shape.size) + 2 * margin) / 2)
+
     def shape_poses(self, q: np.ndarray) -> np.ndarray:
         """(S, 4, 4) base-frame poses of the moving shapes at joints ``q`` (6,)."""
         frames = self.kinematics.link_frames(np.asarray(q, dtype=np.float64))
@@ -140,12 +154,17 @@ class ArmCollisionChecker:
 
     def collisions(self, q: np.ndarray) -> list[tuple[str, str]]:
         """(part, obstacle) pairs in contact at joints ``q`` (6,), radians."""
-        hits = []
-        for shape, obj, T in zip(self.shapes, self._moving, self.shape_poses(q)):
-            obj.setTransform(_fcl_transform(T))
-            for obstacle, other in zip(self.obstacles, self._static):
-                if fcl.collide(obj, other, self._request, fcl.CollisionResult()):
-                    hits.append((shape.name, obstacle.name))
+        hits: list[tuple[str, str]] = []
+        poses = self.shape_poses(q)
+        centres = poses[:, None, :3, 3]  # (S, 1, 3)
+        nearest = np.clip(centres, self._aabb_lo[None], self._aabb_hi[None])  # (S, O, 3)
+        near = ((nearest - centres) ** 2).sum(axis=2) <= self._radii[:, None] ** 2
+        for i in np.flatnonzero(near.any(axis=1)):
+            obj = self._moving[i]
+            obj.setTransform(_fcl_transform(poses[i]))
+            for j in np.flatnonzero(near[i]):
+                if fcl.collide(obj, self._static[j], self._request, fcl.CollisionResult()):
+                    hits.append((self.shapes[i].name, self.obstacles[j].name))
         return hits
 
     def first_collision(self, positions: np.ndarray, stride: int = 1) -> tuple[int, str, str] | None:
