@@ -17,8 +17,9 @@ def default_registry() -> Registry:
     from behaviours.oracle import OracleGrasps
     from behaviours.planar import PLANAR_BEHAVIOURS
     from behaviours.scripted import SCRIPTED
+    from behaviours.sixdof import SIXDOF_BEHAVIOURS
 
-    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, OracleGrasps, *PLANAR_BEHAVIOURS))
+    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, OracleGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS))
 
 
 __all__ = ["default_registry"]

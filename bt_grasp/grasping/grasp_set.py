@@ -24,11 +24,18 @@ from bt_grasp.geometry import check_poses
 
 @dataclass(frozen=True)
 class Rejection:
-    """What one stage removed from a grasp set."""
+    """What one stage removed from a grasp set: how many, why, and the grasps themselves (for pictures of the decision).
+
+    Attributes:
+        poses: (count, 4, 4) the rejected ``T_base_grasp``.
+        widths: (count,) their widths, metres.
+    """
 
     stage: str
     count: int
     reason: str
+    poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)), repr=False, compare=False)
+    widths: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -76,7 +83,7 @@ class GraspSet:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (len(self),):
             raise ValueError(f"stage '{stage}': mask of shape {mask.shape} for {len(self)} grasps")
-        rejected = Rejection(stage, int((~mask).sum()), reason)
+        rejected = Rejection(stage, int((~mask).sum()), reason, self.poses[~mask], self.widths[~mask])
         return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected))
 
     def sorted_by(self, key: np.ndarray) -> "GraspSet":

@@ -67,3 +67,48 @@ def depth_to_points(depth: np.ndarray, K: np.ndarray, mask: np.ndarray | None = 
     x = (u - K[0, 2]) * z / K[0, 0]
     y = (v - K[1, 2]) * z / K[1, 1]
     return np.column_stack([x, y, z])
+
+
+def remove_outliers(points: np.ndarray, neighbours: int = 20, std_ratio: float = 2.0) -> np.ndarray:
+    """Statistical outlier removal: (M,) bool, True for the points to keep.
+
+    A point is an outlier when its mean distance to its ``neighbours``
+    nearest points exceeds the mean of that figure over the cloud by more than
+    ``std_ratio`` standard deviations (PCL's StatisticalOutlierRemoval).  A
+    cloud with no more than ``neighbours`` points is kept whole.
+
+    Raises:
+        ValueError: malformed points, ``neighbours`` < 1 or a negative ``std_ratio``.
+    """
+    from scipy.spatial import cKDTree
+
+    points = check_points(points)
+    if neighbours < 1 or std_ratio < 0:
+        raise ValueError(f"neighbours must be at least 1 and std_ratio not negative, got {neighbours} and {std_ratio}")
+    if len(points) <= neighbours:
+        return np.ones(len(points), dtype=bool)
+    distances, _ = cKDTree(points).query(points, k=neighbours + 1)  # the first neighbour is the point itself
+    mean = distances[:, 1:].mean(axis=1)
+    return mean <= mean.mean() + std_ratio * mean.std()
+
+
+def estimate_normals(points: np.ndarray, viewpoint: np.ndarray, neighbours: int = 16) -> np.ndarray:
+    """(M, 3) unit surface normals, each the least principal axis of the point's ``neighbours`` nearest points,
+    turned towards ``viewpoint`` (the camera's position, same frame): a depth camera sees only surfaces that face it.
+
+    Raises:
+        ValueError: malformed points, or fewer than 3 points.
+    """
+    from scipy.spatial import cKDTree
+
+    points = check_points(points)
+    if len(points) < 3:
+        raise ValueError(f"normals need at least 3 points, got {len(points)}")
+    k = min(neighbours, len(points))
+    _, index = cKDTree(points).query(points, k=k)
+    local = points[index] - points[index].mean(axis=1, keepdims=True)  # (M, k, 3)
+    _, vectors = np.linalg.eigh(local.transpose(0, 2, 1) @ local)  # eigenvalues ascending
+    normals = vectors[:, :, 0]
+    flip = np.einsum("ij,ij->i", normals, np.asarray(viewpoint, dtype=np.float64) - points) < 0
+    normals[flip] *= -1.0
+    return normals

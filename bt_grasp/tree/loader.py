@@ -66,7 +66,7 @@ DECORATOR_ATTRS: dict[str, tuple[Param, ...]] = {
 }
 LEAF_KINDS = ("behaviour", "subtree")
 ALL_KINDS = (*COMPOSITE_ATTRS, *DECORATOR_ATTRS, *LEAF_KINDS)
-FILE_KEYS = ("name", "description", "blackboard", "params", "root")
+FILE_KEYS = ("name", "description", "scene", "blackboard", "params", "root")
 _PARAM_TYPES = {"int": int, "float": float, "bool": bool, "str": str, "list": list, "dict": dict, "any": object}
 
 
@@ -115,6 +115,7 @@ class LoadedTree:
         nodes: static descriptions in depth-first (tick) order.
         objects: the py_trees nodes, in the same order.
         blackboard: initial blackboard values by absolute key.
+        scene: the simulated scene the tree is written for (``bt-grasp run``'s default), if the file names one.
     """
 
     name: str
@@ -124,6 +125,7 @@ class LoadedTree:
     nodes: list[NodeInfo]
     objects: list[py_trees.behaviour.Behaviour]
     blackboard: dict[str, Any]
+    scene: str | None = None
 
 
 @dataclass
@@ -223,7 +225,7 @@ class _Loader:
         for key in data:
             if key not in FILE_KEYS:
                 self.error(self._key_mark(data, key), "", f"unknown top-level key {key!r}{suggest(str(key), FILE_KEYS)}; expected {', '.join(FILE_KEYS)}")
-        for key in ("name", "description"):
+        for key in ("name", "description", "scene"):
             if key in data and not isinstance(data[key], str):
                 self.error(self._value_mark(data, key), "", f"'{key}' must be a string")
         if "root" not in data:
@@ -660,4 +662,4 @@ def load_tree(
     if built is None or loader.diags:
         raise TreeError(loader.diags)
     name = data.get("name", path.stem)
-    return LoadedTree(name, data.get("description", ""), display, built, nodes, objects, loader.initial)
+    return LoadedTree(name, data.get("description", ""), display, built, nodes, objects, loader.initial, data.get("scene"))

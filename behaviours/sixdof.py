@@ -1,0 +1,188 @@
+"""The 6-DoF pipeline's behaviours: object and workspace clouds, sampling, the thesis' filter, the cloud collision check, a picture.
+
+The data between them, on the blackboard, all in the base frame: the
+object's cloud N_f (``object_cloud``, with ``object_normals``), the
+workspace cloud K_d (``workspace_cloud``), and one ``GraspSet`` that each
+stage shrinks.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+from scipy import ndimage
+
+from behaviours.cell import CellLeaf
+from bt_grasp.tree.errors import ErrorCode
+from bt_grasp.tree.spec import Param, Port
+
+
+def _base_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
+    """(M, 3) points of the frame's depth (its masked pixels, every ``stride``-th pixel) in the base frame."""
+    from bt_grasp.perception import depth_to_points
+
+    K, depth = frame.intrinsics.matrix, frame.depth
+    if stride > 1:
+        depth = depth[::stride, ::stride]
+        mask = None if mask is None else mask[::stride, ::stride]
+        K = np.array([[K[0, 0] / stride, 0.0, K[0, 2] / stride], [0.0, K[1, 1] / stride, K[1, 2] / stride], [0.0, 0.0, 1.0]])
+    T = frame.T_base_cam
+    return depth_to_points(depth, K, mask) @ T[:3, :3].T + T[:3, 3]
+
+
+class ObjectCloud(CellLeaf):
+    """The requested object's cloud: its mask (eroded off the edges, where depth belongs to what lies behind) back-projected
+    into the base frame (N_r), statistical outliers removed (N_f), voxel-downsampled; and its normals, facing the camera."""
+
+    params = (
+        Param("erode_px", int, 4, "pixels taken off the mask's edge", minimum=0),
+        Param("neighbours", int, 20, "neighbours of the statistical outlier removal", minimum=1),
+        Param("std_ratio", float, 2.0, "outlier: mean neighbour distance beyond the cloud's mean by this many standard deviations", minimum=0.0),
+        Param("voxel", float, 0.003, "voxel edge of the downsampling, metres (0: none)", minimum=0.0),
+        Param("min_points", int, 50, "fewest points for a usable cloud", minimum=3),
+    )
+    reads = (Port("frame", "frame", "the RGB-D frame"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"))
+    writes = (
+        Port("cloud", "object_cloud", "(M, 3) the object's points N_f, base frame, metres"),
+        Port("normals", "object_normals", "(M, 3) their unit normals, facing the camera"),
+    )
+    stage = "generate"
+
+    def update(self) -> Status:
+        from bt_grasp.perception import estimate_normals, remove_outliers, voxel_downsample
+
+        frame, mask = self.read("frame"), self.read("mask")
+        if mask is None or not mask.any():
+            return self.fail(ErrorCode.DETECTION_MISS, "the target was not detected in the latest frame")
+        e = self.param["erode_px"]
+        core = ndimage.binary_erosion(mask, iterations=e) if e else mask
+        raw = _base_cloud(frame, core)
+        if len(raw) < self.param["min_points"]:
+            return self.fail(ErrorCode.CAMERA_FAULT, f"the target's mask holds {len(raw)} valid depth points (fewer than {self.param['min_points']})")
+        cloud = raw[remove_outliers(raw, self.param["neighbours"], self.param["std_ratio"])]
+        if self.param["voxel"] > 0:
+            cloud = voxel_downsample(cloud, self.param["voxel"])
+        if len(cloud) < self.param["min_points"]:
+            return self.fail(ErrorCode.CAMERA_FAULT, f"{len(cloud)} of the target's points are left after filtering (fewer than {self.param['min_points']})")
+        self.write("cloud", cloud)
+        self.write("normals", estimate_normals(cloud, frame.T_base_cam[:3, 3]))
+        self.feedback_message = f"{len(raw)} points, {len(cloud)} after outlier removal and downsampling"
+        return Status.SUCCESS
+
+
+class WorkspaceCloud(CellLeaf):
+    """The workspace cloud K_d: the whole frame's depth (every ``stride``-th pixel) in the base frame, voxel-downsampled."""
+
+    params = (
+        Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
+        Param("voxel", float, 0.008, "voxel edge of the downsampling, metres", minimum=0.0005),
+    )
+    reads = (Port("frame", "frame", "the RGB-D frame"),)
+    writes = (Port("cloud", "workspace_cloud", "(K, 3) the workspace's points K_d, base frame, metres"),)
+    stage = "collision"
+
+    def update(self) -> Status:
+        from bt_grasp.perception import voxel_downsample
+
+        raw = _base_cloud(self.read("frame"), stride=self.param["stride"])
+        if len(raw) == 0:
+            return self.fail(ErrorCode.CAMERA_FAULT, "the frame has no valid depth")
+        cloud = voxel_downsample(raw, self.param["voxel"])
+        self.write("cloud", cloud)
+        self.feedback_message = f"{len(raw)} points, {len(cloud)} voxels"
+        return Status.SUCCESS
+
+
+class SampleGrasps(CellLeaf):
+    """6-DoF grasps of the object from its cloud: the geometric sampler (:func:`bt_grasp.grasping.sixdof.sample_grasps`)."""
+
+    params = (
+        Param("samples", int, 300, "surface points tried", minimum=1),
+        Param("budget", float, 0.0, "seconds of sampling before it returns what it has (0: no limit; wall clock, so not deterministic)",
+              minimum=0.0),
+        Param("min_points", int, 15, "fewest object points between the pads", minimum=1),
+        Param("seed", int, 0, "seed of the sampling (with the frame's index)"),
+    )
+    reads = (
+        Port("frame", "frame", "the RGB-D frame the cloud is from (its camera position)"),
+        Port("cloud", "object_cloud", "(M, 3) the object's points, base frame"),
+        Port("normals", "object_normals", "(M, 3) their normals"),
+    )
+    writes = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
+    stage = "generate"
+
+    def update(self) -> Status:
+        from bt_grasp.grasping.sixdof import SamplerParams, sample_grasps
+
+        frame = self.read("frame")
+        params = SamplerParams(samples=self.param["samples"], min_points=self.param["min_points"], budget=self.param["budget"] or None)
+        rng = np.random.default_rng([self.param["seed"], frame.index])
+        grasps = sample_grasps(self.read("cloud"), self.read("normals"), frame.T_base_cam[:3, 3], rng, params)
+        if len(grasps) == 0:
+            return self.fail(ErrorCode.NO_GRASP, "no hand fits the object's cloud")
+        self.write("grasps", grasps)
+        self.feedback_message = f"{len(grasps)} grasps, best score {grasps.scores[0]:.2f}"
+        return Status.SUCCESS
+
+
+class FilterGrasps(CellLeaf):
+    """The thesis' filter: grasps scoring at least ``min_score`` within ``max_angle`` of the gripper's current orientation,
+    ranked by score and orientation distance (:func:`bt_grasp.grasping.sixdof.filter_grasps`)."""
+
+    params = (
+        Param("min_score", float, 0.5, "least score", minimum=0.0),
+        Param("max_angle", float, 60.0, "most rotation from the gripper's current orientation, degrees", minimum=1.0, maximum=180.0),
+        Param("angle_weight", float, 0.5, "rank: score minus this times angle / max_angle", minimum=0.0),
+        Param("top_k", int, 100, "grasps kept, best ranked first", minimum=1),
+    )
+    reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"),)
+    writes = (Port("kept", "grasps", "the kept grasps, best first"),)
+    stage = "filter"
+
+    def update(self) -> Status:
+        from bt_grasp.grasping.sixdof import filter_grasps
+
+        grasps = self.read("grasps")
+        R_now = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, :3]
+        kept = filter_grasps(grasps, R_now, self.param["min_score"], np.radians(self.param["max_angle"]), self.param["angle_weight"])
+        kept = kept.keep(np.arange(len(kept)) < self.param["top_k"], "filter", f"ranked below the best {self.param['top_k']}")
+        if len(kept) == 0:
+            return self.fail(ErrorCode.NO_GRASP, f"none of {len(grasps)} grasps scores {self.param['min_score']} within {self.param['max_angle']:.0f} degrees")
+        self.write("kept", kept)
+        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps kept"
+        return Status.SUCCESS
+
+
+class CloudCollisions(CellLeaf):
+    """Drop the grasps whose open gripper, at the grasp or anywhere on its straight approach from the pre-grasp,
+    contains a point of the workspace cloud (the batched check of :mod:`bt_grasp.collision`)."""
+
+    params = (
+        Param("opening_margin", float, 0.02, "opening beyond the grasp's width, metres", minimum=0.0),
+        Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
+        Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
+    )
+    reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "workspace_cloud", "(K, 3) workspace points, base frame"))
+    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
+    stage = "collision"
+
+    def update(self) -> Status:
+        from bt_grasp.collision import clear_at_opening
+        from bt_grasp.geometry import pose
+
+        grasps, cloud = self.read("grasps"), self.read("cloud")
+        steps = np.linspace(0.0, self.param["pregrasp_distance"], self.param["path_checks"] + 1)
+        path = np.stack([pose(t=(0.0, 0.0, -d)) for d in steps])  # backed off along the approach, in the grasp frame
+        poses = (grasps.poses[:, None] @ path[None]).reshape(-1, 4, 4)
+        clear = clear_at_opening(poses, np.repeat(grasps.widths, len(steps)), cloud, self.param["opening_margin"])
+        kept = grasps.keep(clear.reshape(len(grasps), len(steps)).all(axis=1), "collision", "the open gripper meets the workspace cloud")
+        if len(kept) == 0:
+            return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the workspace cloud ({len(cloud)} points)")
+        self.write("kept", kept)
+        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
+        return Status.SUCCESS
+
+
+SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, FilterGrasps, CloudCollisions)

@@ -1,0 +1,229 @@
+"""6-DoF grasps on an object's point cloud: a geometric sampler, and the thesis' score-and-orientation filter.
+
+The sampler works as GPD does on a single view, where the far side of the
+object is unseen: at sampled surface points it tries hand orientations
+around the surface normal (approach into the surface, tilted, and closing
+axes turned around the approach) and depths along the approach, and keeps
+the hands whose closing region (the volume the pads sweep) holds enough of
+the object's points and whose points fit between the open fingers.  Each
+kept hand is centred on those points along its closing axis; its width is
+their extent along that axis.
+
+Its score, in [0, 1], is the contact quality the cloud can show: for the
+points nearest each pad (within ``contact_band`` of the region's extent),
+how squarely the best of their normals faces that pad, averaged over the
+two pads; a pad on the side of the object that faces away from the camera
+counts at least 0.5 (unknown, not bad: a single view rarely sees both
+sides).  The hands are evaluated by a compiled kernel, in parallel over
+the surface points.
+
+All arrays are in the base frame, metres; grasp frames as in
+:mod:`bt_grasp.grasping.grasp_set` (z approach, x closing).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+from bt_grasp.geometry import check_points, rotation_angle
+from bt_grasp.grasping.grasp_set import GraspSet
+from bt_grasp.specs import ROBOTIQ_2F140
+
+
+@dataclass(frozen=True)
+class SamplerParams:
+    """What the geometric sampler tries.
+
+    Attributes:
+        samples: surface points drawn (at most; fewer when the budget runs out).
+        tilts: approach tilts from the inward normal, radians (each tried both ways about two tangent axes; 0 once).
+        rolls: closing-axis angles about the approach, in [0, pi) (the gripper is symmetric under a half turn).
+        depths: how far the TCP goes beyond the surface point along the approach, metres.
+        max_width: widest object extent the open fingers take, metres (the stroke less a margin).
+        min_points: fewest object points in the closing region.
+        pad_width, pad_length: the closing region's size across and along the approach, metres.
+        contact_band: points this near a pad's side of the closing region are its contacts, metres.
+        budget: wall-clock seconds after which sampling stops and returns what it has (None: no limit).
+        chunk: surface points evaluated per batch (the budget is checked between batches).
+    """
+
+    samples: int = 300
+    tilts: tuple[float, ...] = (0.0, np.pi / 6)
+    rolls: tuple[float, ...] = (0.0, np.pi / 4, np.pi / 2, 3 * np.pi / 4)
+    depths: tuple[float, ...] = (0.0, 0.015, 0.03)
+    max_width: float = ROBOTIQ_2F140.stroke - 0.02
+    min_points: int = 15
+    pad_width: float = ROBOTIQ_2F140.pad_width
+    pad_length: float = ROBOTIQ_2F140.pad_length
+    contact_band: float = 0.006
+    budget: float | None = None
+    chunk: int = 25
+
+    def __post_init__(self) -> None:
+        if self.samples < 1 or self.chunk < 1 or self.min_points < 1:
+            raise ValueError(f"samples, chunk and min_points must be at least 1, got {self.samples}, {self.chunk}, {self.min_points}")
+        if not 0 < self.max_width <= ROBOTIQ_2F140.stroke:
+            raise ValueError(f"max_width must lie in (0, {ROBOTIQ_2F140.stroke}] m, got {self.max_width}")
+        if self.budget is not None and self.budget <= 0:
+            raise ValueError(f"budget must be positive seconds or None, got {self.budget}")
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents (M, 3) each, perpendicular to the normals and to each other (the first one horizontal when it can be)."""
+    up = np.where(np.abs(normals[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    t1 = np.cross(normals, up)
+    t1 = _unit(t1)
+    return t1, np.cross(normals, t1)
+
+
+def hand_rotations(normals: np.ndarray, t1: np.ndarray, t2: np.ndarray, params: SamplerParams) -> np.ndarray:
+    """(S, H, 3, 3) grasp rotations tried at S surface points: approaches into the surface (the inward normal, and tilted
+    by each of ``params.tilts`` both ways about both tangents), each with its closing axis rolled by ``params.rolls``."""
+    inward = -normals
+    approaches = []
+    for tilt in params.tilts:
+        if tilt == 0.0:
+            approaches.append(inward)
+            continue
+        for axis in (t1, t2):
+            for sign in (1.0, -1.0):  # about an axis perpendicular to the vector: v cos + (k x v) sin
+                approaches.append(inward * np.cos(tilt) + np.cross(axis, inward) * np.sin(sign * tilt))
+    rotations = []
+    for a in approaches:
+        ref = np.where(np.abs(np.einsum("ij,ij->i", a, t1))[:, None] < 0.9, t1, t2)
+        b0 = _unit(np.cross(ref, a))
+        a_x_b0 = np.cross(a, b0)
+        for roll in params.rolls:
+            b = b0 * np.cos(roll) + a_x_b0 * np.sin(roll)
+            rotations.append(np.stack([b, np.cross(a, b), a], axis=-1))  # columns: closing, y, approach
+    return np.stack(rotations, axis=1)
+
+
+@njit(parallel=True, cache=True)
+def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w, half_l, half_max, band, min_points,
+                  valid, mid, width, score):  # pragma: no cover - compiled
+    """Per (sample, hand, depth): whether the hand fits, its centre offset along x, width and contact score."""
+    n_samples, n_hands = rotations.shape[0], rotations.shape[1]
+    m = points.shape[0]
+    for s in prange(n_samples):
+        c = centres[s]
+        for h in range(n_hands):
+            R = rotations[s, h]
+            for d in range(depths.shape[0]):
+                count = 0
+                x_lo, x_hi = 1e9, -1e9
+                beyond = False
+                for k in range(m):
+                    vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
+                    ly = vx * R[0, 1] + vy * R[1, 1] + vz * R[2, 1]
+                    lz = vx * R[0, 2] + vy * R[1, 2] + vz * R[2, 2] - depths[d]
+                    if abs(ly) > half_w or abs(lz) > half_l:
+                        continue
+                    lx = vx * R[0, 0] + vy * R[1, 0] + vz * R[2, 0]
+                    if abs(lx) > half_max:
+                        beyond = True
+                        break
+                    count += 1
+                    x_lo = min(x_lo, lx)
+                    x_hi = max(x_hi, lx)
+                if beyond or count < min_points:
+                    continue
+                best_lo, best_hi = 0.0, 0.0
+                for k in range(m):
+                    vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
+                    ly = vx * R[0, 1] + vy * R[1, 1] + vz * R[2, 1]
+                    lz = vx * R[0, 2] + vy * R[1, 2] + vz * R[2, 2] - depths[d]
+                    if abs(ly) > half_w or abs(lz) > half_l:
+                        continue
+                    lx = vx * R[0, 0] + vy * R[1, 0] + vz * R[2, 0]
+                    nx = normals[k, 0] * R[0, 0] + normals[k, 1] * R[1, 0] + normals[k, 2] * R[2, 0]
+                    if lx <= x_lo + band:
+                        best_lo = max(best_lo, -nx)
+                    if lx >= x_hi - band:
+                        best_hi = max(best_hi, nx)
+                # a pad whose side of the object faces away from the camera touches a surface the view cannot show: unknown
+                view_x = (viewpoint[0] - c[0]) * R[0, 0] + (viewpoint[1] - c[1]) * R[1, 0] + (viewpoint[2] - c[2]) * R[2, 0]
+                q_lo = best_lo if view_x < 0 else max(best_lo, 0.5)
+                q_hi = best_hi if view_x > 0 else max(best_hi, 0.5)
+                valid[s, h, d] = True
+                mid[s, h, d] = (x_lo + x_hi) / 2
+                width[s, h, d] = x_hi - x_lo
+                score[s, h, d] = (q_lo + q_hi) / 2
+
+
+def sample_grasps(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, rng: np.random.Generator,
+                  params: SamplerParams = SamplerParams(), clock: Callable[[], float] = time.perf_counter) -> GraspSet:
+    """Ranked 6-DoF grasps of an object from its cloud (see the module's description), best score first.
+
+    Args:
+        points: (M, 3) the object's points, base frame, metres (outliers removed).
+        normals: (M, 3) their unit normals, facing the camera.
+        viewpoint: (3,) the camera's position, base frame.
+        rng: draws the surface points.
+        params: what to try.
+        clock: seconds, for the budget.
+
+    Raises:
+        ValueError: too few points, or normals of another shape.
+    """
+    points = check_points(points)
+    normals = np.asarray(normals, dtype=np.float64)
+    if len(points) < params.min_points:
+        raise ValueError(f"the object's cloud has {len(points)} points, fewer than the {params.min_points} a grasp needs")
+    if normals.shape != points.shape:
+        raise ValueError(f"normals {normals.shape} do not match points {points.shape}")
+    start = clock()
+    chosen = rng.choice(len(points), size=min(params.samples, len(points)), replace=False)
+    t1, t2 = tangent_frames(normals[chosen])
+    depths = np.asarray(params.depths, dtype=np.float64)
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    poses, widths, scores = [], [], []
+    for lo in range(0, len(chosen), params.chunk):
+        if params.budget is not None and lo > 0 and clock() - start > params.budget:
+            break
+        batch = chosen[lo:lo + params.chunk]
+        R = hand_rotations(normals[batch], t1[lo:lo + len(batch)], t2[lo:lo + len(batch)], params)  # (B, H, 3, 3)
+        shape = (len(batch), R.shape[1], len(depths))
+        valid, mid, width, score = np.zeros(shape, np.bool_), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        _hands_kernel(points, normals, points[batch], np.ascontiguousarray(R), depths, viewpoint, params.pad_width / 2, params.pad_length / 2,
+                      params.max_width / 2, params.contact_band, params.min_points, valid, mid, width, score)
+        s, h, d = np.nonzero(valid)
+        rot = R[s, h]
+        T = np.tile(np.eye(4), (len(s), 1, 1))
+        T[:, :3, :3] = rot
+        T[:, :3, 3] = points[batch[s]] + rot[:, :, 0] * mid[s, h, d][:, None] + rot[:, :, 2] * depths[d][:, None]
+        poses.append(T)
+        widths.append(width[s, h, d])
+        scores.append(score[s, h, d])
+    grasps = GraspSet.of(np.concatenate(poses), np.concatenate(widths), np.concatenate(scores), source="antipodal")
+    return grasps.sorted_by(-grasps.scores)
+
+
+def orientation_distance(R_grasps: np.ndarray, R_current: np.ndarray) -> np.ndarray:
+    """(N,) radians from the current gripper rotation to each grasp's, the nearer of the grasp and its half turn about
+    the approach (the two-finger gripper is symmetric under it)."""
+    half_turn = np.diag([-1.0, -1.0, 1.0])
+    return np.minimum(rotation_angle(R_grasps, R_current), rotation_angle(R_grasps @ half_turn, R_current))
+
+
+def filter_grasps(grasps: GraspSet, R_current: np.ndarray, min_score: float, max_angle: float, angle_weight: float = 0.5) -> GraspSet:
+    """The thesis' filter (its equations 4.7 to 4.10): keep the grasps scoring at least ``min_score`` whose rotation is
+    within ``max_angle`` radians of the gripper's current one (``R_current``, (3, 3) base frame), and rank them by
+    ``score - angle_weight * angle / max_angle``, best first."""
+    if not max_angle > 0:
+        raise ValueError(f"max_angle must be positive radians, got {max_angle}")
+    angle = orientation_distance(grasps.poses[:, :3, :3], R_current)
+    kept = grasps.keep(grasps.scores >= min_score, "filter", f"score below {min_score}")
+    angle = angle[grasps.scores >= min_score]
+    near = angle <= max_angle
+    kept = kept.keep(near, "filter", f"more than {np.degrees(max_angle):.0f} degrees from the gripper's orientation")
+    return kept.sorted_by(-(kept.scores - angle_weight * angle[near] / max_angle))

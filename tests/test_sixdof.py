@@ -1,0 +1,132 @@
+"""The 6-DoF pipeline: back-projection, outlier removal, normals, the sampler, the thesis' filter, the approach check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from bt_grasp.geometry import pose, rot_x, rot_z
+from bt_grasp.grasping import GraspSet
+from bt_grasp.grasping.sixdof import SamplerParams, filter_grasps, orientation_distance, sample_grasps
+from bt_grasp.perception import depth_to_points, estimate_normals, remove_outliers, voxel_downsample
+
+EYE = np.array([-0.35, 0.0, 0.25])  # a camera in front of and above the objects, as in the printer
+
+
+def single_view(mesh: trimesh.Trimesh, eye: np.ndarray = EYE, n: int = 6000) -> tuple[np.ndarray, np.ndarray]:
+    """Points of a convex mesh's surface that face ``eye`` (what one depth view sees), 4 mm voxels, and their normals."""
+    points, faces = trimesh.sample.sample_surface_even(mesh, n, seed=0)
+    seen = np.einsum("ij,ij->i", mesh.face_normals[faces], eye - points) > 0
+    cloud = voxel_downsample(points[seen], 0.004)
+    return cloud, estimate_normals(cloud, eye)
+
+
+def test_back_projection_of_a_rendered_object_lies_on_it():
+    """The vase's masked depth in the printer, back-projected into the base frame, lies on the vase (radius 4.2 cm)."""
+    from bt_grasp.bench.attempt import resolve_object_set
+    from hal.sim.cell import make_sim_cell
+
+    cell = make_sim_cell("printer", resolve_object_set("default", 0), target="vase", seed=0)
+    try:
+        frame = cell.camera.capture()
+        seg = cell.ground_truth.segmentation(frame.index)
+        mask = seg == cell.ground_truth.object_names().index("vase")
+        T = frame.T_base_cam
+        points = depth_to_points(frame.depth, frame.intrinsics.matrix, mask) @ T[:3, :3].T + T[:3, 3]
+        axis = cell.ground_truth.object_pose("vase")
+    finally:
+        cell.close()
+    local = (points - axis[:3, 3]) @ axis[:3, :3]
+    assert len(points) > 2000
+    assert np.percentile(np.hypot(local[:, 0], local[:, 1]), 95) < 0.046  # sensor noise and edge pixels aside
+    assert local[:, 2].min() > -0.01  # nothing below the bed it stands on
+
+
+def test_outlier_removal_drops_isolated_points_and_keeps_the_surface():
+    rng = np.random.default_rng(0)
+    plane = np.column_stack([rng.uniform(0, 0.1, (2000, 2)), rng.normal(0, 0.0005, 2000)])
+    stray = rng.uniform(0.3, 0.5, (20, 3))
+    keep = remove_outliers(np.vstack([plane, stray]), neighbours=20, std_ratio=2.0)
+    assert not keep[2000:].any()
+    assert keep[:2000].mean() > 0.97
+    assert remove_outliers(plane[:5]).all()  # too few to judge: all kept
+    with pytest.raises(ValueError, match="neighbours"):
+        remove_outliers(plane, neighbours=0)
+
+
+def test_normals_are_the_surface_normals_facing_the_camera():
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.05)
+    cloud, normals = single_view(sphere)
+    radial = cloud / np.linalg.norm(cloud, axis=1, keepdims=True)
+    assert np.einsum("ij,ij->i", normals, radial).min() > 0.95
+    with pytest.raises(ValueError, match="at least 3"):
+        estimate_normals(cloud[:2], EYE)
+
+
+@pytest.mark.parametrize("shape", ["cylinder", "box"])
+def test_the_sampler_finds_grasps_across_a_cylinder_and_a_box(shape):
+    """On one view of each shape, the sampler finds grasps whose closing axis spans the object where the fingers fit."""
+    if shape == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=0.03, height=0.12)  # axis z, 6 cm across
+    else:
+        mesh = trimesh.creation.box(extents=(0.05, 0.08, 0.10))
+    mesh.apply_transform(pose(rot_z(0.4), (0.0, 0.0, 0.06)))
+    cloud, normals = single_view(mesh)
+    grasps = sample_grasps(cloud, normals, EYE, np.random.default_rng(0), SamplerParams(samples=150))
+    assert len(grasps) > 50
+    assert np.all(np.diff(grasps.scores) <= 0) and grasps.scores.min() >= 0 and grasps.scores.max() <= 1
+    closing = grasps.poses[:, :3, 0]
+    assert np.all(grasps.widths <= SamplerParams().max_width)
+    if shape == "cylinder":
+        across = np.abs(closing[:, 2]) < 0.2  # closing across the axis: the width is a chord, the diameter at most
+        assert across.sum() > 20
+        assert abs(np.percentile(grasps.widths[across], 90) - 0.06) < 0.004  # chords off the axis are shorter
+        assert np.all(np.abs(grasps.widths[across][:10] - 0.06) < 0.006)  # the best ten of them
+        assert grasps.scores[across].max() > 0.9  # both pads on squarely facing surface
+    else:
+        side = np.abs(closing @ (rot_z(0.4) @ [0.0, 1.0, 0.0])) > 0.98  # across the 8 cm side, within 11 degrees
+        assert side.sum() > 5
+        assert abs(np.median(grasps.widths[side]) - 0.08) < 0.004
+
+
+def test_the_sampler_refuses_a_cloud_too_small_to_grasp():
+    with pytest.raises(ValueError, match="fewer than"):
+        sample_grasps(np.zeros((3, 3)), np.tile([0.0, 0.0, 1.0], (3, 1)), EYE, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="budget"):
+        SamplerParams(budget=-1.0)
+
+
+def test_the_budget_stops_sampling_and_returns_what_it_has():
+    cloud, normals = single_view(trimesh.creation.cylinder(radius=0.03, height=0.12))
+    ticks = iter(range(1000))
+    clock = lambda: float(next(ticks))  # noqa: E731 - one second per call
+    few = sample_grasps(cloud, normals, EYE, np.random.default_rng(0), SamplerParams(samples=200, chunk=20, budget=1.5), clock=clock)
+    every = sample_grasps(cloud, normals, EYE, np.random.default_rng(0), SamplerParams(samples=200, chunk=20))
+    assert 0 < len(few) < len(every)
+
+
+def test_the_filter_keeps_good_scores_near_the_present_orientation_and_ranks_them():
+    R_now = rot_x(np.pi)  # approach straight down
+    rotations = [R_now, R_now @ rot_z(np.pi), R_now @ rot_x(0.5), R_now @ rot_x(1.5), R_now]
+    scores = [0.7, 0.9, 0.95, 0.99, 0.3]
+    grasps = GraspSet.of(np.stack([pose(R) for R in rotations]), np.full(5, 0.05), np.array(scores))
+    assert np.allclose(orientation_distance(grasps.poses[:, :3, :3], R_now), [0.0, 0.0, 0.5, 1.5, 0.0])  # a half turn is the same grasp
+    kept = filter_grasps(grasps, R_now, min_score=0.6, max_angle=np.radians(60), angle_weight=0.5)
+    assert list(kept.scores) == [0.9, 0.95, 0.7]  # 0.99 is 86 degrees away, 0.3 scores too low; 0.95 pays for its 29 degrees
+    assert [r.count for r in kept.rejections] == [1, 1]
+
+
+def test_a_grasp_whose_approach_crosses_a_wall_is_rejected_though_the_grasp_itself_is_clear(load):
+    """CloudCollisions checks the way in: a wall of points 8 cm behind the grasp, across its approach."""
+    from bt_grasp.tree import Runner
+
+    T = pose(rot_x(np.pi), (0.5, 0.0, 0.2))  # approach straight down
+    grasps = GraspSet.of(np.stack([T, pose(rot_x(np.pi), (0.5, 0.5, 0.2))]), np.array([0.04, 0.04]))
+    g = np.linspace(-0.15, 0.15, 40)
+    wall = np.column_stack([0.5 + np.repeat(g, 40), np.tile(g, 40), np.full(1600, 0.2 + 0.45)])  # 45 cm above the first grasp: beyond the gripper's 25 cm behind its TCP
+    tree = "root:\n  behaviour: CloudCollisions\n  params: {pregrasp_distance: %s}\n"
+    for distance, kept in ((0.1, 2), (0.4, 1)):
+        runner = Runner(load(tree % distance, blackboard={"grasps": grasps, "workspace_cloud": wall}), setup_kwargs={"cell": object()})
+        assert runner.run().succeeded
+        assert len(runner.blackboard.get("/grasps")) == kept

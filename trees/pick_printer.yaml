@@ -1,0 +1,124 @@
+# Selective 6-DoF pick inside the 3D printer (the thesis' second pipeline, made better):
+# detect the requested class, back-project its mask into a cloud and clean it,
+# sample many 6-DoF grasps on it, keep those that score well near the gripper's
+# present orientation, drop those whose open gripper (at the grasp or on its way
+# in) meets the workspace cloud, keep the reachable ones whose arm clears the
+# printer, approach through the open front, lift off the bed, back out of the
+# printer, and drop the object in the bin.
+#   bt-grasp run trees/pick_printer.yaml --target vase
+# Recoveries: a detection miss or a bad frame is looked at again; the next grasp
+# when one is unreachable or its arm would hit the printer (SelectReachable walks
+# the ranked list); when the filter or the checks leave nothing, sampling again
+# with twice the samples and a wider orientation interval; a new observation
+# when the grasp closes on nothing or the object slips; a stage that does not
+# finish is timed out and retried.  A protective stop or a gripper fault ends
+# the run at once, where it stands.
+name: pick_printer
+description: Selective 6-DoF pick in the printer with a detector, a cloud, sampled grasps, the thesis' filter and collision checks.
+scene: printer
+params:
+  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+  attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
+  samples: {type: int, default: 300, doc: "surface points the sampler tries"}
+  min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
+  max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
+  opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
+blackboard:
+  target: vase
+root:
+  sequence: pick
+  children:
+    - retry: attempts
+      attempts: $attempts
+      give_up_on: [protective_stop, gripper_fault]
+      child:
+        timeout: attempt_time
+        seconds: $attempt_timeout
+        child:
+          sequence: attempt
+          children:
+            - retry: find_target
+              attempts: 2
+              child:
+                sequence: look
+                children:
+                  - selector: to_observe
+                    children:
+                      - behaviour: MoveToJoints
+                        name: go_observe
+                        params: {pose: observe}
+                      - sequence: back_out_first   # from inside the printer a joint move may sweep through it
+                        children:
+                          - behaviour: Retreat
+                            name: back_out
+                            params: {dx: -0.2, dz: 0.02}
+                          - behaviour: MoveToJoints
+                            name: then_observe
+                            params: {pose: observe}
+                  - behaviour: Observe
+                  - behaviour: Detect
+                    params: {weights: $detector}
+            - behaviour: ObjectCloud
+            - behaviour: WorkspaceCloud
+            - selector: plan_grasp
+              children:
+                - sequence: first_try
+                  children:
+                    - behaviour: SampleGrasps
+                      params: {samples: $samples}
+                    - behaviour: FilterGrasps
+                      params: {min_score: $min_score, max_angle: $max_angle}
+                    - behaviour: CloudCollisions
+                      params: {opening_margin: $opening_margin, pregrasp_distance: 0.15}
+                    - behaviour: SelectReachable
+                      params: {pregrasp_distance: 0.15}
+                - sequence: wider_search
+                  children:
+                    - behaviour: SampleGrasps
+                      name: sample_more
+                      params: {samples: 600, seed: 1}
+                    - behaviour: FilterGrasps
+                      name: filter_wider
+                      params: {min_score: $min_score, max_angle: 90.0}
+                    - behaviour: CloudCollisions
+                      name: check_wider
+                      params: {opening_margin: $opening_margin, pregrasp_distance: 0.15}
+                    - behaviour: SelectReachable
+                      name: select_wider
+                      params: {pregrasp_distance: 0.15}
+            - behaviour: Grip
+              name: open_for_grasp
+              params: {action: pre_grasp, speed: 0.25}   # no contact: the 2F-140's full speed
+            - behaviour: MoveToPregrasp
+            - behaviour: ApproachGrasp
+            - behaviour: Grip
+              name: close
+              params: {action: close, force: 40.0}
+            - behaviour: Retreat
+              name: lift_off_bed
+              params: {dz: 0.04}
+            - behaviour: Retreat
+              name: out_of_printer
+              params: {dx: -0.28, dz: 0.04}
+            - behaviour: VerifyHold
+            - parallel: transport
+              policy: selected
+              selected: [to_bin]
+              children:
+                - behaviour: MoveToBin
+                  name: to_bin
+                - behaviour: VerifyHold
+                  name: watch_hold
+                  params: {watch: true}
+    - timeout: finish_time
+      seconds: 20.0
+      child:
+        sequence: finish
+        children:
+          - behaviour: Grip
+            name: release
+            params: {action: open, speed: 0.25}
+          - behaviour: Retreat     # straight up; a joint move back to the printer's opening from here may sweep through its wall
+            name: up_from_bin
+            params: {dz: 0.1}
