@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_grasp.collision import ArmCollisionChecker, robotiq_2f140
+from bt_grasp.collision import ArmCollisionChecker, model_opening, robotiq_2f140
 from bt_grasp.geometry import pose
 from bt_grasp.grasping import PlannedGrasp
-from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_cartesian_path, plan_joint_motion
+from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.leaf import Leaf
 from bt_grasp.tree.spec import Param, Port
@@ -47,10 +47,23 @@ class CellLeaf(Leaf):
             raise RuntimeError(f"behaviour '{self.path}' ({type(self).__name__}) needs a cell: run the tree with a simulated or real cell")
 
 
-def arm_checker(cell: Any) -> ArmCollisionChecker | None:
-    """The arm and the fully open gripper against the cell's known obstacles (None when it knows none)."""
-    obstacles = getattr(cell, "obstacles", [])
-    return ArmCollisionChecker(obstacles, cell.kinematics, robotiq_2f140(ROBOTIQ_2F140.stroke)) if obstacles else None
+class ArmCheckers:
+    """The arm and the gripper, open to a given width, against the cell's known obstacles: one checker per opening
+    (rounded up to the centimetre, so never narrower than the fingers stand), made when first asked for."""
+
+    def __init__(self, cell: Any):
+        self.cell = cell
+        self._by_opening: dict[float, ArmCollisionChecker] = {}
+
+    def at(self, opening: float) -> ArmCollisionChecker | None:
+        """The checker for fingers ``opening`` metres apart (None when the cell knows no obstacles)."""
+        obstacles = getattr(self.cell, "obstacles", [])
+        if not obstacles:
+            return None
+        key = float(model_opening(opening))
+        if key not in self._by_opening:
+            self._by_opening[key] = ArmCollisionChecker(obstacles, self.cell.kinematics, robotiq_2f140(key))
+        return self._by_opening[key]
 
 
 class Observe(CellLeaf):
@@ -77,8 +90,8 @@ class MotionLeaf(CellLeaf):
     """Base of behaviours that plan a trajectory in ``initialise`` and wait for the arm in ``update``.
 
     Every planned trajectory is checked against the cell's known obstacles
-    (arm links and the open gripper, every few samples) before it is sent,
-    and nothing is sent to an arm in a protective stop.
+    (arm links and the gripper as open as it stands, every few samples)
+    before it is sent, and nothing is sent to an arm in a protective stop.
     """
 
     stage = "motion"
@@ -87,7 +100,7 @@ class MotionLeaf(CellLeaf):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        self._checker = arm_checker(self.cell)
+        self._checkers = ArmCheckers(self.cell)
 
     def plan(self) -> JointTrajectory:
         """The trajectory to execute, from the arm's current joints."""
@@ -100,8 +113,9 @@ class MotionLeaf(CellLeaf):
             return
         try:
             trajectory = self.plan()
-            if self._checker is not None:
-                hit = self._checker.first_collision(trajectory.positions, self.collision_stride)
+            checker = self._checkers.at(self.cell.gripper.width())  # a held object is not modelled (yet)
+            if checker is not None:
+                hit = checker.first_collision(trajectory.positions, self.collision_stride)
                 if hit is not None:
                     raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion")
             self.cell.arm.execute(trajectory)
@@ -287,16 +301,22 @@ class SelectReachable(CellLeaf):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        self._checker = arm_checker(self.cell)
+        self._checkers = ArmCheckers(self.cell)
 
-    def _approach_clear(self, T_grasp: np.ndarray, q_grasp: np.ndarray, d: float) -> bool:
-        if self._checker is None or self.param["approach_checks"] == 0:
-            return True
+    def _approach_blocked(self, T_grasp: np.ndarray, width: float, q_grasp: np.ndarray, d: float) -> str | None:
+        """What stops the approach to a grasp ('wrist_3 on bin/vase/left', 'no IK on the way'), or None when it is clear.
+        The gripper is checked as open as the approach opens it (the grasp's width and the margin of ``Grip pre_grasp``)."""
+        checker = self._checkers.at(width + OPENING_MARGIN)
+        if checker is None or self.param["approach_checks"] == 0:
+            return None
         along = np.stack([pose(t=(0.0, 0.0, -d * s)) for s in np.linspace(0.0, 1.0, self.param["approach_checks"] + 1)])
         for q in self.cell.kinematics.ik(T_grasp @ along, q_ref=q_grasp).best():  # one batched IK for the whole approach
-            if np.isnan(q).any() or self._checker.collisions(q):
-                return False
-        return True
+            if np.isnan(q).any():
+                return "no IK on the way"
+            hits = checker.collisions(q)
+            if hits:
+                return f"{hits[0][0]} on {hits[0][1]}"
+        return None
 
     def update(self) -> Status:
         grasps = self.read("grasps")
@@ -310,12 +330,16 @@ class SelectReachable(CellLeaf):
         if not reachable.any():
             return self.fail(ErrorCode.NO_IK_SOLUTION, f"none of {len(grasps)} grasps is reachable")
         q_grasp, q_pregrasp = both.best()[:n], both.best()[n:]
+        blocked: dict[str, int] = {}
         for i in np.flatnonzero(reachable):
-            if self._approach_clear(grasps.poses[i], q_grasp[i], d):
+            why = self._approach_blocked(grasps.poses[i], float(grasps.widths[i]), q_grasp[i], d)
+            if why is None:
                 self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), q_pregrasp[i], q_grasp[i], d))
                 self.feedback_message = f"grasp {i + 1} of {len(grasps)} ({int(reachable.sum())} reachable)"
                 return Status.SUCCESS
-        return self.fail(ErrorCode.ALL_IN_COLLISION, f"every reachable grasp ({int(reachable.sum())} of {len(grasps)}) hits the cell on its approach")
+            blocked[why] = blocked.get(why, 0) + 1
+        reasons = ", ".join(f"{why} ({count})" for why, count in sorted(blocked.items(), key=lambda kv: -kv[1]))
+        return self.fail(ErrorCode.ALL_IN_COLLISION, f"every reachable grasp ({int(reachable.sum())} of {len(grasps)}) hits the cell on its approach: {reasons}")
 
 
 CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, Grip, VerifyHold, SelectReachable)

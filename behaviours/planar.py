@@ -20,6 +20,7 @@ from bt_grasp.grasping.planar import (
     selective_depth,
 )
 from bt_grasp.motion import JointTrajectory, PlanningError
+from bt_grasp.perception import fill_depth_holes
 from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.spec import Param, Port
 
@@ -118,7 +119,12 @@ class Detect(CellLeaf):
         frame, target = self.read("frame"), self.read("target")
         if target not in self.detector.classes:
             return self.fail(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
-        detections = self.detector.detect(*self._without_fingers(frame.rgb, frame.depth))
+        rgb, depth = self._without_fingers(frame.rgb, frame.depth)
+        try:
+            depth = fill_depth_holes(depth)  # the detector was trained on whole depth: holes look like shapes to it
+        except ValueError as exc:
+            return self.fail(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: {exc}")
+        detections = self.detector.detect(rgb, depth)
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:
@@ -203,11 +209,12 @@ class Realign(MotionLeaf):
 
 
 class FilterCollisions(CellLeaf):
-    """Drop the grasps whose open gripper would touch the scene seen in the frame (neighbours, bins, the object itself).
+    """Drop the grasps whose open gripper, at the grasp or on its way in from the pre-grasp, would touch the scene seen
+    in the frame (neighbours, bins, the object itself).
 
     The cloud is the frame's depth around the grasps (the region their
     gripper can reach, every ``stride``-th pixel), back-projected into the
-    base frame, less the table itself: a planar grasp's height is clamped
+    base frame, less the gripper's own fingers and the table itself: a planar grasp's height is clamped
     so that the fingertips clear the table (see
     :data:`~bt_grasp.grasping.planar.MIN_TCP_HEIGHT`), and the sensor's
     noise on the table would otherwise reject every low grasp.
@@ -219,13 +226,15 @@ class FilterCollisions(CellLeaf):
         Param("reach_px", int, 200, "pixels around the grasps' centres that the gripper can touch", minimum=10),
         Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
         Param("table_tolerance", float, 0.01, "points this close above the table are the table, metres", minimum=0.0),
+        Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
+        Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))
     writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
     stage = "collision"
 
     def update(self) -> Status:
-        from bt_grasp.collision import clear_at_opening
+        from bt_grasp.collision import clear_along_approach, without_own_gripper
         from bt_grasp.perception import depth_to_points
 
         frame, grasps = self.read("frame"), self.read("grasps")
@@ -241,8 +250,9 @@ class FilterCollisions(CellLeaf):
         region = frame.depth[top:bottom:s, left:right:s]
         Kr = np.array([[K[0, 0] / s, 0, (K[0, 2] - left) / s], [0, K[1, 1] / s, (K[1, 2] - top) / s], [0, 0, 1]])
         cloud = depth_to_points(region, Kr) @ T[:3, :3].T + T[:3, 3]
-        cloud = cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]]
-        clear = clear_at_opening(grasps.poses, grasps.widths, cloud, self.param["opening_margin"])
+        cloud = without_own_gripper(cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]], T)
+        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, self.param["opening_margin"], self.param["pregrasp_distance"],
+                                     self.param["path_checks"])
         kept = grasps.keep(clear, "collision", "the open gripper touches the scene")
         if len(kept) == 0:
             return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps touch the scene ({len(cloud)} points checked)")

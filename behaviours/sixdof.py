@@ -73,7 +73,8 @@ class ObjectCloud(CellLeaf):
 
 
 class WorkspaceCloud(CellLeaf):
-    """The workspace cloud K_d: the whole frame's depth (every ``stride``-th pixel) in the base frame, voxel-downsampled."""
+    """The workspace cloud K_d: the whole frame's depth (every ``stride``-th pixel, less the gripper's own fingers) in the
+    base frame, voxel-downsampled."""
 
     params = (
         Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
@@ -84,9 +85,11 @@ class WorkspaceCloud(CellLeaf):
     stage = "collision"
 
     def update(self) -> Status:
+        from bt_grasp.collision import without_own_gripper
         from bt_grasp.perception import voxel_downsample
 
-        raw = _base_cloud(self.read("frame"), stride=self.param["stride"])
+        frame = self.read("frame")
+        raw = without_own_gripper(_base_cloud(frame, stride=self.param["stride"]), frame.T_base_cam)
         if len(raw) == 0:
             return self.fail(ErrorCode.CAMERA_FAULT, "the frame has no valid depth")
         cloud = voxel_downsample(raw, self.param["voxel"])
@@ -169,15 +172,12 @@ class CloudCollisions(CellLeaf):
     stage = "collision"
 
     def update(self) -> Status:
-        from bt_grasp.collision import clear_at_opening
-        from bt_grasp.geometry import pose
+        from bt_grasp.collision import clear_along_approach
 
         grasps, cloud = self.read("grasps"), self.read("cloud")
-        steps = np.linspace(0.0, self.param["pregrasp_distance"], self.param["path_checks"] + 1)
-        path = np.stack([pose(t=(0.0, 0.0, -d)) for d in steps])  # backed off along the approach, in the grasp frame
-        poses = (grasps.poses[:, None] @ path[None]).reshape(-1, 4, 4)
-        clear = clear_at_opening(poses, np.repeat(grasps.widths, len(steps)), cloud, self.param["opening_margin"])
-        kept = grasps.keep(clear.reshape(len(grasps), len(steps)).all(axis=1), "collision", "the open gripper meets the workspace cloud")
+        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, self.param["opening_margin"], self.param["pregrasp_distance"],
+                                     self.param["path_checks"])
+        kept = grasps.keep(clear, "collision", "the open gripper meets the workspace cloud")
         if len(kept) == 0:
             return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the workspace cloud ({len(cloud)} points)")
         self.write("kept", kept)
@@ -185,4 +185,30 @@ class CloudCollisions(CellLeaf):
         return Status.SUCCESS
 
 
-SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, FilterGrasps, CloudCollisions)
+
+class SaveGraspPicture(CellLeaf):
+    """Write a picture of the decision: the object's and the workspace's clouds, and the grasps coloured by their fate
+    (kept, rejected by the filter, by the collision check, passed over by IK), in the camera's view and from above."""
+
+    params = (Param("out", str, "out/decisions", "folder for the images"),)
+    reads = (
+        Port("frame", "frame", "the RGB-D frame"),
+        Port("cloud", "object_cloud", "the object's points"),
+        Port("workspace", "workspace_cloud", "the workspace's points"),
+        Port("grasps", "grasps", "the grasps that reached the choice"),
+        Port("grasp", "grasp", "the chosen grasp", optional=True),
+    )
+
+    def update(self) -> Status:
+        from pathlib import Path
+
+        from bt_grasp.pictures import grasp_picture
+
+        frame = self.read("frame")
+        path = grasp_picture(Path(self.param["out"]) / f"grasps_{frame.index:05d}.png", frame, self.read("cloud"), self.read("workspace"),
+                             self.read("grasps"), self.read("grasp", None))
+        self.feedback_message = f"wrote {path}"
+        return Status.SUCCESS
+
+
+SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, FilterGrasps, CloudCollisions, SaveGraspPicture)

@@ -77,8 +77,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         args.set = [*args.set, f"target={args.target}"]
     tree = _load(args.tree, args)
     if args.scene is None and _needs_cell(tree):
-        args.scene = "tabletop"
-        print("(the tree needs a cell and no --scene was given: running it in the simulated tabletop cell)", file=sys.stderr)
+        args.scene = tree.scene or "tabletop"
+        print(f"(the tree needs a cell and no --scene was given: running it in the simulated {args.scene} cell)", file=sys.stderr)
     tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene else 10.0)
     if tick_rate <= 0:
         raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
@@ -275,17 +275,18 @@ def cmd_dataset_detection(args: argparse.Namespace) -> int:
     from bt_grasp.datasets.detection import generate
 
     _object_set(args.objects, args.seed)
-    summary = generate(args.out, args.objects, args.images, args.seed, args.clutter, stream=sys.stderr)
+    summary = generate(args.out, args.objects, args.images, args.seed, args.clutter, args.scene, stream=sys.stderr)
     print(json.dumps(summary))
     return EXIT_OK
 
 
-def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str) -> int:
-    """Run a training function with the command's options, write the model card, print the metrics."""
+def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str, **options: Any) -> int:
+    """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics."""
     from bt_grasp.model_card import write_model_card
 
     try:
-        metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr)
+        metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr,
+                        **options)
     except FileNotFoundError as exc:
         raise BadInput(str(exc)) from None
     write_model_card(args.out, title, args.data, metrics, notes)
@@ -296,7 +297,8 @@ def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title
 def cmd_train_detector(args: argparse.Namespace) -> int:
     from bt_grasp.detection.train import train
 
-    return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.")
+    return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.",
+                  width=args.width)
 
 
 def cmd_train_ggcnn(args: argparse.Namespace) -> int:
@@ -358,6 +360,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ parser
 def build_parser() -> argparse.ArgumentParser:
+    from bt_grasp.detection.detector import DEFAULT_WIDTH
+
     parser = argparse.ArgumentParser(prog="bt-grasp", description="Behaviour-tree task executive for selective robotic grasping.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -450,6 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
     q.add_argument("--images", type=int, default=1000)
     q.add_argument("--clutter", type=int, default=2, help="most pybullet_data random objects added as unlabelled clutter")
+    q.add_argument("--scene", default="tabletop", help="the packaged scene (tabletop, printer) or a scene file to render")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
     q.set_defaults(func=cmd_dataset_detection)
@@ -461,12 +466,15 @@ def build_parser() -> argparse.ArgumentParser:
         ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 8, 2e-3, cmd_train_detector),
     ):
         q = tr.add_parser(name, help=help_text)
-        q.add_argument("--data", required=True)
+        q.add_argument("--data", required=True, nargs="+" if name == "detector" else None,
+                       help="data set folder(s)" if name == "detector" else "data set folder")
         q.add_argument("--out", default=default_out)
         q.add_argument("--epochs", type=int, default=epochs)
         q.add_argument("--batch-size", type=int, default=batch_size)
         q.add_argument("--lr", type=float, default=lr)
         q.add_argument("--seed", type=int, default=0)
+        if name == "detector":
+            q.add_argument("--width", type=int, default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
         q.set_defaults(func=func)
 
     p = sub.add_parser("perf", help="benchmarks, each side by side with its baseline")

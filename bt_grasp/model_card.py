@@ -5,22 +5,28 @@ from __future__ import annotations
 import json
 import shlex
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 
-def write_model_card(weights: str | Path, title: str, data_dir: str | Path, metrics: dict[str, Any], notes: str = "") -> Path:
-    """Write ``<weights>.card.md`` from the data set's ``meta.json``, the command line, and the metrics; its path."""
+def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Sequence[str | Path], metrics: dict[str, Any],
+                     notes: str = "") -> Path:
+    """Write ``<weights>.card.md`` from the data sets' ``meta.json``, the command line, and the metrics; its path."""
     weights = Path(weights)
-    meta_file = Path(data_dir) / "meta.json"
-    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+    folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
+    data = []
+    for folder in folders:
+        meta_file = folder / "meta.json"
+        meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+        data.append(f"Generated in the simulated cell by `bt-grasp dataset` with: `{json.dumps(meta)}`." if meta else f"From `{folder}`.")
     command = "bt-grasp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "bt-grasp" else "(called from Python)"
-    shown = {k: v for k, v in metrics.items() if k not in ("history", "per_class")}
+    shown = {k: v for k, v in metrics.items() if k not in ("history", "per_class", "by_data_set")}
     lines = [
         f"# {title}", "",
         f"Weights: `{weights.name}` ({weights.stat().st_size / 1024:.0f} KiB), loaded with `torch.load(..., weights_only=True)`.", "",
         "## Data", "",
-        f"Generated in the simulated cell by `bt-grasp dataset` with: `{json.dumps(meta)}`." if meta else f"From `{data_dir}`.", "",
+        *data, "",
         "## Command", "", f"    {command}", "",
         "## Training time", "",
         f"{metrics.get('train_seconds', '?')} s on this machine's CPU (2 cores), seed {metrics.get('seed', '?')}.", "",
@@ -30,6 +36,9 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path, metr
     if "per_class" in metrics:
         lines += ["", "| class | AP@0.5 | AP@0.5:0.95 |", "|---|---|---|"]
         lines += [f"| {c} | {v['ap50']} | {v['ap50_95']} |" for c, v in metrics["per_class"].items()]
+    if len(metrics.get("by_data_set", {})) > 1:
+        lines += ["", "| held-out images of | mAP@0.5 | mAP@0.5:0.95 |", "|---|---|---|"]
+        lines += [f"| `{d}` | {v['map50']} | {v['map50_95']} |" for d, v in metrics["by_data_set"].items()]
     if notes:
         lines += ["", "## Notes", "", notes]
     card = weights.with_suffix(".card.md")

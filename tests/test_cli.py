@@ -128,3 +128,10 @@ def test_run_in_the_simulated_cell(capsys):
     code = main(["run", str(REPO / "trees" / "oracle_tabletop.yaml"), "--scene", "tabletop", "--target", "nozzle", "--seed", "1", "--quiet"])
     out = capsys.readouterr().out
     assert code == 0 and out.startswith("result: SUCCESS")
+
+
+def test_run_takes_the_scene_the_tree_names(capsys):
+    code = main(["run", str(REPO / "trees" / "oracle_printer.yaml"), "--target", "vase", "--quiet"])
+    captured = capsys.readouterr()
+    assert code == 0 and captured.out.startswith("result: SUCCESS")
+    assert "in the simulated printer cell" in captured.err

@@ -88,6 +88,44 @@ def test_the_shipped_detector_finds_the_objects_of_a_scene():
         SegmentationDetector(REPO / "weights" / "nowhere.pt")
 
 
+def test_holes_in_the_depth_are_filled_before_detection():
+    """Blobs of holes (15% of the pixels) make the detector see objects that are not there; filled, it sees what it sees
+    in the whole frame.  In the printer too."""
+    from scipy import ndimage
+
+    from bt_grasp.detection import SegmentationDetector
+    from bt_grasp.perception import fill_depth_holes
+    from conftest import REPO
+    from hal.sim.cell import make_sim_cell
+
+    detector = SegmentationDetector(REPO / "weights" / "detector.pt")
+    for scene, target in (("tabletop", "bar_clamp"), ("printer", "nozzle")):
+        cell = make_sim_cell(scene, seed=3, target=target)
+        frame = cell.camera.capture()
+        cell.close()
+        holes = ndimage.binary_dilation(np.random.default_rng(0).random(frame.depth.shape) < 0.004, iterations=4)
+        depth = np.where(holes, 0.0, frame.depth).astype(np.float32)
+        whole = {d.cls for d in detector.detect(frame.rgb, frame.depth)}
+        assert target in whole
+        assert {d.cls for d in detector.detect(frame.rgb, fill_depth_holes(depth))} == whole
+
+
+def test_filling_depth_holes():
+    from bt_grasp.perception import fill_depth_holes
+
+    depth = np.full((40, 60), 0.5, np.float32)
+    depth[:, 30:] = 0.8
+    assert fill_depth_holes(depth) is depth  # nothing to fill: not copied
+    holed = depth.copy()
+    holed[10:14, 5:9] = 0.0
+    holed[20, 40] = np.nan
+    filled = fill_depth_holes(holed)
+    assert np.all(filled[10:14, 5:9] == 0.5) and filled[20, 40] == 0.8  # from the valid pixels around
+    assert np.array_equal(filled[holed > 0], holed[holed > 0]) and np.isnan(holed[20, 40])  # the input is left alone
+    with pytest.raises(ValueError, match="no valid pixel"):
+        fill_depth_holes(np.zeros((8, 8)))
+
+
 def test_folding_batch_norm_keeps_the_outputs():
     import copy
 

@@ -100,7 +100,7 @@ def test_the_sampler_refuses_a_cloud_too_small_to_grasp():
 def test_the_budget_stops_sampling_and_returns_what_it_has():
     cloud, normals = single_view(trimesh.creation.cylinder(radius=0.03, height=0.12))
     ticks = iter(range(1000))
-    clock = lambda: float(next(ticks))  # noqa: E731 - one second per call
+    clock = lambda: float(next(ticks))  # one second per call
     few = sample_grasps(cloud, normals, EYE, np.random.default_rng(0), SamplerParams(samples=200, chunk=20, budget=1.5), clock=clock)
     every = sample_grasps(cloud, normals, EYE, np.random.default_rng(0), SamplerParams(samples=200, chunk=20))
     assert 0 < len(few) < len(every)

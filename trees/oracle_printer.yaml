@@ -4,6 +4,7 @@
 #   bt-grasp run trees/oracle_printer.yaml --scene printer --set target=vase
 name: oracle_printer
 description: Oracle side pick inside the printer (ground-truth grasps), retreat out of the printer.
+scene: printer
 blackboard:
   target: vase
 root:

@@ -4,6 +4,7 @@
 #   bt-grasp run trees/oracle_tabletop.yaml --scene tabletop --set target=vase
 name: oracle_tabletop
 description: Oracle pick on the table (ground-truth grasps), drop in the bin.
+scene: tabletop
 blackboard:
   target: vase
 root:

@@ -24,6 +24,7 @@ params:
   max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
+  decisions: {type: str, default: out/decisions, doc: "folder for the pictures of each decision"}
 blackboard:
   target: vase
 root:
@@ -38,29 +39,11 @@ root:
         child:
           sequence: attempt
           children:
-            - retry: find_target
-              attempts: 2
-              child:
-                sequence: look
-                children:
-                  - selector: to_observe
-                    children:
-                      - behaviour: MoveToJoints
-                        name: go_observe
-                        params: {pose: observe}
-                      - sequence: back_out_first   # from inside the printer a joint move may sweep through it
-                        children:
-                          - behaviour: Retreat
-                            name: back_out
-                            params: {dx: -0.2, dz: 0.02}
-                          - behaviour: MoveToJoints
-                            name: then_observe
-                            params: {pose: observe}
-                  - behaviour: Observe
-                  - behaviour: Detect
-                    params: {weights: $detector}
-            - behaviour: ObjectCloud
-            - behaviour: WorkspaceCloud
+            - subtree: subtrees/printer_look.yaml
+              name: look
+              params: {detector: $detector}
+              remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
+                      object_normals: object_normals, workspace_cloud: workspace_cloud}
             - selector: plan_grasp
               children:
                 - sequence: first_try
@@ -87,38 +70,10 @@ root:
                     - behaviour: SelectReachable
                       name: select_wider
                       params: {pregrasp_distance: 0.15}
-            - behaviour: Grip
-              name: open_for_grasp
-              params: {action: pre_grasp, speed: 0.25}   # no contact: the 2F-140's full speed
-            - behaviour: MoveToPregrasp
-            - behaviour: ApproachGrasp
-            - behaviour: Grip
-              name: close
-              params: {action: close, force: 40.0}
-            - behaviour: Retreat
-              name: lift_off_bed
-              params: {dz: 0.04}
-            - behaviour: Retreat
-              name: out_of_printer
-              params: {dx: -0.28, dz: 0.04}
-            - behaviour: VerifyHold
-            - parallel: transport
-              policy: selected
-              selected: [to_bin]
-              children:
-                - behaviour: MoveToBin
-                  name: to_bin
-                - behaviour: VerifyHold
-                  name: watch_hold
-                  params: {watch: true}
-    - timeout: finish_time
-      seconds: 20.0
-      child:
-        sequence: finish
-        children:
-          - behaviour: Grip
-            name: release
-            params: {action: open, speed: 0.25}
-          - behaviour: Retreat     # straight up; a joint move back to the printer's opening from here may sweep through its wall
-            name: up_from_bin
-            params: {dz: 0.1}
+            - behaviour: SaveGraspPicture
+              params: {out: $decisions}
+            - subtree: subtrees/printer_take_out.yaml
+              name: take_out
+              remap: {grasp: grasp, target: target}
+    - subtree: subtrees/release.yaml
+      name: finish

@@ -13,6 +13,7 @@
 # protective stop or a gripper fault ends the run at once, where it stands.
 name: pick_tabletop
 description: Selective planar pick with a detector and GG-CNN; realignment, retries and fallbacks.
+scene: tabletop
 params:
   detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
   ggcnn: {type: str, default: weights/ggcnn.pt, doc: "GG-CNN weights"}

@@ -8,7 +8,9 @@ the tree's own status:
 * ``bin`` scenes (the table): success when the requested object lies in its
   class' bin;
 * ``removed`` scenes (the printer): success when the requested object is
-  held by both fingers with its centre outside the scene's interior box.
+  held by both fingers with its centre outside the scene's interior box (the
+  thesis' criterion), or lies in one of the scene's bins (taken out and
+  put away).
 
 Picking another object instead is ``wrong_object``; a run that ends with
 ``detection_miss`` is a recognition failure; grasp failures are the others
@@ -141,7 +143,7 @@ def judge(cell: Any, target: str, error: str) -> str:
 
         def delivered(n: str) -> bool:
             c = truth.object_pose(n)[:3, 3]
-            return _held(truth, n) and not all(lo[k] <= c[k] <= hi[k] for k in range(3))
+            return _held(truth, n) and not all(lo[k] <= c[k] <= hi[k] for k in range(3)) or any(truth.in_bin(n, b) for b in cell.bins)
     else:
 
         def delivered(n: str) -> bool:

@@ -160,15 +160,30 @@ def clear_at_opening(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: 
     """(N,) whether each grasp, with its fingers opened to its width plus ``margin``, touches no point of the cloud.
 
     The opening is the one the gripper approaches with, so the pads clear the
-    object itself; grasps are checked in groups of equal opening (rounded to 1 cm).
+    object itself; grasps are checked in groups of equal opening (rounded up
+    to the centimetre, so that the model's fingers stand no nearer than the real ones).
     """
-    from bt_grasp.collision.gripper import robotiq_2f140
+    from bt_grasp.collision.gripper import model_opening, robotiq_2f140
 
     T_base_grasp = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
-    openings = np.round(np.minimum(np.asarray(widths) + margin, stroke), 2)
+    openings = np.minimum(model_opening(np.asarray(widths) + margin), stroke)
     clear = np.ones(len(T_base_grasp), dtype=bool)
     for opening in np.unique(openings):
         group = openings == opening
         model = robotiq_2f140(float(opening)) if camera else robotiq_2f140(float(opening), camera=None)
         clear[group] = ~check_grasps(T_base_grasp[group], points_base, model, validate=False).collides
     return clear
+
+
+def clear_along_approach(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: np.ndarray, margin: float = 0.04,
+                         distance: float = 0.12, checks: int = 4) -> np.ndarray:
+    """(N,) whether each grasp's open gripper (see :func:`clear_at_opening`) touches no point at the grasp nor at
+    ``checks`` poses backed off along its approach, up to ``distance`` metres (the straight way in from the pre-grasp)."""
+    from bt_grasp.geometry import pose
+
+    T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+    steps = np.linspace(0.0, distance, checks + 1)
+    path = np.stack([pose(t=(0.0, 0.0, -d)) for d in steps])  # in the grasp frame: back along the approach
+    poses = (T[:, None] @ path[None]).reshape(-1, 4, 4)
+    clear = clear_at_opening(poses, np.repeat(np.asarray(widths, dtype=np.float64), len(steps)), points_base, margin)
+    return clear.reshape(len(T), len(steps)).all(axis=1)

@@ -75,6 +75,11 @@ class GripperModel:
         far_corner = np.maximum(np.abs(self.lo - centre), np.abs(self.hi - centre))  # (B, 3)
         return centre, float(np.linalg.norm(far_corner, axis=1).max())
 
+    def contains(self, points_grasp: np.ndarray) -> np.ndarray:
+        """(M,) whether each point (grasp frame, metres) lies inside (or on) any box."""
+        p = np.asarray(points_grasp, dtype=np.float64).reshape(-1, 1, 3)
+        return np.any(np.all((p >= self.lo[None]) & (p <= self.hi[None]), axis=2), axis=1)
+
     def inflated(self, margin: float) -> "GripperModel":
         """The same model with every box grown by ``margin`` metres on every side."""
         grown = tuple(Box(b.name, tuple(np.array(b.lo) - margin), tuple(np.array(b.hi) + margin)) for b in self.boxes)
@@ -86,6 +91,12 @@ class GripperModel:
 
         meshes = [trimesh.creation.box(extents=b.size, transform=pose(t=b.center)) for b in self.boxes]
         return trimesh.util.concatenate(meshes)
+
+
+def model_opening(opening: float | np.ndarray, spec: Robotiq2F140Spec = ROBOTIQ_2F140) -> float | np.ndarray:
+    """The opening a collision model is built at for a real opening, metres: rounded up to the centimetre (a model's
+    fingers never stand nearer than the real ones; one model serves many openings) and at most the stroke."""
+    return np.minimum(np.ceil(np.round(np.asarray(opening, dtype=np.float64) * 100, 6)) / 100, spec.stroke)
 
 
 def robotiq_2f140(opening: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec | None = D435) -> GripperModel:
@@ -138,3 +149,18 @@ def camera_pose_in_grasp_frame(spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D
 def tcp_in_flange_frame(spec: Robotiq2F140Spec = ROBOTIQ_2F140) -> np.ndarray:
     """``T_tool0_tcp``: the TCP lies ``tcp_offset`` along the flange's z; its x is the flange's x."""
     return pose(t=(0.0, 0.0, spec.tcp_offset))
+
+
+def without_own_gripper(points_base: np.ndarray, T_base_cam: np.ndarray, margin: float = 0.01,
+                        spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec = D435) -> np.ndarray:
+    """The points of a wrist-camera cloud that are not the gripper itself: the robot's self-filter.
+
+    The gripper stood where the camera's pose ``T_base_cam`` puts it, at an opening the frame does not record, so every
+    opening is removed: the boxes at openings a finger's thickness apart from closed to fully open, grown by ``margin``
+    metres."""
+    T_base_grasp = np.asarray(T_base_cam, dtype=np.float64) @ np.linalg.inv(camera_pose_in_grasp_frame(spec, camera))
+    local = (np.asarray(points_base, dtype=np.float64) - T_base_grasp[:3, 3]) @ T_base_grasp[:3, :3]
+    own = np.zeros(len(local), dtype=bool)
+    for opening in np.arange(0.0, spec.stroke + spec.finger_thickness, spec.finger_thickness):
+        own |= robotiq_2f140(min(opening, spec.stroke), spec, camera=None).inflated(margin).contains(local)
+    return points_base[~own]

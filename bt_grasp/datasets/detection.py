@@ -1,11 +1,12 @@
 """``bt-grasp dataset detection``: RGB-D images of the cell with instance masks, boxes and classes (COCO-style).
 
-Each image is a tabletop scene of 1 to 4 objects of the set at random, with
-random colours per object (so that a detector learns shape, not paint), a
-random table colour, a random light level, pybullet_data random objects as
-clutter (labelled as background), and the wrist camera at a random pose
-around the observation pose.  Annotations come from the simulator's
-segmentation.
+Each image is a scene of the cell (the tabletop by default, or the printer)
+with 1 to 4 objects of the set at random (one in the printer, whose bed
+holds one), random colours per object (so that a detector learns shape, not
+paint), random colours of the furniture (the table, the printer's frame and
+walls), a random light level, pybullet_data random objects as clutter
+(labelled as background), and the wrist camera at a random pose around the
+observation pose.  Annotations come from the simulator's segmentation.
 
 ``OUT/images/NNNNN.png`` (RGB), ``OUT/depth/NNNNN.npy`` (float16 metres),
 ``OUT/labels/NNNNN.png`` (uint8 instance ids: 0 background, i + 1 the i-th
@@ -27,15 +28,19 @@ import numpy as np
 MAX_OBJECTS = 5
 
 
-def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, stream: Any = None) -> dict[str, Any]:
-    """Write ``images`` annotated images under ``out``; the data set's summary."""
+def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, scene: str = "tabletop",
+             stream: Any = None) -> dict[str, Any]:
+    """Write ``images`` annotated images of ``scene`` under ``out``; the data set's summary."""
     from PIL import Image
 
     from bt_grasp.bench.attempt import resolve_object_set
     from bt_grasp.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
     from hal.sim.objects import random_objects
+    from hal.sim.scene import load_scene
 
+    spec = load_scene(scene)
+    most = MAX_OBJECTS if spec.placement.count > 1 else 1  # a region placed one object at a time (the printer's bed) holds one
     out = Path(out)
     for sub in ("images", "depth", "labels"):
         (out / sub).mkdir(parents=True, exist_ok=True)
@@ -48,17 +53,18 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     start = time.perf_counter()
     for i in range(images):
         rng = np.random.default_rng([seed, 10, i])
-        count = int(rng.integers(1, 5))
+        count = min(int(rng.integers(1, 5)), most)
         chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
-        n_clutter = int(rng.integers(0, max(min(clutter, MAX_OBJECTS - len(chosen)), 0) + 1)) if clutter else 0
+        n_clutter = int(rng.integers(0, max(min(clutter, most - len(chosen)), 0) + 1)) if clutter else 0
         extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
-        cell = make_sim_cell("tabletop", {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
+        cell = make_sim_cell(spec, {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
                              light=float(rng.uniform(0.35, 1.0)))
         try:
             import pybullet as p
 
-            table = cell.world.furniture["table"]
-            p.changeVisualShape(table, -1, rgbaColor=[*rng.uniform(0.25, 0.85, 3), 1.0], physicsClientId=cell.world.client)
+            for part in spec.furniture:  # the scene file's furniture (not the bins)
+                body = cell.world.furniture[part.name]
+                p.changeVisualShape(body, -1, rgbaColor=[*rng.uniform(0.25, 0.85, 3), 1.0], physicsClientId=cell.world.client)
             random_view(cell, rng)
             frame = cell.camera.render(0)
             seg = cell.ground_truth.segmentation(0)
@@ -88,7 +94,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
             stream.write(f"{i + 1}/{images} images, {len(annotations)} objects\n")
             stream.flush()
     (out / "annotations.json").write_text(json.dumps({"images": records, "annotations": annotations, "categories": categories}))
-    summary = {"objects": objects, "images": images, "seed": seed, "clutter": clutter, "annotations": len(annotations),
+    summary = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter, "annotations": len(annotations),
                "seconds": round(time.perf_counter() - start, 1)}
     (out / "meta.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -23,6 +23,8 @@ from scipy import ndimage
 
 #: The detector works at the frame's size divided by this.
 DOWNSCALE = 4
+#: Channels of the network's first block (the next blocks have 2x and 4x as many).
+DEFAULT_WIDTH = 12
 
 
 @dataclass(frozen=True)
@@ -77,8 +79,8 @@ def _block_sum(image: np.ndarray) -> np.ndarray:
     return sum(rows[:, k::DOWNSCALE] for k in range(DOWNSCALE))
 
 
-def build_network(classes: int) -> Any:
-    """The encoder-decoder: 4 input channels, ``classes + 1`` output logits (0 is background)."""
+def build_network(classes: int, width: int = DEFAULT_WIDTH) -> Any:
+    """The encoder-decoder: 4 input channels, ``classes + 1`` output logits (0 is background), ``width`` channels at full resolution."""
     import torch
     from torch import nn
 
@@ -89,11 +91,12 @@ def build_network(classes: int) -> Any:
     class SegNet(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            self.e1, self.e2, self.e3 = block(4, 16), block(16, 32), block(32, 64)
+            w = width
+            self.e1, self.e2, self.e3 = block(4, w), block(w, 2 * w), block(2 * w, 4 * w)
             self.pool = nn.MaxPool2d(2)
-            self.u2, self.d2 = nn.ConvTranspose2d(64, 32, 2, stride=2), block(64, 32)
-            self.u1, self.d1 = nn.ConvTranspose2d(32, 16, 2, stride=2), block(32, 16)
-            self.head = nn.Conv2d(16, classes + 1, 1)
+            self.u2, self.d2 = nn.ConvTranspose2d(4 * w, 2 * w, 2, stride=2), block(4 * w, 2 * w)
+            self.u1, self.d1 = nn.ConvTranspose2d(2 * w, w, 2, stride=2), block(2 * w, w)
+            self.head = nn.Conv2d(w, classes + 1, 1)
 
         def forward(self, x: torch.Tensor) -> torch.Tensor:
             h, w = x.shape[-2:]
@@ -149,10 +152,10 @@ class SegmentationDetector:
         if not path.is_file():
             raise FileNotFoundError(f"detector weights '{path}' not found: train them with 'bt-grasp train detector --data DIR --out {path}'")
         state = torch.load(path, map_location="cpu", weights_only=True)
-        if not isinstance(state, dict) or "classes" not in state or "model" not in state:
+        if not isinstance(state, dict) or not {"classes", "model", "width"} <= state.keys():
             raise ValueError(f"'{path}' is not a detector file written by 'bt-grasp train detector'")
         self.classes = tuple(state["classes"])
-        net = build_network(len(self.classes))
+        net = build_network(len(self.classes), int(state["width"]))
         net.load_state_dict(state["model"])
         self.net = fuse_batch_norm(net.eval()).to(memory_format=torch.channels_last)  # about a quarter faster on the CPU
         self.min_area, self.min_score = min_area, min_score
@@ -187,9 +190,12 @@ def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int
             if score < min_score:
                 continue
             top, left = box[0].start * DOWNSCALE, box[1].start * DOWNSCALE
-            up = np.repeat(np.repeat(small, DOWNSCALE, axis=0), DOWNSCALE, axis=1)[: h - top, : w - left]
+            (sh, sw), d = small.shape, DOWNSCALE
+            up = np.broadcast_to(small[:, None, :, None], (sh, d, sw, d)).reshape(sh * d, sw * d)[: h - top, : w - left]
             mask = np.zeros((h, w), dtype=bool)
             mask[top:top + up.shape[0], left:left + up.shape[1]] = up
-            rows, cols = np.nonzero(up.any(axis=1))[0], np.nonzero(up.any(axis=0))[0]
-            out.append(Detection(cls, score, (left + int(cols.min()), top + int(rows.min()), left + int(cols.max()) + 1, top + int(rows.max()) + 1), mask))
+            rows, cols = np.flatnonzero(small.any(axis=1)), np.flatnonzero(small.any(axis=0))
+            x0, y0 = left + d * int(cols.min()), top + d * int(rows.min())
+            x1, y1 = min(left + d * int(cols.max() + 1), w), min(top + d * int(rows.max() + 1), h)
+            out.append(Detection(cls, score, (x0, y0, x1, y1), mask))
     return sorted(out, key=lambda d: -d.score)

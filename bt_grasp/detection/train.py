@@ -12,11 +12,12 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from bt_grasp.detection.detector import DOWNSCALE, Detection, instances, network_input
+from bt_grasp.detection.detector import DEFAULT_WIDTH, DOWNSCALE, Detection, instances, network_input
 
 
 def load_detection_set(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -94,28 +95,65 @@ def average_precision(detections: list[list[Detection]], truths: list[list[tuple
     return float(np.mean([envelope[recall >= r].max() if (recall >= r).any() else 0.0 for r in points]))
 
 
-def train(data_dir: str | Path, out: str | Path, epochs: int = 12, batch_size: int = 8, lr: float = 2e-3, seed: int = 0,
-          stream: Any = None) -> dict[str, Any]:
-    """Train the detector; write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics."""
+def _per_class_ap(detections: list[list[Detection]], truths: list[list[tuple[str, tuple[int, int, int, int]]]],
+                  classes: Sequence[str]) -> dict[str, dict[str, float | None]]:
+    """AP at IoU 0.5 and averaged over 0.5:0.95 of each class (None for a class with no true object)."""
+    per_class: dict[str, dict[str, float | None]] = {}
+    for cls in classes:
+        ap50 = average_precision(detections, truths, cls, 0.5)
+        aps = [average_precision(detections, truths, cls, t) for t in np.arange(0.5, 0.96, 0.05)]
+        ap = float("nan") if np.isnan(aps).all() else float(np.nanmean(aps))
+        per_class[cls] = {"ap50": None if np.isnan(ap50) else round(ap50, 4), "ap50_95": None if np.isnan(ap) else round(ap, 4)}
+    return per_class
+
+
+def _mean_ap(per_class: dict[str, dict[str, float | None]]) -> dict[str, float]:
+    """mAP at 0.5 and 0.5:0.95 over the classes that have true objects."""
+    return {key: round(float(np.mean([v[k] for v in per_class.values() if v[k] is not None] or [0.0])), 4)
+            for key, k in (("map50", "ap50"), ("map50_95", "ap50_95"))}
+
+
+def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: int = 12, batch_size: int = 8, lr: float = 2e-3, seed: int = 0,
+          stream: Any = None, width: int = DEFAULT_WIDTH) -> dict[str, Any]:
+    """Train the detector on one or more data set folders (the same classes in each, for example a tabletop and a printer set);
+    write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics.
+
+    The last 10% of each folder's images are held out.
+
+    Raises:
+        FileNotFoundError: a folder holds no data set.
+        ValueError: the folders' classes differ.
+    """
     import torch
 
     from bt_grasp.detection.detector import build_network
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    root = Path(data_dir)
-    records, coco = load_detection_set(root)
-    by_image: dict[int, list[dict[str, Any]]] = {}
-    for ann in coco["annotations"]:
-        by_image.setdefault(ann["image_id"], []).append(ann)
-    coco["annotations_by_image"] = by_image
-    classes = tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
-    samples = [_sample(root, r, coco) for r in records]
-    n_val = max(int(round(0.1 * len(samples))), 1)
-    train_set, val_set = samples[:-n_val], samples[-n_val:]
+    folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
+    classes: tuple[str, ...] | None = None
+    train_set, val_set, val_truths, val_folder = [], [], [], []
+    for root in folders:
+        records, coco = load_detection_set(root)
+        by_image: dict[int, list[dict[str, Any]]] = {}
+        for ann in coco["annotations"]:
+            by_image.setdefault(ann["image_id"], []).append(ann)
+        coco["annotations_by_image"] = by_image
+        names = tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
+        if classes is not None and names != classes:
+            raise ValueError(f"data set '{root}' has classes {list(names)}, '{folders[0]}' has {list(classes)}")
+        classes = names
+        samples = [_sample(root, r, coco) for r in records]
+        n_val = max(int(round(0.1 * len(samples))), 1)
+        train_set += samples[:-n_val]
+        val_set += samples[-n_val:]
+        val_folder += [str(root)] * n_val
+        val_truths += [[(names[a["category_id"] - 1], (a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]))
+                        for a in by_image.get(r["id"], [])] for r in records[-n_val:]]
+    assert classes is not None
     x = np.stack([s[0] for s in train_set]).astype(np.float32)
     y = np.stack([s[1] for s in train_set]).astype(np.int64)
-    net = build_network(len(classes))
+    net = build_network(len(classes), width)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     weight = torch.ones(len(classes) + 1)
     weight[0] = 0.2
@@ -144,31 +182,25 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 12, batch_size: i
             stream.flush()
     seconds = time.perf_counter() - start
     net.eval()
-    detections, truths, infer = [], [], []
-    for (xin, _, rgb, depth), record in zip(val_set, records[-n_val:]):
+    detections, infer = [], []
+    for _, _, rgb, depth in val_set:
         t0 = time.perf_counter()
         with torch.inference_mode():
             probs = torch.softmax(net(torch.from_numpy(network_input(rgb, depth)[None])), dim=1)[0].numpy()
-        dets = instances(probs, classes, depth.shape)
+        detections.append(instances(probs, classes, depth.shape))
         infer.append(time.perf_counter() - t0)
-        detections.append(dets)
-        truths.append([(classes[a["category_id"] - 1], (a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]))
-                       for a in by_image.get(record["id"], [])])
-    per_class = {}
-    for cls in classes:
-        ap50 = average_precision(detections, truths, cls, 0.5)
-        aps = [average_precision(detections, truths, cls, t) for t in np.arange(0.5, 0.96, 0.05)]
-        ap = float("nan") if np.isnan(aps).all() else float(np.nanmean(aps))
-        per_class[cls] = {"ap50": None if np.isnan(ap50) else round(ap50, 4), "ap50_95": None if np.isnan(ap) else round(ap, 4)}
+    per_class = _per_class_ap(detections, val_truths, classes)
+    by_folder = {}
+    for folder in folders:
+        pick = [i for i, f in enumerate(val_folder) if f == str(folder)]
+        by_folder[str(folder)] = _mean_ap(_per_class_ap([detections[i] for i in pick], [val_truths[i] for i in pick], classes))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": net.state_dict(), "classes": list(classes)}, out)
+    torch.save({"model": net.state_dict(), "classes": list(classes), "width": width}, out)
     metrics = {
-        "images": len(samples), "held_out": n_val, "epochs": epochs, "seed": seed, "classes": list(classes),
-        "parameters": int(sum(p.numel() for p in net.parameters())), "train_seconds": round(seconds, 1),
-        "map50": round(float(np.mean([v["ap50"] for v in per_class.values() if v["ap50"] is not None] or [0.0])), 4),
-        "map50_95": round(float(np.mean([v["ap50_95"] for v in per_class.values() if v["ap50_95"] is not None] or [0.0])), 4),
-        "per_class": per_class, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
+        "images": len(train_set) + len(val_set), "held_out": len(val_set), "epochs": epochs, "seed": seed, "width": width,
+        "classes": list(classes), "parameters": int(sum(p.numel() for p in net.parameters())), "train_seconds": round(seconds, 1),
+        **_mean_ap(per_class), "per_class": per_class, "by_data_set": by_folder, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
     }
     out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
     return metrics

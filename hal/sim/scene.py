@@ -23,7 +23,7 @@ Format::
       count: 4                      # objects on the surface (the target and distractors)
     observe: {eye: [0.52, 0.0, 0.58], target: [0.52, 0.0, 0.0]}   # where the camera looks from and at
     light: 1.0                      # 0 (dark) to 1 (full light)
-    success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`
+    success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`, or in a bin
     interior: {lo: [0.55, -0.22, 0.06], hi: [0.97, 0.22, 0.54]}   # for `removed`: the box it must leave
 """
 

@@ -1,0 +1,106 @@
+"""Pictures of decisions, for people: clouds and grasps projected into the camera's view and seen from above, as PNG.
+
+Colours: the workspace cloud grey, the object's cloud blue; grasps kept green
+(the chosen one thick and bright), rejected by the filter orange, by the
+collision check red, passed over by IK or the arm's approach check magenta.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.grasping.grasp_set import GraspSet
+from bt_grasp.specs import ROBOTIQ_2F140
+
+#: Colours by what became of a grasp.
+COLOURS = {"kept": (60, 200, 60), "chosen": (0, 255, 0), "filter": (255, 160, 0), "collision": (230, 40, 40), "ik": (220, 0, 220)}
+#: Most grasps drawn of each kind (the best ranked ones).
+MOST_DRAWN = 40
+
+
+def project(points_base: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
+    """(M, 2) pixel coordinates (u, v) of base-frame points in a camera (NaN behind it)."""
+    T_cam_base = np.linalg.inv(T_base_cam)
+    c = np.asarray(points_base, dtype=np.float64).reshape(-1, 3) @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.column_stack([K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2], K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]])
+    uv[c[:, 2] <= 0] = np.nan
+    return uv
+
+
+def gripper_outline(T_base_grasp: np.ndarray, width: float) -> np.ndarray:
+    """(4, 3) base-frame polyline of an open two-finger gripper: fingertip, finger root, finger root, fingertip."""
+    half, pad = width / 2, ROBOTIQ_2F140.pad_length / 2
+    local = np.array([[-half, 0.0, pad], [-half, 0.0, -pad], [half, 0.0, -pad], [half, 0.0, pad]])
+    return local @ T_base_grasp[:3, :3].T + T_base_grasp[:3, 3]
+
+
+def grasp_fates(grasps: GraspSet, chosen: Any | None) -> list[tuple[str, np.ndarray, float]]:
+    """(kind, pose, width) of the grasps to draw: the rejected ones by stage, those passed over before the chosen one, the rest."""
+    items: list[tuple[str, np.ndarray, float]] = []
+    for rejection in grasps.rejections:
+        if rejection.stage in ("filter", "collision"):
+            items += [(rejection.stage, T, float(w)) for T, w in zip(rejection.poses[:MOST_DRAWN], rejection.widths[:MOST_DRAWN])]
+    index = len(grasps)
+    if chosen is not None:
+        matches = np.flatnonzero(np.all(np.isclose(grasps.poses, chosen.T_base_grasp), axis=(1, 2)))
+        index = int(matches[0]) if len(matches) else len(grasps)
+    items += [("ik", T, float(w)) for T, w in zip(grasps.poses[:index][:MOST_DRAWN], grasps.widths[:index][:MOST_DRAWN])]
+    items += [("kept", T, float(w)) for T, w in zip(grasps.poses[index + 1:][:MOST_DRAWN], grasps.widths[index + 1:][:MOST_DRAWN])]
+    if chosen is not None:
+        items.append(("chosen", chosen.T_base_grasp, float(chosen.width)))
+    return items
+
+
+def grasp_picture(path: str | Path, frame: Any, object_cloud: np.ndarray, workspace_cloud: np.ndarray, grasps: GraspSet,
+                  chosen: Any | None = None) -> Path:
+    """Write a PNG: left, the clouds and grasps in the camera's view; right, the same seen from above (base x up, y left).
+
+    Args:
+        frame: the RGB-D frame (its intrinsics and ``T_base_cam``).
+        object_cloud, workspace_cloud: (M, 3) and (K, 3) base-frame points, metres.
+        grasps: the grasp set as it reached the grasp choice (with its rejections).
+        chosen: the chosen grasp (a PlannedGrasp), if any.
+    """
+    from PIL import Image, ImageDraw
+
+    h, w = frame.depth.shape
+    K, T = frame.intrinsics.matrix, frame.T_base_cam
+    items = grasp_fates(grasps, chosen)
+    centre = np.median(object_cloud, axis=0)
+    span = 0.5  # metres across the top view
+    scale = h / span
+
+    def top(points: np.ndarray) -> np.ndarray:  # base x up the image, base y to the left
+        p = np.asarray(points).reshape(-1, 3)
+        return np.column_stack([w + h / 2 - (p[:, 1] - centre[1]) * scale, h / 2 - (p[:, 0] - centre[0]) * scale])
+
+    image = Image.new("RGB", (w + h, h), (255, 255, 255))
+    draw = ImageDraw.Draw(image)
+    for view in (lambda p: project(p, K, T), top):
+        heights = workspace_cloud[:, 2]
+        shade = (180 - 120 * (heights - heights.min()) / max(np.ptp(heights), 1e-6)).astype(int)  # higher is darker
+        for (u, v), g in zip(view(workspace_cloud), shade):
+            if np.isfinite(u):
+                draw.point((u, v), fill=(g, g, g))
+        for u, v in view(object_cloud):
+            if np.isfinite(u):
+                draw.point((u, v), fill=(40, 90, 255))
+        for kind, pose_, width in items:
+            line = view(gripper_outline(pose_, width))
+            if np.isfinite(line).all():
+                draw.line([tuple(p) for p in line], fill=COLOURS[kind], width=3 if kind == "chosen" else 1)
+    draw.line([(w, 0), (w, h)], fill=(0, 0, 0))
+    draw.text((4, 4), f"{len(object_cloud)} object points, {len(workspace_cloud)} workspace points", fill=(0, 0, 0))
+    draw.text((w + 4, 4), "from above (base x up)", fill=(0, 0, 0))
+    x = 4
+    for kind, colour in (("object", (40, 90, 255)), *COLOURS.items()):
+        draw.text((x, h - 14), kind, fill=colour)
+        x += 8 * len(kind) + 12
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    image.save(out)
+    return out

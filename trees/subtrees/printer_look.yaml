@@ -1,0 +1,33 @@
+# To the observation pose (backing out of the printer first when the direct joint
+# move is blocked), a frame, the target's mask, its cloud N_f and the workspace
+# cloud K_d.  A detection miss or a bad frame is looked at again once.
+name: printer_look
+description: Observe the printer, detect the target, build the object's and the workspace's clouds.
+params:
+  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+root:
+  sequence: look_and_segment
+  children:
+    - retry: find_target
+      attempts: 2
+      child:
+        sequence: look
+        children:
+          - selector: to_observe
+            children:
+              - behaviour: MoveToJoints
+                name: go_observe
+                params: {pose: observe}
+              - sequence: back_out_first   # from inside the printer a joint move may sweep through it
+                children:
+                  - behaviour: Retreat
+                    name: back_out
+                    params: {dx: -0.2, dz: 0.02}
+                  - behaviour: MoveToJoints
+                    name: then_observe
+                    params: {pose: observe}
+          - behaviour: Observe
+          - behaviour: Detect
+            params: {weights: $detector}
+    - behaviour: ObjectCloud
+    - behaviour: WorkspaceCloud
