@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_grasp.collision import ArmCollisionChecker, model_opening, robotiq_2f140
+from bt_grasp.collision import ArmCollisionChecker, covering_model, model_opening
 from bt_grasp.geometry import pose
 from bt_grasp.grasping import PlannedGrasp
 from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_cartesian_path, plan_joint_motion
@@ -48,8 +48,8 @@ class CellLeaf(Leaf):
 
 
 class ArmCheckers:
-    """The arm and the gripper, open to a given width, against the cell's known obstacles: one checker per opening
-    (rounded up to the centimetre, so never narrower than the fingers stand), made when first asked for."""
+    """The arm and the gripper, open to a given width, against the cell's known obstacles: one checker per centimetre
+    of opening, its fingers covering the real ones at every opening of that centimetre, made when first asked for."""
 
     def __init__(self, cell: Any):
         self.cell = cell
@@ -62,7 +62,7 @@ class ArmCheckers:
             return None
         key = float(model_opening(opening))
         if key not in self._by_opening:
-            self._by_opening[key] = ArmCollisionChecker(obstacles, self.cell.kinematics, robotiq_2f140(key))
+            self._by_opening[key] = ArmCollisionChecker(obstacles, self.cell.kinematics, covering_model(key))
         return self._by_opening[key]
 
 

@@ -19,19 +19,6 @@ from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.spec import Param, Port
 
 
-def _base_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
-    """(M, 3) points of the frame's depth (its masked pixels, every ``stride``-th pixel) in the base frame."""
-    from bt_grasp.perception import depth_to_points
-
-    K, depth = frame.intrinsics.matrix, frame.depth
-    if stride > 1:
-        depth = depth[::stride, ::stride]
-        mask = None if mask is None else mask[::stride, ::stride]
-        K = np.array([[K[0, 0] / stride, 0.0, K[0, 2] / stride], [0.0, K[1, 1] / stride, K[1, 2] / stride], [0.0, 0.0, 1.0]])
-    T = frame.T_base_cam
-    return depth_to_points(depth, K, mask) @ T[:3, :3].T + T[:3, 3]
-
-
 class ObjectCloud(CellLeaf):
     """The requested object's cloud: its mask (eroded off the edges, where depth belongs to what lies behind) back-projected
     into the base frame (N_r), statistical outliers removed (N_f), voxel-downsampled; and its normals, facing the camera."""
@@ -51,14 +38,14 @@ class ObjectCloud(CellLeaf):
     stage = "generate"
 
     def update(self) -> Status:
-        from bt_grasp.perception import estimate_normals, remove_outliers, voxel_downsample
+        from bt_grasp.perception import estimate_normals, frame_cloud, remove_outliers, voxel_downsample
 
         frame, mask = self.read("frame"), self.read("mask")
         if mask is None or not mask.any():
             return self.fail(ErrorCode.DETECTION_MISS, "the target was not detected in the latest frame")
         e = self.param["erode_px"]
         core = ndimage.binary_erosion(mask, iterations=e) if e else mask
-        raw = _base_cloud(frame, core)
+        raw = frame_cloud(frame, core)
         if len(raw) < self.param["min_points"]:
             return self.fail(ErrorCode.CAMERA_FAULT, f"the target's mask holds {len(raw)} valid depth points (fewer than {self.param['min_points']})")
         cloud = raw[remove_outliers(raw, self.param["neighbours"], self.param["std_ratio"])]
@@ -86,10 +73,10 @@ class WorkspaceCloud(CellLeaf):
 
     def update(self) -> Status:
         from bt_grasp.collision import without_own_gripper
-        from bt_grasp.perception import voxel_downsample
+        from bt_grasp.perception import frame_cloud, voxel_downsample
 
         frame = self.read("frame")
-        raw = without_own_gripper(_base_cloud(frame, stride=self.param["stride"]), frame.T_base_cam)
+        raw = without_own_gripper(frame_cloud(frame, stride=self.param["stride"]), frame.T_base_cam)
         if len(raw) == 0:
             return self.fail(ErrorCode.CAMERA_FAULT, "the frame has no valid depth")
         cloud = voxel_downsample(raw, self.param["voxel"])
@@ -127,6 +114,38 @@ class SampleGrasps(CellLeaf):
             return self.fail(ErrorCode.NO_GRASP, "no hand fits the object's cloud")
         self.write("grasps", grasps)
         self.feedback_message = f"{len(grasps)} grasps, best score {grasps.scores[0]:.2f}"
+        return Status.SUCCESS
+
+
+class EvaluateGrasps(CellLeaf):
+    """Score the sampled grasps with the learned evaluator (their success probability on the object's cloud), best first.
+
+    Only the ``top_k`` best by their present score are evaluated (the evaluator costs about 0.1 ms a grasp); the rest
+    are dropped."""
+
+    params = (
+        Param("weights", str, "weights/evaluator.pt", "evaluator weights file (from 'bt-grasp train evaluator')"),
+        Param("top_k", int, 400, "grasps evaluated, the best by their present score", minimum=1),
+    )
+    reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "object_cloud", "(M, 3) the object's points, base frame"))
+    writes = (Port("scored", "grasps", "the evaluated grasps, scores their success probability, best first"),)
+    stage = "generate"
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        from bt_grasp.grasping.evaluator import GraspEvaluatorModel
+
+        self.model = GraspEvaluatorModel(self.param["weights"])
+
+    def update(self) -> Status:
+        from dataclasses import replace
+
+        grasps = self.read("grasps")
+        grasps = grasps.keep(np.arange(len(grasps)) < self.param["top_k"], "generate", f"beyond the best {self.param['top_k']} evaluated")
+        scored = replace(grasps, scores=self.model.score(self.read("cloud"), grasps.poses, grasps.widths), source=f"{grasps.source}+evaluator")
+        scored = scored.sorted_by(-scored.scores)
+        self.write("scored", scored)
+        self.feedback_message = f"{len(scored)} grasps evaluated, best {scored.scores[0]:.2f}" if len(scored) else "no grasp to evaluate"
         return Status.SUCCESS
 
 
@@ -211,4 +230,4 @@ class SaveGraspPicture(CellLeaf):
         return Status.SUCCESS
 
 
-SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, FilterGrasps, CloudCollisions, SaveGraspPicture)
+SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, EvaluateGrasps, FilterGrasps, CloudCollisions, SaveGraspPicture)

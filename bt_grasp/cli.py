@@ -271,6 +271,14 @@ def cmd_dataset_grasps(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
+    from bt_grasp.datasets.grasp_trials import generate
+
+    _object_set(args.objects, args.seed)
+    print(json.dumps(generate(args.out, args.objects, args.trials, args.seed, args.scene, args.random_share, stream=sys.stderr)))
+    return EXIT_OK
+
+
 def cmd_dataset_detection(args: argparse.Namespace) -> int:
     from bt_grasp.datasets.detection import generate
 
@@ -287,7 +295,7 @@ def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title
     try:
         metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr,
                         **options)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ValueError) as exc:
         raise BadInput(str(exc)) from None
     write_model_card(args.out, title, args.data, metrics, notes)
     print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
@@ -299,6 +307,13 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
 
     return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.",
                   width=args.width)
+
+
+def cmd_train_evaluator(args: argparse.Namespace) -> int:
+    from bt_grasp.grasping.train_evaluator import train
+
+    return _train(args, train, "6-DoF grasp evaluator (PointNet)",
+                  "Labels: simulated trials of the 2F-140 (lift 15 cm and shake); input: the object's points in the grasp frame.")
 
 
 def cmd_train_ggcnn(args: argparse.Namespace) -> int:
@@ -458,12 +473,21 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True)
     q.set_defaults(func=cmd_dataset_detection)
+    q = ds.add_parser("grasp-trials", help="simulated 6-DoF grasp trials (lift and shake), for the grasp evaluator")
+    q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
+    q.add_argument("--trials", type=int, default=500)
+    q.add_argument("--scene", default="printer", help="the packaged scene (printer, tabletop) or a scene file")
+    q.add_argument("--random-share", type=float, default=1 / 3, help="share of the trials on pybullet_data random objects")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True)
+    q.set_defaults(func=cmd_dataset_grasp_trials)
 
     p = sub.add_parser("train", help="train a network on a generated data set, on the CPU")
     tr = p.add_subparsers(dest="train_command", required=True, metavar="NETWORK")
     for name, help_text, default_out, epochs, batch_size, lr, func in (
         ("ggcnn", "GG-CNN on a 'dataset grasps' folder", "weights/ggcnn.pt", 250, 32, 2e-3, cmd_train_ggcnn),
         ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 8, 2e-3, cmd_train_detector),
+        ("evaluator", "the 6-DoF grasp evaluator on a 'dataset grasp-trials' folder", "weights/evaluator.pt", 60, 64, 1e-3, cmd_train_evaluator),
     ):
         q = tr.add_parser(name, help=help_text)
         q.add_argument("--data", required=True, nargs="+" if name == "detector" else None,

@@ -8,7 +8,7 @@ import pytest
 
 from bt_grasp.collision import ArmCollisionChecker, Obstacle, check_grasps, robotiq_2f140, tcp_in_flange_frame
 from bt_grasp.collision.grasp_check import RESOLUTION
-from bt_grasp.geometry import invert, pose, random_rotations
+from bt_grasp.geometry import invert, pose, random_rotations, rot_x
 from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.motion import plan_joint_motion
 from bt_grasp.specs import ROBOTIQ_2F140
@@ -223,3 +223,26 @@ def test_cropping_to_the_grasps_changes_no_result():
     np.testing.assert_allclose(full.clearance, part.clearance)
     inside = crop_box(cloud, [0, 0, 0], [0.5, 0.5, 0.5])
     assert (inside >= 0).all() and (inside <= 0.5).all() and len(inside) > 0
+
+
+def test_the_covering_model_holds_the_real_fingers_at_every_opening_of_its_bin():
+    from bt_grasp.collision import covering_model, model_opening
+
+    for opening in (0.0, 0.004, 0.0846, 0.09, 0.1301, 0.14):
+        top = float(model_opening(opening))
+        assert top - 0.01 - 1e-12 <= opening <= top + 1e-12 or opening == 0.0
+        cover = {b.name: b for b in covering_model(top).boxes}
+        for real in robotiq_2f140(opening).boxes:
+            box = cover[real.name]
+            assert np.all(np.array(box.lo) <= np.array(real.lo) + 1e-12) and np.all(np.array(box.hi) >= np.array(real.hi) - 1e-12), (opening, real.name)
+
+
+def test_the_self_filter_removes_the_gripper_at_any_opening_and_keeps_the_scene():
+    from bt_grasp.collision import camera_pose_in_grasp_frame, without_own_gripper
+
+    T_base_grasp = pose(rot_x(np.pi), (0.4, 0.0, 0.5))  # looking down from 50 cm
+    T_base_cam = T_base_grasp @ camera_pose_in_grasp_frame()
+    fingertips = [T_base_grasp[:3, :3] @ (x, 0.0, 0.03) + T_base_grasp[:3, 3] for x in (-0.06, -0.02, 0.025, 0.065)]  # pads, any opening
+    table = np.column_stack([np.random.default_rng(0).uniform(0.2, 0.6, (500, 2)), np.zeros(500)])
+    kept = without_own_gripper(np.vstack([fingertips, table]), T_base_cam)
+    assert len(kept) == 500 and np.all(kept[:, 2] == 0.0)

@@ -130,3 +130,18 @@ def test_a_grasp_whose_approach_crosses_a_wall_is_rejected_though_the_grasp_itse
         runner = Runner(load(tree % distance, blackboard={"grasps": grasps, "workspace_cloud": wall}), setup_kwargs={"cell": object()})
         assert runner.run().succeeded
         assert len(runner.blackboard.get("/grasps")) == kept
+
+
+def test_the_evaluator_sees_the_object_in_the_grasp_frame():
+    """A point on the TCP's closing axis lands on the x axis; points beyond the crop are left out; an empty crop is zeros."""
+    from bt_grasp.grasping.evaluator import CROP_RADIUS, grasp_frame_points
+
+    T = pose(rot_z(np.pi / 2) @ rot_x(np.pi), (0.5, 0.1, 0.2))  # approach down, closing along base y
+    points = np.array([[0.5, 0.13, 0.2], [0.5, 0.1, 0.2 + CROP_RADIUS + 0.01]])  # 3 cm along the closing axis; one too far
+    local = grasp_frame_points(points, T[None], np.random.default_rng(0), n_points=8)
+    assert local.shape == (1, 8, 3) and local.dtype == np.float32
+    assert np.allclose(local[0], [0.03, 0.0, 0.0], atol=1e-6)  # only the near point, drawn eight times
+    far = grasp_frame_points(points[1:], T[None], np.random.default_rng(0), n_points=4)
+    assert not far.any()
+    turned = grasp_frame_points(points, (T @ pose(rot_z(np.pi)))[None], np.random.default_rng(0), n_points=1)
+    assert np.allclose(turned[0, 0], [-0.03, 0.0, 0.0], atol=1e-6)  # the half-turned grasp sees it mirrored: the symmetry training uses

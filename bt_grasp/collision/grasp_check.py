@@ -160,17 +160,19 @@ def clear_at_opening(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: 
     """(N,) whether each grasp, with its fingers opened to its width plus ``margin``, touches no point of the cloud.
 
     The opening is the one the gripper approaches with, so the pads clear the
-    object itself; grasps are checked in groups of equal opening (rounded up
-    to the centimetre, so that the model's fingers stand no nearer than the real ones).
+    object itself; grasps are checked in groups of openings a centimetre
+    apart, each with a model whose fingers cover the real ones at every
+    opening of its group (:func:`~bt_grasp.collision.gripper.covering_model`).
     """
-    from bt_grasp.collision.gripper import model_opening, robotiq_2f140
+    from bt_grasp.collision.gripper import covering_model, model_opening
+    from bt_grasp.specs import D435
 
     T_base_grasp = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
     openings = np.minimum(model_opening(np.asarray(widths) + margin), stroke)
     clear = np.ones(len(T_base_grasp), dtype=bool)
     for opening in np.unique(openings):
         group = openings == opening
-        model = robotiq_2f140(float(opening)) if camera else robotiq_2f140(float(opening), camera=None)
+        model = covering_model(float(opening), camera=D435 if camera else None)
         clear[group] = ~check_grasps(T_base_grasp[group], points_base, model, validate=False).collides
     return clear
 

@@ -93,21 +93,36 @@ class GripperModel:
         return trimesh.util.concatenate(meshes)
 
 
+#: Openings are checked in bins this wide, metres: one model covers every opening of its bin.
+OPENING_BIN = 0.01
+
+
 def model_opening(opening: float | np.ndarray, spec: Robotiq2F140Spec = ROBOTIQ_2F140) -> float | np.ndarray:
-    """The opening a collision model is built at for a real opening, metres: rounded up to the centimetre (a model's
-    fingers never stand nearer than the real ones; one model serves many openings) and at most the stroke."""
-    return np.minimum(np.ceil(np.round(np.asarray(opening, dtype=np.float64) * 100, 6)) / 100, spec.stroke)
+    """The top of the bin of openings a real opening falls in, metres (rounded up to :data:`OPENING_BIN`, at most the
+    stroke): the key of the model that covers it, :func:`covering_model`."""
+    return np.minimum(np.ceil(np.round(np.asarray(opening, dtype=np.float64) / OPENING_BIN, 6)) * OPENING_BIN, spec.stroke)
 
 
-def robotiq_2f140(opening: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec | None = D435) -> GripperModel:
-    """The 2F-140 at ``opening`` (metres between the pads), with its wrist camera unless ``camera`` is None.
+def covering_model(top: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec | None = D435) -> GripperModel:
+    """The model whose fingers cover the real ones at every opening of the bin ``(top - OPENING_BIN, top]``: inner
+    faces where the narrowest opening puts them, outer faces where the widest does."""
+    return robotiq_2f140(max(top - OPENING_BIN, 0.0), spec, camera, up_to=top)
+
+
+def robotiq_2f140(opening: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec | None = D435,
+                  up_to: float | None = None) -> GripperModel:
+    """The 2F-140 at ``opening`` (metres between the pads), with its wrist camera unless ``camera`` is None; with
+    ``up_to``, the fingers are widened outwards to cover every opening from ``opening`` to ``up_to``.
 
     Raises:
-        ValueError: the opening is outside 0 to the stroke.
+        ValueError: the opening is outside 0 to the stroke, or ``up_to`` below it.
     """
     if not 0.0 <= opening <= spec.stroke + 1e-9:
         raise ValueError(f"opening {opening!r} m is outside the 2F-140's stroke 0 to {spec.stroke} m")
+    if up_to is not None and not opening <= up_to <= spec.stroke + 1e-9:
+        raise ValueError(f"up_to {up_to!r} m must lie between the opening {opening} m and the stroke {spec.stroke} m")
     half = opening / 2.0
+    reach = (opening if up_to is None else up_to) / 2.0 - half  # how far the widest opening moves a finger out
     tip = spec.pad_length / 2.0  # pads are centred on the TCP along the approach
     root = -(spec.tcp_offset - spec.body_length)  # finger roots, where the housing ends
     flange = -spec.tcp_offset
@@ -115,8 +130,8 @@ def robotiq_2f140(opening: float, spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera
     t = spec.finger_thickness
     boxes = [
         Box("palm", (-spec.body_width / 2, -spec.body_depth / 2, flange), (spec.body_width / 2, spec.body_depth / 2, root)),
-        Box("finger_left", (-half - t, -py, root), (-half, py, tip)),
-        Box("finger_right", (half, -py, root), (half + t, py, tip)),
+        Box("finger_left", (-half - reach - t, -py, root), (-half, py, tip)),
+        Box("finger_right", (half, -py, root), (half + reach + t, py, tip)),
     ]
     if camera is not None:
         T = camera_pose_in_grasp_frame(spec, camera)
@@ -155,12 +170,15 @@ def without_own_gripper(points_base: np.ndarray, T_base_cam: np.ndarray, margin:
                         spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec = D435) -> np.ndarray:
     """The points of a wrist-camera cloud that are not the gripper itself: the robot's self-filter.
 
-    The gripper stood where the camera's pose ``T_base_cam`` puts it, at an opening the frame does not record, so every
-    opening is removed: the boxes at openings a finger's thickness apart from closed to fully open, grown by ``margin``
-    metres."""
+    The gripper stood where the camera's pose ``T_base_cam`` puts it, at an opening the frame does not record, so the
+    model covers every opening, closed to fully open (its fingers span the whole stroke), grown by ``margin`` metres;
+    only the points within its bounding sphere are tested."""
     T_base_grasp = np.asarray(T_base_cam, dtype=np.float64) @ np.linalg.inv(camera_pose_in_grasp_frame(spec, camera))
-    local = (np.asarray(points_base, dtype=np.float64) - T_base_grasp[:3, 3]) @ T_base_grasp[:3, :3]
-    own = np.zeros(len(local), dtype=bool)
-    for opening in np.arange(0.0, spec.stroke + spec.finger_thickness, spec.finger_thickness):
-        own |= robotiq_2f140(min(opening, spec.stroke), spec, camera=None).inflated(margin).contains(local)
+    model = robotiq_2f140(0.0, spec, camera=None, up_to=spec.stroke).inflated(margin)
+    centre, radius = model.bounding_sphere()
+    points_base = np.asarray(points_base, dtype=np.float64)
+    offset = points_base - (T_base_grasp[:3, :3] @ centre + T_base_grasp[:3, 3])
+    near = np.flatnonzero(np.einsum("ij,ij->i", offset, offset) <= radius * radius)
+    own = np.zeros(len(points_base), dtype=bool)
+    own[near] = model.contains((points_base[near] - T_base_grasp[:3, 3]) @ T_base_grasp[:3, :3])
     return points_base[~own]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from bt_grasp.geometry import check_points
@@ -112,3 +114,16 @@ def estimate_normals(points: np.ndarray, viewpoint: np.ndarray, neighbours: int 
     flip = np.einsum("ij,ij->i", normals, np.asarray(viewpoint, dtype=np.float64) - points) < 0
     normals[flip] *= -1.0
     return normals
+
+
+def frame_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
+    """(M, 3) points of an RGB-D frame's depth in the base frame, metres: its ``mask``-ed pixels (all valid ones by
+    default), every ``stride``-th pixel of every ``stride``-th row.  ``frame`` has ``depth``, ``intrinsics.matrix``
+    and ``T_base_cam`` (an :class:`hal.interfaces.RGBDFrame`)."""
+    K, depth = np.asarray(frame.intrinsics.matrix, dtype=np.float64), frame.depth
+    if stride > 1:
+        depth = depth[::stride, ::stride]
+        mask = None if mask is None else mask[::stride, ::stride]
+        K = np.array([[K[0, 0] / stride, 0.0, K[0, 2] / stride], [0.0, K[1, 1] / stride, K[1, 2] / stride], [0.0, 0.0, 1.0]])
+    T = frame.T_base_cam
+    return depth_to_points(depth, K, mask) @ T[:3, :3].T + T[:3, 3]

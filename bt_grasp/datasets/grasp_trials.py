@@ -1,0 +1,134 @@
+"""``bt-grasp dataset grasp-trials``: simulated 6-DoF grasp trials, the training data of the grasp evaluator.
+
+Each trial builds a one-object scene (the printer by default: the object on
+its bed; an object of the set or, for about a third of the trials, one of
+pybullet_data's random objects), takes a frame from a random view around the
+observation pose, builds the object's cloud as the pipeline does (from the
+simulator's segmentation, outliers removed, 3 mm voxels), samples grasps
+with the geometric sampler, keeps those whose open gripper clears the
+workspace cloud on its way in and whose grasp and pre-grasp the arm
+reaches, and draws one: half of the trials the best-scored, half any
+(so that failures are as well represented as successes).  The simulated
+2F-140 then tries it: the arm is put at the pre-grasp, moves in on a line,
+closes, lifts 15 cm and shakes (two quick 6 cm strokes sideways and back).
+Success: both fingers still touch the object, which is more than 10 cm above
+where it stood.
+
+``OUT/trials.npz``: ``points`` (N, P, 3) float16, the object's points in the
+grasp frame (:func:`bt_grasp.grasping.evaluator.grasp_frame_points`);
+``widths`` (N,), ``labels`` (N,) bool, ``scores`` (N,) the sampler's,
+``objects`` (N,) names, ``poses`` (N, 4, 4) and ``object_poses`` (N, 4, 4)
+base frame; ``OUT/meta.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: The lift of the test, metres, and the least rise that counts as lifted.
+LIFT, MIN_RISE = 0.15, 0.10
+#: The shake: sideways strokes, metres.
+SHAKE = 0.06
+
+
+def _object_cloud(frame: Any, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The object's cloud and normals, as ``ObjectCloud`` makes them (outliers removed, 3 mm voxels)."""
+    from bt_grasp.perception import estimate_normals, frame_cloud, remove_outliers, voxel_downsample
+
+    raw = frame_cloud(frame, mask)
+    cloud = voxel_downsample(raw[remove_outliers(raw)], 0.003) if len(raw) > 20 else raw
+    return cloud, (estimate_normals(cloud, frame.T_base_cam[:3, 3]) if len(cloud) >= 3 else np.zeros_like(cloud))
+
+
+def try_grasp(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pre: np.ndarray) -> bool:
+    """Run one trial (see the module's description) in ``cell``; whether the object was held through the shake."""
+    from bt_grasp.geometry import pose
+    from hal.interfaces import MotionStatus
+    from hal.sim.scripted import grip, move_line
+
+    truth = cell.ground_truth
+    z0 = truth.object_pose(name)[2, 3]
+    cell.arm.set_joints(q_pre)
+    grip(cell, min(width + 0.04, 0.14))
+    if move_line(cell, T_base_grasp) is not MotionStatus.SUCCEEDED:
+        return False
+    grip(cell, 0.0)
+    T = T_base_grasp.copy()
+    T[:3, 3] += (0.0, 0.0, LIFT)
+    if move_line(cell, T) is not MotionStatus.SUCCEEDED:
+        return False
+    for dy in (SHAKE, -2 * SHAKE, SHAKE):
+        T = pose(T[:3, :3], T[:3, 3] + (0.0, dy, 0.0))
+        move_line(cell, T)
+    return bool(truth.in_contact_with_fingers(name) and truth.object_pose(name)[2, 3] - z0 > MIN_RISE)
+
+
+def generate(out: str | Path, objects: str = "default", trials: int = 500, seed: int = 0, scene: str = "printer",
+             random_share: float = 1 / 3, stream: Any = None) -> dict[str, Any]:
+    """Write ``trials`` grasp trials under ``out``; the data set's summary."""
+    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.collision import clear_along_approach, without_own_gripper
+    from bt_grasp.datasets.grasps import random_view
+    from bt_grasp.geometry import pose
+    from bt_grasp.grasping.evaluator import grasp_frame_points
+    from bt_grasp.grasping.sixdof import SamplerParams, sample_grasps
+    from bt_grasp.perception import frame_cloud, voxel_downsample
+    from hal.sim.cell import make_sim_cell
+    from hal.sim.objects import random_objects
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    object_set = resolve_object_set(objects, seed)
+    extra = random_objects(30, seed + 7) if random_share > 0 else {}
+    rows: dict[str, list[Any]] = {k: [] for k in ("points", "widths", "labels", "scores", "objects", "poses", "object_poses")}
+    skipped = 0
+    start = time.perf_counter()
+    for i in range(trials):
+        rng = np.random.default_rng([seed, 30, i])
+        pool = extra if extra and rng.random() < random_share else object_set
+        cls = list(pool)[int(rng.integers(len(pool)))]
+        cell = make_sim_cell(scene, {**object_set, **extra}, classes=[cls], seed=int(rng.integers(2**31)))
+        try:
+            random_view(cell, rng)
+            frame = cell.camera.capture()
+            name = cell.ground_truth.object_names()[0]
+            mask = cell.ground_truth.segmentation(frame.index) == 0
+            cloud, normals = _object_cloud(frame, mask)
+            if len(cloud) < SamplerParams().min_points:
+                skipped += 1
+                continue
+            grasps = sample_grasps(cloud, normals, frame.T_base_cam[:3, 3], rng, SamplerParams(samples=120))
+            scene_cloud = voxel_downsample(without_own_gripper(frame_cloud(frame, stride=2), frame.T_base_cam), 0.008)  # as WorkspaceCloud
+            clear = clear_along_approach(grasps.poses, grasps.widths, scene_cloud, 0.04, 0.12)
+            ik = cell.kinematics.ik(np.concatenate([grasps.poses, grasps.poses @ pose(t=(0.0, 0.0, -0.12))]), q_ref=cell.arm.joint_positions())
+            n = len(grasps)
+            usable = np.flatnonzero(clear & ik.reachable[:n] & ik.reachable[n:])
+            if len(usable) == 0:
+                skipped += 1
+                continue
+            k = int(usable[0] if rng.random() < 0.5 else rng.choice(usable))
+            object_pose = cell.ground_truth.object_pose(name)
+            success = try_grasp(cell, name, grasps.poses[k], float(grasps.widths[k]), ik.best()[n + k])
+            rows["points"].append(grasp_frame_points(cloud, grasps.poses[k:k + 1], rng)[0].astype(np.float16))
+            rows["widths"].append(grasps.widths[k])
+            rows["labels"].append(success)
+            rows["scores"].append(grasps.scores[k])
+            rows["objects"].append(cls)
+            rows["poses"].append(grasps.poses[k])
+            rows["object_poses"].append(object_pose)
+        finally:
+            cell.close()
+        if stream is not None and (i + 1) % max(trials // 10, 1) == 0:
+            stream.write(f"{i + 1}/{trials} trials, {len(rows['labels'])} kept, {int(np.sum(rows['labels']))} successes\n")
+            stream.flush()
+    arrays = {k: np.array(v) for k, v in rows.items()}
+    np.savez_compressed(out / "trials.npz", **arrays)
+    summary = {"scene": scene, "objects": objects, "trials": trials, "seed": seed, "random_share": round(random_share, 3), "kept": len(arrays["labels"]),
+               "skipped": skipped, "successes": int(arrays["labels"].sum()) if len(arrays["labels"]) else 0, "seconds": round(time.perf_counter() - start, 1)}
+    (out / "meta.json").write_text(json.dumps(summary, indent=2))
+    return summary

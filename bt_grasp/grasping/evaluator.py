@@ -1,0 +1,98 @@
+"""The learned 6-DoF grasp evaluator: a small PointNet that scores a grasp from the object's points seen in the gripper's frame.
+
+In the spirit of 6-DOF GraspNet's evaluator: the input is the object's cloud
+transformed into the grasp frame (origin at the TCP, z approach, x closing;
+see :mod:`bt_grasp.grasping.grasp_set`), cropped to the points within
+:data:`CROP_RADIUS` of the TCP, :data:`POINTS` of them drawn, with the
+grasp's width as a second input; the output is the probability that the
+grasp lifts the object and holds it through a shake.  Trained by ``bt-grasp
+train evaluator`` on ``bt-grasp dataset grasp-trials``.  torch is imported
+only by the network's functions.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.geometry import check_points, check_poses
+
+#: Points the network sees per grasp.
+POINTS = 256
+#: Points farther than this from the TCP are left out, metres (the 2F-140's reach around its TCP).
+CROP_RADIUS = 0.12
+
+
+def grasp_frame_points(points_base: np.ndarray, T_base_grasp: np.ndarray, rng: np.random.Generator, n_points: int = POINTS,
+                       radius: float = CROP_RADIUS) -> np.ndarray:
+    """(N, n_points, 3) float32: for each grasp, the object's points in its grasp frame, within ``radius`` of the TCP,
+    ``n_points`` drawn (with repetition when fewer lie there; all zeros when none does).
+
+    Raises:
+        ValueError: malformed points or poses.
+    """
+    points_base = check_points(points_base, "points_base")
+    T = check_poses(T_base_grasp, "T_base_grasp").reshape(-1, 4, 4)
+    out = np.zeros((len(T), n_points, 3), dtype=np.float32)
+    for i, pose in enumerate(T):
+        local = (points_base - pose[:3, 3]) @ pose[:3, :3]
+        near = local[np.einsum("ij,ij->i", local, local) <= radius * radius]
+        if len(near):
+            out[i] = near[rng.choice(len(near), size=n_points, replace=len(near) < n_points)]
+    return out
+
+
+def build_evaluator() -> Any:
+    """The network: per-point MLP 3-64-128-256, max-pooled, with the width, then 256-128-1 (a logit)."""
+    import torch
+    from torch import nn
+
+    class GraspEvaluator(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.points = nn.Sequential(nn.Conv1d(3, 64, 1), nn.ReLU(), nn.Conv1d(64, 128, 1), nn.ReLU(), nn.Conv1d(128, 256, 1))
+            self.head = nn.Sequential(nn.Linear(257, 128), nn.ReLU(), nn.Linear(128, 1))
+
+        def forward(self, points: torch.Tensor, widths: torch.Tensor) -> torch.Tensor:
+            """points (B, P, 3) grasp frame, metres; widths (B,) metres -> (B,) logits."""
+            features = self.points((points * 10.0).transpose(1, 2)).max(dim=2).values  # decimetres: inputs near 1
+            return self.head(torch.cat([features, widths[:, None] * 10.0], dim=1))[:, 0]
+
+    return GraspEvaluator()
+
+
+class GraspEvaluatorModel:
+    """A trained evaluator: :meth:`score` gives each grasp's success probability.
+
+    Args:
+        weights: a file written by ``bt-grasp train evaluator``.
+
+    Raises:
+        FileNotFoundError: no such file (with the command that makes one).
+        ValueError: the file is not an evaluator's.
+    """
+
+    def __init__(self, weights: str | Path):
+        import torch
+
+        path = Path(weights)
+        if not path.is_file():
+            raise FileNotFoundError(f"evaluator weights '{path}' not found: train them with 'bt-grasp train evaluator --data DIR --out {path}'")
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        self.net = build_evaluator()
+        try:
+            self.net.load_state_dict(state["model"] if isinstance(state, dict) and "model" in state else state)
+        except (RuntimeError, KeyError, TypeError) as exc:
+            raise ValueError(f"'{path}' is not a grasp evaluator file: {exc}") from None
+        self.net.eval()
+        self._torch = torch
+
+    def score(self, points_base: np.ndarray, T_base_grasp: np.ndarray, widths: np.ndarray, seed: int = 0) -> np.ndarray:
+        """(N,) success probabilities of the grasps on the object's cloud (base frame)."""
+        torch = self._torch
+        x = grasp_frame_points(points_base, T_base_grasp, np.random.default_rng(seed))
+        with torch.inference_mode():
+            logits = self.net(torch.from_numpy(x), torch.as_tensor(np.asarray(widths, dtype=np.float32)))
+        return torch.sigmoid(logits).numpy().astype(np.float64)
