@@ -19,11 +19,10 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_grasp.collision import ArmCollisionChecker, covering_model, model_opening
+from bt_grasp.collision import ArmCheckers
 from bt_grasp.geometry import pose
 from bt_grasp.grasping import PlannedGrasp
 from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_cartesian_path, plan_joint_motion
-from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.leaf import Leaf
 from bt_grasp.tree.spec import Param, Port
@@ -45,25 +44,6 @@ class CellLeaf(Leaf):
         self.cell = kwargs.get("cell")
         if self.cell is None:
             raise RuntimeError(f"behaviour '{self.path}' ({type(self).__name__}) needs a cell: run the tree with a simulated or real cell")
-
-
-class ArmCheckers:
-    """The arm and the gripper, open to a given width, against the cell's known obstacles: one checker per centimetre
-    of opening, its fingers covering the real ones at every opening of that centimetre, made when first asked for."""
-
-    def __init__(self, cell: Any):
-        self.cell = cell
-        self._by_opening: dict[float, ArmCollisionChecker] = {}
-
-    def at(self, opening: float) -> ArmCollisionChecker | None:
-        """The checker for fingers ``opening`` metres apart (None when the cell knows no obstacles)."""
-        obstacles = getattr(self.cell, "obstacles", [])
-        if not obstacles:
-            return None
-        key = float(model_opening(opening))
-        if key not in self._by_opening:
-            self._by_opening[key] = ArmCollisionChecker(obstacles, self.cell.kinematics, covering_model(key))
-        return self._by_opening[key]
 
 
 class Observe(CellLeaf):
@@ -100,7 +80,7 @@ class MotionLeaf(CellLeaf):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        self._checkers = ArmCheckers(self.cell)
+        self._checkers = ArmCheckers(getattr(self.cell, "obstacles", []), self.cell.kinematics)
 
     def plan(self) -> JointTrajectory:
         """The trajectory to execute, from the arm's current joints."""
@@ -301,22 +281,7 @@ class SelectReachable(CellLeaf):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        self._checkers = ArmCheckers(self.cell)
-
-    def _approach_blocked(self, T_grasp: np.ndarray, width: float, q_grasp: np.ndarray, d: float) -> str | None:
-        """What stops the approach to a grasp ('wrist_3 on bin/vase/left', 'no IK on the way'), or None when it is clear.
-        The gripper is checked as open as the approach opens it (the grasp's width and the margin of ``Grip pre_grasp``)."""
-        checker = self._checkers.at(width + OPENING_MARGIN)
-        if checker is None or self.param["approach_checks"] == 0:
-            return None
-        along = np.stack([pose(t=(0.0, 0.0, -d * s)) for s in np.linspace(0.0, 1.0, self.param["approach_checks"] + 1)])
-        for q in self.cell.kinematics.ik(T_grasp @ along, q_ref=q_grasp).best():  # one batched IK for the whole approach
-            if np.isnan(q).any():
-                return "no IK on the way"
-            hits = checker.collisions(q)
-            if hits:
-                return f"{hits[0][0]} on {hits[0][1]}"
-        return None
+        self._checkers = ArmCheckers(getattr(self.cell, "obstacles", []), self.cell.kinematics)
 
     def update(self) -> Status:
         grasps = self.read("grasps")
@@ -332,7 +297,9 @@ class SelectReachable(CellLeaf):
         q_grasp, q_pregrasp = both.best()[:n], both.best()[n:]
         blocked: dict[str, int] = {}
         for i in np.flatnonzero(reachable):
-            why = self._approach_blocked(grasps.poses[i], float(grasps.widths[i]), q_grasp[i], d)
+            # the gripper as open as the approach opens it (the grasp's width and the margin of Grip pre_grasp)
+            why = self._checkers.approach_blocked(grasps.poses[i], float(grasps.widths[i]) + OPENING_MARGIN, q_grasp[i], d,
+                                                  self.param["approach_checks"])
             if why is None:
                 self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), q_pregrasp[i], q_grasp[i], d))
                 self.feedback_message = f"grasp {i + 1} of {len(grasps)} ({int(reachable.sum())} reachable)"

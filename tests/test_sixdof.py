@@ -145,3 +145,28 @@ def test_the_evaluator_sees_the_object_in_the_grasp_frame():
     assert not far.any()
     turned = grasp_frame_points(points, (T @ pose(rot_z(np.pi)))[None], np.random.default_rng(0), n_points=1)
     assert np.allclose(turned[0, 0], [-0.03, 0.0, 0.0], atol=1e-6)  # the half-turned grasp sees it mirrored: the symmetry training uses
+
+
+def test_the_evaluator_learns_a_rule_its_trials_follow(tmp_path):
+    """Trials whose outcome is 'the object's points are centred between the pads' train an evaluator that predicts it."""
+    pytest.importorskip("torch")
+    from bt_grasp.grasping.evaluator import GraspEvaluatorModel, grasp_frame_points
+    from bt_grasp.grasping.train_evaluator import train
+
+    rng = np.random.default_rng(0)
+    n = 400
+    offsets = rng.uniform(-0.04, 0.04, n)  # how far off the closing axis's centre the object lies
+    blob = rng.normal(0.0, 0.01, (n, 256, 3))
+    blob[:, :, 0] += offsets[:, None]
+    np.savez_compressed(tmp_path / "trials.npz", points=blob.astype(np.float16), widths=np.full(n, 0.04), labels=np.abs(offsets) < 0.015,
+                        scores=np.zeros(n), objects=np.array(["blob"] * n), poses=np.tile(np.eye(4), (n, 1, 1)), object_poses=np.tile(np.eye(4), (n, 1, 1)))
+    metrics = train(tmp_path, tmp_path / "evaluator.pt", epochs=40, seed=0)
+    assert metrics["accuracy"] > 0.85 and metrics["top_quarter_success_rate"] > metrics["held_out_success_rate"]
+    model = GraspEvaluatorModel(tmp_path / "evaluator.pt")
+    centred = rng.normal(0.0, 0.01, (300, 3)) + (0.5, 0.0, 0.2)
+    T = np.stack([pose(t=(0.5, 0.0, 0.2)), pose(t=(0.5 - 0.035, 0.0, 0.2))])  # on the blob, and 3.5 cm off it along x
+    assert grasp_frame_points(centred, T, rng).shape == (2, 256, 3)
+    p_on, p_off = model.score(centred, T, np.array([0.04, 0.04]))
+    assert p_on > 0.5 > p_off
+    with pytest.raises(FileNotFoundError, match="bt-grasp train evaluator"):
+        GraspEvaluatorModel(tmp_path / "nowhere.pt")

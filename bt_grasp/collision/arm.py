@@ -178,3 +178,44 @@ class ArmCollisionChecker:
             if hits:
                 return k, hits[0][0], hits[0][1]
         return None
+
+
+class ArmCheckers:
+    """The arm and the gripper, open to a given width, against known obstacles: one :class:`ArmCollisionChecker` per
+    centimetre of opening, its fingers covering the real ones at every opening of that centimetre
+    (:func:`~bt_grasp.collision.gripper.covering_model`), made when first asked for.
+
+    Args:
+        obstacles: the scene's boxes (none: every check passes).
+        kinematics: the arm's kinematics, with the TCP.
+    """
+
+    def __init__(self, obstacles: Sequence[Obstacle], kinematics: UR5Kinematics):
+        self.obstacles, self.kinematics = list(obstacles), kinematics
+        self._by_opening: dict[float, ArmCollisionChecker] = {}
+
+    def at(self, opening: float) -> ArmCollisionChecker | None:
+        """The checker for fingers ``opening`` metres apart (None when there are no obstacles)."""
+        from bt_grasp.collision.gripper import covering_model, model_opening
+
+        if not self.obstacles:
+            return None
+        key = float(model_opening(opening))
+        if key not in self._by_opening:
+            self._by_opening[key] = ArmCollisionChecker(self.obstacles, self.kinematics, covering_model(key))
+        return self._by_opening[key]
+
+    def approach_blocked(self, T_base_grasp: np.ndarray, opening: float, q_grasp: np.ndarray, distance: float, checks: int = 4) -> str | None:
+        """What stops the straight approach to a grasp from ``distance`` metres back ('wrist_3 on bin/vase/left', 'no IK on
+        the way'), checked at the grasp and ``checks`` poses back along it with the fingers ``opening`` apart; None when clear."""
+        checker = self.at(opening)
+        if checker is None or checks == 0:
+            return None
+        along = np.stack([pose(t=(0.0, 0.0, -distance * s)) for s in np.linspace(0.0, 1.0, checks + 1)])
+        for q in self.kinematics.ik(T_base_grasp @ along, q_ref=q_grasp).best():  # one batched IK for the whole approach
+            if np.isnan(q).any():
+                return "no IK on the way"
+            hits = checker.collisions(q)
+            if hits:
+                return f"{hits[0][0]} on {hits[0][1]}"
+        return None

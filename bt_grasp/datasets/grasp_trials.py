@@ -6,13 +6,15 @@ pybullet_data's random objects), takes a frame from a random view around the
 observation pose, builds the object's cloud as the pipeline does (from the
 simulator's segmentation, outliers removed, 3 mm voxels), samples grasps
 with the geometric sampler, keeps those whose open gripper clears the
-workspace cloud on its way in and whose grasp and pre-grasp the arm
-reaches, and draws one: half of the trials the best-scored, half any
-(so that failures are as well represented as successes).  The simulated
+workspace cloud on its way in, whose grasp and pre-grasp the arm reaches
+and whose arm clears the scene's known obstacles on the way in (as the
+pipeline's ``SelectReachable`` checks it), and draws one: half of the
+trials the best-scored, half any (so that failures are as well represented
+as successes).  The simulated
 2F-140 then tries it: the arm is put at the pre-grasp, moves in on a line,
-closes, lifts 15 cm and shakes (two quick 6 cm strokes sideways and back).
-Success: both fingers still touch the object, which is more than 10 cm above
-where it stood.
+closes, lifts 4 cm, backs out 20 cm the way it came and shakes (6 cm strokes
+sideways and back).  Success: both fingers still touch the object, which is
+more than 10 cm from where it stood.
 
 ``OUT/trials.npz``: ``points`` (N, P, 3) float16, the object's points in the
 grasp frame (:func:`bt_grasp.grasping.evaluator.grasp_frame_points`);
@@ -30,10 +32,12 @@ from typing import Any
 
 import numpy as np
 
-#: The lift of the test, metres, and the least rise that counts as lifted.
-LIFT, MIN_RISE = 0.15, 0.10
+#: The test: lift off the bed, then back out along the approach, metres; the least distance the object must have moved.
+LIFT, BACK_OUT, MIN_MOVE = 0.04, 0.20, 0.10
 #: The shake: sideways strokes, metres.
 SHAKE = 0.06
+#: Candidates whose arm approach is checked before a trial gives up on its scene.
+MOST_TRIED = 30
 
 
 def _object_cloud(frame: Any, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,27 +56,25 @@ def try_grasp(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pr
     from hal.sim.scripted import grip, move_line
 
     truth = cell.ground_truth
-    z0 = truth.object_pose(name)[2, 3]
+    start = truth.object_pose(name)[:3, 3]
     cell.arm.set_joints(q_pre)
     grip(cell, min(width + 0.04, 0.14))
     if move_line(cell, T_base_grasp) is not MotionStatus.SUCCEEDED:
         return False
     grip(cell, 0.0)
-    T = T_base_grasp.copy()
-    T[:3, 3] += (0.0, 0.0, LIFT)
-    if move_line(cell, T) is not MotionStatus.SUCCEEDED:
-        return False
-    for dy in (SHAKE, -2 * SHAKE, SHAKE):
-        T = pose(T[:3, :3], T[:3, 3] + (0.0, dy, 0.0))
-        move_line(cell, T)
-    return bool(truth.in_contact_with_fingers(name) and truth.object_pose(name)[2, 3] - z0 > MIN_RISE)
+    T = pose(T_base_grasp[:3, :3], T_base_grasp[:3, 3] + (0.0, 0.0, LIFT))
+    for offset in (np.zeros(3), -BACK_OUT * T_base_grasp[:3, 2], (0.0, SHAKE, 0.0), (0.0, -2 * SHAKE, 0.0), (0.0, SHAKE, 0.0)):
+        T = pose(T[:3, :3], T[:3, 3] + offset)
+        if move_line(cell, T) is not MotionStatus.SUCCEEDED:
+            return False
+    return bool(truth.in_contact_with_fingers(name) and np.linalg.norm(truth.object_pose(name)[:3, 3] - start) > MIN_MOVE)
 
 
 def generate(out: str | Path, objects: str = "default", trials: int = 500, seed: int = 0, scene: str = "printer",
              random_share: float = 1 / 3, stream: Any = None) -> dict[str, Any]:
     """Write ``trials`` grasp trials under ``out``; the data set's summary."""
     from bt_grasp.bench.attempt import resolve_object_set
-    from bt_grasp.collision import clear_along_approach, without_own_gripper
+    from bt_grasp.collision import ArmCheckers, clear_along_approach, without_own_gripper
     from bt_grasp.datasets.grasps import random_view
     from bt_grasp.geometry import pose
     from bt_grasp.grasping.evaluator import grasp_frame_points
@@ -108,10 +110,13 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
             ik = cell.kinematics.ik(np.concatenate([grasps.poses, grasps.poses @ pose(t=(0.0, 0.0, -0.12))]), q_ref=cell.arm.joint_positions())
             n = len(grasps)
             usable = np.flatnonzero(clear & ik.reachable[:n] & ik.reachable[n:])
-            if len(usable) == 0:
+            order = usable if rng.random() < 0.5 else rng.permutation(usable)  # the best first, or any
+            checkers = ArmCheckers(cell.obstacles, cell.kinematics)
+            k = next((int(j) for j in order[:MOST_TRIED] if checkers.approach_blocked(grasps.poses[j], float(grasps.widths[j]) + 0.04,
+                                                                                     ik.best()[j], 0.12) is None), None)
+            if k is None:
                 skipped += 1
                 continue
-            k = int(usable[0] if rng.random() < 0.5 else rng.choice(usable))
             object_pose = cell.ground_truth.object_pose(name)
             success = try_grasp(cell, name, grasps.poses[k], float(grasps.widths[k]), ik.best()[n + k])
             rows["points"].append(grasp_frame_points(cloud, grasps.poses[k:k + 1], rng)[0].astype(np.float16))

@@ -5,8 +5,8 @@
 #   printer_stages_1_14.yaml  the full pipeline (filter, cloud check, the arm's approach check)
 # Without the checks a grasp whose arm or gripper would hit the printer is still chosen; the
 # safety check of every motion then refuses it (in the thesis' runs the gripper hit the printer).
-#   bt-grasp bench --tree trees/ablation/printer_stages_1_6.yaml --tree trees/ablation/printer_stages_1_10.yaml \
-#     --tree trees/ablation/printer_stages_1_14.yaml --scene printer --trials-per-object 20
+#   bt-grasp bench --compare trees/ablation/printer_stages_1_6.yaml trees/ablation/printer_stages_1_10.yaml \
+#     trees/ablation/printer_stages_1_14.yaml --scene printer --trials-per-object 20 --out out/ablation
 name: printer_stages_1_14
 description: "6-DoF pick in the printer, ablation: stages 1 to 14, the full pipeline in one attempt."
 scene: printer
