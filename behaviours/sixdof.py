@@ -24,11 +24,11 @@ class ObjectCloud(CellLeaf):
     into the base frame (N_r), statistical outliers removed (N_f), voxel-downsampled; and its normals, facing the camera."""
 
     params = (
-        Param("erode_px", int, 4, "pixels taken off the mask's edge", minimum=0),
+        Param("erode_px", int, 2, "pixels taken off the mask's edge", minimum=0),
         Param("neighbours", int, 20, "neighbours of the statistical outlier removal", minimum=1),
         Param("std_ratio", float, 2.0, "outlier: mean neighbour distance beyond the cloud's mean by this many standard deviations", minimum=0.0),
         Param("voxel", float, 0.003, "voxel edge of the downsampling, metres (0: none)", minimum=0.0),
-        Param("min_points", int, 50, "fewest points for a usable cloud", minimum=3),
+        Param("min_points", int, 30, "fewest points for a usable cloud", minimum=3),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"))
     writes = (
@@ -118,14 +118,16 @@ class SampleGrasps(CellLeaf):
 
 
 class EvaluateGrasps(CellLeaf):
-    """Score the sampled grasps with the learned evaluator (their success probability on the object's cloud), best first.
+    """Score the sampled grasps with the learned evaluator (their success probability on the object's cloud), refine the
+    best few on its gradient, best first.
 
-    Only the ``top_k`` best by their present score are evaluated (the evaluator costs about 0.1 ms a grasp); the rest
-    are dropped."""
+    Only the ``top_k`` best by their present score are evaluated; the rest are dropped."""
 
     params = (
         Param("weights", str, "weights/evaluator.pt", "evaluator weights file (from 'bt-grasp train evaluator')"),
         Param("top_k", int, 400, "grasps evaluated, the best by their present score", minimum=1),
+        Param("refine_steps", int, 3, "gradient steps of refinement on the evaluator's score (0: none)", minimum=0),
+        Param("refine_top", int, 30, "best grasps refined", minimum=1),
     )
     reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "object_cloud", "(M, 3) the object's points, base frame"))
     writes = (Port("scored", "grasps", "the evaluated grasps, scores their success probability, best first"),)
@@ -142,8 +144,14 @@ class EvaluateGrasps(CellLeaf):
 
         grasps = self.read("grasps")
         grasps = grasps.keep(np.arange(len(grasps)) < self.param["top_k"], "generate", f"beyond the best {self.param['top_k']} evaluated")
-        scored = replace(grasps, scores=self.model.score(self.read("cloud"), grasps.poses, grasps.widths), source=f"{grasps.source}+evaluator")
+        cloud = self.read("cloud")
+        scored = replace(grasps, scores=self.model.score(cloud, grasps.poses, grasps.widths), source=f"{grasps.source}+evaluator")
         scored = scored.sorted_by(-scored.scores)
+        k = min(self.param["refine_top"], len(scored))
+        if self.param["refine_steps"] and k:
+            poses, scores = scored.poses.copy(), scored.scores.copy()
+            poses[:k], scores[:k] = self.model.refine(cloud, poses[:k], scored.widths[:k], steps=self.param["refine_steps"])
+            scored = replace(scored, poses=poses, scores=scores).sorted_by(-scores)
         self.write("scored", scored)
         self.feedback_message = f"{len(scored)} grasps evaluated, best {scored.scores[0]:.2f}" if len(scored) else "no grasp to evaluate"
         return Status.SUCCESS

@@ -223,7 +223,7 @@ def _object_set(spec: str, seed: int = 0) -> Any:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from bt_grasp.bench import BenchSettings, run_bench, to_markdown
-    from bt_grasp.tree import TreeError
+    from bt_grasp.tree import TreeError, load_tree
     from hal.sim.scene import SceneError, load_scene
 
     trees = list(args.compare or []) + ([args.tree] if args.tree and not args.compare else [])
@@ -231,9 +231,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise BadInput("bench needs --tree TREE or --compare TREE_A TREE_B ...")
     if args.trials_per_object < 1 or args.workers < 1:
         raise BadInput("--trials-per-object and --workers must be at least 1")
+    params = _assignments(args.param, "--param")
     for tree in trees:
         try:
-            _load(tree)
+            load_tree(tree, _registry(), params=params)
         except TreeError as exc:
             print(str(exc), file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -247,7 +248,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     unknown = [c for c in classes if c not in objects]
     if unknown:
         raise BadInput(f"--classes: unknown class(es) {', '.join(unknown)} (known: {', '.join(objects)})")
-    settings = BenchSettings(tuple(trees), args.scene, args.objects, classes, args.trials_per_object, args.seed, args.max_time)
+    settings = BenchSettings(tuple(trees), args.scene, args.objects, classes, args.trials_per_object, args.seed, args.max_time,
+                             tuple(sorted(params.items())))
     try:
         report = run_bench(settings, args.out, workers=args.workers)
     except ValueError as exc:
@@ -441,6 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=1, help="worker processes")
     p.add_argument("--max-time", type=float, default=120.0, help="simulated seconds per attempt before it is stopped")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the trees declare (each tree)")
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     p.set_defaults(func=cmd_bench)
 

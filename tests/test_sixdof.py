@@ -168,5 +168,8 @@ def test_the_evaluator_learns_a_rule_its_trials_follow(tmp_path):
     assert grasp_frame_points(centred, T, rng).shape == (2, 256, 3)
     p_on, p_off = model.score(centred, T, np.array([0.04, 0.04]))
     assert p_on > 0.5 > p_off
+    refined, p_refined = model.refine(centred, T[1:], np.array([0.04]), steps=12, step_m=0.003)
+    assert p_refined[0] > 0.5 and abs(refined[0, 0, 3] - 0.5) < 0.015  # moved onto the blob by the evaluator's gradient
+    assert np.allclose(refined[0, :3, :3] @ refined[0, :3, :3].T, np.eye(3), atol=1e-9)
     with pytest.raises(FileNotFoundError, match="bt-grasp train evaluator"):
         GraspEvaluatorModel(tmp_path / "nowhere.pt")

@@ -54,6 +54,7 @@ class AttemptSpec:
         seed: the bench's seed.
         max_time: simulated seconds before the attempt is stopped.
         tick_rate: ticks per simulated second.
+        params: (name, value) of parameters the tree declares.
     """
 
     tree: str
@@ -64,6 +65,7 @@ class AttemptSpec:
     seed: int
     max_time: float = 120.0
     tick_rate: float = 25.0
+    params: tuple[tuple[str, Any], ...] = ()
 
     @property
     def attempt_seed(self) -> int:
@@ -214,7 +216,7 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
 
     start = time.perf_counter()
     registry = default_registry()
-    tree = load_tree(spec.tree, registry, blackboard={"target": spec.target})
+    tree = load_tree(spec.tree, registry, params=dict(spec.params), blackboard={"target": spec.target})
     stage_of = {n.path: getattr(registry.get(n.type).cls, "stage", "") for n in tree.nodes if n.kind == "behaviour"}
     cell = make_sim_cell(spec.scene, resolve_object_set(spec.objects, spec.seed), target=spec.target, seed=spec.attempt_seed)
     clock = _StageClock(stage_of)

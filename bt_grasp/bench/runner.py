@@ -36,14 +36,16 @@ class BenchSettings:
     trials_per_object: int
     seed: int
     max_time: float = 120.0
+    params: tuple[tuple[str, Any], ...] = ()
+    """(name, value) of parameters the trees declare, the same for every tree."""
 
     def to_dict(self) -> dict[str, Any]:
         return {"trees": list(self.trees), "scene": self.scene, "objects": self.objects, "classes": list(self.classes),
-                "trials_per_object": self.trials_per_object, "seed": self.seed, "max_time": self.max_time}
+                "trials_per_object": self.trials_per_object, "seed": self.seed, "max_time": self.max_time, "params": dict(self.params)}
 
     def specs(self) -> list[AttemptSpec]:
         """Every attempt, interleaving objects so that a partial bench covers them all."""
-        return [AttemptSpec(tree, self.scene, self.objects, cls, i, self.seed, self.max_time)
+        return [AttemptSpec(tree, self.scene, self.objects, cls, i, self.seed, self.max_time, params=self.params)
                 for tree in self.trees for i in range(self.trials_per_object) for cls in self.classes]
 
 

@@ -49,8 +49,18 @@ def _object_cloud(frame: Any, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return cloud, (estimate_normals(cloud, frame.T_base_cam[:3, 3]) if len(cloud) >= 3 else np.zeros_like(cloud))
 
 
-def try_grasp(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pre: np.ndarray) -> bool:
-    """Run one trial (see the module's description) in ``cell``; whether the object was held through the shake."""
+def try_grasp(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pre: np.ndarray) -> bool | None:
+    """Run one trial (see the module's description) in ``cell``; whether the object was held through the shake, or
+    None when a line of the test cannot be planned (the test, not the grasp, failed)."""
+    from bt_grasp.motion import PlanningError
+
+    try:
+        return _trial(cell, name, T_base_grasp, width, q_pre)
+    except PlanningError:
+        return None
+
+
+def _trial(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pre: np.ndarray) -> bool:
     from bt_grasp.geometry import pose
     from hal.interfaces import MotionStatus
     from hal.sim.scripted import grip, move_line
@@ -119,6 +129,9 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
                 continue
             object_pose = cell.ground_truth.object_pose(name)
             success = try_grasp(cell, name, grasps.poses[k], float(grasps.widths[k]), ik.best()[n + k])
+            if success is None:
+                skipped += 1
+                continue
             rows["points"].append(grasp_frame_points(cloud, grasps.poses[k:k + 1], rng)[0].astype(np.float16))
             rows["widths"].append(grasps.widths[k])
             rows["labels"].append(success)

@@ -96,3 +96,58 @@ class GraspEvaluatorModel:
         with torch.inference_mode():
             logits = self.net(torch.from_numpy(x), torch.as_tensor(np.asarray(widths, dtype=np.float32)))
         return torch.sigmoid(logits).numpy().astype(np.float64)
+
+    def refine(self, points_base: np.ndarray, T_base_grasp: np.ndarray, widths: np.ndarray, steps: int = 5, step_m: float = 0.003,
+               step_rad: float = 0.05, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Move each grasp uphill on the evaluator's score, as 6-DOF GraspNet's gradient refinement does: ``steps``
+        steps of ``step_m`` metres and ``step_rad`` radians along the gradient of the logit with respect to a small
+        motion of the grasp in its own frame (the object's points seen from it move the opposite way).  Each grasp
+        keeps the best pose it visited; returns the poses (N, 4, 4) and their probabilities (N,).
+        """
+        torch = self._torch
+        T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+        local = torch.from_numpy(grasp_frame_points(points_base, T, np.random.default_rng(seed)))
+        w = torch.as_tensor(np.asarray(widths, dtype=np.float32))
+        motion = torch.zeros(len(T), 6, requires_grad=True)  # translation (m) and rotation vector (rad), grasp frame
+        best_motion = torch.zeros(len(T), 6)
+        with torch.no_grad():
+            best = torch.sigmoid(self.net(local, w))
+        for _ in range(steps):
+            moved = _move_points(torch, local, motion)
+            logit = self.net(moved, w)
+            (grad,) = torch.autograd.grad(logit.sum(), motion)
+            with torch.no_grad():
+                for part, size in ((slice(0, 3), step_m), (slice(3, 6), step_rad)):
+                    g = grad[:, part]
+                    motion[:, part] += size * g / g.norm(dim=1, keepdim=True).clamp_min(1e-12)
+                p = torch.sigmoid(self.net(_move_points(torch, local, motion), w))
+                better = p > best
+                best = torch.where(better, p, best)
+                best_motion[better] = motion[better]
+        return T @ _motion_matrices(best_motion.numpy().astype(np.float64)), best.numpy().astype(np.float64)
+
+
+def _rotation(torch: Any, rotvec: Any) -> Any:
+    """(N, 3, 3) rotations from (N, 3) rotation vectors (Rodrigues), differentiable."""
+    angle = rotvec.norm(dim=1, keepdim=True).clamp_min(1e-12)
+    k = rotvec / angle
+    K = torch.zeros(len(rotvec), 3, 3, dtype=rotvec.dtype)
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K = K - K.transpose(1, 2)
+    a = angle[:, :, None]
+    return torch.eye(3, dtype=rotvec.dtype)[None] + torch.sin(a) * K + (1 - torch.cos(a)) * K @ K
+
+
+def _move_points(torch: Any, local: Any, motion: Any) -> Any:
+    """The points as seen from grasps moved by ``motion`` (N, 6) in their own frames: R^T (p - t)."""
+    return (local - motion[:, None, :3]) @ _rotation(torch, motion[:, 3:])
+
+
+def _motion_matrices(motion: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) poses of the motions (N, 6) of :meth:`GraspEvaluatorModel.refine`, in the grasps' frames."""
+    import torch
+
+    out = np.tile(np.eye(4), (len(motion), 1, 1))
+    out[:, :3, :3] = _rotation(torch, torch.from_numpy(motion[:, 3:])).numpy()
+    out[:, :3, 3] = motion[:, :3]
+    return out

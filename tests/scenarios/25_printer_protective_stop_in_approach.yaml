@@ -1,5 +1,5 @@
 name: printer_protective_stop_in_approach
-description: "a protective stop half-way into the printer: the run stops there, inside the printer, and says so"
+description: "a protective stop half-way into the printer: nothing moves after it (the tree's back-out is refused), and the run ends protective_stop"
 tree: ../../trees/pick_printer.yaml
 scene: printer
 seed: 1
@@ -9,4 +9,5 @@ faults:
 expect:
   status: FAILURE
   error: protective_stop
-  node: ApproachGrasp
+  node: back_out
+  starts: {ApproachGrasp: {min: 1, max: 1}, back_out: {min: 1, max: 1}}
