@@ -264,6 +264,44 @@ class VerifyHold(CellLeaf):
         return self.fail(ErrorCode.SLIP, f"the object is gone ({status.value}, {width * 1000:.0f} mm)")
 
 
+def approach_check_params(opening_margin: float) -> tuple[Param, ...]:
+    """The parameters of a check of grasps along their approach (:class:`CloudCollisions` and its kin)."""
+    return (
+        Param("opening_margin", float, opening_margin, "opening beyond the grasp's width, metres", minimum=0.0),
+        Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
+        Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
+    )
+
+
+class CloudCollisions(CellLeaf):
+    """Drop the grasps whose open gripper, at the grasp or anywhere on its straight approach from the pre-grasp,
+    contains a point of a cloud (the batched check of :mod:`bt_grasp.collision`).  Subclasses make their own cloud
+    (:meth:`cloud`)."""
+
+    params = approach_check_params(0.02)
+    reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "workspace_cloud", "(K, 3) workspace points, base frame"))
+    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
+    stage = "collision"
+
+    def cloud(self, grasps: Any) -> np.ndarray:
+        """(K, 3) the points the grasps are checked against, base frame, metres."""
+        return self.read("cloud")
+
+    def update(self) -> Status:
+        from bt_grasp.collision import clear_along_approach
+
+        grasps = self.read("grasps")
+        cloud = self.cloud(grasps)
+        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, self.param["opening_margin"], self.param["pregrasp_distance"],
+                                     self.param["path_checks"])
+        kept = grasps.keep(clear, "collision", "the open gripper meets the scene's points")
+        if len(kept) == 0:
+            return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the scene's points ({len(cloud)} points checked)")
+        self.write("kept", kept)
+        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
+        return Status.SUCCESS
+
+
 class SelectReachable(CellLeaf):
     """Choose the best grasp whose grasp and pre-grasp the arm reaches, and whose approach clears the cell's obstacles.
 
@@ -309,4 +347,4 @@ class SelectReachable(CellLeaf):
         return self.fail(ErrorCode.ALL_IN_COLLISION, f"every reachable grasp ({int(reachable.sum())} of {len(grasps)}) hits the cell on its approach: {reasons}")
 
 
-CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, Grip, VerifyHold, SelectReachable)
+CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, Grip, VerifyHold, SelectReachable, CloudCollisions)

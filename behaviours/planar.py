@@ -8,7 +8,7 @@ import numpy as np
 from py_trees.common import Status
 from scipy import ndimage
 
-from behaviours.cell import CellLeaf, MotionLeaf
+from behaviours.cell import CellLeaf, CloudCollisions, MotionLeaf, approach_check_params
 from bt_grasp.grasping.planar import (
     crop_window,
     grasp_maps,
@@ -19,6 +19,7 @@ from bt_grasp.grasping.planar import (
     plane_depth,
     selective_depth,
 )
+from bt_grasp.geometry import project_points
 from bt_grasp.motion import JointTrajectory, PlanningError
 from bt_grasp.perception import fill_depth_holes
 from bt_grasp.tree.errors import ErrorCode
@@ -208,57 +209,37 @@ class Realign(MotionLeaf):
         raise PlanningError(f"no view over the target at {', '.join(f'{s:.0%}' for s in self.VIEW_SCALES)} of the observation distance is in reach")
 
 
-class FilterCollisions(CellLeaf):
+class FilterCollisions(CloudCollisions):
     """Drop the grasps whose open gripper, at the grasp or on its way in from the pre-grasp, would touch the scene seen
     in the frame (neighbours, bins, the object itself).
 
     The cloud is the frame's depth around the grasps (the region their
-    gripper can reach, every ``stride``-th pixel), back-projected into the
-    base frame, less the gripper's own fingers and the table itself: a planar grasp's height is clamped
-    so that the fingertips clear the table (see
+    gripper can reach, every ``stride``-th pixel), in the base frame, less the
+    gripper's own fingers and the table itself: a planar grasp's height is
+    clamped so that the fingertips clear the table (see
     :data:`~bt_grasp.grasping.planar.MIN_TCP_HEIGHT`), and the sensor's
     noise on the table would otherwise reject every low grasp.
     """
 
     params = (
-        Param("opening_margin", float, 0.04, "opening beyond the grasp's width, metres", minimum=0.0),
+        *approach_check_params(0.04),
         Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
         Param("reach_px", int, 200, "pixels around the grasps' centres that the gripper can touch", minimum=10),
         Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
         Param("table_tolerance", float, 0.01, "points this close above the table are the table, metres", minimum=0.0),
-        Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
-        Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))
-    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
-    stage = "collision"
 
-    def update(self) -> Status:
-        from bt_grasp.collision import clear_along_approach, without_own_gripper
-        from bt_grasp.perception import depth_to_points
-
-        frame, grasps = self.read("frame"), self.read("grasps")
-        K, T = frame.intrinsics.matrix, frame.T_base_cam
-        T_cam_base = np.linalg.inv(T)
-        centres = grasps.poses[:, :3, 3] @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
-        u, v = K[0, 0] * centres[:, 0] / centres[:, 2] + K[0, 2], K[1, 1] * centres[:, 1] / centres[:, 2] + K[1, 2]
-        r = self.param["reach_px"]
-        h, w = frame.depth.shape
-        top, bottom = max(int(v.min()) - r, 0), min(int(v.max()) + r, h)
-        left, right = max(int(u.min()) - r, 0), min(int(u.max()) + r, w)
-        s = self.param["stride"]
-        region = frame.depth[top:bottom:s, left:right:s]
-        Kr = np.array([[K[0, 0] / s, 0, (K[0, 2] - left) / s], [0, K[1, 1] / s, (K[1, 2] - top) / s], [0, 0, 1]])
-        cloud = depth_to_points(region, Kr) @ T[:3, :3].T + T[:3, 3]
-        cloud = without_own_gripper(cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]], T)
-        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, self.param["opening_margin"], self.param["pregrasp_distance"],
-                                     self.param["path_checks"])
-        kept = grasps.keep(clear, "collision", "the open gripper touches the scene")
-        if len(kept) == 0:
-            return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps touch the scene ({len(cloud)} points checked)")
-        self.write("kept", kept)
-        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
-        return Status.SUCCESS
+    def cloud(self, grasps: Any) -> np.ndarray:
+        from bt_grasp.collision import without_own_gripper
+        from bt_grasp.perception import frame_cloud
+        frame = self.read("frame")
+        uv = project_points(grasps.poses[:, :3, 3], frame.intrinsics.matrix, frame.T_base_cam)
+        r, (h, w) = self.param["reach_px"], frame.depth.shape
+        region = np.zeros((h, w), dtype=bool)
+        region[max(int(np.nanmin(uv[:, 1])) - r, 0):int(np.nanmax(uv[:, 1])) + r, max(int(np.nanmin(uv[:, 0])) - r, 0):int(np.nanmax(uv[:, 0])) + r] = True
+        cloud = frame_cloud(frame, region, self.param["stride"])
+        return without_own_gripper(cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]], frame.T_base_cam)
 
 
 class SaveDecision(CellLeaf):
@@ -289,20 +270,15 @@ class SaveDecision(CellLeaf):
             rows, cols = np.nonzero(mask)
             w = crop_window(mask.shape, rows.mean(), cols.mean())
             draw.rectangle((w.left, w.top, w.left + w.size, w.top + w.size), outline=(0, 160, 255), width=1)
-        K, T_cam_base = frame.intrinsics.matrix, np.linalg.inv(frame.T_base_cam)
-
-        def pixel(p: np.ndarray) -> tuple[float, float]:
-            c = T_cam_base[:3, :3] @ p + T_cam_base[:3, 3]
-            return (K[0, 0] * c[0] / c[2] + K[0, 2], K[1, 1] * c[1] / c[2] + K[1, 2])
-
         grasps = self.read("grasps", None)
         chosen = self.read("grasp", None)
         items = [] if grasps is None else [(T, w, (255, 80, 80)) for T, w in zip(grasps.poses, grasps.widths)]
         if chosen is not None:
             items.append((chosen.T_base_grasp, chosen.width, (0, 255, 0)))
         for T, width, colour in items:
-            a, b = T[:3, 3] - T[:3, 0] * width / 2, T[:3, 3] + T[:3, 0] * width / 2
-            draw.line([pixel(a), pixel(b)], fill=colour, width=3 if colour == (0, 255, 0) else 1)
+            ends = project_points(np.stack([T[:3, 3] - T[:3, 0] * width / 2, T[:3, 3] + T[:3, 0] * width / 2]), frame.intrinsics.matrix,
+                                  frame.T_base_cam)
+            draw.line([tuple(e) for e in ends], fill=colour, width=3 if colour == (0, 255, 0) else 1)
         folder = Path(self.param["out"])
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"decision_{frame.index:05d}.png"

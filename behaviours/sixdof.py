@@ -185,34 +185,6 @@ class FilterGrasps(CellLeaf):
         return Status.SUCCESS
 
 
-class CloudCollisions(CellLeaf):
-    """Drop the grasps whose open gripper, at the grasp or anywhere on its straight approach from the pre-grasp,
-    contains a point of the workspace cloud (the batched check of :mod:`bt_grasp.collision`)."""
-
-    params = (
-        Param("opening_margin", float, 0.02, "opening beyond the grasp's width, metres", minimum=0.0),
-        Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
-        Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
-    )
-    reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "workspace_cloud", "(K, 3) workspace points, base frame"))
-    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
-    stage = "collision"
-
-    def update(self) -> Status:
-        from bt_grasp.collision import clear_along_approach
-
-        grasps, cloud = self.read("grasps"), self.read("cloud")
-        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, self.param["opening_margin"], self.param["pregrasp_distance"],
-                                     self.param["path_checks"])
-        kept = grasps.keep(clear, "collision", "the open gripper meets the workspace cloud")
-        if len(kept) == 0:
-            return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the workspace cloud ({len(cloud)} points)")
-        self.write("kept", kept)
-        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
-        return Status.SUCCESS
-
-
-
 class SaveGraspPicture(CellLeaf):
     """Write a picture of the decision: the object's and the workspace's clouds, and the grasps coloured by their fate
     (kept, rejected by the filter, by the collision check, passed over by IK), in the camera's view and from above."""
@@ -238,4 +210,4 @@ class SaveGraspPicture(CellLeaf):
         return Status.SUCCESS
 
 
-SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, EvaluateGrasps, FilterGrasps, CloudCollisions, SaveGraspPicture)
+SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, SampleGrasps, EvaluateGrasps, FilterGrasps, SaveGraspPicture)

@@ -175,3 +175,13 @@ def slerp_rotation(R0: np.ndarray, R1: np.ndarray, s: np.ndarray) -> np.ndarray:
         M = (R_rel + np.eye(3)) / 2.0
         axis = M[:, int(np.argmax(np.diag(M)))]
     return np.stack([R0 @ axis_angle(axis, angle * si) for si in s])
+
+
+def project_points(points_base: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
+    """(M, 2) pixel coordinates (u, v) of base-frame points in a camera with matrix ``K`` at ``T_base_cam`` (NaN behind it)."""
+    T_cam_base = invert(np.asarray(T_base_cam, dtype=np.float64))
+    c = np.asarray(points_base, dtype=np.float64).reshape(-1, 3) @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.column_stack([K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2], K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]])
+    uv[c[:, 2] <= 0] = np.nan
+    return uv

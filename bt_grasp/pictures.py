@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.geometry import project_points
 from bt_grasp.grasping.grasp_set import GraspSet
 from bt_grasp.specs import ROBOTIQ_2F140
 
@@ -19,16 +20,6 @@ from bt_grasp.specs import ROBOTIQ_2F140
 COLOURS = {"kept": (60, 200, 60), "chosen": (0, 255, 0), "filter": (255, 160, 0), "collision": (230, 40, 40), "ik": (220, 0, 220)}
 #: Most grasps drawn of each kind (the best ranked ones).
 MOST_DRAWN = 40
-
-
-def project(points_base: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
-    """(M, 2) pixel coordinates (u, v) of base-frame points in a camera (NaN behind it)."""
-    T_cam_base = np.linalg.inv(T_base_cam)
-    c = np.asarray(points_base, dtype=np.float64).reshape(-1, 3) @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv = np.column_stack([K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2], K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]])
-    uv[c[:, 2] <= 0] = np.nan
-    return uv
 
 
 def gripper_outline(T_base_grasp: np.ndarray, width: float) -> np.ndarray:
@@ -80,7 +71,7 @@ def grasp_picture(path: str | Path, frame: Any, object_cloud: np.ndarray, worksp
 
     image = Image.new("RGB", (w + h, h), (255, 255, 255))
     draw = ImageDraw.Draw(image)
-    for view in (lambda p: project(p, K, T), top):
+    for view in (lambda p: project_points(p, K, T), top):
         heights = workspace_cloud[:, 2]
         shade = (180 - 120 * (heights - heights.min()) / max(np.ptp(heights), 1e-6)).astype(int)  # higher is darker
         for (u, v), g in zip(view(workspace_cloud), shade):

@@ -116,11 +116,12 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
     m = points.shape[0]
     for s in prange(n_samples):
         c = centres[s]
+        inside = np.empty(m, dtype=np.int64)  # the closing region's points, and their x in the hand's frame
+        xs = np.empty(m)
         for h in range(n_hands):
             R = rotations[s, h]
             for d in range(depths.shape[0]):
                 count = 0
-                x_lo, x_hi = 1e9, -1e9
                 beyond = False
                 for k in range(m):
                     vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
@@ -132,23 +133,19 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
                     if abs(lx) > half_max:
                         beyond = True
                         break
+                    inside[count] = k
+                    xs[count] = lx
                     count += 1
-                    x_lo = min(x_lo, lx)
-                    x_hi = max(x_hi, lx)
                 if beyond or count < min_points:
                     continue
+                x_lo, x_hi = xs[:count].min(), xs[:count].max()
                 best_lo, best_hi = 0.0, 0.0
-                for k in range(m):
-                    vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
-                    ly = vx * R[0, 1] + vy * R[1, 1] + vz * R[2, 1]
-                    lz = vx * R[0, 2] + vy * R[1, 2] + vz * R[2, 2] - depths[d]
-                    if abs(ly) > half_w or abs(lz) > half_l:
-                        continue
-                    lx = vx * R[0, 0] + vy * R[1, 0] + vz * R[2, 0]
+                for j in range(count):
+                    k = inside[j]
                     nx = normals[k, 0] * R[0, 0] + normals[k, 1] * R[1, 0] + normals[k, 2] * R[2, 0]
-                    if lx <= x_lo + band:
+                    if xs[j] <= x_lo + band:
                         best_lo = max(best_lo, -nx)
-                    if lx >= x_hi - band:
+                    if xs[j] >= x_hi - band:
                         best_hi = max(best_hi, nx)
                 # a pad whose side of the object faces away from the camera touches a surface the view cannot show: unknown
                 view_x = (viewpoint[0] - c[0]) * R[0, 0] + (viewpoint[1] - c[1]) * R[1, 0] + (viewpoint[2] - c[2]) * R[2, 0]
