@@ -70,13 +70,16 @@ class PlanarGrasps(CellLeaf):
             rows, cols = np.nonzero(mask)
             if len(rows) == 0:
                 return self.fail(ErrorCode.DETECTION_MISS, "the target's mask is empty")
-            empty = plane_depth(depth.shape, K, frame.T_base_cam, self.param["table_z"])
-            depth = selective_depth(depth, empty, mask)
             window = crop_window(depth.shape, rows.mean(), cols.mean())
+            K_window = K.copy()
+            K_window[:2, 2] -= (window.left, window.top)
+            empty = plane_depth((window.size, window.size), K_window, frame.T_base_cam, self.param["table_z"])  # I_0 of the window only
+            crop = selective_depth(window.crop(depth), empty, window.crop(mask))
         else:
             window = crop_window(depth.shape, depth.shape[0] / 2, depth.shape[1] / 2)
+            crop = window.crop(depth)
         try:
-            crop = inpaint_depth(window.crop(depth))
+            crop = inpaint_depth(crop)
         except ValueError as exc:
             return self.fail(ErrorCode.CAMERA_FAULT, f"no usable depth in the GG-CNN window: {exc}")
         x = self._torch.from_numpy(network_input(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
@@ -235,10 +238,9 @@ class FilterCollisions(CloudCollisions):
         from bt_grasp.perception import frame_cloud
         frame = self.read("frame")
         uv = project_points(grasps.poses[:, :3, 3], frame.intrinsics.matrix, frame.T_base_cam)
-        r, (h, w) = self.param["reach_px"], frame.depth.shape
-        region = np.zeros((h, w), dtype=bool)
-        region[max(int(np.nanmin(uv[:, 1])) - r, 0):int(np.nanmax(uv[:, 1])) + r, max(int(np.nanmin(uv[:, 0])) - r, 0):int(np.nanmax(uv[:, 0])) + r] = True
-        cloud = frame_cloud(frame, region, self.param["stride"])
+        r = self.param["reach_px"]
+        window = (np.nanmin(uv[:, 1]) - r, np.nanmax(uv[:, 1]) + r, np.nanmin(uv[:, 0]) - r, np.nanmax(uv[:, 0]) + r)
+        cloud = frame_cloud(frame, stride=self.param["stride"], window=window)
         return without_own_gripper(cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]], frame.T_base_cam)
 
 

@@ -80,6 +80,10 @@ def test_plane_depth_is_the_empty_table():
     z = depth[v, u]
     p = T_base_cam @ np.array([(u - K[0, 2]) * z / 600, (v - K[1, 2]) * z / 600, z, 1.0])
     assert p[2] == pytest.approx(0.0, abs=1e-6)  # float32 depth
+    w = crop_window((480, 640), 200, 400)
+    K_window = K.copy()
+    K_window[:2, 2] -= (w.left, w.top)
+    assert np.allclose(plane_depth((w.size, w.size), K_window, T_base_cam, 0.0), w.crop(depth))  # a window's I_0 alone, as PlanarGrasps takes it
 
 
 def test_selective_depth_keeps_only_the_masked_object():

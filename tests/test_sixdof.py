@@ -173,3 +173,19 @@ def test_the_evaluator_learns_a_rule_its_trials_follow(tmp_path):
     assert np.allclose(refined[0, :3, :3] @ refined[0, :3, :3].T, np.eye(3), atol=1e-9)
     with pytest.raises(FileNotFoundError, match="bt-grasp train evaluator"):
         GraspEvaluatorModel(tmp_path / "nowhere.pt")
+
+
+def test_a_window_of_the_frame_back_projects_to_the_same_points():
+    from types import SimpleNamespace
+
+    from bt_grasp.perception import frame_cloud
+
+    rng = np.random.default_rng(0)
+    K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
+    frame = SimpleNamespace(depth=rng.uniform(0.4, 0.6, (480, 640)).astype(np.float32), intrinsics=SimpleNamespace(matrix=K),
+                            T_base_cam=pose(rot_x(np.pi), (0.4, 0.0, 0.6)))
+    mask = np.zeros((480, 640), bool)
+    mask[100:200, 300:420] = True
+    assert np.allclose(frame_cloud(frame, window=(100, 200, 300, 420)), frame_cloud(frame, mask))
+    assert np.allclose(frame_cloud(frame, stride=2, window=(100, 200, 300, 420)), frame_cloud(frame, mask & (np.arange(480)[:, None] % 2 == 0)
+                                                                                               & (np.arange(640)[None] % 2 == 0), 1))

@@ -50,17 +50,20 @@ class GraspCollisions:
 
 
 @njit(parallel=True, cache=True)
-def _check_kernel(R, t, points, lo, hi, centre, cull_radius, max_clearance, resolution, collides, clearance):  # pragma: no cover - compiled
+def _check_kernel(R, t, points, model, lo, hi, centre, cull_radius, max_clearance, resolution, collides, clearance):  # pragma: no cover - compiled
+    """Grasp i is checked against model ``model[i]``: its boxes ``lo[model[i]]``, ``hi[model[i]]`` (B, 3), its bounding
+    sphere's ``centre[model[i]]`` and ``cull_radius[model[i]]``."""
     n = R.shape[0]
     m = points.shape[0]
-    nb = lo.shape[0]
-    cull2 = cull_radius * cull_radius
+    nb = lo.shape[1]
     res2 = resolution * resolution
     for i in prange(n):
+        g = model[i]
+        cull2 = cull_radius[g] * cull_radius[g]
         # bounding-sphere centre in the base frame
-        cx = R[i, 0, 0] * centre[0] + R[i, 0, 1] * centre[1] + R[i, 0, 2] * centre[2] + t[i, 0]
-        cy = R[i, 1, 0] * centre[0] + R[i, 1, 1] * centre[1] + R[i, 1, 2] * centre[2] + t[i, 1]
-        cz = R[i, 2, 0] * centre[0] + R[i, 2, 1] * centre[1] + R[i, 2, 2] * centre[2] + t[i, 2]
+        cx = R[i, 0, 0] * centre[g, 0] + R[i, 0, 1] * centre[g, 1] + R[i, 0, 2] * centre[g, 2] + t[i, 0]
+        cy = R[i, 1, 0] * centre[g, 0] + R[i, 1, 1] * centre[g, 1] + R[i, 1, 2] * centre[g, 2] + t[i, 1]
+        cz = R[i, 2, 0] * centre[g, 0] + R[i, 2, 1] * centre[g, 1] + R[i, 2, 2] * centre[g, 2] + t[i, 2]
         best2 = max_clearance * max_clearance
         hit = False
         for j in range(m):
@@ -76,9 +79,9 @@ def _check_kernel(R, t, points, lo, hi, centre, cull_radius, max_clearance, reso
             gy = R[i, 0, 1] * px + R[i, 1, 1] * py + R[i, 2, 1] * pz
             gz = R[i, 0, 2] * px + R[i, 1, 2] * py + R[i, 2, 2] * pz
             for b in range(nb):
-                ex = max(lo[b, 0] - gx, gx - hi[b, 0], 0.0)
-                ey = max(lo[b, 1] - gy, gy - hi[b, 1], 0.0)
-                ez = max(lo[b, 2] - gz, gz - hi[b, 2], 0.0)
+                ex = max(lo[g, b, 0] - gx, gx - hi[g, b, 0], 0.0)
+                ey = max(lo[g, b, 1] - gy, gy - hi[g, b, 1], 0.0)
+                ez = max(lo[g, b, 2] - gz, gz - hi[g, b, 2], 0.0)
                 d2 = ex * ex + ey * ey + ez * ez
                 if d2 <= res2:
                     hit = True
@@ -120,19 +123,24 @@ def check_grasps(
         if inflate < 0 or max_clearance < 0:
             raise ValueError(f"inflate ({inflate}) and max_clearance ({max_clearance}) must not be negative")
     T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+    return _check_models(T, points_base, [model.inflated(inflate) if inflate > 0 else model], np.zeros(len(T), dtype=np.int64), max_clearance)
+
+
+def _check_models(T: np.ndarray, points_base: np.ndarray, models: list[GripperModel], index: np.ndarray, max_clearance: float) -> GraspCollisions:
+    """Grasp i against ``models[index[i]]`` (models of as many boxes each), in one call of the kernel."""
     n = T.shape[0]
     collides = np.zeros(n, dtype=np.bool_)
     clearance = np.full(n, float(max_clearance))
     if n == 0 or len(points_base) == 0:
         return GraspCollisions(collides, clearance)
-    if inflate > 0:
-        model = model.inflated(inflate)
-    lo, hi = model.lo, model.hi
-    centre, radius = model.bounding_sphere()
+    spheres = [m.bounding_sphere() for m in models]
+    lo, hi = np.stack([m.lo for m in models]), np.stack([m.hi for m in models])
+    centre = np.stack([c for c, _ in spheres])
+    cull = np.array([r for _, r in spheres]) + max_clearance + RESOLUTION
     R = np.ascontiguousarray(T[:, :3, :3])
     t = np.ascontiguousarray(T[:, :3, 3])
     pts = np.ascontiguousarray(points_base, dtype=np.float64)
-    _check_kernel(R, t, pts, lo, hi, centre, radius + max_clearance + RESOLUTION, float(max_clearance), RESOLUTION, collides, clearance)
+    _check_kernel(R, t, pts, np.ascontiguousarray(index, dtype=np.int64), lo, hi, centre, cull, float(max_clearance), RESOLUTION, collides, clearance)
     return GraspCollisions(collides, clearance)
 
 
@@ -160,21 +168,18 @@ def clear_at_opening(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: 
     """(N,) whether each grasp, with its fingers opened to its width plus ``margin``, touches no point of the cloud.
 
     The opening is the one the gripper approaches with, so the pads clear the
-    object itself; grasps are checked in groups of openings a centimetre
-    apart, each with a model whose fingers cover the real ones at every
-    opening of its group (:func:`~bt_grasp.collision.gripper.covering_model`).
+    object itself; the openings are binned a centimetre wide, each bin with a
+    model whose fingers cover the real ones at every opening of it
+    (:func:`~bt_grasp.collision.gripper.covering_model`); one call of the
+    kernel checks them all.
     """
     from bt_grasp.collision.gripper import covering_model, model_opening
     from bt_grasp.specs import D435
 
     T_base_grasp = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
-    openings = np.minimum(model_opening(np.asarray(widths) + margin), stroke)
-    clear = np.ones(len(T_base_grasp), dtype=bool)
-    for opening in np.unique(openings):
-        group = openings == opening
-        model = covering_model(float(opening), camera=D435 if camera else None)
-        clear[group] = ~check_grasps(T_base_grasp[group], points_base, model, validate=False).collides
-    return clear
+    openings, index = np.unique(np.minimum(model_opening(np.asarray(widths) + margin), stroke), return_inverse=True)
+    models = [covering_model(float(opening), camera=D435 if camera else None) for opening in openings]
+    return ~_check_models(T_base_grasp, points_base, models, index.reshape(-1), 0.0).collides
 
 
 def clear_along_approach(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: np.ndarray, margin: float = 0.04,

@@ -116,11 +116,19 @@ def estimate_normals(points: np.ndarray, viewpoint: np.ndarray, neighbours: int 
     return normals
 
 
-def frame_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1) -> np.ndarray:
+def frame_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """(M, 3) points of an RGB-D frame's depth in the base frame, metres: its ``mask``-ed pixels (all valid ones by
-    default), every ``stride``-th pixel of every ``stride``-th row.  ``frame`` has ``depth``, ``intrinsics.matrix``
-    and ``T_base_cam`` (an :class:`hal.interfaces.RGBDFrame`)."""
+    default), every ``stride``-th pixel of every ``stride``-th row, only those of the pixel ``window`` (top, bottom,
+    left, right; bottom and right exclusive) when one is given.  ``frame`` has ``depth``, ``intrinsics.matrix`` and
+    ``T_base_cam`` (an :class:`hal.interfaces.RGBDFrame`)."""
     K, depth = np.asarray(frame.intrinsics.matrix, dtype=np.float64), frame.depth
+    if window is not None:
+        top, bottom, left, right = (max(int(v), 0) for v in window)
+        depth = depth[top:bottom, left:right]
+        mask = None if mask is None else mask[top:bottom, left:right]
+        K = K.copy()
+        K[0, 2] -= left
+        K[1, 2] -= top
     if stride > 1:
         depth = depth[::stride, ::stride]
         mask = None if mask is None else mask[::stride, ::stride]
