@@ -89,10 +89,9 @@ def test_ctrl_c_terminates_the_tree_and_exits_cleanly(write_tree, tmp_path):
         [sys.executable, "-m", "bt_grasp.cli", "run", str(path), "--realtime", "--quiet", "--log", str(log)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    deadline = time.monotonic() + 30
-    while not (log.exists() and log.stat().st_size > 0) and time.monotonic() < deadline:
+    deadline = time.monotonic() + 60
+    while not (log.exists() and '"event": "tick"' in log.read_text()) and time.monotonic() < deadline:  # the run is ticking
         time.sleep(0.05)
-    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
