@@ -513,8 +513,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import signal
+
     from bt_grasp.tree import TreeError
 
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started as a background job of a shell: Ctrl-C must still stop the arm
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
