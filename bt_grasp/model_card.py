@@ -12,7 +12,7 @@ from typing import Any
 
 def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Sequence[str | Path], metrics: dict[str, Any],
                      notes: str = "") -> Path:
-    """Write ``<weights>.card.md`` from the data sets' ``meta.json``, the command line, and the metrics; its path."""
+    """Write ``<weights>.md`` (``detector.pt`` -> ``detector.md``) from the data sets' ``meta.json``, the command line, and the metrics; its path."""
     weights = Path(weights)
     folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
     data = []
@@ -41,6 +41,6 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Seq
         lines += [f"| `{d}` | {v['map50']} | {v['map50_95']} |" for d, v in metrics["by_data_set"].items()]
     if notes:
         lines += ["", "## Notes", "", notes]
-    card = weights.with_suffix(".card.md")
+    card = weights.with_suffix(".md")
     card.write_text("\n".join(lines) + "\n")
     return card

@@ -93,7 +93,7 @@ def test_ctrl_c_terminates_the_tree_and_exits_cleanly(write_tree, tmp_path):
     while not (log.exists() and '"event": "tick"' in log.read_text()) and time.monotonic() < deadline:  # the run is ticking
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)  # a loaded machine (the whole suite on 2 cores) starts and stops it slowly
+    out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert "result: INVALID [interrupted]" in out
     last = json.loads(log.read_text().splitlines()[-1])
