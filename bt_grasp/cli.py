@@ -221,6 +221,23 @@ def _object_set(spec: str, seed: int = 0) -> Any:
         raise BadInput(f"--objects {spec}: {exc}") from None
 
 
+def _executor(args: argparse.Namespace, warm: bool = False) -> Any:
+    """The executor the command's ``--workers``, ``--ray``, ``--time-limit`` and ``--retries`` ask for (``warm``: workers import the
+    networks first, as bench attempts want)."""
+    from bt_grasp.bench.attempt import warm_up, worker_threads
+    from bt_grasp.executor import make_executor
+
+    if args.workers is not None and args.workers < 1 or args.retries < 0 or args.time_limit <= 0:
+        raise BadInput("--workers must be at least 1, --retries at least 0 and --time-limit positive")
+    try:
+        executor = make_executor(args.workers, args.ray, time_limit=args.time_limit, retries=args.retries)
+    except Exception as exc:  # noqa: BLE001  (Ray missing, or no cluster at the address: the user's to fix)
+        raise BadInput(f"--ray {args.ray}: {exc}") from None
+    if warm:
+        executor.initializer, executor.initargs = warm_up, (worker_threads(executor.workers),)
+    return executor
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from bt_grasp.bench import BenchSettings, run_bench, to_markdown
     from bt_grasp.tree import TreeError, load_tree
@@ -229,8 +246,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     trees = list(args.compare or []) + ([args.tree] if args.tree and not args.compare else [])
     if not trees:
         raise BadInput("bench needs --tree TREE or --compare TREE_A TREE_B ...")
-    if args.trials_per_object < 1 or args.workers < 1:
-        raise BadInput("--trials-per-object and --workers must be at least 1")
+    if args.trials_per_object < 1:
+        raise BadInput("--trials-per-object must be at least 1")
     params = _assignments(args.param, "--param")
     for tree in trees:
         try:
@@ -250,20 +267,23 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise BadInput(f"--classes: unknown class(es) {', '.join(unknown)} (known: {', '.join(objects)})")
     settings = BenchSettings(tuple(trees), args.scene, args.objects, classes, args.trials_per_object, args.seed, args.max_time,
                              tuple(sorted(params.items())))
+    executor = _executor(args, warm=True)
     try:
-        report = run_bench(settings, args.out, workers=args.workers)
+        report = run_bench(settings, args.out, executor=executor)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    finally:
+        executor.close()
     print(to_markdown(report))
     print(f"report: {Path(args.out) / 'report.md'} (and report.json, results.jsonl, plots)")
-    return EXIT_OK
+    return EXIT_FAILED if report["lost_attempts"] else EXIT_OK
 
 
 def cmd_dataset_grasps(args: argparse.Namespace) -> int:
     from bt_grasp.datasets.grasps import generate
 
     _object_set(args.objects, args.seed)  # a bad set is bad input before any work
-    meta = generate(args.out, args.objects, args.images, args.seed, stream=sys.stderr)
+    meta = _generate(args, generate, args.out, args.objects, args.images, args.seed)
     if args.check:
         from bt_grasp.datasets.grasps import check_labels
 
@@ -277,7 +297,7 @@ def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
     from bt_grasp.datasets.grasp_trials import generate
 
     _object_set(args.objects, args.seed)
-    print(json.dumps(generate(args.out, args.objects, args.trials, args.seed, args.scene, args.random_share, stream=sys.stderr)))
+    print(json.dumps(_generate(args, generate, args.out, args.objects, args.trials, args.seed, args.scene, args.random_share)))
     return EXIT_OK
 
 
@@ -285,9 +305,19 @@ def cmd_dataset_detection(args: argparse.Namespace) -> int:
     from bt_grasp.datasets.detection import generate
 
     _object_set(args.objects, args.seed)
-    summary = generate(args.out, args.objects, args.images, args.seed, args.clutter, args.scene, stream=sys.stderr)
-    print(json.dumps(summary))
+    print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene)))
     return EXIT_OK
+
+
+def _generate(args: argparse.Namespace, generate: Callable[..., dict[str, Any]], *positional: Any) -> dict[str, Any]:
+    """Run a data set's ``generate`` on the command's executor; a data set made with other settings, or lost samples, are the user's to see."""
+    executor = _executor(args)
+    try:
+        return generate(*positional, stream=sys.stderr, executor=executor)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    finally:
+        executor.close()
 
 
 def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str, **options: Any) -> int:
@@ -376,6 +406,19 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------ parser
+def _executor_arguments(p: argparse.ArgumentParser, task: str) -> None:
+    """The options of where a command's tasks run (see :mod:`bt_grasp.executor`)."""
+    from bt_grasp.executor import RETRIES, TIME_LIMIT
+
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default 1); with --ray, tasks at once (default: the cluster's CPUs)")
+    p.add_argument("--ray", default=None, metavar="auto|ADDRESS",
+                   help="run on a Ray cluster: 'auto' joins the one started on this machine (or starts one), or a cluster's address "
+                        "(needs bt-grasp[ray])")
+    p.add_argument("--time-limit", type=float, default=TIME_LIMIT, help=f"wall-clock seconds one {task} may run before it is tried again")
+    p.add_argument("--retries", type=int, default=RETRIES, help=f"tries again of a {task} whose worker died or that timed out")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from bt_grasp.detection.detector import DEFAULT_WIDTH
 
@@ -441,7 +484,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--classes", default=None, help="comma-separated classes to pick (default: every class of the set)")
     p.add_argument("--trials-per-object", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    _executor_arguments(p, "attempt")
     p.add_argument("--max-time", type=float, default=120.0, help="simulated seconds per attempt before it is stopped")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the trees declare (each tree)")
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
@@ -466,7 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--images", type=int, default=400)
     q.add_argument("--check", type=int, default=0, metavar="N", help="also try N labelled and rejected grasps in the simulator")
     q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", required=True)
+    q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
+    _executor_arguments(q, "sample")
     q.set_defaults(func=cmd_dataset_grasps)
     q = ds.add_parser("detection", help="RGB-D images with instance masks, boxes and classes (COCO-style)")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
@@ -474,7 +518,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--clutter", type=int, default=2, help="most pybullet_data random objects added as unlabelled clutter")
     q.add_argument("--scene", default="tabletop", help="the packaged scene (tabletop, printer) or a scene file to render")
     q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", required=True)
+    q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
+    _executor_arguments(q, "sample")
     q.set_defaults(func=cmd_dataset_detection)
     q = ds.add_parser("grasp-trials", help="simulated 6-DoF grasp trials (lift and shake), for the grasp evaluator")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
@@ -482,7 +527,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--scene", default="printer", help="the packaged scene (printer, tabletop) or a scene file")
     q.add_argument("--random-share", type=float, default=1 / 3, help="share of the trials on pybullet_data random objects")
     q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", required=True)
+    q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
+    _executor_arguments(q, "sample")
     q.set_defaults(func=cmd_dataset_grasp_trials)
 
     p = sub.add_parser("train", help="train a network on a generated data set, on the CPU")

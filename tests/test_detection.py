@@ -58,6 +58,16 @@ def test_detection_data_set_is_coco_like(tmp_path):
     ids = {a["instance"] for a in coco["annotations"] if a["image_id"] == 0}
     assert set(np.unique(labels)) - {0} == ids
 
+    journal = tmp_path / "samples.jsonl"  # a run killed before its last image: the rerun renders that one only
+    lines = journal.read_text().splitlines()
+    journal.write_text("\n".join(lines[:2]) + "\n")
+    (tmp_path / "labels" / "00002.png").unlink()
+    assert generate(tmp_path, images=3, seed=1)["annotations"] == summary["annotations"]
+    assert json.loads((tmp_path / "annotations.json").read_text()) == coco
+    assert len(journal.read_text().splitlines()) == 3
+    with pytest.raises(ValueError, match="other settings"):
+        generate(tmp_path, images=4, seed=1)
+
 
 def test_grasp_data_set_has_labelled_maps(tmp_path):
     from bt_grasp.datasets.grasps import generate

@@ -189,3 +189,19 @@ def test_a_window_of_the_frame_back_projects_to_the_same_points():
     assert np.allclose(frame_cloud(frame, window=(100, 200, 300, 420)), frame_cloud(frame, mask))
     assert np.allclose(frame_cloud(frame, stride=2, window=(100, 200, 300, 420)), frame_cloud(frame, mask & (np.arange(480)[:, None] % 2 == 0)
                                                                                                & (np.arange(640)[None] % 2 == 0), 1))
+
+
+def test_grasp_trials_are_written_and_a_rerun_makes_only_the_missing_ones(tmp_path):
+    from bt_grasp.datasets.grasp_trials import generate
+
+    summary = generate(tmp_path, trials=4, seed=0)
+    with np.load(tmp_path / "trials.npz") as data:
+        first = {k: data[k] for k in data.files}
+    assert summary["kept"] + summary["skipped"] == 4 and summary["kept"] >= 2 and first["points"].shape == (summary["kept"], 256, 3)
+    assert first["labels"].sum() == summary["successes"] and first["poses"].shape == (summary["kept"], 4, 4)
+    journal = tmp_path / "samples.jsonl"
+    journal.write_text("\n".join(journal.read_text().splitlines()[1:]) + "\n")  # trial 0 lost
+    again = generate(tmp_path, trials=4, seed=0)
+    assert {k: v for k, v in again.items() if k != "seconds"} == {k: v for k, v in summary.items() if k != "seconds"}
+    with np.load(tmp_path / "trials.npz") as data:
+        assert all(np.array_equal(data[k], first[k]) for k in first)

@@ -94,6 +94,9 @@ def to_markdown(report: dict[str, Any]) -> str:
     """The report as markdown tables."""
     s = report["settings"]
     lines = [f"# bt-grasp bench: {s['scene']}, objects {s['objects']}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
+    if report.get("lost_attempts"):
+        lines += [f"**{report['lost_attempts']} attempt(s) lost** (their worker died or they timed out on every try; listed in "
+                  "failures.jsonl, and a rerun with the same --out tries them again): the tables count the others only.", ""]
     for tree, r in report["trees"].items():
         lo, hi = r["success_ci95"]
         t = r["attempt_time_s"]

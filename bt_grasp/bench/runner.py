@@ -1,8 +1,10 @@
-"""``bt-grasp bench``: many seeded attempts in parallel worker processes, resumable, with a report.
+"""``bt-grasp bench``: many seeded attempts in parallel (local processes or a Ray cluster), resumable, with a report.
 
-Attempts are independent: each worker process runs
+Attempts are independent: each worker runs
 :func:`~bt_grasp.bench.attempt.run_attempt` on a spec and builds its own
-cell with its own pybullet client, so nothing is shared between attempts.
+cell with its own pybullet client, so nothing is shared between attempts;
+an :class:`~bt_grasp.executor.Executor` runs them (Ray workers get the
+trees, weights, scene and meshes in a :class:`~bt_grasp.executor.Bundle`).
 Results are appended to ``OUT/results.jsonl`` as they finish; a rerun with
 the same ``--out`` skips the attempts already there, so an interrupted bench
 loses nothing.  ``OUT/bench.json`` records the settings, and a rerun with
@@ -12,17 +14,16 @@ other settings is refused.
 from __future__ import annotations
 
 import json
-import multiprocessing
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
 from bt_grasp.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
 from bt_grasp.bench.report import build_report, to_markdown, write_plots
+from bt_grasp.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
 
 
 @dataclass(frozen=True)
@@ -53,17 +54,32 @@ def _key(tree: str, obj: str, index: int) -> tuple[str, str, int]:
     return (Path(tree).stem, obj, int(index))
 
 
+def _record_key(record: dict[str, Any]) -> tuple[str, str, int]:
+    return _key(record["tree"], record["object"], record["index"])
+
+
+def _spec_key(spec: AttemptSpec) -> tuple[str, str, int]:
+    return _key(spec.tree, spec.target, spec.index)
+
+
 def read_results(path: Path) -> list[dict[str, Any]]:
     """The records of ``results.jsonl`` (a torn last line from a killed run is ignored)."""
-    if not path.is_file():
-        return []
-    records = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            records.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return records
+    return read_jsonl(Path(path))
+
+
+def bench_files(settings: BenchSettings) -> list[Path]:
+    """The files a bench's attempts read: tree files (subtrees included) and the files their nodes name (weights),
+    the scene file and its meshes, the object directory."""
+    from behaviours import default_registry
+    from bt_grasp.datasets import input_files
+    from bt_grasp.tree import load_tree
+
+    files = input_files(settings.scene, settings.objects)
+    for tree in settings.trees:
+        loaded = load_tree(tree, default_registry(), params=dict(settings.params))
+        files += [Path(f) for f in loaded.files]
+        files += [Path(v) for n in loaded.nodes for v in n.attrs.values() if isinstance(v, str) and Path(v).is_file()]
+    return files
 
 
 class Progress:
@@ -91,16 +107,18 @@ class Progress:
 
 
 def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream: TextIO = sys.stderr,
-              limit: int | None = None, attempt: Callable[[AttemptSpec], Any] = run_attempt) -> dict[str, Any]:
+              limit: int | None = None, attempt: Callable[[AttemptSpec], Any] = run_attempt, executor: Executor | None = None) -> dict[str, Any]:
     """Run (or finish) a bench into ``out`` and write its report; return the report.
 
     Args:
         settings: what to run.
-        out: the output folder (``results.jsonl``, ``bench.json``, ``report.md``, ``report.json``, plots).
-        workers: worker processes.
+        out: the output folder (``results.jsonl``, ``bench.json``, ``report.md``, ``report.json``, plots; ``failures.jsonl``
+            when attempts were lost).
+        workers: local worker processes (when no ``executor`` is given).
         stream: where the progress line goes.
         limit: stop after this many new attempts (the rest stay to do: for tests of resuming).
         attempt: the function that runs one attempt (a test double in unit tests).
+        executor: where attempts run (default: a :class:`~bt_grasp.executor.LocalExecutor` of ``workers`` processes).
 
     Raises:
         ValueError: ``out`` holds a bench with other settings.
@@ -114,51 +132,34 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
             raise ValueError(f"'{out}' holds a bench with other settings ({meta}); use another --out")
     else:
         meta.write_text(json.dumps(settings.to_dict(), indent=2))
-    results_path = out / "results.jsonl"
-    records = read_results(results_path)
-    done = {_key(r["tree"], r["object"], r["index"]) for r in records}
-    todo = [s for s in settings.specs() if _key(s.tree, s.target, s.index) not in done]
+    journal = Journal(out / "results.jsonl", _record_key)
+    todo = [s for s in settings.specs() if _spec_key(s) not in journal.done]
     if limit is not None:
         todo = todo[:limit]
-    progress = Progress(len(settings.specs()), len(done), sum(r["outcome"] == "success" for r in records), stream)
-    torn = results_path.is_file() and results_path.stat().st_size > 0 and not results_path.read_bytes().endswith(b"\n")
-    with results_path.open("a", encoding="utf-8") as sink:
-        if torn:
-            sink.write("\n")  # end the line a killed run was writing, so the next record starts cleanly
-
-        def record(result: Any) -> None:
-            row = result.to_dict()
-            sink.write(json.dumps(row) + "\n")
-            sink.flush()
-            records.append(row)
-            progress.update(row["outcome"] == "success")
-
-        if workers <= 1:
-            warm_up()
-            for spec in todo:
-                record(attempt(spec))
-        else:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=warm_up, initargs=(worker_threads(workers),)) as pool:
-                pending: set[Future[Any]] = {pool.submit(attempt, spec) for spec in todo}
-                try:
-                    while pending:
-                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                        for future in finished:
-                            record(future.result())
-                except KeyboardInterrupt:
-                    for future in pending:
-                        future.cancel()
-                    raise
-    return write_report(records, settings, out)
+    progress = Progress(len(settings.specs()), len(journal.done), sum(r["outcome"] == "success" for r in journal.records), stream)
+    own = executor is None
+    executor = executor or LocalExecutor(workers, initializer=warm_up, initargs=(worker_threads(workers),))
+    try:
+        bundle = Bundle.of(bench_files(settings)) if executor.remote else None
+        failures = journal.run(todo, _spec_key, attempt, executor, lambda spec, result: result.to_dict(), bundle,
+                               on_record=lambda row: progress.update(row["outcome"] == "success"))
+    finally:
+        if own:
+            executor.close()
+    report_failures(failures, journal, stream)
+    return write_report(journal.records, settings, out, lost=len(failures))
 
 
-def write_report(records: Sequence[dict[str, Any]], settings: BenchSettings, out: Path) -> dict[str, Any]:
-    """Write ``report.json``, ``report.md`` and the plots from the records; return the report."""
+def write_report(records: Sequence[dict[str, Any]], settings: BenchSettings, out: Path, lost: int = 0) -> dict[str, Any]:
+    """Write ``report.json``, ``report.md`` and the plots from the records; return the report.
+
+    ``lost``: attempts that failed to run (their worker died or they timed out, every try): the report says so.
+    """
     wanted = {_key(s.tree, s.target, s.index) for s in settings.specs()}
     records = sorted((r for r in records if _key(r["tree"], r["object"], r["index"]) in wanted),
                      key=lambda r: (r["tree"], r["object"], r["index"]))
     report = build_report(records, settings.to_dict())
+    report["lost_attempts"] = lost
     (out / "report.json").write_text(json.dumps(report, indent=2))
     (out / "report.md").write_text(to_markdown(report))
     write_plots(records, report, out)

@@ -18,7 +18,8 @@ annotation of the image) and ``OUT/annotations.json``: ``images``,
 from __future__ import annotations
 
 import json
-import time
+from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -28,73 +29,104 @@ import numpy as np
 MAX_OBJECTS = 5
 
 
-def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, scene: str = "tabletop",
-             stream: Any = None) -> dict[str, Any]:
-    """Write ``images`` annotated images of ``scene`` under ``out``; the data set's summary."""
-    from PIL import Image
+@dataclass(frozen=True)
+class DetectionJob:
+    """One image of a detection data set: its index and the data set's settings."""
 
+    index: int
+    objects: str
+    seed: int
+    clutter: int
+    scene: str
+
+
+@lru_cache(maxsize=4)
+def _object_sets(objects: str, seed: int, clutter: int) -> tuple[Any, Any]:
     from bt_grasp.bench.attempt import resolve_object_set
+    from hal.sim.objects import random_objects
+
+    return resolve_object_set(objects, seed), (random_objects(20, seed + 1) if clutter else {})
+
+
+def render_image(job: DetectionJob) -> dict[str, Any]:
+    """Render one image (a worker's task): ``rgb``, ``depth`` (float16 metres), ``labels`` (instance ids) and ``annotations``
+    (``bbox``, ``area``, ``category_id``, ``instance``; no ids yet)."""
     from bt_grasp.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
-    from hal.sim.objects import random_objects
     from hal.sim.scene import load_scene
 
-    spec = load_scene(scene)
+    spec = load_scene(job.scene)
     most = MAX_OBJECTS if spec.placement.count > 1 else 1  # a region placed one object at a time (the printer's bed) holds one
+    object_set, distractors = _object_sets(job.objects, job.seed, job.clutter)
+    classes = list(object_set)
+    rng = np.random.default_rng([job.seed, 10, job.index])
+    count = min(int(rng.integers(1, 5)), most)
+    chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
+    n_clutter = int(rng.integers(0, max(min(job.clutter, most - len(chosen)), 0) + 1)) if job.clutter else 0
+    extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
+    cell = make_sim_cell(spec, {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
+                         light=float(rng.uniform(0.35, 1.0)))
+    try:
+        import pybullet as p
+
+        for part in spec.furniture:  # the scene file's furniture (not the bins)
+            body = cell.world.furniture[part.name]
+            p.changeVisualShape(body, -1, rgbaColor=[*rng.uniform(0.25, 0.85, 3), 1.0], physicsClientId=cell.world.client)
+        random_view(cell, rng)
+        frame = cell.camera.render(0)
+        seg = cell.ground_truth.segmentation(0)
+        names = cell.ground_truth.object_names()
+    finally:
+        cell.close()
+    category_of = {c: i + 1 for i, c in enumerate(classes)}
+    labels = np.zeros(seg.shape, np.uint8)
+    annotations = []
+    for index, name in enumerate(names):
+        cls = next((c for c in chosen if name == c or name.startswith(f"{c}_")), None)
+        pixels = seg == index
+        if cls is None or pixels.sum() < 30:
+            continue
+        labels[pixels] = len(annotations) + 1
+        rows, cols = np.nonzero(pixels)
+        x0, y0, x1, y1 = int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1
+        annotations.append({"category_id": category_of[cls], "instance": len(annotations) + 1, "bbox": [x0, y0, x1 - x0, y1 - y0],
+                            "area": int(pixels.sum()), "iscrowd": 0})
+    return {"rgb": frame.rgb, "depth": frame.depth.astype(np.float16), "labels": labels, "annotations": annotations}
+
+
+def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, scene: str = "tabletop",
+             stream: Any = None, executor: Any = None) -> dict[str, Any]:
+    """Write ``images`` annotated images of ``scene`` under ``out`` (resuming what a previous run began); the data set's summary.
+
+    ``executor``: where images are rendered (default: this process).
+    """
+    from PIL import Image
+
+    from bt_grasp.datasets import input_files, run_samples
+
     out = Path(out)
     for sub in ("images", "depth", "labels"):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    object_set = resolve_object_set(objects, seed)
-    classes = list(object_set)
-    distractors = random_objects(20, seed + 1) if clutter else {}
-    categories = [{"id": i + 1, "name": c} for i, c in enumerate(classes)]
-    category_of = {c: i + 1 for i, c in enumerate(classes)}
-    records, annotations = [], []
-    start = time.perf_counter()
-    for i in range(images):
-        rng = np.random.default_rng([seed, 10, i])
-        count = min(int(rng.integers(1, 5)), most)
-        chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
-        n_clutter = int(rng.integers(0, max(min(clutter, most - len(chosen)), 0) + 1)) if clutter else 0
-        extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
-        cell = make_sim_cell(spec, {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
-                             light=float(rng.uniform(0.35, 1.0)))
-        try:
-            import pybullet as p
 
-            for part in spec.furniture:  # the scene file's furniture (not the bins)
-                body = cell.world.furniture[part.name]
-                p.changeVisualShape(body, -1, rgbaColor=[*rng.uniform(0.25, 0.85, 3), 1.0], physicsClientId=cell.world.client)
-            random_view(cell, rng)
-            frame = cell.camera.render(0)
-            seg = cell.ground_truth.segmentation(0)
-            names = cell.ground_truth.object_names()
-        finally:
-            cell.close()
-        labels = np.zeros(seg.shape, np.uint8)
-        stem = f"{i:05d}"
-        n_ann = 0
-        for index, name in enumerate(names):
-            cls = next((c for c in chosen if name == c or name.startswith(f"{c}_")), None)
-            pixels = seg == index
-            if cls is None or pixels.sum() < 30:
-                continue
-            n_ann += 1
-            labels[pixels] = n_ann
-            rows, cols = np.nonzero(pixels)
-            x0, y0, x1, y1 = int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1
-            annotations.append({"id": len(annotations) + 1, "image_id": i, "category_id": category_of[cls], "instance": n_ann,
-                                "bbox": [x0, y0, x1 - x0, y1 - y0], "area": int(pixels.sum()), "iscrowd": 0})
-        Image.fromarray(frame.rgb).save(out / "images" / f"{stem}.png")
-        np.save(out / "depth" / f"{stem}.npy", frame.depth.astype(np.float16))
-        Image.fromarray(labels).save(out / "labels" / f"{stem}.png")
-        records.append({"id": i, "file_name": f"images/{stem}.png", "depth_file": f"depth/{stem}.npy", "label_file": f"labels/{stem}.png",
-                        "width": int(frame.rgb.shape[1]), "height": int(frame.rgb.shape[0])})
-        if stream is not None and (i + 1) % max(images // 10, 1) == 0:
-            stream.write(f"{i + 1}/{images} images, {len(annotations)} objects\n")
-            stream.flush()
+    def record(job: DetectionJob, sample: dict[str, Any]) -> dict[str, Any]:
+        stem = f"{job.index:05d}"
+        Image.fromarray(sample["rgb"]).save(out / "images" / f"{stem}.png")
+        np.save(out / "depth" / f"{stem}.npy", sample["depth"])
+        Image.fromarray(sample["labels"]).save(out / "labels" / f"{stem}.png")
+        return {"index": job.index, "file_name": f"images/{stem}.png", "depth_file": f"depth/{stem}.npy", "label_file": f"labels/{stem}.png",
+                "width": int(sample["rgb"].shape[1]), "height": int(sample["rgb"].shape[0]), "annotations": sample["annotations"]}
+
+    settings = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter}
+    rows, seconds = run_samples(out, settings, render_image, [DetectionJob(i, objects, seed, clutter, scene) for i in range(images)], record,
+                                input_files(scene, objects), executor, stream,
+                                counts=lambda rows: f", {sum(len(r['annotations']) for r in rows)} objects")
+    classes = list(_object_sets(objects, seed, 0)[0])
+    records, annotations = [], []
+    for row in rows:
+        records.append({"id": row["index"], **{k: row[k] for k in ("file_name", "depth_file", "label_file", "width", "height")}})
+        annotations += [{"id": len(annotations) + k + 1, "image_id": row["index"], **a} for k, a in enumerate(row["annotations"])]
+    categories = [{"id": i + 1, "name": c} for i, c in enumerate(classes)]
     (out / "annotations.json").write_text(json.dumps({"images": records, "annotations": annotations, "categories": categories}))
-    summary = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter, "annotations": len(annotations),
-               "seconds": round(time.perf_counter() - start, 1)}
+    summary = {**settings, "annotations": len(annotations), "seconds": round(seconds, 1)}
     (out / "meta.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -20,17 +20,21 @@ more than 10 cm from where it stood.
 grasp frame (:func:`bt_grasp.grasping.evaluator.grasp_frame_points`);
 ``widths`` (N,), ``labels`` (N,) bool, ``scores`` (N,) the sampler's,
 ``objects`` (N,) names, ``poses`` (N, 4, 4) and ``object_poses`` (N, 4, 4)
-base frame; ``OUT/meta.json``.
+base frame; ``OUT/meta.json``; the trials one by one in ``OUT/samples.jsonl``
+and ``OUT/samples/`` (see :mod:`bt_grasp.datasets`).
 """
 
 from __future__ import annotations
 
 import json
-import time
+from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from bt_grasp.grasping.evaluator import POINTS
 
 #: The test: lift off the bed, then back out along the approach, metres; the least distance the object must have moved.
 LIFT, BACK_OUT, MIN_MOVE = 0.04, 0.20, 0.10
@@ -80,10 +84,27 @@ def _trial(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pre: 
     return bool(truth.in_contact_with_fingers(name) and np.linalg.norm(truth.object_pose(name)[:3, 3] - start) > MIN_MOVE)
 
 
-def generate(out: str | Path, objects: str = "default", trials: int = 500, seed: int = 0, scene: str = "printer",
-             random_share: float = 1 / 3, stream: Any = None) -> dict[str, Any]:
-    """Write ``trials`` grasp trials under ``out``; the data set's summary."""
+@dataclass(frozen=True)
+class TrialJob:
+    """One grasp trial: its index and the data set's settings."""
+
+    index: int
+    objects: str
+    seed: int
+    scene: str
+    random_share: float
+
+
+@lru_cache(maxsize=4)
+def _object_sets(objects: str, seed: int, random_share: float) -> tuple[Any, Any]:
     from bt_grasp.bench.attempt import resolve_object_set
+    from hal.sim.objects import random_objects
+
+    return resolve_object_set(objects, seed), (random_objects(30, seed + 7) if random_share > 0 else {})
+
+
+def run_trial(job: TrialJob) -> dict[str, Any]:
+    """One trial (a worker's task): ``skipped`` (why no trial ran) or the tried grasp, its arrays and ``label``."""
     from bt_grasp.collision import ArmCheckers, clear_along_approach, without_own_gripper
     from bt_grasp.datasets.grasps import random_view
     from bt_grasp.geometry import pose
@@ -91,62 +112,72 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
     from bt_grasp.grasping.sixdof import SamplerParams, sample_grasps
     from bt_grasp.perception import frame_cloud, voxel_downsample
     from hal.sim.cell import make_sim_cell
-    from hal.sim.objects import random_objects
+
+    object_set, extra = _object_sets(job.objects, job.seed, job.random_share)
+    rng = np.random.default_rng([job.seed, 30, job.index])
+    pool = extra if extra and rng.random() < job.random_share else object_set
+    cls = list(pool)[int(rng.integers(len(pool)))]
+    cell = make_sim_cell(job.scene, {**object_set, **extra}, classes=[cls], seed=int(rng.integers(2**31)))
+    try:
+        random_view(cell, rng)
+        frame = cell.camera.capture()
+        name = cell.ground_truth.object_names()[0]
+        mask = cell.ground_truth.segmentation(frame.index) == 0
+        cloud, normals = _object_cloud(frame, mask)
+        if len(cloud) < SamplerParams().min_points:
+            return {"skipped": "too few points"}
+        grasps = sample_grasps(cloud, normals, frame.T_base_cam[:3, 3], rng, SamplerParams(samples=120))
+        scene_cloud = voxel_downsample(without_own_gripper(frame_cloud(frame, stride=2), frame.T_base_cam), 0.008)  # as WorkspaceCloud
+        clear = clear_along_approach(grasps.poses, grasps.widths, scene_cloud, 0.04, 0.12)
+        ik = cell.kinematics.ik(np.concatenate([grasps.poses, grasps.poses @ pose(t=(0.0, 0.0, -0.12))]), q_ref=cell.arm.joint_positions())
+        n = len(grasps)
+        usable = np.flatnonzero(clear & ik.reachable[:n] & ik.reachable[n:])
+        order = usable if rng.random() < 0.5 else rng.permutation(usable)  # the best first, or any
+        checkers = ArmCheckers(cell.obstacles, cell.kinematics)
+        k = next((int(j) for j in order[:MOST_TRIED] if checkers.approach_blocked(grasps.poses[j], float(grasps.widths[j]) + 0.04,
+                                                                                 ik.best()[j], 0.12) is None), None)
+        if k is None:
+            return {"skipped": "no usable grasp"}
+        object_pose = cell.ground_truth.object_pose(name)
+        success = try_grasp(cell, name, grasps.poses[k], float(grasps.widths[k]), ik.best()[n + k])
+        if success is None:
+            return {"skipped": "the test could not be planned"}
+        return {"points": grasp_frame_points(cloud, grasps.poses[k:k + 1], rng)[0].astype(np.float16), "pose": grasps.poses[k],
+                "object_pose": object_pose, "width": float(grasps.widths[k]), "label": bool(success), "score": float(grasps.scores[k]),
+                "object": cls}
+    finally:
+        cell.close()
+
+
+def generate(out: str | Path, objects: str = "default", trials: int = 500, seed: int = 0, scene: str = "printer",
+             random_share: float = 1 / 3, stream: Any = None, executor: Any = None) -> dict[str, Any]:
+    """Write ``trials`` grasp trials under ``out`` (resuming what a previous run began); the data set's summary.
+
+    ``executor``: where trials run (default: this process).
+    """
+    from bt_grasp.datasets import input_files, load_arrays, run_samples, save_arrays
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    object_set = resolve_object_set(objects, seed)
-    extra = random_objects(30, seed + 7) if random_share > 0 else {}
-    rows: dict[str, list[Any]] = {k: [] for k in ("points", "widths", "labels", "scores", "objects", "poses", "object_poses")}
-    skipped = 0
-    start = time.perf_counter()
-    for i in range(trials):
-        rng = np.random.default_rng([seed, 30, i])
-        pool = extra if extra and rng.random() < random_share else object_set
-        cls = list(pool)[int(rng.integers(len(pool)))]
-        cell = make_sim_cell(scene, {**object_set, **extra}, classes=[cls], seed=int(rng.integers(2**31)))
-        try:
-            random_view(cell, rng)
-            frame = cell.camera.capture()
-            name = cell.ground_truth.object_names()[0]
-            mask = cell.ground_truth.segmentation(frame.index) == 0
-            cloud, normals = _object_cloud(frame, mask)
-            if len(cloud) < SamplerParams().min_points:
-                skipped += 1
-                continue
-            grasps = sample_grasps(cloud, normals, frame.T_base_cam[:3, 3], rng, SamplerParams(samples=120))
-            scene_cloud = voxel_downsample(without_own_gripper(frame_cloud(frame, stride=2), frame.T_base_cam), 0.008)  # as WorkspaceCloud
-            clear = clear_along_approach(grasps.poses, grasps.widths, scene_cloud, 0.04, 0.12)
-            ik = cell.kinematics.ik(np.concatenate([grasps.poses, grasps.poses @ pose(t=(0.0, 0.0, -0.12))]), q_ref=cell.arm.joint_positions())
-            n = len(grasps)
-            usable = np.flatnonzero(clear & ik.reachable[:n] & ik.reachable[n:])
-            order = usable if rng.random() < 0.5 else rng.permutation(usable)  # the best first, or any
-            checkers = ArmCheckers(cell.obstacles, cell.kinematics)
-            k = next((int(j) for j in order[:MOST_TRIED] if checkers.approach_blocked(grasps.poses[j], float(grasps.widths[j]) + 0.04,
-                                                                                     ik.best()[j], 0.12) is None), None)
-            if k is None:
-                skipped += 1
-                continue
-            object_pose = cell.ground_truth.object_pose(name)
-            success = try_grasp(cell, name, grasps.poses[k], float(grasps.widths[k]), ik.best()[n + k])
-            if success is None:
-                skipped += 1
-                continue
-            rows["points"].append(grasp_frame_points(cloud, grasps.poses[k:k + 1], rng)[0].astype(np.float16))
-            rows["widths"].append(grasps.widths[k])
-            rows["labels"].append(success)
-            rows["scores"].append(grasps.scores[k])
-            rows["objects"].append(cls)
-            rows["poses"].append(grasps.poses[k])
-            rows["object_poses"].append(object_pose)
-        finally:
-            cell.close()
-        if stream is not None and (i + 1) % max(trials // 10, 1) == 0:
-            stream.write(f"{i + 1}/{trials} trials, {len(rows['labels'])} kept, {int(np.sum(rows['labels']))} successes\n")
-            stream.flush()
-    arrays = {k: np.array(v) for k, v in rows.items()}
+
+    def record(job: TrialJob, trial: dict[str, Any]) -> dict[str, Any]:
+        if "skipped" in trial:
+            return {"index": job.index, **trial}
+        save_arrays(out, job.index, {"points": trial["points"], "pose": trial["pose"], "object_pose": trial["object_pose"]})
+        return {"index": job.index, **{k: trial[k] for k in ("width", "label", "score", "object")}}
+
+    settings = {"scene": scene, "objects": objects, "trials": trials, "seed": seed, "random_share": round(random_share, 3)}
+    rows, seconds = run_samples(out, settings, run_trial, [TrialJob(i, objects, seed, scene, random_share) for i in range(trials)], record,
+                                input_files(scene, objects), executor, stream,
+                                counts=lambda rows: f", {sum('label' in r for r in rows)} kept, {sum(r.get('label', False) for r in rows)} successes")
+    kept = [r for r in rows if "label" in r]
+    samples = [load_arrays(out, r["index"]) for r in kept]
+    arrays = {"points": np.array([s["points"] for s in samples], np.float16).reshape(-1, POINTS, 3),
+              "widths": np.array([r["width"] for r in kept]), "labels": np.array([r["label"] for r in kept], bool),
+              "scores": np.array([r["score"] for r in kept]), "objects": np.array([r["object"] for r in kept]),
+              "poses": np.array([s["pose"] for s in samples]).reshape(-1, 4, 4),
+              "object_poses": np.array([s["object_pose"] for s in samples]).reshape(-1, 4, 4)}
     np.savez_compressed(out / "trials.npz", **arrays)
-    summary = {"scene": scene, "objects": objects, "trials": trials, "seed": seed, "random_share": round(random_share, 3), "kept": len(arrays["labels"]),
-               "skipped": skipped, "successes": int(arrays["labels"].sum()) if len(arrays["labels"]) else 0, "seconds": round(time.perf_counter() - start, 1)}
+    summary = {**settings, "kept": len(kept), "skipped": len(rows) - len(kept), "successes": int(arrays["labels"].sum()),
+               "seconds": round(seconds, 1)}
     (out / "meta.json").write_text(json.dumps(summary, indent=2))
     return summary

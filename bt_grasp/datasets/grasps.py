@@ -23,7 +23,6 @@ reports how often each holds.
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -171,41 +170,60 @@ def random_view(cell: Any, rng: np.random.Generator) -> None:
         cell.arm.set_joints(q)
 
 
-def generate(out: str | Path, objects: str = "default", images: int = 200, seed: int = 0, stream: Any = None) -> dict[str, Any]:
-    """Write ``images`` samples to ``OUT/grasps.npz`` and ``OUT/meta.json``; the meta data."""
+@dataclass(frozen=True)
+class GraspsJob:
+    """One sample of a planar grasp data set: its index and the data set's settings."""
+
+    index: int
+    objects: str
+    seed: int
+
+
+def make_sample(job: GraspsJob) -> dict[str, Any]:
+    """Render and label one sample (a worker's task): the crop's ``depth``, ``quality``, ``angle`` and ``width`` maps, and ``grasps``."""
     from bt_grasp.bench.attempt import resolve_object_set
     from hal.sim.cell import make_sim_cell
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    object_set = resolve_object_set(objects, seed)
+    object_set = resolve_object_set(job.objects, job.seed)
     classes = list(object_set)
-    depth, quality, angle, width = [], [], [], []
-    total = 0
-    start = time.perf_counter()
-    for i in range(images):
-        rng = np.random.default_rng([seed, i])
-        count = int(rng.integers(1, 5))
-        chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
-        cell = make_sim_cell("tabletop", object_set, classes=chosen, seed=int(rng.integers(2**31)))
-        try:
-            random_view(cell, rng)
-            frame = cell.camera.render(0)
-            window = crop_window(frame.depth.shape, frame.depth.shape[0] / 2, frame.depth.shape[1] / 2)
-            q, a, w, grasps = label_maps(frame, window, cell.ground_truth.segmentation(0), cell)
-        finally:
-            cell.close()
-        depth.append(window.crop(frame.depth).astype(np.float16))
-        quality.append(q)
-        angle.append(a.astype(np.float16))
-        width.append(w.astype(np.float16))
-        total += len(grasps)
-        if stream is not None and (i + 1) % max(images // 10, 1) == 0:
-            stream.write(f"{i + 1}/{images} images, {total} labelled grasps\n")
-            stream.flush()
-    np.savez_compressed(out / "grasps.npz", depth=np.stack(depth), quality=np.stack(quality), angle=np.stack(angle), width=np.stack(width))
-    meta = {"objects": objects, "images": images, "seed": seed, "window": WINDOW, "labelled_grasps": total,
-            "seconds": round(time.perf_counter() - start, 1), "label_radius_px": LABEL_RADIUS}
+    rng = np.random.default_rng([job.seed, job.index])
+    count = int(rng.integers(1, 5))
+    chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
+    cell = make_sim_cell("tabletop", object_set, classes=chosen, seed=int(rng.integers(2**31)))
+    try:
+        random_view(cell, rng)
+        frame = cell.camera.render(0)
+        window = crop_window(frame.depth.shape, frame.depth.shape[0] / 2, frame.depth.shape[1] / 2)
+        q, a, w, grasps = label_maps(frame, window, cell.ground_truth.segmentation(0), cell)
+    finally:
+        cell.close()
+    return {"depth": window.crop(frame.depth).astype(np.float16), "quality": q, "angle": a.astype(np.float16), "width": w.astype(np.float16),
+            "grasps": len(grasps)}
+
+
+def generate(out: str | Path, objects: str = "default", images: int = 200, seed: int = 0, stream: Any = None,
+             executor: Any = None) -> dict[str, Any]:
+    """Write ``images`` samples to ``OUT/grasps.npz`` and ``OUT/meta.json`` (resuming what a previous run began); the meta data.
+
+    ``executor``: where samples are made (default: this process).
+    """
+    from bt_grasp.datasets import input_files, load_arrays, run_samples, save_arrays
+
+    out = Path(out)
+    maps = ("depth", "quality", "angle", "width")
+
+    def record(job: GraspsJob, sample: dict[str, Any]) -> dict[str, Any]:
+        save_arrays(out, job.index, {k: sample[k] for k in maps})
+        return {"index": job.index, "grasps": sample["grasps"]}
+
+    settings = {"objects": objects, "images": images, "seed": seed}
+    rows, seconds = run_samples(out, settings, make_sample, [GraspsJob(i, objects, seed) for i in range(images)], record,
+                                input_files("tabletop", objects), executor, stream,
+                                counts=lambda rows: f", {sum(r['grasps'] for r in rows)} labelled grasps")
+    samples = [load_arrays(out, r["index"]) for r in rows]
+    np.savez_compressed(out / "grasps.npz", **{k: np.stack([s[k] for s in samples]) for k in maps})
+    meta = {**settings, "window": WINDOW, "labelled_grasps": sum(r["grasps"] for r in rows), "seconds": round(seconds, 1),
+            "label_radius_px": LABEL_RADIUS}
     (out / "meta.json").write_text(json.dumps(meta, indent=2))
     return meta
 

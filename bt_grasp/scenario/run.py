@@ -209,10 +209,9 @@ def soak(base: Scenario, runs: int, seed: int = 0, workers: int = 1, on_run: Cal
     Run ``i`` depends only on ``(seed, i)``, whatever the number of workers.
     """
     import dataclasses
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     from bt_grasp.bench.attempt import warm_up, worker_threads
+    from bt_grasp.executor import LocalExecutor, TaskFailure
 
     jobs = []
     for i in range(runs):
@@ -221,19 +220,11 @@ def soak(base: Scenario, runs: int, seed: int = 0, workers: int = 1, on_run: Cal
         jobs.append((i, dataclasses.replace(base, name=f"random-{seed}-{i}", seed=int(rng.integers(2**31)), faults=faults,
                                             expect=Expectation(status=None, properties=PROPERTIES))))
     out = []
-    if workers <= 1:
-        runs_iter: Any = map(_soak_run, jobs)
-        pool = None
-    else:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=warm_up,
-                                   initargs=(worker_threads(workers),))
-        runs_iter = pool.map(_soak_run, jobs)
-    try:
-        for run in runs_iter:
-            out.append(run)
-            if on_run is not None:
-                on_run(run)
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-    return out
+    executor = LocalExecutor(workers, initializer=warm_up, initargs=(worker_threads(workers),))
+    for i, run in executor.map(_soak_run, jobs):
+        if isinstance(run, TaskFailure):
+            raise RuntimeError(f"soak run {i} did not finish ({run.reason}: {run.message}, {run.tries} tries)")
+        out.append(run)
+        if on_run is not None:
+            on_run(run)
+    return sorted(out, key=lambda r: r.index)

@@ -116,6 +116,7 @@ class LoadedTree:
         objects: the py_trees nodes, in the same order.
         blackboard: initial blackboard values by absolute key.
         scene: the simulated scene the tree is written for (``bt-grasp run``'s default), if the file names one.
+        files: every tree file read (this one and its subtrees), absolute.
     """
 
     name: str
@@ -126,6 +127,7 @@ class LoadedTree:
     objects: list[py_trees.behaviour.Behaviour]
     blackboard: dict[str, Any]
     scene: str | None = None
+    files: tuple[str, ...] = ()
 
 
 @dataclass
@@ -185,6 +187,7 @@ class _Loader:
         self.diags: list[Diagnostic] = []
         self.initial: dict[str, Any] = {}
         self.count = 0
+        self.files: list[str] = []
 
     # ------------------------------------------------------------ reporting
     def error(self, mark: Mark, node: str, message: str) -> None:
@@ -206,6 +209,7 @@ class _Loader:
     def read_file(self, path: Path, display: str, at: Mark | None, node: str) -> YMap | None:
         try:
             text = path.read_text(encoding="utf-8")
+            self.files.append(str(path.resolve()))
         except (OSError, UnicodeDecodeError) as exc:
             where = at or Mark(display, 0, 0)
             self.error(where, node, f"cannot read tree file '{display}': {exc.__class__.__name__}: {exc}")
@@ -662,4 +666,5 @@ def load_tree(
     if built is None or loader.diags:
         raise TreeError(loader.diags)
     name = data.get("name", path.stem)
-    return LoadedTree(name, data.get("description", ""), display, built, nodes, objects, loader.initial, data.get("scene"))
+    return LoadedTree(name, data.get("description", ""), display, built, nodes, objects, loader.initial, data.get("scene"),
+                      tuple(dict.fromkeys(loader.files)))
