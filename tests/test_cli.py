@@ -90,7 +90,7 @@ def test_ctrl_c_terminates_the_tree_and_exits_cleanly(write_tree, tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     deadline = time.monotonic() + 60
-    while not (log.exists() and '"event": "tick"' in log.read_text()) and time.monotonic() < deadline:  # the run is ticking
+    while not (log.exists() and '"event":"tick"' in log.read_text().replace(" ", "")) and time.monotonic() < deadline:  # the run is ticking
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)

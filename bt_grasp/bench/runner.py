@@ -139,6 +139,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     progress = Progress(len(settings.specs()), len(journal.done), sum(r["outcome"] == "success" for r in journal.records), stream)
     own = executor is None
     executor = executor or LocalExecutor(workers, initializer=warm_up, initargs=(worker_threads(workers),))
+    start = time.perf_counter()
     try:
         bundle = Bundle.of(bench_files(settings)) if executor.remote else None
         failures = journal.run(todo, _spec_key, attempt, executor, lambda spec, result: result.to_dict(), bundle,
@@ -147,6 +148,10 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
         if own:
             executor.close()
     report_failures(failures, journal, stream)
+    if todo:
+        seconds = time.perf_counter() - start
+        stream.write(f"this run: {len(todo) - len(failures)} attempts in {seconds:.1f} s = {60 * (len(todo) - len(failures)) / seconds:.1f} per minute "
+                     f"({type(executor).__name__}, {executor.workers} worker(s), {executor.stats.retried} tried again)\n")
     return write_report(journal.records, settings, out, lost=len(failures))
 
 
