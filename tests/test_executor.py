@@ -31,11 +31,20 @@ def deterministic(out: Path) -> dict:
     return {(r["object"], r["index"]): {k: r[k] for k in DETERMINISTIC} for r in read_results(out / "results.jsonl")}
 
 
+SAME = ("attempts", "successes", "success_rate", "success_ci95", "per_object")
+
+
+def same_report(report: dict) -> dict:
+    r = report["trees"]["oracle_tabletop"]
+    return {**{k: r[k] for k in SAME}, **{k: round(r["attempt_time_s"][k], 9) for k in ("sensing", "motion")}}
+
+
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> dict:
+def reference(tmp_path_factory) -> tuple[dict, dict]:
+    """The bench on a pool of two processes that lose nothing: its records and its report."""
     out = tmp_path_factory.mktemp("reference")
-    run_bench(small(), out, workers=1)
-    return deterministic(out)
+    report = run_bench(small(), out, workers=2)
+    return deterministic(out), same_report(report)
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -107,7 +116,7 @@ def test_a_pool_that_loses_a_worker_gets_the_same_results(tmp_path, reference):
 
     report, killed = _bench_losing_a_worker(tmp_path, executor, a_worker)
     assert killed and executor.stats.retried >= 1 and report["lost_attempts"] == 0
-    assert deterministic(tmp_path) == reference
+    assert (deterministic(tmp_path), same_report(report)) == reference
 
 
 def _ray_worker_running_a_task() -> int | None:
@@ -131,9 +140,8 @@ def test_a_bench_on_a_local_ray_cluster_that_loses_a_worker_gets_the_same_report
     finally:
         executor.close()
     assert killed and executor.stats.retried >= 1 and report["lost_attempts"] == 0
-    assert deterministic(tmp_path) == reference
-    whole = report["trees"]["oracle_tabletop"]
-    assert whole["attempts"] == 4 and whole["successes"] == sum(r["outcome"] == "success" for r in reference.values())
+    assert (deterministic(tmp_path), same_report(report)) == reference
+    assert report["trees"]["oracle_tabletop"]["attempts"] == 4
 
 
 def test_a_bundle_carries_a_tree_its_subtrees_weights_and_meshes_to_a_worker_without_them(tmp_path, monkeypatch):
