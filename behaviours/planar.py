@@ -14,10 +14,12 @@ from bt_grasp.grasping.planar import (
     grasp_maps,
     inpaint_depth,
     local_maxima,
+    mask_extent,
     network_input,
     planar_grasps,
     plane_depth,
     selective_depth,
+    window_on_mask,
 )
 from bt_grasp.geometry import project_points
 from bt_grasp.motion import JointTrajectory, PlanningError
@@ -67,10 +69,9 @@ class PlanarGrasps(CellLeaf):
         depth = frame.depth
         mask = self.read("mask", None)
         if mask is not None:
-            rows, cols = np.nonzero(mask)
-            if len(rows) == 0:
+            if not mask.any():
                 return self.fail(ErrorCode.DETECTION_MISS, "the target's mask is empty")
-            window = crop_window(depth.shape, rows.mean(), cols.mean())
+            window = window_on_mask(mask)
             K_window = K.copy()
             K_window[:2, 2] -= (window.left, window.top)
             empty = plane_depth((window.size, window.size), K_window, frame.T_base_cam, self.param["table_z"])  # I_0 of the window only
@@ -168,11 +169,13 @@ class InWindow(CellLeaf):
         mask = self.read("mask")
         if mask is None:
             return self.fail(ErrorCode.DETECTION_MISS, "the target was not detected in the latest frame")
-        rows, cols = np.nonzero(mask)
+        if not mask.any():
+            return self.fail(ErrorCode.DETECTION_MISS, "the target's mask is empty")
+        row, col, (top, left, bottom, right) = mask_extent(mask)
         m, (h, w) = self.param["margin"], mask.shape
-        window = crop_window(mask.shape, rows.mean(), cols.mean())
-        fits = window.contains(rows.min(), cols.min(), m) and window.contains(rows.max(), cols.max(), m)
-        fits = fits and rows.min() >= m and cols.min() >= m and rows.max() < h - m and cols.max() < w - m
+        window = crop_window(mask.shape, row, col)
+        fits = window.contains(top, left, m) and window.contains(bottom, right, m)
+        fits = fits and top >= m and left >= m and bottom < h - m and right < w - m
         if fits:
             self.feedback_message = "the target fits the window"
             return Status.SUCCESS
@@ -269,8 +272,7 @@ class SaveDecision(CellLeaf):
             draw.text((d.box[0] + 2, max(d.box[1] - 12, 0)), f"{d.cls} {d.score:.2f}", fill=(255, 255, 0))
         mask = self.read("mask", None)
         if mask is not None and mask.any():
-            rows, cols = np.nonzero(mask)
-            w = crop_window(mask.shape, rows.mean(), cols.mean())
+            w = window_on_mask(mask)
             draw.rectangle((w.left, w.top, w.left + w.size, w.top + w.size), outline=(0, 160, 255), width=1)
         grasps = self.read("grasps", None)
         chosen = self.read("grasp", None)

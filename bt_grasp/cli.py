@@ -249,12 +249,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.trials_per_object < 1:
         raise BadInput("--trials-per-object must be at least 1")
     params = _assignments(args.param, "--param")
+    sweep_name, sweep_values = None, []
+    if args.sweep:
+        sweep_name, _, raw = args.sweep.partition("=")
+        sweep_values = [v for item in raw.split(",") if item for v in _assignments([f"{sweep_name}={item}"], "--sweep").values()]
+        if not sweep_name or not sweep_values or sweep_name in params:
+            raise BadInput(f"--sweep takes NAME=V1,V2,... of a parameter not also given by --param, got {args.sweep!r}")
     for tree in trees:
-        try:
-            load_tree(tree, _registry(), params=params)
-        except TreeError as exc:
-            print(str(exc), file=sys.stderr)
-            return EXIT_BAD_INPUT
+        for value in sweep_values or [None]:
+            try:
+                load_tree(tree, _registry(), params={**params, **({sweep_name: value} if sweep_name else {})})
+            except TreeError as exc:
+                print(str(exc), file=sys.stderr)
+                return EXIT_BAD_INPUT
     try:
         load_scene(args.scene)
     except SceneError as exc:
@@ -269,6 +276,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
                              tuple(sorted(params.items())))
     executor = _executor(args, warm=True)
     try:
+        if sweep_name:
+            from bt_grasp.bench.report import sweep_markdown
+            from bt_grasp.bench.runner import run_sweep
+
+            print(sweep_markdown(run_sweep(settings, sweep_name, sweep_values, args.out, executor=executor)))
+            print(f"sweep: {Path(args.out) / 'sweep.md'} (and sweep.json, the plots, a bench per value in {args.out}/{sweep_name}=VALUE)")
+            return EXIT_OK
         report = run_bench(settings, args.out, executor=executor)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
@@ -487,6 +501,8 @@ def build_parser() -> argparse.ArgumentParser:
     _executor_arguments(p, "attempt")
     p.add_argument("--max-time", type=float, default=120.0, help="simulated seconds per attempt before it is stopped")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the trees declare (each tree)")
+    p.add_argument("--sweep", default=None, metavar="NAME=V1,V2,...",
+                   help="one bench per value of a parameter the trees declare, and the curve of success against generation time")
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     p.set_defaults(func=cmd_bench)
 

@@ -89,3 +89,23 @@ def test_report_tables_and_comparison():
     text = to_markdown(report)
     assert "| vase | 2 | 1 | 1 | 0 | 0 | - |" in text and "| nozzle | 2 | 0 | 0 | 1 | 0 | motion_aborted 1 |" in text
     assert "## Comparison" in text and "| b | 75.0% |" in text and "| vase | 1/2 | 2/2 |" in text
+
+
+def test_a_sweep_benches_each_value_and_plots_success_against_generation_time(tmp_path):
+    from bt_grasp.bench.runner import run_sweep
+
+    def attempt(spec):  # more samples: more successes, and more time generating
+        samples = dict(spec.params)["samples"]
+        result = AttemptResult(**_record("s", spec.target, spec.index, "success" if spec.index < samples else "grasp_failure", "slip"))
+        result.stages["generate"] = 0.001 * samples
+        return result
+
+    settings = BenchSettings(("trees/s.yaml",), "tabletop", "default", ("vase", "nozzle"), 4, 0)
+    sweep = run_sweep(settings, "samples", [1, 3], tmp_path, attempt=attempt)
+    rows = sweep["trees"]["s"]
+    assert [(r["value"], r["successes"], r["attempts"]) for r in rows] == [(1, 2, 8), (3, 6, 8)]
+    assert [r["median_generate_s"] for r in rows] == pytest.approx([0.001, 0.003])
+    assert (tmp_path / "samples=3" / "report.md").is_file() and (tmp_path / "sweep_s.png").is_file()
+    assert "| 3 | 6/8 = 75.0% |" in (tmp_path / "sweep.md").read_text()
+    with pytest.raises(ValueError, match="both swept and set"):
+        run_sweep(BenchSettings(("trees/s.yaml",), "tabletop", "default", ("vase",), 1, 0, params=(("samples", 2),)), "samples", [1], tmp_path)

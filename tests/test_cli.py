@@ -119,8 +119,11 @@ def test_bench_refuses_bad_input(tmp_path, capsys, write_tree):
     assert main(["bench", "--tree", EXAMPLE, "--scene", "nowhere", "--out", str(tmp_path)]) == 2
     assert main(["bench", "--tree", EXAMPLE, "--classes", "teapot", "--out", str(tmp_path)]) == 2
     assert main(["bench", "--tree", EXAMPLE, "--objects", "random:0", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--tree", EXAMPLE, "--sweep", "samples=", "--out", str(tmp_path)]) == 2
+    assert main(["bench", "--tree", EXAMPLE, "--sweep", "nope=1,2", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "bench needs --tree" in err and "unknown behaviour 'Nope'" in err and "unknown class(es) teapot" in err
+    assert "--sweep takes NAME=V1,V2" in err and "nope" in err
 
 
 def test_run_in_the_simulated_cell(capsys):

@@ -9,7 +9,8 @@ import trimesh
 from bt_grasp.geometry import look_at
 from bt_grasp.grasping.antipodal import antipodal_grasps
 from bt_grasp.grasping.planar import (
-    WINDOW, crop_window, inpaint_depth, local_maxima, normalise_depth, plane_depth, planar_grasps, postprocess, selective_depth,
+    WINDOW, crop_window, downsample, inpaint_depth, local_maxima, mask_extent, normalise_depth, plane_depth, planar_grasps, postprocess,
+    selective_depth, window_on_mask,
 )
 from tests.conftest import REPO
 
@@ -36,6 +37,20 @@ def test_window_and_inpainting():
     # 1 cm above the mean is a tenth of the unit: inputs of order one on a table, not hundredths
     x = normalise_depth(np.array([[0.49, 0.51], [0.50, 0.50]], np.float32))
     np.testing.assert_allclose(x, [[-0.1, 0.1], [0.0, 0.0]], atol=1e-5)
+
+
+def test_mask_extent_and_downsampling_match_their_plain_forms():
+    rng = np.random.default_rng(0)
+    mask = np.zeros((480, 640), bool)
+    mask[100:180, 420:470] = rng.random((80, 50)) < 0.4
+    rows, cols = np.nonzero(mask)
+    row, col, box = mask_extent(mask)
+    assert (row, col) == pytest.approx((rows.mean(), cols.mean())) and box == (rows.min(), cols.min(), rows.max(), cols.max())
+    assert window_on_mask(mask) == crop_window(mask.shape, rows.mean(), cols.mean())
+    with pytest.raises(ValueError, match="empty"):
+        mask_extent(np.zeros((4, 4), bool))
+    image = rng.random((2, 6, 8)).astype(np.float32)
+    np.testing.assert_allclose(downsample(image), image.reshape(2, 3, 2, 4, 2).mean(axis=(-3, -1)), rtol=1e-6)
 
 
 def test_postprocessing_smooths_and_finds_local_maxima():

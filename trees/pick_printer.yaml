@@ -44,32 +44,12 @@ root:
               params: {detector: $detector}
               remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
                       object_normals: object_normals, workspace_cloud: workspace_cloud}
-            - selector: plan_grasp
-              children:
-                - sequence: first_try
-                  children:
-                    - behaviour: SampleGrasps
-                      params: {samples: $samples}
-                    - behaviour: FilterGrasps
-                      params: {min_score: $min_score, max_angle: $max_angle}
-                    - behaviour: CloudCollisions
-                      params: {opening_margin: $opening_margin, pregrasp_distance: 0.15}
-                    - behaviour: SelectReachable
-                      params: {pregrasp_distance: 0.15}
-                - sequence: wider_search
-                  children:
-                    - behaviour: SampleGrasps
-                      name: sample_more
-                      params: {samples: 600, seed: 1}
-                    - behaviour: FilterGrasps
-                      name: filter_wider
-                      params: {min_score: $min_score, max_angle: 90.0}
-                    - behaviour: CloudCollisions
-                      name: check_wider
-                      params: {opening_margin: $opening_margin, pregrasp_distance: 0.15}
-                    - behaviour: SelectReachable
-                      name: select_wider
-                      params: {pregrasp_distance: 0.15}
+            - subtree: subtrees/sixdof_grasp.yaml
+              name: plan
+              params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+                       pregrasp_distance: 0.15}
+              remap: {frame: frame, object_cloud: object_cloud, object_normals: object_normals, workspace_cloud: workspace_cloud,
+                      grasps: grasps, grasp: grasp}
             - behaviour: SaveGraspPicture
               params: {out: $decisions}
             - subtree: subtrees/printer_take_out.yaml

@@ -68,27 +68,9 @@ root:
               params: {pregrasp_distance: 0.12}
             - behaviour: SaveDecision
               params: {out: $decisions}
-            - behaviour: Grip
-              name: open_for_grasp
-              params: {action: pre_grasp, speed: 0.25}   # no contact: the 2F-140's full speed
-            - behaviour: MoveToPregrasp
-            - behaviour: ApproachGrasp
-            - behaviour: Grip
-              name: close
-              params: {action: close, force: 40.0}
-            - behaviour: Retreat
-              name: lift
-              params: {dz: 0.2}
-            - behaviour: VerifyHold
-            - parallel: transport
-              policy: selected
-              selected: [to_bin]
-              children:
-                - behaviour: MoveToBin
-                  name: to_bin
-                - behaviour: VerifyHold
-                  name: watch_hold
-                  params: {watch: true}
+            - subtree: subtrees/grasp_and_bin.yaml
+              name: take
+              remap: {grasp: grasp, target: target}
     - timeout: finish_time
       seconds: 20.0
       child:

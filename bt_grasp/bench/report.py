@@ -178,3 +178,42 @@ def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: 
         ax.legend(fontsize=7)
         paths.append(_save(fig, out / f"stage_times_{tree}.png"))
     return paths
+
+
+def sweep_markdown(sweep: dict[str, Any]) -> str:
+    """A sweep (:func:`~bt_grasp.bench.runner.run_sweep`) as a markdown table per tree."""
+    s, name = sweep["settings"], sweep["parameter"]
+    lines = [f"# bt-grasp bench sweep of {name}: {s['scene']}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
+    for tree, rs in sweep["trees"].items():
+        lines += [f"## {tree}", "", f"| {name} | success | 95% CI | median generation, ms | median detection to IK, ms | MPPH |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['value']} | {r['successes']}/{r['attempts']} = {100 * r['success_rate']:.1f}% | "
+                  f"{100 * r['success_ci95'][0]:.1f}-{100 * r['success_ci95'][1]:.1f}% | {1000 * r['median_generate_s']:.1f} | "
+                  f"{1000 * r['median_decision_s']:.1f} | {r['mpph']:.0f} |" for r in rs]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_sweep_plots(sweep: dict[str, Any], out: Path) -> list[Path]:
+    """``sweep_TREE.png``: success (with its 95% interval) against the median generation time of each value."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for tree, rs in sweep["trees"].items():
+        fig, ax = plt.subplots(figsize=(6, 4))
+        t = [1000 * r["median_generate_s"] for r in rs]
+        rate = np.array([100 * r["success_rate"] for r in rs])
+        ci = np.array([[100 * r["success_ci95"][0] for r in rs], [100 * r["success_ci95"][1] for r in rs]])
+        ax.errorbar(t, rate, yerr=[rate - ci[0], ci[1] - rate], marker="o", capsize=3)
+        for x, y, r in zip(t, rate, rs):
+            ax.annotate(f"{sweep['parameter']}={r['value']}", (x, y), textcoords="offset points", xytext=(4, -12), fontsize=7)
+        ax.set_xlabel("median generation time per attempt, ms")
+        ax.set_ylabel("success, %")
+        ax.set_ylim(0, 100)
+        ax.set_title(f"{tree}: success against the generator's budget")
+        ax.grid(alpha=0.3)
+        paths.append(_save(fig, out / f"sweep_{tree}.png"))
+    return paths

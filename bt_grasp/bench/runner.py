@@ -13,6 +13,7 @@ other settings is refused.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -22,7 +23,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from bt_grasp.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
-from bt_grasp.bench.report import build_report, to_markdown, write_plots
+from bt_grasp.bench.report import build_report, sweep_markdown, to_markdown, write_plots, write_sweep_plots
 from bt_grasp.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
 
 
@@ -169,3 +170,41 @@ def write_report(records: Sequence[dict[str, Any]], settings: BenchSettings, out
     (out / "report.md").write_text(to_markdown(report))
     write_plots(records, report, out)
     return report
+
+
+def run_sweep(settings: BenchSettings, name: str, values: Sequence[Any], out: str | Path, executor: Executor | None = None,
+              stream: TextIO = sys.stderr, attempt: Callable[[AttemptSpec], Any] = run_attempt) -> dict[str, Any]:
+    """One bench per value of the trees' parameter ``name`` (each in ``OUT/NAME=VALUE``, resumable), and the curve of
+    success against the generation time it bought: ``OUT/sweep.md``, ``sweep.json``, ``sweep_TREE.png``.
+
+    The thesis' Figure 4.14 plots success against the grasp generator's time
+    threshold; a parameter that sets the generator's work (the sampler's
+    ``samples``) gives that curve deterministically, with the measured
+    median generation time of each value on its time axis.  ``executor``,
+    ``stream`` and ``attempt`` are :func:`run_bench`'s.
+
+    Raises:
+        ValueError: ``name`` is already set in ``settings.params``, or no values.
+    """
+    if not values:
+        raise ValueError("a sweep needs at least one value")
+    if any(k == name for k, _ in settings.params):
+        raise ValueError(f"parameter '{name}' is both swept and set")
+    out = Path(out)
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for value in values:
+        swept = dataclasses.replace(settings, params=tuple(sorted((*settings.params, (name, value)))))
+        stream.write(f"sweep: {name}={value}\n")
+        report = run_bench(swept, out / f"{name}={value}", stream=stream, attempt=attempt, executor=executor)
+        for tree, r in report["trees"].items():
+            rows.setdefault(tree, []).append({
+                "value": value, "attempts": r["attempts"], "successes": r["successes"], "success_rate": r["success_rate"],
+                "success_ci95": r["success_ci95"], "mpph": r["mpph"], "median_decision_s": r["median_decision_s"],
+                "median_generate_s": r["stages"].get("generate", {}).get("median_s", 0.0),
+            })
+    sweep = {"parameter": name, "values": list(values), "settings": settings.to_dict(), "trees": rows}
+    (out / "sweep.json").write_text(json.dumps(sweep, indent=2))
+    (out / "sweep.md").write_text(sweep_markdown(sweep))
+    write_sweep_plots(sweep, out)
+    return sweep
+

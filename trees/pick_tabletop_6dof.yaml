@@ -1,0 +1,56 @@
+# The 6-DoF pipeline on the table (the thesis' Section 4.10: its second
+# pipeline in the first pipeline's scene), to compare with pick_tabletop.yaml
+# on the same seeds: detect the requested class, back-project its mask into a
+# cloud and clean it, sample many 6-DoF grasps on it, keep those that score well
+# near the gripper's present orientation, drop those whose open gripper meets
+# the workspace cloud (the table and the neighbours), keep the reachable ones,
+# pick, and carry the object to its class' bin.
+#   bt-grasp bench --compare trees/pick_tabletop.yaml trees/pick_tabletop_6dof.yaml --scene tabletop --out out/table_compare
+# Recoveries as in pick_printer.yaml: a detection miss is looked at again; the
+# next grasp when one is unreachable; sampling again with twice the samples and
+# a wider orientation interval when the filter or the checks leave nothing; a
+# new observation when the grasp closes on nothing or the object slips.
+name: pick_tabletop_6dof
+description: Selective 6-DoF pick on the table with a detector, a cloud, sampled grasps, the thesis' filter and collision checks.
+scene: tabletop
+params:
+  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+  attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
+  samples: {type: int, default: 300, doc: "surface points the sampler tries"}
+  min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps"}
+  max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
+  opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
+  decisions: {type: str, default: out/decisions, doc: "folder for the pictures of each decision"}
+blackboard:
+  target: vase
+root:
+  sequence: pick
+  children:
+    - retry: attempts
+      attempts: $attempts
+      give_up_on: [protective_stop, gripper_fault]
+      child:
+        timeout: attempt_time
+        seconds: $attempt_timeout
+        child:
+          sequence: attempt
+          children:
+            - subtree: subtrees/printer_look.yaml
+              name: look
+              params: {detector: $detector}
+              remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
+                      object_normals: object_normals, workspace_cloud: workspace_cloud}
+            - subtree: subtrees/sixdof_grasp.yaml
+              name: plan
+              params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+                       pregrasp_distance: 0.12}
+              remap: {frame: frame, object_cloud: object_cloud, object_normals: object_normals, workspace_cloud: workspace_cloud,
+                      grasps: grasps, grasp: grasp}
+            - behaviour: SaveGraspPicture
+              params: {out: $decisions}
+            - subtree: subtrees/grasp_and_bin.yaml
+              name: take
+              remap: {grasp: grasp, target: target}
+    - subtree: subtrees/release.yaml
+      name: finish
