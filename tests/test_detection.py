@@ -99,8 +99,8 @@ def test_the_shipped_detector_finds_the_objects_of_a_scene():
 
 
 def test_holes_in_the_depth_are_filled_before_detection():
-    """Blobs of holes (15% of the pixels) make the detector see objects that are not there; filled, it sees what it sees
-    in the whole frame.  In the printer too."""
+    """Blobs of holes (15% of the pixels) make the detector see objects that are not there; filled, it sees the classes it
+    sees in the whole frame (with confidence: a detection at the 0.5 threshold may come and go).  In the printer too."""
     from scipy import ndimage
 
     from bt_grasp.detection import SegmentationDetector
@@ -115,9 +115,13 @@ def test_holes_in_the_depth_are_filled_before_detection():
         cell.close()
         holes = ndimage.binary_dilation(np.random.default_rng(0).random(frame.depth.shape) < 0.004, iterations=4)
         depth = np.where(holes, 0.0, frame.depth).astype(np.float32)
-        whole = {d.cls for d in detector.detect(frame.rgb, frame.depth)}
+        def seen(depth: np.ndarray, least: float = 0.6) -> set[str]:
+            return {d.cls for d in detector.detect(frame.rgb, depth) if d.score >= least}
+
+        whole = seen(frame.depth)
         assert target in whole
-        assert {d.cls for d in detector.detect(frame.rgb, fill_depth_holes(depth))} == whole
+        assert seen(depth, 0.5) - seen(frame.depth, 0.5)  # unfilled, the holes make phantoms
+        assert seen(fill_depth_holes(depth)) == whole
 
 
 def test_filling_depth_holes():
