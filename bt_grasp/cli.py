@@ -319,15 +319,16 @@ def cmd_dataset_detection(args: argparse.Namespace) -> int:
     from bt_grasp.datasets.detection import generate
 
     _object_set(args.objects, args.seed)
-    print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene)))
+    print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene,
+                               own_colours=args.own_colours)))
     return EXIT_OK
 
 
-def _generate(args: argparse.Namespace, generate: Callable[..., dict[str, Any]], *positional: Any) -> dict[str, Any]:
+def _generate(args: argparse.Namespace, generate: Callable[..., dict[str, Any]], *positional: Any, **options: Any) -> dict[str, Any]:
     """Run a data set's ``generate`` on the command's executor; a data set made with other settings, or lost samples, are the user's to see."""
     executor = _executor(args)
     try:
-        return generate(*positional, stream=sys.stderr, executor=executor)
+        return generate(*positional, stream=sys.stderr, executor=executor, **options)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     finally:
@@ -533,6 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--images", type=int, default=1000)
     q.add_argument("--clutter", type=int, default=2, help="most pybullet_data random objects added as unlabelled clutter")
     q.add_argument("--scene", default="tabletop", help="the packaged scene (tabletop, printer) or a scene file to render")
+    q.add_argument("--own-colours", type=float, default=0.25, help="share of the images whose furniture keeps the scene's colours")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     _executor_arguments(q, "sample")

@@ -4,7 +4,7 @@ Each image is a scene of the cell (the tabletop by default, or the printer)
 with 1 to 4 objects of the set at random (one in the printer, whose bed
 holds one), random colours per object (so that a detector learns shape, not
 paint), random colours of the furniture (the table, the printer's frame and
-walls), a random light level, pybullet_data random objects as clutter
+walls; a quarter of the images keep the scene's own), a random light level, pybullet_data random objects as clutter
 (labelled as background), and the wrist camera at a random pose around the
 observation pose.  Annotations come from the simulator's segmentation.
 
@@ -38,6 +38,7 @@ class DetectionJob:
     seed: int
     clutter: int
     scene: str
+    own_colours: float = 0.0
 
 
 @lru_cache(maxsize=4)
@@ -69,7 +70,8 @@ def render_image(job: DetectionJob) -> dict[str, Any]:
     try:
         import pybullet as p
 
-        for part in spec.furniture:  # the scene file's furniture (not the bins)
+        repaint = np.random.default_rng([job.seed, 11, job.index]).random() >= job.own_colours  # its own stream: the rest stays as it was
+        for part in spec.furniture if repaint else ():  # the scene file's furniture (not the bins)
             body = cell.world.furniture[part.name]
             p.changeVisualShape(body, -1, rgbaColor=[*rng.uniform(0.25, 0.85, 3), 1.0], physicsClientId=cell.world.client)
         random_view(cell, rng)
@@ -95,9 +97,11 @@ def render_image(job: DetectionJob) -> dict[str, Any]:
 
 
 def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, scene: str = "tabletop",
-             stream: Any = None, executor: Any = None) -> dict[str, Any]:
+             stream: Any = None, executor: Any = None, own_colours: float = 0.25) -> dict[str, Any]:
     """Write ``images`` annotated images of ``scene`` under ``out`` (resuming what a previous run began); the data set's summary.
 
+    ``own_colours``: the share of images whose furniture keeps the scene file's colours (the others' are random): the
+    cell as it is, where a robot works, must be in the data as well as its variations.
     ``executor``: where images are rendered (default: this process).
     """
     from PIL import Image
@@ -116,8 +120,11 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
         return {"index": job.index, "file_name": f"images/{stem}.png", "depth_file": f"depth/{stem}.npy", "label_file": f"labels/{stem}.png",
                 "width": int(sample["rgb"].shape[1]), "height": int(sample["rgb"].shape[0]), "annotations": sample["annotations"]}
 
-    settings = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter}
-    rows, seconds = run_samples(out, settings, render_image, [DetectionJob(i, objects, seed, clutter, scene) for i in range(images)], record,
+    if not 0.0 <= own_colours <= 1.0:
+        raise ValueError(f"own_colours is a share from 0 to 1, got {own_colours}")
+    settings = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter, "own_colours": own_colours}
+    jobs = [DetectionJob(i, objects, seed, clutter, scene, own_colours) for i in range(images)]
+    rows, seconds = run_samples(out, settings, render_image, jobs, record,
                                 input_files(scene, objects), executor, stream,
                                 counts=lambda rows: f", {sum(len(r['annotations']) for r in rows)} objects")
     classes = list(_object_sets(objects, seed, 0)[0])
