@@ -21,6 +21,8 @@ from bt_grasp.grasping.planar import (
     selective_depth,
     window_on_mask,
 )
+from bt_grasp.collision import own_gripper_depth
+from bt_grasp.detection.detector import not_own_gripper
 from bt_grasp.geometry import project_points
 from bt_grasp.motion import JointTrajectory, PlanningError
 from bt_grasp.perception import fill_depth_holes
@@ -106,6 +108,8 @@ class Detect(CellLeaf):
         Param("weights", str, "weights/detector.pt", "detector weights file (from 'bt-grasp train detector')"),
         Param("min_score", float, 0.5, "least score of a detection", minimum=0.0, maximum=1.0),
         Param("min_range", float, 0.22, "pixels nearer the camera than this are the gripper's own fingers, not objects, metres", minimum=0.0),
+        Param("max_own_share", float, 0.5, "a detection more than this share of whose pixels are the robot's own gripper is dropped",
+              minimum=0.0, maximum=1.0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("target", "target", "the requested class"))
     writes = (
@@ -119,6 +123,9 @@ class Detect(CellLeaf):
         from bt_grasp.detection import SegmentationDetector
 
         self.detector = self.cell.wrap_detector(SegmentationDetector(self.param["weights"], min_score=self.param["min_score"]))
+        intrinsics = getattr(self.cell.camera, "intrinsics", None)
+        if intrinsics is not None:  # the gripper's image is computed once per camera: before the first frame, not in it
+            own_gripper_depth(intrinsics.matrix, (intrinsics.height, intrinsics.width))
 
     def update(self) -> Status:
         frame, target = self.read("frame"), self.read("target")
@@ -129,7 +136,8 @@ class Detect(CellLeaf):
             depth = fill_depth_holes(depth)  # the detector was trained on whole depth: holes look like shapes to it
         except ValueError as exc:
             return self.fail(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: {exc}")
-        detections = self.detector.detect(rgb, depth)
+        own = own_gripper_depth(frame.intrinsics.matrix, frame.depth.shape)  # the open fingers look like objects against a dark bed
+        detections = not_own_gripper(self.detector.detect(rgb, depth), frame.depth, own, self.param["max_own_share"])
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:

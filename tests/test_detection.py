@@ -99,11 +99,13 @@ def test_the_shipped_detector_finds_the_objects_of_a_scene():
 
 
 def test_holes_in_the_depth_are_filled_before_detection():
-    """Blobs of holes (15% of the pixels) make the detector see objects that are not there; filled, it sees the classes it
-    sees in the whole frame (with confidence: a detection at the 0.5 threshold may come and go).  In the printer too."""
+    """Blobs of holes (15% of the pixels) make the detector see objects that are not there; filled, it sees what it sees
+    in the whole frame (a class seen with confidence in one is seen in the other).  In the printer too."""
     from scipy import ndimage
 
+    from bt_grasp.collision import own_gripper_depth
     from bt_grasp.detection import SegmentationDetector
+    from bt_grasp.detection.detector import not_own_gripper
     from bt_grasp.perception import fill_depth_holes
     from conftest import REPO
     from hal.sim.cell import make_sim_cell
@@ -113,15 +115,38 @@ def test_holes_in_the_depth_are_filled_before_detection():
         cell = make_sim_cell(scene, seed=3, target=target)
         frame = cell.camera.capture()
         cell.close()
+        own = own_gripper_depth(frame.intrinsics.matrix, frame.depth.shape)
         holes = ndimage.binary_dilation(np.random.default_rng(0).random(frame.depth.shape) < 0.004, iterations=4)
         depth = np.where(holes, 0.0, frame.depth).astype(np.float32)
-        def seen(depth: np.ndarray, least: float = 0.6) -> set[str]:
-            return {d.cls for d in detector.detect(frame.rgb, depth) if d.score >= least}
 
-        whole = seen(frame.depth)
-        assert target in whole
-        assert seen(depth, 0.5) - seen(frame.depth, 0.5)  # unfilled, the holes make phantoms
-        assert seen(fill_depth_holes(depth)) == whole
+        def seen(detect_on: np.ndarray, least: float) -> set[str]:
+            return {d.cls for d in not_own_gripper(detector.detect(frame.rgb, detect_on), frame.depth, own) if d.score >= least}
+
+        whole, filled = frame.depth, fill_depth_holes(depth)
+        assert target in seen(frame.depth, 0.6)
+        assert not seen(depth, 0.6) <= seen(frame.depth, 0.5)  # unfilled, the holes make phantoms
+        assert seen(whole, 0.6) <= seen(filled, 0.5) and seen(filled, 0.6) <= seen(whole, 0.5)
+
+
+def test_the_robots_own_fingers_are_not_objects():
+    """The open fingers, seen against the printer's dark bed, look like vases to the detector; they lie on the gripper's
+    own pixels, and are dropped."""
+    from bt_grasp.collision import own_gripper_depth
+    from bt_grasp.detection import SegmentationDetector
+    from bt_grasp.detection.detector import not_own_gripper
+    from conftest import REPO
+    from hal.sim.cell import make_sim_cell
+
+    cell = make_sim_cell("printer", seed=5, target="nozzle")
+    frame = cell.camera.capture()
+    truth = cell.ground_truth.segmentation(frame.index)
+    cell.close()
+    own = own_gripper_depth(frame.intrinsics.matrix, frame.depth.shape)
+    assert not ((frame.depth <= own) & (frame.depth > 0) & (truth >= 0)).any()  # no pixel of the object is the gripper's
+    assert ((frame.depth <= own) & (frame.depth > 0)).mean() > 0.05  # the fingers and the coupling fill the image's bottom
+    detections = SegmentationDetector(REPO / "weights" / "detector.pt").detect(frame.rgb, frame.depth)
+    kept = not_own_gripper(detections, frame.depth, own)
+    assert "vase" in {d.cls for d in detections} and kept[0].cls == "nozzle" and "vase" not in {d.cls for d in kept}
 
 
 def test_filling_depth_holes():

@@ -16,6 +16,7 @@ conservative there.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,3 +183,33 @@ def without_own_gripper(points_base: np.ndarray, T_base_cam: np.ndarray, margin:
     own = np.zeros(len(points_base), dtype=bool)
     own[near] = model.contains((points_base[near] - T_base_grasp[:3, 3]) @ T_base_grasp[:3, :3])
     return points_base[~own]
+
+
+@lru_cache(maxsize=8)
+def _own_gripper_depth(K: tuple[float, ...], shape: tuple[int, int], margin: float, spec: Robotiq2F140Spec, camera: D435Spec) -> np.ndarray:
+    fx, _, cx, _, fy, cy = K[:6]
+    h, w = shape
+    T_tcp_cam = camera_pose_in_grasp_frame(spec, camera)
+    model = robotiq_2f140(0.0, spec, camera=None, up_to=spec.stroke).inflated(margin)
+    v, u = np.mgrid[0:h, 0:w]
+    rays = np.stack(((u - cx) / fx, (v - cy) / fy, np.ones((h, w))), axis=-1).reshape(-1, 3) @ T_tcp_cam[:3, :3].T  # camera z = 1: t is depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (model.lo[:, None, :] - T_tcp_cam[:3, 3]) / rays[None]  # (B, P, 3) the slabs' entry and exit along each ray
+        t2 = (model.hi[:, None, :] - T_tcp_cam[:3, 3]) / rays[None]
+    near, far = np.nanmax(np.minimum(t1, t2), axis=2), np.nanmin(np.maximum(t1, t2), axis=2)
+    hit = far >= np.maximum(near, 0.0)
+    depth = np.where(hit, far, 0.0).max(axis=0).reshape(h, w).astype(np.float32)
+    depth.setflags(write=False)
+    return depth
+
+
+def own_gripper_depth(K: np.ndarray, shape: tuple[int, int], margin: float = 0.01, spec: Robotiq2F140Spec = ROBOTIQ_2F140,
+                      camera: D435Spec = D435) -> np.ndarray:
+    """(H, W) float32, read-only: for each pixel of the wrist camera (intrinsics ``K``), the depth (camera z, metres) at
+    which its ray leaves the gripper (at every opening, grown by ``margin``), 0 where the ray misses it.
+
+    A pixel whose measured depth is positive and not beyond this is the robot's own gripper, whatever its opening:
+    the image form of :func:`without_own_gripper`.  Computed once per camera (a ray against each box of the model).
+    """
+    K = np.asarray(K, dtype=np.float64)
+    return _own_gripper_depth(tuple(K.ravel()), (int(shape[0]), int(shape[1])), float(margin), spec, camera)

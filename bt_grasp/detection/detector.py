@@ -182,6 +182,19 @@ class SegmentationDetector:
         return instances(probs, self.classes, depth.shape, self.min_area, self.min_score)
 
 
+def not_own_gripper(detections: list[Detection], depth: np.ndarray, own_depth: np.ndarray, max_share: float = 0.5) -> list[Detection]:
+    """The detections less those of which more than ``max_share`` of the pixels are the robot's own gripper: pixels whose
+    depth (metres, 0 invalid) does not go beyond ``own_depth``, where the gripper model ends along each pixel's ray
+    (:func:`bt_grasp.collision.own_gripper_depth`; 0 where it is not in view)."""
+    kept = []
+    for d in detections:
+        x0, y0, x1, y1 = d.box  # the gripper's pixels are counted inside the box only: a few thousand, not the whole image
+        mask, z, far = d.mask[y0:y1, x0:x1], depth[y0:y1, x0:x1], own_depth[y0:y1, x0:x1]
+        if np.count_nonzero(mask & (z > 0) & (z <= far)) <= max_share * np.count_nonzero(mask):
+            kept.append(d)
+    return kept
+
+
 def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int], min_area: int = 150, min_score: float = 0.5) -> list[Detection]:
     """Detections from per-pixel class probabilities: the connected regions of each class, best first."""
     labels = probs.argmax(axis=0)
