@@ -102,12 +102,16 @@ class PlanarGrasps(CellLeaf):
 
 
 class Detect(CellLeaf):
-    """Find the requested class in the latest frame; its mask goes to the blackboard."""
+    """Find the requested class in the latest frame; its mask goes to the blackboard.
+
+    The frame goes to the detector as its training images were, with the
+    robot's own gripper in view (depth holes filled); detections that lie
+    mostly on the gripper's own pixels are then dropped.
+    """
 
     params = (
         Param("weights", str, "weights/detector.pt", "detector weights file (from 'bt-grasp train detector')"),
         Param("min_score", float, 0.5, "least score of a detection", minimum=0.0, maximum=1.0),
-        Param("min_range", float, 0.22, "pixels nearer the camera than this are the gripper's own fingers, not objects, metres", minimum=0.0),
         Param("max_own_share", float, 0.5, "a detection more than this share of whose pixels are the robot's own gripper is dropped",
               minimum=0.0, maximum=1.0),
     )
@@ -131,13 +135,12 @@ class Detect(CellLeaf):
         frame, target = self.read("frame"), self.read("target")
         if target not in self.detector.classes:
             return self.fail(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
-        rgb, depth = self._without_fingers(frame.rgb, frame.depth)
         try:
-            depth = fill_depth_holes(depth)  # the detector was trained on whole depth: holes look like shapes to it
+            depth = fill_depth_holes(frame.depth)  # the detector was trained on whole depth: holes look like shapes to it
         except ValueError as exc:
             return self.fail(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: {exc}")
         own = own_gripper_depth(frame.intrinsics.matrix, frame.depth.shape)  # the open fingers look like objects against a dark bed
-        detections = not_own_gripper(self.detector.detect(rgb, depth), frame.depth, own, self.param["max_own_share"])
+        detections = not_own_gripper(self.detector.detect(frame.rgb, depth), frame.depth, own, self.param["max_own_share"])
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:
@@ -147,23 +150,6 @@ class Detect(CellLeaf):
         self.write("mask", mine[0].mask)
         self.feedback_message = f"{target} at {mine[0].box} ({mine[0].score:.2f})"
         return Status.SUCCESS
-
-
-    def _without_fingers(self, rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The frame with the pixels nearer than ``min_range`` (the gripper's own fingers in the wrist camera's view)
-        painted as the typical surface: the median depth and colour of the rest (from every 4th pixel)."""
-        near = (depth > 0) & (depth < self.param["min_range"])
-        if not near.any():
-            return rgb, depth
-        far = ~near[::4, ::4] & (depth[::4, ::4] > 0)
-        if not far.any():
-            return rgb, depth
-        colours = np.ascontiguousarray(rgb[::4, ::4][far].T)  # (3, N): a median per contiguous row is 2x faster than over axis 0
-        rgb, depth = rgb.copy(), depth.copy()
-        depth[near] = np.median(depth[::4, ::4][far])
-        for k, value in enumerate(np.median(colours, axis=1).astype(rgb.dtype)):
-            rgb[..., k][near] = value  # per channel: 7x faster than assigning (H, W, 3) pixels through a (H, W) mask
-        return rgb, depth
 
 
 class InWindow(CellLeaf):
