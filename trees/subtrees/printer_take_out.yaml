@@ -24,9 +24,10 @@ root:
         - behaviour: Retreat
           name: out_of_printer
           params: {dx: -0.28, dz: 0.04}
-        - behaviour: Retreat   # the held object, beyond the fingers, must clear the front posts before the move to the bin
+        - behaviour: Retreat   # the held object, beyond the fingers, must clear the front posts before the move to the bin;
+          # up as well as back: 8 cm straight back met an IK branch change near the arm's base in 2 of 5 attempts
           name: clear_of_printer
-          params: {dx: -0.08, dz: 0.0}
+          params: {dx: -0.04, dz: 0.04}
         - behaviour: VerifyHold
         - parallel: transport
           policy: selected
