@@ -1,4 +1,10 @@
-"""Model cards: the data, the command, the time and the metrics of a trained weights file, beside it."""
+"""Model cards: the data, the command, the time and the metrics of a trained weights file, beside it.
+
+A card is markdown (``detector.pt`` -> ``detector.md``) that opens with a YAML
+front matter holding the same facts for programs: ``weights``, ``data``
+(the data set folders and their settings), ``command``, ``time`` (training
+seconds on this machine's CPU) and ``metrics`` (held-out).
+"""
 
 from __future__ import annotations
 
@@ -10,20 +16,32 @@ from pathlib import Path
 from typing import Any
 
 
+def front_matter(weights: str | Path, data: Sequence[dict[str, Any]], command: str, seconds: Any, metrics: dict[str, Any]) -> str:
+    """The card's YAML front matter (between ``---`` lines): weights, data, command, time and the scalar metrics."""
+    import yaml
+
+    fields = {"weights": Path(weights).name, "data": list(data), "command": command, "time": {"train_seconds": seconds, "machine": "CPU, 2 cores"},
+              "metrics": {k: v for k, v in metrics.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}}
+    return "---\n" + yaml.safe_dump(fields, sort_keys=False, width=200) + "---\n"
+
+
 def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Sequence[str | Path], metrics: dict[str, Any],
                      notes: str = "") -> Path:
     """Write ``<weights>.md`` (``detector.pt`` -> ``detector.md``) from the data sets' ``meta.json``, the command line, and the metrics; its path."""
     weights = Path(weights)
     folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
-    data = []
+    data, sources = [], []
     for folder in folders:
         meta_file = folder / "meta.json"
         meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+        sources.append({"folder": str(folder), "settings": meta})
         data.append(f"Generated in the simulated cell by `bt-grasp dataset` with: `{json.dumps(meta)}`." if meta else f"From `{folder}`.")
     command = "bt-grasp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "bt-grasp" else "(called from Python)"
     shown = {k: v for k, v in metrics.items() if k not in ("history", "per_class", "by_data_set")}
     lines = [
-        f"# {title}", "",
+        front_matter(weights, sources, command, metrics.get("train_seconds"), metrics) + f"# {title}", "",
+        f"Model card of `{weights.name}`: the data it was trained on, the command that trained it, the training time and the "
+        "held-out metrics.", "",
         f"Weights: `{weights.name}` ({weights.stat().st_size / 1024:.0f} KiB), loaded with `torch.load(..., weights_only=True)`.", "",
         "## Data", "",
         *data, "",

@@ -137,3 +137,24 @@ def test_run_takes_the_scene_the_tree_names(capsys):
     captured = capsys.readouterr()
     assert code == 0 and captured.out.startswith("result: SUCCESS")
     assert "in the simulated printer cell" in captured.err
+
+
+def test_every_shipped_weights_file_has_a_model_card_with_its_facts(tmp_path):
+    import yaml
+
+    from bt_grasp.model_card import write_model_card
+
+    for weights in sorted((REPO / "weights").glob("*.pt")):
+        text = weights.with_suffix(".md").read_text()
+        _, head, body = text.split("---\n", 2)
+        card = yaml.safe_load(head)
+        assert card["weights"] == weights.name and card["command"].startswith("bt-grasp train ")
+        assert card["data"] and card["time"]["train_seconds"] > 0 and card["metrics"], weights.name
+        assert "## Data" in body and "## Metrics" in body
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "meta.json").write_text('{"images": 3, "seed": 1}')
+    (tmp_path / "w.pt").write_bytes(b"x")
+    card = write_model_card(tmp_path / "w.pt", "A network", data, {"train_seconds": 1.5, "map50": 0.5, "history": [1, 2]})
+    head = yaml.safe_load(card.read_text().split("---\n")[1])
+    assert head["data"] == [{"folder": str(data), "settings": {"images": 3, "seed": 1}}] and head["metrics"] == {"train_seconds": 1.5, "map50": 0.5}
