@@ -71,9 +71,9 @@ class TaskFailure:
     tries: int
 
 
-@dataclass(frozen=True)
+@dataclass
 class ExecutorStats:
-    """What a run cost beyond its results: tries again after a dead worker or a time-out."""
+    """What an executor's runs cost beyond their results: tries again after a dead worker or a time-out, and tasks failed."""
 
     retried: int = 0
     failed: int = 0
@@ -113,7 +113,8 @@ class Bundle:
         """Write the files under ``base`` (default: this machine's temporary folder) once per bundle; the root of the mirror."""
         root = Path(base or tempfile.gettempdir()) / "bt-grasp-bundles" / self.digest
         if not root.is_dir():
-            staging = Path(tempfile.mkdtemp(prefix=f"{self.digest}-", dir=root.parent if root.parent.is_dir() else _mkdir(root.parent)))
+            root.parent.mkdir(parents=True, exist_ok=True)
+            staging = Path(tempfile.mkdtemp(prefix=f"{self.digest}-", dir=root.parent))
             for name, data in self.files:
                 target = staging / name.lstrip("/")
                 target.parent.mkdir(parents=True, exist_ok=True)
@@ -143,11 +144,6 @@ class Bundle:
         if isinstance(value, dict):
             return {k: self.relocate(v, root) for k, v in value.items()}
         return value
-
-
-def _mkdir(path: Path) -> Path:
-    path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 # ----------------------------------------------------------------------------- running one task
@@ -232,14 +228,14 @@ class Executor:
         """Count a try of task ``i`` that died or timed out: queue it again, or its failure when it has had all its tries."""
         tries[i] = tries.get(i, 0) + 1
         if tries[i] <= self.retries:
-            self.stats = dataclasses.replace(self.stats, retried=self.stats.retried + 1)
+            self.stats.retried += 1
             queue.append(i)
             return None
-        self.stats = dataclasses.replace(self.stats, failed=self.stats.failed + 1)
+        self.stats.failed += 1
         return TaskFailure(reason, message, tries[i])
 
     def _raised(self, exc: BaseException) -> TaskFailure:
-        self.stats = dataclasses.replace(self.stats, failed=self.stats.failed + 1)
+        self.stats.failed += 1
         return TaskFailure(type(exc).__name__, str(exc), 1)
 
     def close(self) -> None:
@@ -350,13 +346,12 @@ class RayExecutor(Executor):
         self._ray = ray
         self._started = False
         if not ray.is_initialized():
-            options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-            if address == "auto":
-                options["num_cpus"] = workers  # used only when no cluster is running and Ray starts one here
-            try:
-                ray.init(address=None if address == "auto" else address, **options)
-            except ValueError:  # joined a running cluster: it has its own CPUs
-                ray.init(address=None if address == "auto" else address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+            options: dict[str, Any] = {"address": None if address == "auto" else address, "include_dashboard": False, "log_to_driver": False,
+                                       "configure_logging": False}
+            try:  # num_cpus sizes the local cluster that 'auto' starts when none is running
+                ray.init(**options, num_cpus=workers if address == "auto" else None)
+            except ValueError:  # 'auto' joined a running cluster, which refuses num_cpus: it has its own CPUs
+                ray.init(**options)
             self._started = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self._workers = max(min(workers or cpus, cpus), 1)

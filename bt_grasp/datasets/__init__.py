@@ -13,10 +13,21 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Sequence
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
+
+
+@lru_cache(maxsize=8)
+def object_sets(objects: str, seed: int, extra: int = 0, extra_seed: int = 0) -> tuple[Any, Any]:
+    """The named object set and ``extra`` of pybullet_data's random objects (chosen by ``extra_seed``; none when 0),
+    built once per worker process."""
+    from bt_grasp.bench.attempt import resolve_object_set
+    from hal.sim.objects import random_objects
+
+    return resolve_object_set(objects, seed), (random_objects(extra, extra_seed) if extra else {})
 
 
 def input_files(scene: str, objects: str) -> list[Path]:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -41,24 +40,17 @@ class DetectionJob:
     own_colours: float = 0.0
 
 
-@lru_cache(maxsize=4)
-def _object_sets(objects: str, seed: int, clutter: int) -> tuple[Any, Any]:
-    from bt_grasp.bench.attempt import resolve_object_set
-    from hal.sim.objects import random_objects
-
-    return resolve_object_set(objects, seed), (random_objects(20, seed + 1) if clutter else {})
-
-
 def render_image(job: DetectionJob) -> dict[str, Any]:
     """Render one image (a worker's task): ``rgb``, ``depth`` (float16 metres), ``labels`` (instance ids) and ``annotations``
     (``bbox``, ``area``, ``category_id``, ``instance``; no ids yet)."""
+    from bt_grasp.datasets import object_sets
     from bt_grasp.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
     from hal.sim.scene import load_scene
 
     spec = load_scene(job.scene)
     most = MAX_OBJECTS if spec.placement.count > 1 else 1  # a region placed one object at a time (the printer's bed) holds one
-    object_set, distractors = _object_sets(job.objects, job.seed, job.clutter)
+    object_set, distractors = object_sets(job.objects, job.seed, 20 if job.clutter else 0, job.seed + 1)
     classes = list(object_set)
     rng = np.random.default_rng([job.seed, 10, job.index])
     count = min(int(rng.integers(1, 5)), most)
@@ -106,7 +98,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     """
     from PIL import Image
 
-    from bt_grasp.datasets import input_files, run_samples
+    from bt_grasp.datasets import input_files, object_sets, run_samples
 
     out = Path(out)
     for sub in ("images", "depth", "labels"):
@@ -127,7 +119,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     rows, seconds = run_samples(out, settings, render_image, jobs, record,
                                 input_files(scene, objects), executor, stream,
                                 counts=lambda rows: f", {sum(len(r['annotations']) for r in rows)} objects")
-    classes = list(_object_sets(objects, seed, 0)[0])
+    classes = list(object_sets(objects, seed)[0])
     records, annotations = [], []
     for row in rows:
         records.append({"id": row["index"], **{k: row[k] for k in ("file_name", "depth_file", "label_file", "width", "height")}})

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -95,17 +94,10 @@ class TrialJob:
     random_share: float
 
 
-@lru_cache(maxsize=4)
-def _object_sets(objects: str, seed: int, random_share: float) -> tuple[Any, Any]:
-    from bt_grasp.bench.attempt import resolve_object_set
-    from hal.sim.objects import random_objects
-
-    return resolve_object_set(objects, seed), (random_objects(30, seed + 7) if random_share > 0 else {})
-
-
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """One trial (a worker's task): ``skipped`` (why no trial ran) or the tried grasp, its arrays and ``label``."""
     from bt_grasp.collision import ArmCheckers, clear_along_approach, without_own_gripper
+    from bt_grasp.datasets import object_sets
     from bt_grasp.datasets.grasps import random_view
     from bt_grasp.geometry import pose
     from bt_grasp.grasping.evaluator import grasp_frame_points
@@ -113,7 +105,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
     from bt_grasp.perception import frame_cloud, voxel_downsample
     from hal.sim.cell import make_sim_cell
 
-    object_set, extra = _object_sets(job.objects, job.seed, job.random_share)
+    object_set, extra = object_sets(job.objects, job.seed, 30 if job.random_share > 0 else 0, job.seed + 7)
     rng = np.random.default_rng([job.seed, 30, job.index])
     pool = extra if extra and rng.random() < job.random_share else object_set
     cls = list(pool)[int(rng.integers(len(pool)))]

@@ -181,10 +181,10 @@ class GraspsJob:
 
 def make_sample(job: GraspsJob) -> dict[str, Any]:
     """Render and label one sample (a worker's task): the crop's ``depth``, ``quality``, ``angle`` and ``width`` maps, and ``grasps``."""
-    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.datasets import object_sets
     from hal.sim.cell import make_sim_cell
 
-    object_set = resolve_object_set(job.objects, job.seed)
+    object_set = object_sets(job.objects, job.seed)[0]
     classes = list(object_set)
     rng = np.random.default_rng([job.seed, job.index])
     count = int(rng.integers(1, 5))

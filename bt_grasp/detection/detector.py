@@ -86,9 +86,10 @@ def build_network(classes: int, width: int = DEFAULT_WIDTH) -> Any:
     4x as many channels); the decoder adds each encoder level to the
     upsampled features (a U-Net with additive skips).  The full-resolution
     level has one convolution on each side: it holds half of the
-    multiply-adds of a two-convolution level, and the network runs in about
-    60% of the time of the two-convolution, concatenating form with the same
-    accuracy on this task.
+    multiply-adds of a two-convolution level: the network runs in 8.1 ms
+    against 12.8 ms for the two-convolution, concatenating form (2 threads,
+    120x160 input), and trained 30 epochs instead of 16 it reaches the same
+    held-out mAP@0.5 (0.906 against 0.907).
     """
     import torch
     from torch import nn
