@@ -125,10 +125,10 @@ class MotionLeaf(CellLeaf):
         return self.cell.arm.joint_positions()
 
     def line_to(self, T_goal: np.ndarray) -> JointTrajectory:
-        return plan_cartesian_path(self.cell.kinematics, self.joints(), T_goal)
+        return plan_cartesian_path(self.cell.kinematics, self.joints(), T_goal, limits=self.cell.limits)
 
     def joints_to(self, q_goal: np.ndarray) -> JointTrajectory:
-        return plan_joint_motion(np.stack([self.joints(), np.asarray(q_goal, dtype=np.float64)]))
+        return plan_joint_motion(np.stack([self.joints(), np.asarray(q_goal, dtype=np.float64)]), self.cell.limits)
 
 
 class MoveToJoints(MotionLeaf):

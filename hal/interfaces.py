@@ -21,7 +21,8 @@ from typing import Any, Callable
 import numpy as np
 
 from bt_grasp.collision import Obstacle
-from bt_grasp.motion import JointTrajectory, SafetyEnvelope
+from bt_grasp.kinematics import UR5Kinematics
+from bt_grasp.motion import JointTrajectory, MotionLimits, SafetyEnvelope
 
 
 class DeviceFault(RuntimeError):
@@ -186,6 +187,10 @@ class Cell:
             advancing it steps the physics.
         bins: class name -> ``T_base_bin`` (4, 4) drop pose above each bin.
         home: (6,) the arm's home joints, radians.
+        observe_joints: (6,) joints that put the camera at the cell's observation pose, radians.
+        kinematics: the arm's kinematics with the gripper's TCP (``T_tool0_tcp``).
+        limits: the limits motions are planned with; their ``speed_scaling``
+            slows every planned motion (a real cell starts at reduced speed).
         obstacles: the cell's known static geometry (table, printer frame,
             bins) as boxes in the base frame; objects to pick are not in it.
         events: callables given every event the cell reports (injected
@@ -200,6 +205,9 @@ class Cell:
     clock: Any
     bins: dict[str, np.ndarray] = field(default_factory=dict)
     home: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
+    observe_joints: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
+    kinematics: UR5Kinematics = field(default_factory=UR5Kinematics)
+    limits: MotionLimits = field(default_factory=MotionLimits)
     obstacles: list[Obstacle] = field(default_factory=list)
     events: list[EventSink] = field(default_factory=list)
     wrap_detector: Callable[[Any], Any] = field(default=lambda detector: detector)

@@ -151,19 +151,23 @@ def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax:
     return samples
 
 
-def plan_stop(position: np.ndarray, velocity: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:
+def plan_stop(position: np.ndarray, velocity: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD,
+              acceleration: np.ndarray | None = None) -> JointTrajectory:
     """The quickest jerk-limited stop from ``position`` moving at ``velocity`` (both (6,)), to rest.
 
     The deceleration is bounded by the limits (without speed scaling: a stop
-    uses what the arm can do).
+    uses what the arm can do).  ``acceleration`` (6,): the current
+    acceleration, for a stop that joins a commanded stream smoothly (default 0).
+    The first sample is ``position``.
     """
     position, velocity = np.asarray(position, dtype=np.float64), np.asarray(velocity, dtype=np.float64)
+    current_acceleration = np.zeros(6) if acceleration is None else np.asarray(acceleration, dtype=np.float64)
     if not np.abs(velocity).max() > 1e-9:
         return JointTrajectory(position[None].copy(), dt)
     vmax, amax, jmax = (np.array(x) for x in (limits.max_velocity, limits.max_acceleration, limits.max_jerk))
     inp = InputParameter(6)
     inp.control_interface = ControlInterface.Velocity
-    inp.current_position, inp.current_velocity, inp.current_acceleration = position.tolist(), np.clip(velocity, -vmax, vmax).tolist(), [0.0] * 6
+    inp.current_position, inp.current_velocity, inp.current_acceleration = position.tolist(), np.clip(velocity, -vmax, vmax).tolist(), np.clip(current_acceleration, -amax, amax).tolist()
     inp.target_velocity, inp.target_acceleration = [0.0] * 6, [0.0] * 6
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = vmax.tolist(), amax.tolist(), jmax.tolist()
     traj = Trajectory(6)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,15 +29,11 @@ class SimCell(Cell):
     Attributes:
         world: the physics (tests and benchmarks only).
         ground_truth: object poses and segmentation (tests and benchmarks only, never the pipeline).
-        kinematics: the arm's kinematics with the 2F-140's TCP.
-        observe_joints: (6,) joints that put the camera at the scene's observation pose.
         scene: the scene's spec.
     """
 
     world: SimWorld | None = None
     ground_truth: GroundTruth | None = None
-    kinematics: UR5Kinematics = field(default_factory=UR5Kinematics)
-    observe_joints: np.ndarray = field(default_factory=lambda: SIM_HOME.copy())
     scene: SceneSpec | None = None
 
     def close(self) -> None:

@@ -29,13 +29,13 @@ def wait(cell: Cell, device: Any, busy: Any, timeout: float = 20.0) -> Any:
 
 def move_joints(cell: Cell, q_goal: np.ndarray) -> MotionStatus:
     """A jerk-limited joint motion to ``q_goal`` (6,), radians; the final status."""
-    cell.arm.execute(plan_joint_motion(np.stack([cell.arm.joint_positions(), q_goal])))
+    cell.arm.execute(plan_joint_motion(np.stack([cell.arm.joint_positions(), q_goal]), cell.limits))
     return wait(cell, cell.arm, MotionStatus.MOVING)
 
 
 def move_line(cell: Any, T_goal: np.ndarray) -> MotionStatus:
     """A straight TCP line to ``T_goal`` (base frame); the final status (needs ``cell.kinematics``)."""
-    cell.arm.execute(plan_cartesian_path(cell.kinematics, cell.arm.joint_positions(), T_goal))
+    cell.arm.execute(plan_cartesian_path(cell.kinematics, cell.arm.joint_positions(), T_goal, limits=cell.limits))
     return wait(cell, cell.arm, MotionStatus.MOVING)
 
 

@@ -1,0 +1,293 @@
+"""The UR5 through ur_rtde: the controller's Real-Time Data Exchange (port 30004) and its dashboard (port 29999).
+
+Connect (:meth:`URArm.connect`): an ``RTDEReceiveInterface`` (the robot's
+state, refreshed by ur_rtde at the control rate), an ``RTDEControlInterface``
+(ur_rtde uploads its control script, which executes ``servoJ`` and the rest)
+and a ``DashboardClient`` (to unlock a protective stop).  The TCP
+(``T_tool0_tcp`` as the controller's pose vector ``[x, y, z, rx, ry, rz]``)
+and the payload (mass in kg, centre of gravity in the flange frame, metres)
+are set at once.
+
+Run (:meth:`URArm.execute`): the trajectory passes the safety envelope against
+the measured joints before anything is sent; a streaming thread then sends one
+``servoJ`` per sample at the trajectory's period (8 ms, the CB3 controller's
+125 Hz; ``RTDEControlInterface`` is opened at that frequency, and its
+``initPeriod``/``waitPeriod`` time the loop), reads the safety mode every
+period, and after the last sample sends ``servoStop`` and waits until the
+measured joints settle at the trajectory's end.
+
+Stop (:meth:`URArm.stop`): the thread streams a stop trajectory from the last
+commanded sample (:func:`~bt_grasp.motion.plan_stop`: the deceleration and
+jerk bounded by the envelope's limits), then ``servoStop``.
+
+Faults: a safety mode other than normal or reduced (a protective stop, a
+safeguard stop, an emergency stop, a violation, a fault) makes the status
+``PROTECTIVE_STOP`` whether or not the arm was moving (the controller has
+already stopped it), and nothing is sent until :meth:`URArm.reset`.  A
+``servoJ`` the controller refuses (ur_rtde returns ``False``: its control
+script is not running) ends the motion as ``STOPPED`` with the reason in
+:attr:`URArm.last_error`; ``execute`` then refuses to start
+(:class:`~hal.interfaces.DeviceFault`) until the script runs again.
+
+Nothing here is verified on a physical robot: the tests drive it through a
+recording seam that has the method names and signatures of ur_rtde's classes
+(``tests/test_ur5.py``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from bt_grasp.geometry import invert, pose
+from bt_grasp.motion import JointTrajectory, SafetyEnvelope, plan_stop
+from hal.interfaces import Arm, DeviceFault, MotionStatus
+
+#: The controller's safety modes (RTDE ``safety_mode``) in which the arm may move.
+MOVING_SAFETY_MODES = {1: "normal", 2: "reduced"}
+#: The others, by the names of UR's RTDE guide.
+STOPPED_SAFETY_MODES = {
+    3: "protective stop", 4: "recovery", 5: "safeguard stop", 6: "system emergency stop", 7: "robot emergency stop",
+    8: "violation", 9: "fault", 10: "validate joint id", 11: "undefined safety mode", 12: "automatic mode safeguard stop",
+    13: "three-position enabling stop",
+}
+#: How close (radians) the measured joints must come to a trajectory's end for it to have arrived.
+ARRIVAL_TOLERANCE = 0.005
+#: How long after the last sample the arm may take to arrive, seconds.
+SETTLE_TIMEOUT = 2.0
+
+
+def pose_from_vector(v: Any) -> np.ndarray:
+    """A 4x4 pose from the controller's pose vector ``[x, y, z, rx, ry, rz]`` (metres, rotation vector in radians)."""
+    v = np.asarray(v, dtype=np.float64)
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise DeviceFault("arm", f"the controller sent a pose {list(v.reshape(-1))}, not 6 finite numbers")
+    return pose(Rotation.from_rotvec(v[3:]).as_matrix(), v[:3])
+
+
+def vector_from_pose(T: np.ndarray) -> list[float]:
+    """The controller's pose vector ``[x, y, z, rx, ry, rz]`` of a 4x4 pose."""
+    return [*map(float, T[:3, 3]), *map(float, Rotation.from_matrix(T[:3, :3]).as_rotvec())]
+
+
+@dataclass(frozen=True)
+class URSafetyState:
+    """What the controller says of its safety (RTDE).
+
+    Attributes:
+        safety_mode: the RTDE safety mode (1 normal, 2 reduced, 3 protective stop ...; see :data:`STOPPED_SAFETY_MODES`).
+        protective_stop: the controller reports a protective stop.
+        emergency_stop: the controller reports an emergency stop.
+        runtime_state: the RTDE runtime state of the program (1 stopped, 2 playing, ...).
+    """
+
+    safety_mode: int
+    protective_stop: bool
+    emergency_stop: bool
+    runtime_state: int
+
+    @property
+    def stopped(self) -> bool:
+        """The arm stopped itself and must not be commanded."""
+        return self.protective_stop or self.emergency_stop or self.safety_mode not in MOVING_SAFETY_MODES
+
+    def describe(self) -> str:
+        mode = MOVING_SAFETY_MODES.get(self.safety_mode) or STOPPED_SAFETY_MODES.get(self.safety_mode, f"mode {self.safety_mode}")
+        flags = [name for name, on in (("protective stop", self.protective_stop), ("emergency stop", self.emergency_stop)) if on]
+        return f"safety: {mode}" + (f" ({', '.join(flags)})" if flags else "")
+
+
+class URArm(Arm):
+    """The HAL arm over ur_rtde's interfaces (see the module's description).
+
+    Args:
+        control: an ``rtde_control.RTDEControlInterface`` opened at ``1 / envelope.dt`` Hz.
+        receive: an ``rtde_receive.RTDEReceiveInterface``.
+        dashboard: a connected ``dashboard_client.DashboardClient`` (for :meth:`reset`).
+        envelope: the safety envelope every trajectory must pass; its
+            kinematics carries the TCP, its limits bound the stop.
+        lookahead_time: ``servoJ``'s look-ahead, seconds (0.03 to 0.2; more is smoother and lags more).
+        gain: ``servoJ``'s proportional gain (100 to 2000).
+        stop_deceleration: ``servoStop``'s deceleration once the stream ends, rad/s^2.
+    """
+
+    def __init__(self, control: Any, receive: Any, dashboard: Any, envelope: SafetyEnvelope,
+                 lookahead_time: float = 0.1, gain: float = 300.0, stop_deceleration: float = 2.0):
+        if not 0.03 <= lookahead_time <= 0.2 or not 100.0 <= gain <= 2000.0:
+            raise ValueError(f"servoJ needs lookahead_time in [0.03, 0.2] s and gain in [100, 2000]; got {lookahead_time} and {gain}")
+        self.control, self.receive, self.dashboard, self.envelope = control, receive, dashboard, envelope
+        self.lookahead_time, self.gain, self.stop_deceleration = float(lookahead_time), float(gain), float(stop_deceleration)
+        self.last_error: str | None = None
+        self._lock = threading.Lock()
+        self._status = MotionStatus.IDLE
+        self._stop_requested = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @classmethod
+    def connect(cls, host: str, envelope: SafetyEnvelope, payload_mass: float, payload_cog: tuple[float, float, float],
+                **kwargs: Any) -> "URArm":
+        """Open the three interfaces to the controller at ``host``, then set the TCP and the payload.
+
+        Raises:
+            DeviceFault: ur_rtde is not installed, the controller does not answer, or refuses the TCP or payload.
+        """
+        try:
+            import dashboard_client
+            import rtde_control
+            import rtde_receive
+        except ImportError as exc:
+            raise DeviceFault("arm", f"ur_rtde is not installed ({exc}): pip install 'bt-grasp[hardware]'") from None
+        frequency = 1.0 / envelope.dt
+        try:
+            receive = rtde_receive.RTDEReceiveInterface(host, frequency)
+            control = rtde_control.RTDEControlInterface(host, frequency)
+            dashboard = dashboard_client.DashboardClient(host)
+            dashboard.connect()
+        except RuntimeError as exc:
+            raise DeviceFault("arm", f"cannot connect to the UR controller at {host}: {exc}") from None
+        arm = cls(control, receive, dashboard, envelope, **kwargs)
+        arm.configure_tool(payload_mass, payload_cog)
+        return arm
+
+    def configure_tool(self, payload_mass: float, payload_cog: tuple[float, float, float]) -> None:
+        """Set the controller's TCP (the envelope's ``T_tool0_tcp``) and payload (kg; centre of gravity in the flange frame, m)."""
+        T_tool0_tcp = self.envelope.kinematics.T_tool0_tcp
+        if not self.control.setTcp(vector_from_pose(T_tool0_tcp)):
+            raise DeviceFault("arm", "the controller refused the TCP")
+        if not self.control.setPayload(float(payload_mass), [float(c) for c in payload_cog]):
+            raise DeviceFault("arm", f"the controller refused the payload ({payload_mass} kg at {list(payload_cog)})")
+
+    # ---------------------------------------------------------------- state
+    def joint_positions(self) -> np.ndarray:
+        q = np.asarray(self.receive.getActualQ(), dtype=np.float64)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise DeviceFault("arm", f"the controller sent joints {list(q)}, not 6 finite numbers")
+        return q
+
+    def tool0_pose(self) -> np.ndarray:
+        """``T_base_tool0`` from the controller's measured TCP pose (the TCP set on connection)."""
+        return pose_from_vector(self.receive.getActualTCPPose()) @ invert(self.envelope.kinematics.T_tool0_tcp)
+
+    def safety_state(self) -> URSafetyState:
+        r = self.receive
+        return URSafetyState(int(r.getSafetyMode()), bool(r.isProtectiveStopped()), bool(r.isEmergencyStopped()), int(r.getRuntimeState()))
+
+    def status(self) -> MotionStatus:
+        with self._lock:
+            status = self._status
+        if status is not MotionStatus.PROTECTIVE_STOP:
+            safety = self.safety_state()
+            if safety.stopped:
+                with self._lock:
+                    self._status, self.last_error = MotionStatus.PROTECTIVE_STOP, safety.describe()
+                return MotionStatus.PROTECTIVE_STOP
+        return status
+
+    # ---------------------------------------------------------------- motion
+    def execute(self, trajectory: JointTrajectory) -> None:
+        status = self.status()
+        if status is MotionStatus.PROTECTIVE_STOP:
+            raise DeviceFault("arm", f"stopped by the controller ({self.last_error}): a person must clear it, then reset")
+        if status is MotionStatus.MOVING:
+            raise DeviceFault("arm", "already executing a trajectory: stop it first")
+        self.envelope.check(trajectory, current=self.joint_positions())  # before anything is sent
+        if not self.control.isProgramRunning():
+            raise DeviceFault("arm", "ur_rtde's control script is not running on the controller (stopped on the pendant?): reconnect")
+        self._stop_requested.clear()
+        with self._lock:
+            self._status, self.last_error = MotionStatus.MOVING, None
+        self._thread = threading.Thread(target=self._stream, args=(trajectory,), name="ur5-servoj", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Ask the stream to decelerate to a stop (bounded by the envelope's limits); returns at once."""
+        self._stop_requested.set()
+
+    def wait(self, timeout: float | None = None) -> MotionStatus:
+        """Block until the current motion has ended (tools and tests; the trees poll :meth:`status`)."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.status()
+
+    def reset(self) -> None:
+        """Clear a protective stop through the dashboard and restart ur_rtde's control script.
+
+        Raises:
+            DeviceFault: the controller is still stopped (an emergency stop
+                must be released by a person; a protective stop can be unlocked
+                only 5 s after it happened) or the script does not restart.
+        """
+        if self._thread is not None and self._thread.is_alive():
+            raise DeviceFault("arm", "cannot reset while a trajectory is streaming")
+        safety = self.safety_state()
+        if safety.protective_stop or safety.safety_mode == 3:
+            self.dashboard.closeSafetyPopup()
+            self.dashboard.unlockProtectiveStop()
+        safety = self.safety_state()
+        if safety.stopped:
+            raise DeviceFault("arm", f"still stopped after the reset ({safety.describe()})")
+        if not self.control.isProgramRunning() and not self.control.reuploadScript():
+            raise DeviceFault("arm", "ur_rtde's control script did not restart")
+        with self._lock:
+            self._status, self.last_error = MotionStatus.IDLE, None
+
+    def _stream(self, trajectory: JointTrajectory) -> None:
+        """The streaming thread: one servoJ per sample, a decelerating tail on a stop request, then servoStop."""
+        dt, c = trajectory.dt, self.control
+        samples = trajectory.positions
+        k, stopping = 0, False
+        outcome, error = MotionStatus.SUCCEEDED, None
+        while k < len(samples):
+            t_start = c.initPeriod()
+            safety = self.safety_state()
+            if safety.stopped:
+                self._finish(MotionStatus.PROTECTIVE_STOP, safety.describe())
+                return
+            if self._stop_requested.is_set() and not stopping:
+                stopping, outcome = True, MotionStatus.STOPPED
+                if k == 0:
+                    break
+                # from the last sample sent, at the velocity and acceleration the stream had reached
+                sent = samples[max(k - 3, 0):k]
+                sent = np.concatenate([np.repeat(sent[:1], 3 - len(sent), axis=0), sent])
+                velocity, acceleration = (sent[2] - sent[1]) / dt, (sent[2] - 2 * sent[1] + sent[0]) / dt**2
+                samples, k = plan_stop(sent[2], velocity, self.envelope.limits, dt, acceleration).positions, 1
+                if k >= len(samples):
+                    break
+            if not c.servoJ([float(x) for x in samples[k]], 0.0, 0.0, dt, self.lookahead_time, self.gain):
+                c.servoStop(self.stop_deceleration)
+                self._finish(MotionStatus.STOPPED, f"the controller refused servoJ at sample {k} (its control script stopped)")
+                return
+            c.waitPeriod(t_start)
+            k += 1
+        c.servoStop(self.stop_deceleration)
+        end, deadline = samples[-1], time.monotonic() + SETTLE_TIMEOUT
+        while outcome is MotionStatus.SUCCEEDED:
+            gap = float(np.abs(self.joint_positions() - end).max())
+            if gap < ARRIVAL_TOLERANCE:
+                break
+            if time.monotonic() > deadline:
+                outcome, error = MotionStatus.STOPPED, f"the arm stopped {gap:.4f} rad from the trajectory's end"
+                break
+            time.sleep(dt)
+        safety = self.safety_state()
+        if safety.stopped:
+            outcome, error = MotionStatus.PROTECTIVE_STOP, safety.describe()
+        self._finish(outcome, error)
+
+    def _finish(self, status: MotionStatus, error: str | None) -> None:
+        with self._lock:
+            self._status, self.last_error = status, error
+
+    def close(self) -> None:
+        """Stop any motion, stop ur_rtde's script and disconnect."""
+        self.stop()
+        self.wait(timeout=5.0)
+        self.control.stopScript()
+        for interface in (self.control, self.receive, self.dashboard):
+            interface.disconnect()
