@@ -195,6 +195,14 @@ class MoveToBin(MotionLeaf):
         return self.joints_to(solutions.best()[0])
 
 
+def read_gripper(cell: Any) -> tuple[GripperStatus, float]:
+    """The gripper's status and opening (metres); a gripper that cannot be read reports ``FAULT`` (opening NaN)."""
+    try:
+        return cell.gripper.status(), cell.gripper.width()
+    except DeviceFault:
+        return GripperStatus.FAULT, float("nan")
+
+
 class Grip(CellLeaf):
     """Open the gripper, open it for the chosen grasp, or close it on the object."""
 
@@ -226,12 +234,11 @@ class Grip(CellLeaf):
     def update(self) -> Status:
         if self._error is not None:
             return self.fail(ErrorCode.GRIPPER_FAULT, self._error)
-        status = self.cell.gripper.status()
+        status, width = read_gripper(self.cell)
         if status is GripperStatus.MOVING:
             return Status.RUNNING
         if status is GripperStatus.FAULT:
-            return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault")
-        width = self.cell.gripper.width()
+            return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault or does not answer")
         if self.param["action"] == "close":
             if status is GripperStatus.OBJECT_DETECTED:
                 self.feedback_message = f"holding, {width * 1000:.0f} mm"
@@ -255,12 +262,12 @@ class VerifyHold(CellLeaf):
     stage = "gripper"
 
     def update(self) -> Status:
-        status, width = self.cell.gripper.status(), self.cell.gripper.width()
+        status, width = read_gripper(self.cell)
         if status is GripperStatus.OBJECT_DETECTED and width >= self.param["min_width"]:
             self.feedback_message = f"holding, {width * 1000:.0f} mm"
             return Status.RUNNING if self.param["watch"] else Status.SUCCESS
         if status is GripperStatus.FAULT:
-            return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault")
+            return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault or does not answer")
         return self.fail(ErrorCode.SLIP, f"the object is gone ({status.value}, {width * 1000:.0f} mm)")
 
 

@@ -76,10 +76,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.target is not None:
         args.set = [*args.set, f"target={args.target}"]
     tree = _load(args.tree, args)
-    if args.scene is None and _needs_cell(tree):
+    if args.cell is not None and args.scene is not None:
+        raise BadInput("--cell (a real cell) and --scene (a simulated one) exclude each other")
+    if args.cell is None and (args.yes or args.speed is not None):
+        raise BadInput("--yes and --speed are for a real cell (--cell FILE)")
+    if args.scene is None and args.cell is None and _needs_cell(tree):
         args.scene = tree.scene or "tabletop"
         print(f"(the tree needs a cell and no --scene was given: running it in the simulated {args.scene} cell)", file=sys.stderr)
-    tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene else 10.0)
+    tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene and not args.cell else 10.0)
     if tick_rate <= 0:
         raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
     printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=_colour(args.colour, sys.stdout))
@@ -99,6 +103,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise BadInput(str(exc).strip('"')) from None
         cell.events.extend(listeners)
         clock: Any = cell.clock
+    elif args.cell:
+        cell = _real_cell(args)
+        cell.events.extend(listeners)
+        clock = cell.clock
     else:
         clock = WallClock() if args.realtime else SimulatedClock()
     try:
@@ -110,6 +118,118 @@ def cmd_run(args: argparse.Namespace) -> int:
         if cell is not None:
             cell.close()
     return result.exit_code
+
+
+def _open_real_cell(path: str, speed: float | None = None) -> Any:
+    """Open the real cell of a cell file and print its state; nothing moves."""
+    from hal.interfaces import DeviceFault
+    from hal.real.cell import CellFileError, connect_cell, load_cell_config
+
+    try:
+        config = load_cell_config(path)
+    except CellFileError as exc:
+        raise BadInput(str(exc)) from None
+    speed = config.speed_scaling if speed is None else speed
+    if not 0.0 < speed <= 1.0:
+        raise BadInput(f"--speed must be in (0, 1], got {speed}")
+    try:
+        cell = connect_cell(config, speed)
+    except DeviceFault as exc:
+        raise BadInput(f"cannot open the cell of '{path}': {exc}") from None
+    try:
+        q, width = cell.arm.joint_positions(), cell.gripper.width()
+    except DeviceFault as exc:
+        cell.close()
+        raise BadInput(f"cannot read the cell of '{path}': {exc}") from None
+    print(f"cell '{config.name}' ({path}): arm at {config.arm.host}, joints [{', '.join(f'{x:.3f}' for x in q)}] rad; "
+          f"gripper open {width * 1000:.0f} mm; camera {config.camera.settings.serial or '(first found)'}; "
+          f"speed {speed:.0%} of the UR5's", file=sys.stderr)
+    return cell
+
+
+def _real_cell(args: argparse.Namespace) -> Any:
+    """Open the real cell of ``--cell`` and ask before anything moves (unless ``--yes``)."""
+    cell = _open_real_cell(args.cell, args.speed)
+    if not args.yes:
+        answer = input("The arm will move. Is the workspace clear and the emergency stop at hand? Type 'yes' to start: ") if sys.stdin.isatty() else ""
+        if answer.strip().lower() != "yes":
+            cell.close()
+            raise BadInput("not confirmed: nothing moved (give --yes to start without asking)")
+    return cell
+
+
+def cmd_calibrate_record(args: argparse.Namespace) -> int:
+    """Record flange poses and camera frames of a fixed calibration target, the arm moved by hand (teach mode)."""
+    import numpy as np
+    from PIL import Image
+
+    from hal.interfaces import DeviceFault
+
+    if args.poses < 3:
+        raise BadInput(f"--poses must be at least 3, got {args.poses}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cell = _open_real_cell(args.cell)
+    poses: list[dict[str, Any]] = []
+    intrinsics: dict[str, Any] = {}
+    try:
+        cell.arm.free_drive(True)
+        for i in range(args.poses):
+            answer = input(f"pose {i + 1}/{args.poses}: move the arm by hand until the camera sees the whole target from a new "
+                           "direction, let go, then press Enter (q to finish): ")
+            if answer.strip().lower() == "q":
+                break
+            frame = cell.camera.capture()
+            name = f"pose_{i:02d}"
+            Image.fromarray(frame.rgb).save(out / f"{name}.png")
+            np.save(out / f"{name}_depth.npy", frame.depth)
+            intrinsics = {k: getattr(frame.intrinsics, k) for k in ("width", "height", "fx", "fy", "cx", "cy")}
+            poses.append({"image": f"{name}.png", "depth": f"{name}_depth.npy", "joints": cell.arm.joint_positions().tolist(),
+                          "T_base_tool0": cell.arm.tool0_pose().tolist()})
+            print(f"  recorded {name}", file=sys.stderr)
+    except DeviceFault as exc:
+        print(f"bt-grasp: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        try:
+            cell.arm.free_drive(False)
+        finally:
+            (out / "recording.json").write_text(json.dumps({"cell": args.cell, "intrinsics": intrinsics, "poses": poses}, indent=1))
+            cell.close()
+    print(f"{len(poses)} poses in {out / 'recording.json'}; estimate the target's pose in each image (docs/hardware.md), "
+          f"then: bt-grasp calibrate solve {out} --targets TARGETS.json")
+    return EXIT_OK if len(poses) >= 3 else EXIT_FAILED
+
+
+def cmd_calibrate_solve(args: argparse.Namespace) -> int:
+    """Solve the mount ``T_tool0_cam`` from a recording and the target's pose in each of its images."""
+    import numpy as np
+
+    from bt_grasp.calibration import solve_hand_eye
+    from hal.real.cell import xyz_rpy_from_pose
+
+    recording, targets = Path(args.recording) / "recording.json", Path(args.targets)
+    for path in (recording, targets):
+        if not path.is_file():
+            raise BadInput(f"'{path}' not found")
+    try:
+        poses = json.loads(recording.read_text())["poses"]
+        by_image = json.loads(targets.read_text())
+        used = [p for p in poses if p["image"] in by_image]
+        result = solve_hand_eye(np.array([p["T_base_tool0"] for p in used]), np.array([by_image[p["image"]] for p in used]))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise BadInput(f"cannot solve from '{recording}' and '{targets}': {exc}") from None
+    xyz, rpy = xyz_rpy_from_pose(result.T_tool0_cam)
+    print(f"# {result.poses} poses ({len(poses) - len(used)} without a target pose left out); the target's implied pose in the "
+          f"base frame varies by {result.position_residual * 1000:.1f} mm and {np.degrees(result.rotation_residual):.2f} deg (RMS)")
+    print("  mount:")
+    print(f"    xyz: [{', '.join(f'{v:.5f}' for v in xyz)}]")
+    print(f"    rpy: [{', '.join(f'{v:.5f}' for v in rpy)}]")
+    if result.position_residual > 0.005 or result.rotation_residual > np.radians(1.0):
+        print("bt-grasp: the residual is large (over 5 mm or 1 deg): check the target's poses and record more, wider-spread poses",
+              file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -459,8 +579,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", default="default", help="with --scene: 'default' or a directory of OBJ/STL meshes")
     p.add_argument("--target", default=None, help="the class to pick (sets the blackboard's target)")
     p.add_argument("--light", type=float, default=None, help="with --scene: light level 0 to 1")
+    p.add_argument("--cell", default=None, metavar="FILE", help="run on the real cell of this cell file (hal/real/example_cell.yaml)")
+    p.add_argument("--yes", action="store_true", help="with --cell: start without asking for confirmation")
+    p.add_argument("--speed", type=float, default=None, help="with --cell: fraction of the UR5's joint speeds (default: the cell file's, 0.25)")
     text_options(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("calibrate", help="hand-eye calibration of the wrist camera on the real cell (docs/hardware.md)")
+    steps = p.add_subparsers(dest="step", required=True, metavar="STEP")
+    q = steps.add_parser("record", help="record flange poses and images of a fixed target, the arm moved by hand (teach mode)")
+    q.add_argument("--cell", required=True, metavar="FILE", help="the cell file")
+    q.add_argument("--out", required=True, help="folder for recording.json and the images")
+    q.add_argument("--poses", type=int, default=15, help="how many poses to record (default 15; at least 3)")
+    q.set_defaults(func=cmd_calibrate_record)
+    q = steps.add_parser("solve", help="the mount T_tool0_cam from a recording and the target's pose in each image")
+    q.add_argument("recording", help="the folder of `calibrate record`")
+    q.add_argument("--targets", required=True, help="JSON: image file name -> T_cam_target as a 4x4 list (e.g. from OpenCV's solvePnP)")
+    q.set_defaults(func=cmd_calibrate_solve)
 
     p = sub.add_parser("replay", help="print a run log's tick-by-tick text, as the live run printed it")
     p.add_argument("log", help="the JSONL run log")

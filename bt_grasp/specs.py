@@ -29,6 +29,7 @@ class UR5Spec:
         max_acceleration, max_jerk: rad/s^2 and rad/s^3 per joint.  UR does
             not publish these; they are conservative planning limits.
         reach: metres (published).
+        payload: the most the flange may carry, kg (published).
     """
 
     a: tuple[float, ...] = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
@@ -40,6 +41,7 @@ class UR5Spec:
     max_acceleration: tuple[float, ...] = (8.0,) * 6
     max_jerk: tuple[float, ...] = (80.0,) * 6
     reach: float = 0.85
+    payload: float = 5.0
     shoulder_offset: float = 0.13585
     elbow_offset: float = 0.0165
 

@@ -110,7 +110,11 @@ class Gripper(ABC):
 
     @abstractmethod
     def width(self) -> float:
-        """Measured distance between the pads, metres."""
+        """Measured distance between the pads, metres.
+
+        Raises:
+            DeviceFault: the gripper cannot be read.
+        """
 
     @abstractmethod
     def status(self) -> GripperStatus:

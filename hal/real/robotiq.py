@@ -133,6 +133,10 @@ class Robotiq2F140(Gripper):
                  calibration: RobotiqCalibration = RobotiqCalibration()):
         self.connection, self.spec, self.calibration = connection, spec, calibration
 
+    def close(self) -> None:
+        """Close the URCap session (the fingers stay where they are)."""
+        self.connection.close()
+
     def activate(self, polls: int = 50) -> None:
         """Activate the gripper (``SET ACT 1``) and wait until it reports activated.
 

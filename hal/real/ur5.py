@@ -214,6 +214,17 @@ class URArm(Arm):
             self._thread.join(timeout)
         return self.status()
 
+    def free_drive(self, on: bool) -> None:
+        """Let a person move the arm by hand (the controller's teach mode), or hold it where it stands again.
+
+        Raises:
+            DeviceFault: a trajectory is streaming, or the controller refuses.
+        """
+        if on and self._thread is not None and self._thread.is_alive():
+            raise DeviceFault("arm", "cannot enter teach mode while a trajectory is streaming")
+        if not (self.control.teachMode() if on else self.control.endTeachMode()):
+            raise DeviceFault("arm", f"the controller refused to {'enter' if on else 'leave'} teach mode")
+
     def reset(self) -> None:
         """Clear a protective stop through the dashboard and restart ur_rtde's control script.
 

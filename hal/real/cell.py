@@ -1,0 +1,310 @@
+"""The real cell: one YAML file names each device's backend and the cell's geometry; :func:`connect_cell` opens them.
+
+A cell file (every length in metres, every angle in radians, poses in the
+arm's base frame, the controller's base frame)::
+
+    name: lab-ur5
+    arm: {backend: ur_rtde, host: 192.168.1.10, payload: {mass: 1.15, cog: [0, 0, 0.07]}}
+    gripper: {backend: robotiq_urcap}            # host: the arm's; port 63352
+    camera:
+      backend: realsense
+      serial: "123456789012"
+      width: 640
+      height: 480
+      fps: 30
+      filters: {spatial: {magnitude: 2}, hole_filling: {mode: 1}}
+      mount: {xyz: [0.0, -0.087, 0.026], rpy: [0.0, 0.0, 3.14159]}   # T_tool0_cam, from `bt-grasp calibrate solve`
+    speed_scaling: 0.25                          # of the UR5's joint speeds; the default, whatever the file says, unless --speed
+    workspace: {lo: [-0.8, -0.8, 0.0], hi: [0.8, 0.8, 0.9]}
+    home: [3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+    observe: [3.1416, -1.2, 1.4, -1.77, -1.5708, 0.0]
+    bins: [{class: any, at: [0.0, 0.55, 0.25]}]  # drop points
+    obstacles: [{name: table, size: [1.2, 0.8, 0.05], at: [0.6, 0.0, -0.025]}]
+
+Every problem of a file is reported with its line (:class:`CellFileError`).
+``examples/cell.yaml`` is a complete file; ``docs/hardware.md`` the procedure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from bt_grasp.collision import Obstacle, camera_pose_in_grasp_frame, tcp_in_flange_frame
+from bt_grasp.geometry import pose
+from bt_grasp.kinematics import UR5Kinematics
+from bt_grasp.motion import MotionLimits, SafetyEnvelope
+from bt_grasp.specs import ROBOTIQ_2F140, UR5
+from bt_grasp.tree.clock import WallClock
+from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
+from hal.interfaces import Cell, DeviceFault
+from hal.real.realsense import RealSenseD435, RealSenseSettings
+from hal.real.robotiq import URCAP_PORT, Robotiq2F140, RobotiqCalibration, URCapConnection
+from hal.real.ur5 import URArm
+
+#: The backends each device may name.
+BACKENDS = {"arm": ("ur_rtde",), "gripper": ("robotiq_urcap",), "camera": ("realsense",)}
+#: Speed scaling a real cell starts at unless told otherwise.
+DEFAULT_SPEED_SCALING = 0.25
+
+
+class CellFileError(FileErrors):
+    """A cell file is missing or malformed (every problem, located)."""
+
+
+def nominal_mount() -> np.ndarray:
+    """``T_tool0_cam`` of the design's D435 mount (:mod:`bt_grasp.specs`): the starting point for a calibration."""
+    return tcp_in_flange_frame() @ camera_pose_in_grasp_frame()
+
+
+def mount_from_xyz_rpy(xyz: Any, rpy: Any) -> np.ndarray:
+    """A pose from a translation (m) and fixed-axis roll, pitch, yaw (rad): ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    return pose(Rotation.from_euler("xyz", rpy).as_matrix(), xyz)
+
+
+def xyz_rpy_from_pose(T: np.ndarray) -> tuple[list[float], list[float]]:
+    """The inverse of :func:`mount_from_xyz_rpy`."""
+    return [float(x) for x in T[:3, 3]], [float(a) for a in Rotation.from_matrix(T[:3, :3]).as_euler("xyz")]
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """The UR5: its controller's address, the payload (kg; centre of gravity in the flange frame, m) and servoJ's tuning."""
+
+    host: str
+    payload_mass: float = ROBOTIQ_2F140.mass + 0.15
+    payload_cog: tuple[float, float, float] = (0.0, 0.0, 0.07)
+    lookahead_time: float = 0.1
+    gain: float = 300.0
+    backend: str = "ur_rtde"
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """The 2F-140 through its URCap: address (None: the arm's), port, reply timeout (s), and the stroke's register ends."""
+
+    host: str | None = None
+    port: int = URCAP_PORT
+    timeout: float = 1.0
+    calibration: RobotiqCalibration = field(default_factory=RobotiqCalibration)
+    backend: str = "robotiq_urcap"
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The D435: how to open it, and ``T_tool0_cam`` (4, 4), the colour optical frame in the flange frame."""
+
+    settings: RealSenseSettings
+    T_tool0_cam: np.ndarray
+    backend: str = "realsense"
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """A cell file, read and checked (see the module's description)."""
+
+    file: str
+    name: str
+    arm: ArmConfig
+    gripper: GripperConfig
+    camera: CameraConfig
+    speed_scaling: float
+    workspace_lo: tuple[float, float, float]
+    workspace_hi: tuple[float, float, float]
+    home: np.ndarray
+    observe: np.ndarray
+    bins: dict[str, np.ndarray]
+    obstacles: list[Obstacle]
+
+
+def _mapping(r: Reader, data: YMap, key: str, allowed: tuple[str, ...], required: bool = True) -> YMap | None:
+    m = data.get(key)
+    if m is None and not required:
+        return None
+    if not isinstance(m, YMap):
+        r.error(data.value_marks.get(key, data.mark), key, f"missing or not a mapping {{{', '.join(allowed)}}}")
+        return None
+    r.check_keys(m, key, allowed)
+    return m
+
+
+def _backend(r: Reader, m: YMap, device: str) -> None:
+    backend = r.get(m, "backend", device, "str")
+    if backend is not None and backend not in BACKENDS[device]:
+        r.error(m.value_marks["backend"], f"{device}.backend", f"unknown {device} backend {backend!r} (known: {', '.join(BACKENDS[device])})")
+
+
+def _joints(r: Reader, data: YMap, key: str) -> np.ndarray:
+    q = r.get(data, key, "", "vector", length=6)
+    if q is not None:
+        outside = [j for j in range(6) if not UR5.joint_lower[j] <= q[j] <= UR5.joint_upper[j]]
+        if outside:
+            r.error(data.value_marks[key], key, f"joint {outside[0]} at {q[outside[0]]} rad is outside the UR5's limits")
+    return np.array(q if q is not None else [0.0] * 6)
+
+
+def load_cell_config(path: str | Path) -> CellConfig:
+    """Read and check a cell file.
+
+    Raises:
+        CellFileError: the file is missing or malformed; every problem, with its line.
+    """
+    file = str(path)
+    if not Path(path).is_file():
+        raise CellFileError([Diagnostic(file, 0, 0, "", f"no cell file '{file}'")])
+    try:
+        data = load_yaml(Path(path).read_text(encoding="utf-8"), file)
+    except FileErrors as exc:
+        raise CellFileError(exc.diagnostics) from None
+    if not isinstance(data, YMap):
+        raise CellFileError([Diagnostic(file, 1, 1, "", "a cell file is a mapping (see examples/cell.yaml)")])
+    r = Reader(file)
+    r.check_keys(data, "", ("name", "arm", "gripper", "camera", "speed_scaling", "workspace", "home", "observe", "bins", "obstacles"))
+    name = r.get(data, "name", "", "str", Path(path).stem)
+
+    arm = ArmConfig(host="")
+    am = _mapping(r, data, "arm", ("backend", "host", "payload", "lookahead_time", "gain"))
+    if am is not None:
+        _backend(r, am, "arm")
+        kwargs: dict[str, Any] = {"host": r.get(am, "host", "arm", "str") or ""}
+        pm = _mapping(r, am, "payload", ("mass", "cog"), required=False)
+        if pm is not None:
+            kwargs["payload_mass"] = r.get(pm, "mass", "arm.payload", "float", arm.payload_mass)
+            kwargs["payload_cog"] = r.get(pm, "cog", "arm.payload", "vector", arm.payload_cog, length=3)
+            if kwargs["payload_mass"] is not None and not 0.0 <= kwargs["payload_mass"] <= UR5.payload:
+                r.error(pm.value_marks["mass"], "arm.payload.mass", f"must be between 0 and the UR5's {UR5.payload} kg, got {kwargs['payload_mass']}")
+        for key in ("lookahead_time", "gain"):
+            kwargs[key] = r.get(am, key, "arm", "float", getattr(arm, key))
+        arm = ArmConfig(**{k: v for k, v in kwargs.items() if v is not None})
+
+    gripper = GripperConfig()
+    gm = _mapping(r, data, "gripper", ("backend", "host", "port", "timeout", "open_position", "closed_position"))
+    if gm is not None:
+        _backend(r, gm, "gripper")
+        ends = (r.get(gm, "open_position", "gripper", "int", 0), r.get(gm, "closed_position", "gripper", "int", 255))
+        calibration = RobotiqCalibration()
+        if None not in ends:
+            try:
+                calibration = RobotiqCalibration(*ends)
+            except ValueError as exc:
+                r.error(gm.mark, "gripper", str(exc))
+        gripper = GripperConfig(r.get(gm, "host", "gripper", "str", None), r.get(gm, "port", "gripper", "int", URCAP_PORT) or URCAP_PORT,
+                                r.get(gm, "timeout", "gripper", "float", 1.0) or 1.0, calibration)
+
+    camera = CameraConfig(RealSenseSettings(), nominal_mount())
+    cm = _mapping(r, data, "camera", ("backend", "serial", "width", "height", "fps", "filters", "timeout", "mount"))
+    if cm is not None:
+        _backend(r, cm, "camera")
+        serial = cm.get("serial")
+        if serial is not None and not isinstance(serial, (str, int)):
+            r.error(cm.value_marks["serial"], "camera.serial", f"must be the camera's serial number, got {serial!r}")
+        filters = cm.get("filters", {})
+        if not isinstance(filters, YMap) or not all(isinstance(v, YMap) or v is None for v in filters.values()):
+            r.error(cm.value_marks.get("filters", cm.mark), "camera.filters", "must map filter names to their options, e.g. {hole_filling: {mode: 1}}")
+            filters = {}
+        settings = RealSenseSettings()
+        try:
+            settings = RealSenseSettings(None if serial is None else str(serial), r.get(cm, "width", "camera", "int", 640) or 640,
+                                         r.get(cm, "height", "camera", "int", 480) or 480, r.get(cm, "fps", "camera", "int", 30) or 30,
+                                         {k: dict(v or {}) for k, v in filters.items()}, r.get(cm, "timeout", "camera", "float", 1.0) or 1.0)
+        except ValueError as exc:
+            r.error(cm.mark, "camera", str(exc))
+        mount = _mapping(r, cm, "mount", ("xyz", "rpy"))
+        T_tool0_cam = nominal_mount()
+        if mount is not None:
+            xyz, rpy = r.get(mount, "xyz", "camera.mount", "vector", length=3), r.get(mount, "rpy", "camera.mount", "vector", length=3)
+            if xyz is not None and rpy is not None:
+                T_tool0_cam = mount_from_xyz_rpy(xyz, rpy)
+        camera = CameraConfig(settings, T_tool0_cam)
+
+    speed = r.get(data, "speed_scaling", "", "float", DEFAULT_SPEED_SCALING)
+    if speed is not None and not 0.0 < speed <= 1.0:
+        r.error(data.value_marks["speed_scaling"], "speed_scaling", f"must be in (0, 1], got {speed}")
+    lo = hi = (0.0, 0.0, 0.0)
+    wm = _mapping(r, data, "workspace", ("lo", "hi"))
+    if wm is not None:
+        lo, hi = r.get(wm, "lo", "workspace", "vector", length=3) or lo, r.get(wm, "hi", "workspace", "vector", length=3) or hi
+        if not all(a < b for a, b in zip(lo, hi)):
+            r.error(wm.mark, "workspace", f"lo {list(lo)} must be below hi {list(hi)} on every axis")
+    home, observe = _joints(r, data, "home"), _joints(r, data, "observe")
+
+    bins: dict[str, np.ndarray] = {}
+    for where, item in r.mappings(data, "bins", ("class", "at")):
+        at = r.get(item, "at", where, "vector", length=3)
+        if at is not None:
+            bins[r.get(item, "class", where, "str", "any") or "any"] = pose(t=at)
+    obstacles = []
+    for where, item in r.mappings(data, "obstacles", ("name", "size", "at", "rpy")):
+        size, at = r.get(item, "size", where, "vector", length=3), r.get(item, "at", where, "vector", length=3)
+        rpy = r.get(item, "rpy", where, "vector", (0.0, 0.0, 0.0), length=3)
+        if size is not None and min(size) <= 0:
+            r.error(item.value_marks["size"], f"{where}.size", f"extents must be positive, got {list(size)}")
+        elif size is not None and at is not None and rpy is not None:
+            obstacles.append(Obstacle(r.get(item, "name", where, "str", where) or where, size, mount_from_xyz_rpy(at, rpy)))
+    if r.diags:
+        raise CellFileError(r.diags)
+    return CellConfig(file, name, arm, gripper, camera, float(speed), lo, hi, home, observe, bins, obstacles)
+
+
+@dataclass
+class RealCell(Cell):
+    """A :class:`~hal.interfaces.Cell` of real devices, opened by :func:`connect_cell`."""
+
+    config: CellConfig | None = None
+
+    def close(self) -> None:
+        """Stop the arm and disconnect it, then the gripper and the camera."""
+        for device in (self.arm, self.gripper, self.camera):
+            close = getattr(device, "close", None)
+            if close is not None:
+                close()
+
+
+def envelope_for(config: CellConfig) -> SafetyEnvelope:
+    """The safety envelope of a cell: the UR5's limits, the workspace box, the 2F-140's TCP."""
+    return SafetyEnvelope(kinematics=UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame()), workspace_lo=config.workspace_lo,
+                          workspace_hi=config.workspace_hi)
+
+
+def connect_cell(config: CellConfig, speed_scaling: float | None = None) -> RealCell:
+    """Open the arm, the gripper (activating it) and the camera of a cell file; nothing moves.
+
+    Args:
+        config: the cell file.
+        speed_scaling: overrides the file's (in (0, 1]).
+
+    Raises:
+        DeviceFault: a device cannot be opened; those already open are closed again.
+    """
+    envelope = envelope_for(config)
+    opened: list[Any] = []
+    try:
+        a = config.arm
+        arm = URArm.connect(a.host, envelope, a.payload_mass, a.payload_cog, lookahead_time=a.lookahead_time, gain=a.gain)
+        opened.append(arm)
+        g = config.gripper
+        gripper = Robotiq2F140(URCapConnection(g.host or a.host, g.port, g.timeout), calibration=g.calibration)
+        opened.append(gripper)
+        gripper.activate()
+        clock = WallClock()
+        camera = RealSenseD435.open(config.camera.settings, arm, config.camera.T_tool0_cam, clock)
+    except DeviceFault:
+        for device in reversed(opened):
+            device.close()
+        raise
+    return assemble_cell(config, arm, gripper, camera, clock, speed_scaling)
+
+
+def assemble_cell(config: CellConfig, arm: URArm, gripper: Robotiq2F140, camera: RealSenseD435, clock: Any,
+                  speed_scaling: float | None = None) -> RealCell:
+    """The cell around opened devices: the file's joints, bins and obstacles, the arm's kinematics, the planning speed."""
+    speed = config.speed_scaling if speed_scaling is None else float(speed_scaling)
+    if not 0.0 < speed <= 1.0:
+        raise ValueError(f"speed scaling must be in (0, 1], got {speed}")
+    return RealCell(arm=arm, gripper=gripper, camera=camera, clock=clock, bins=dict(config.bins), home=config.home.copy(),
+                    obstacles=list(config.obstacles), observe_joints=config.observe.copy(), kinematics=arm.envelope.kinematics,
+                    limits=MotionLimits(speed_scaling=speed), config=config)

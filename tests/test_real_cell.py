@@ -1,0 +1,165 @@
+"""The real cell: its file, and a tree run through `bt-grasp run --cell` on the real backends.
+
+The backends talk to stand-ins of the devices: the UR5 backend to the
+recording seam over ur_rtde's interfaces (test_ur5.py), the 2F-140 backend over
+TCP to the loopback URCap server (test_robotiq.py), the D435 backend to
+librealsense's software device (test_realsense.py).  Device faults come back
+as the failure codes the scenario trees already handle.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from bt_grasp.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
+from bt_grasp.tree.clock import WallClock
+from hal.real.cell import CellFileError, assemble_cell, envelope_for, load_cell_config
+from hal.real.robotiq import Robotiq2F140, URCapConnection
+from tests.conftest import REPO
+from tests.test_robotiq import FakeURCap
+
+EXAMPLE = REPO / "hal" / "real" / "example_cell.yaml"
+
+
+def test_the_example_cell_file_loads():
+    config = load_cell_config(EXAMPLE)
+    assert config.arm.host == "192.168.1.10" and config.camera.settings.serial == "000000000000"
+    assert config.speed_scaling == 0.25 and set(config.bins) == {"any"} and config.obstacles[0].name == "table"
+    assert np.allclose(config.camera.T_tool0_cam[:3, :3].T @ config.camera.T_tool0_cam[:3, :3], np.eye(3))
+
+
+@pytest.mark.parametrize("change, message", [
+    (("backend: ur_rtde", "backend: urscript"), "cell.yaml:7:12: arm.backend: unknown arm backend 'urscript' (known: ur_rtde)"),
+    (("  host: 192.168.1.10 ", "  hots: 192.168.1.10 "), "unknown key 'hots'"),
+    (("speed_scaling: 0.25", "speed_scaling: 1.5"), "speed_scaling: must be in (0, 1], got 1.5"),
+    (("    hole_filling: {mode: 1}", "    median: {size: 3}"), "unknown depth filter 'median'"),
+    (("  lo: [-0.2, -0.7, 0.02]", "  lo: [1.2, -0.7, 0.02]"), "workspace: lo [1.2, -0.7, 0.02] must be below hi"),
+    (("home: [3.1416, -1.5708, 1.5708,", "home: [3.1416, -1.5708, 4.0,"), "home: joint 2 at 4.0 rad is outside the UR5's limits"),
+    (("    mass: 1.15 ", "    mass: 7.0 "), "arm.payload.mass: must be between 0 and the UR5's 5.0 kg, got 7.0"),
+])
+def test_malformed_cell_files_get_located_errors(tmp_path, change, message):
+    text = EXAMPLE.read_text()
+    assert change[0] in text
+    path = tmp_path / "cell.yaml"
+    path.write_text(text.replace(change[0], change[1], 1))
+    with pytest.raises(CellFileError) as info:
+        load_cell_config(path)
+    assert message in str(info.value)
+
+
+def test_run_refuses_a_cell_it_cannot_reach_and_mixed_options(tmp_path, capsys):
+    path = tmp_path / "cell.yaml"
+    path.write_text(EXAMPLE.read_text().replace("192.168.1.10", "127.0.0.1"))  # nothing listens there
+    tree = str(REPO / "trees" / "pick_tabletop.yaml")
+    assert main(["run", tree, "--cell", str(path), "--yes"]) == EXIT_BAD_INPUT
+    assert "cannot connect to the UR controller at 127.0.0.1" in capsys.readouterr().err
+    assert main(["run", tree, "--cell", str(path), "--scene", "tabletop"]) == EXIT_BAD_INPUT
+    assert main(["run", tree, "--yes"]) == EXIT_BAD_INPUT
+
+
+TREE = """\
+name: move_look_grip
+root:
+  sequence: task
+  children:
+    - {behaviour: MoveToJoints, name: to_observe, params: {pose: observe}}
+    - {behaviour: Observe, name: look}
+    - {behaviour: Grip, name: open, params: {action: open}}
+    - {behaviour: Grip, name: close, params: {action: close}}
+"""
+
+
+class Feeder:
+    """Feeds the software D435 at about 30 FPS while a tree runs."""
+
+    def __init__(self, device, depth, rgb):
+        self.device, self.depth, self.rgb = device, depth, rgb
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while not self.stop.wait(1 / 30):
+            self.device.feed(self.depth, self.rgb)
+
+
+@pytest.fixture
+def real_cell(monkeypatch, tmp_path):
+    """`bt-grasp run --cell` with the three real backends on their stand-ins; yields a function that runs the tree."""
+    from tests import test_realsense as trs
+    from tests import test_ur5 as tur
+
+    servers, devices, feeders = [], [], []
+
+    def run(args=("--yes",), protective_stop_after=None, gripper_mode="normal", frames=True, stdin_tty=False):
+        config = load_cell_config(EXAMPLE)
+        controller = tur.FakeController(config.home, protective_stop_after=protective_stop_after)
+        server = FakeURCap(object_at=150, mode=gripper_mode, drop_after=8)  # after activation and the first reading
+        device = trs.SoftwareD435()
+        servers.append(server)
+        devices.append(device)
+        made = {}
+
+        def connect(config, speed):
+            arm, log = tur.make_arm(controller)
+            arm.envelope = envelope_for(config)
+            gripper = Robotiq2F140(URCapConnection("127.0.0.1", server.port, timeout=0.2), calibration=config.gripper.calibration)
+            gripper.activate()
+            clock = WallClock()
+            camera = trs.RealSenseD435(device.syncer, arm, config.camera.T_tool0_cam, clock, timeout=0.3)
+            made.update(log=log, cell=assemble_cell(config, arm, gripper, camera, clock, speed))
+            return made["cell"]
+
+        monkeypatch.setattr("hal.real.cell.connect_cell", connect)
+        monkeypatch.setattr("sys.stdin.isatty", lambda: stdin_tty, raising=False)
+        if frames:
+            feeder = Feeder(device, trs.depth_scene(), trs.colour_scene())
+            feeders.append(feeder)
+            feeder.thread.start()
+        tree = tmp_path / "tree.yaml"
+        tree.write_text(TREE)
+        code = main(["run", str(tree), "--cell", str(EXAMPLE), "--log", str(tmp_path / "run.jsonl"), *args])
+        return code, made, (tmp_path / "run.jsonl").read_text() if (tmp_path / "run.jsonl").exists() else ""
+
+    yield run
+    for feeder in feeders:
+        feeder.stop.set()
+        feeder.thread.join()
+    for device in devices:
+        device.close()
+    for server in servers:
+        server.close()
+
+
+def _servo_targets(made):
+    return np.array([args[0] for name, args in made["log"] if name == "servoJ"])
+
+
+def test_a_tree_runs_on_the_real_backends_at_reduced_speed(real_cell):
+    code, made, log = real_cell()
+    assert code == EXIT_OK, log[-2000:]
+    streamed = _servo_targets(made)
+    config = made["cell"].config
+    assert np.allclose(streamed[-1], config.observe, atol=1e-9)
+    peak = np.abs(np.diff(streamed, axis=0)).max() / 0.008
+    assert peak <= np.pi * 0.25 * 1.001  # 25% of the UR5's joint speed
+    assert '"result":{"status":"SUCCESS"' in log
+
+
+def test_without_confirmation_nothing_moves(real_cell, capsys):
+    code, made, _ = real_cell(args=())
+    assert code == EXIT_BAD_INPUT and "not confirmed: nothing moved" in capsys.readouterr().err
+    assert len(_servo_targets(made)) == 0
+
+
+@pytest.mark.parametrize("fault, code", [
+    ({"protective_stop_after": 30}, "protective_stop"),
+    ({"gripper_mode": "drop"}, "gripper_fault"),
+    ({"frames": False}, "camera_fault"),
+])
+def test_device_faults_become_the_trees_failure_codes(real_cell, fault, code):
+    exit_code, made, log = real_cell(**fault)
+    assert exit_code == EXIT_FAILED
+    assert f'"status":"FAILURE","error":"{code}"' in log, log[-2000:]
