@@ -9,14 +9,18 @@ as the failure codes the scenario trees already handle.
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
 import pytest
+import yaml
 
+from bt_grasp.calibration import solve_hand_eye
 from bt_grasp.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from bt_grasp.tree.clock import WallClock
-from hal.real.cell import CellFileError, assemble_cell, envelope_for, load_cell_config
+from bt_grasp.geometry import axis_angle, invert, pose, random_rotations, rot_x, rot_z, rotation_angle
+from hal.real.cell import CellFileError, assemble_cell, envelope_for, load_cell_config, mount_from_xyz_rpy
 from hal.real.robotiq import Robotiq2F140, URCapConnection
 from tests.conftest import REPO
 from tests.test_robotiq import FakeURCap
@@ -86,21 +90,21 @@ class Feeder:
 
 
 @pytest.fixture
-def real_cell(monkeypatch, tmp_path):
-    """`bt-grasp run --cell` with the three real backends on their stand-ins; yields a function that runs the tree."""
+def stand_ins(monkeypatch):
+    """Make `connect_cell` open the three real backends on their stand-ins; yields a function that installs them."""
     from tests import test_realsense as trs
     from tests import test_ur5 as tur
 
     servers, devices, feeders = [], [], []
 
-    def run(args=("--yes",), protective_stop_after=None, gripper_mode="normal", frames=True, stdin_tty=False):
+    def install(protective_stop_after=None, gripper_mode="normal", frames=True, stdin_tty=False):
         config = load_cell_config(EXAMPLE)
         controller = tur.FakeController(config.home, protective_stop_after=protective_stop_after)
         server = FakeURCap(object_at=150, mode=gripper_mode, drop_after=8)  # after activation and the first reading
         device = trs.SoftwareD435()
         servers.append(server)
         devices.append(device)
-        made = {}
+        made = {"controller": controller}
 
         def connect(config, speed):
             arm, log = tur.make_arm(controller)
@@ -118,12 +122,9 @@ def real_cell(monkeypatch, tmp_path):
             feeder = Feeder(device, trs.depth_scene(), trs.colour_scene())
             feeders.append(feeder)
             feeder.thread.start()
-        tree = tmp_path / "tree.yaml"
-        tree.write_text(TREE)
-        code = main(["run", str(tree), "--cell", str(EXAMPLE), "--log", str(tmp_path / "run.jsonl"), *args])
-        return code, made, (tmp_path / "run.jsonl").read_text() if (tmp_path / "run.jsonl").exists() else ""
+        return made
 
-    yield run
+    yield install
     for feeder in feeders:
         feeder.stop.set()
         feeder.thread.join()
@@ -131,6 +132,20 @@ def real_cell(monkeypatch, tmp_path):
         device.close()
     for server in servers:
         server.close()
+
+
+@pytest.fixture
+def real_cell(stand_ins, tmp_path):
+    """`bt-grasp run --cell` of a small tree on the stand-ins: returns the exit code, what was made, and the run log."""
+
+    def run(args=("--yes",), **faults):
+        made = stand_ins(**faults)
+        tree, log = tmp_path / "tree.yaml", tmp_path / "run.jsonl"
+        tree.write_text(TREE)
+        code = main(["run", str(tree), "--cell", str(EXAMPLE), "--log", str(log), *args])
+        return code, made, log.read_text() if log.exists() else ""
+
+    return run
 
 
 def _servo_targets(made):
@@ -163,3 +178,50 @@ def test_device_faults_become_the_trees_failure_codes(real_cell, fault, code):
     exit_code, made, log = real_cell(**fault)
     assert exit_code == EXIT_FAILED
     assert f'"status":"FAILURE","error":"{code}"' in log, log[-2000:]
+
+
+def test_calibration_is_recorded_by_hand_and_solved_back_to_the_mount(stand_ins, tmp_path, monkeypatch, capsys):
+    made = stand_ins()
+    controller = made["controller"]
+    rng = np.random.default_rng(4)
+    home = controller.q.copy()
+
+    def by_hand(prompt):  # the person moves the arm while it is in teach mode
+        assert controller.teaching
+        controller.q = home + rng.uniform(-0.35, 0.35, 6)
+        return ""
+
+    monkeypatch.setattr("builtins.input", by_hand)
+    out = tmp_path / "calib"
+    assert main(["calibrate", "record", "--cell", str(EXAMPLE), "--out", str(out), "--poses", "8"]) == EXIT_OK
+    assert not controller.teaching
+    recording = json.loads((out / "recording.json").read_text())
+    assert len(recording["poses"]) == 8 and (out / "pose_00.png").is_file() and recording["intrinsics"]["width"] == 128
+    # the target's pose in each image, as a board detector would estimate it, seen through a mount 1 cm and 2 degrees off the file's
+    X = load_cell_config(EXAMPLE).camera.T_tool0_cam @ pose(rot_x(np.radians(2.0)), (0.01, 0.0, 0.0))
+    T_base_target = pose(rot_z(0.4), (0.5, 0.3, 0.0))
+    targets = {p["image"]: (invert(np.array(p["T_base_tool0"]) @ X) @ T_base_target).tolist() for p in recording["poses"]}
+    (tmp_path / "targets.json").write_text(json.dumps(targets))
+    capsys.readouterr()
+    assert main(["calibrate", "solve", str(out), "--targets", str(tmp_path / "targets.json")]) == EXIT_OK
+    text = capsys.readouterr().out
+    numbers = [np.array(yaml.safe_load(line.split(":", 1)[1])) for line in text.splitlines() if line.strip().startswith(("xyz", "rpy"))]
+    assert np.allclose(mount_from_xyz_rpy(*numbers), X, atol=2e-5)  # printed to 5 decimals
+    assert "0.0 mm" in text
+
+
+def test_hand_eye_recovers_the_mount_from_noisy_poses_and_refuses_too_few_rotations():
+    rng = np.random.default_rng(0)
+    X, T_base_target = pose(rot_z(np.pi / 2) @ rot_x(-0.2), (0.0, 0.1, -0.03)), pose(rot_z(0.3), (0.5, 0.1, 0.0))
+    flanges = np.array([pose(random_rotations(1, rng)[0], (0.4, 0.0, 0.5) + rng.uniform(-0.2, 0.2, 3)) for _ in range(12)])
+    seen = np.array([invert(T @ X) @ T_base_target for T in flanges])
+    noisy = np.array([pose(axis_angle(rng.normal(size=3), np.radians(0.1)) @ S[:3, :3], S[:3, 3] + rng.normal(0, 0.0005, 3)) for S in seen])
+    result = solve_hand_eye(flanges, noisy)
+    assert np.abs(result.T_tool0_cam[:3, 3] - X[:3, 3]).max() < 0.002
+    assert np.degrees(rotation_angle(result.T_tool0_cam[:3, :3], X[:3, :3])) < 0.3
+    assert 0.0 < result.position_residual < 0.003 and result.poses == 12
+    about_z = np.array([pose(rot_z(a), (0.4, 0.0, 0.5)) for a in (0.0, 0.5, 1.0, 1.5)])
+    with pytest.raises(ValueError, match="at least two different axes"):
+        solve_hand_eye(about_z, np.array([invert(T @ X) @ T_base_target for T in about_z]))
+    with pytest.raises(ValueError, match="at least 3"):
+        solve_hand_eye(flanges[:2], seen[:2])

@@ -105,7 +105,7 @@ class FakeController:
         self.q = np.asarray(q, dtype=float).copy()
         self.safety_mode, self.protective, self.emergency, self.running = 1, False, False, True
         self.tcp = [0.0] * 6
-        self.servo_calls = 0
+        self.servo_calls, self.teaching = 0, False
         self.protective_stop_after, self.script_dies_after, self.sleep = protective_stop_after, script_dies_after, sleep
         self.kin = UR5Kinematics()
         self.lock = threading.Lock()
@@ -153,6 +153,14 @@ class FakeController:
 
     def disconnect(self) -> None:
         pass
+
+    def teachMode(self) -> bool:
+        self.teaching = True
+        return True
+
+    def endTeachMode(self) -> bool:
+        self.teaching = False
+        return True
 
     # RTDEReceiveInterface
     def getActualQ(self) -> list:
