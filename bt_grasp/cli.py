@@ -151,7 +151,10 @@ def _real_cell(args: argparse.Namespace) -> Any:
     """Open the real cell of ``--cell`` and ask before anything moves (unless ``--yes``)."""
     cell = _open_real_cell(args.cell, args.speed)
     if not args.yes:
-        answer = input("The arm will move. Is the workspace clear and the emergency stop at hand? Type 'yes' to start: ") if sys.stdin.isatty() else ""
+        try:
+            answer = input("The arm will move. Is the workspace clear and the emergency stop at hand? Type 'yes' to start: ") if sys.stdin.isatty() else ""
+        except (EOFError, KeyboardInterrupt):
+            answer = ""
         if answer.strip().lower() != "yes":
             cell.close()
             raise BadInput("not confirmed: nothing moved (give --yes to start without asking)")
