@@ -159,25 +159,40 @@ class ApproachGrasp(MotionLeaf):
         return self.line_to(self.read("grasp").T_base_grasp)
 
 
+#: ``Retreat``'s ``min_x`` when the tree sets none: no bound.
+NO_BOUND = -10.0
+
+
 class Retreat(MotionLeaf):
-    """Move the TCP on a straight line by an offset in the base frame, keeping its orientation."""
+    """Move the TCP on a straight line by an offset in the base frame, keeping its orientation.
+
+    ``min_x`` bounds a move back along x: the TCP stops at that x (a TCP
+    already behind it does not move along x), so that backing out of an
+    enclosure goes as far as its front and no further, wherever the grasp was.
+    """
 
     params = (
         Param("dx", float, 0.0, "offset along the base x axis, metres"),
         Param("dy", float, 0.0, "offset along the base y axis, metres"),
         Param("dz", float, 0.15, "offset along the base z axis (up), metres"),
+        Param("min_x", float, NO_BOUND, "the TCP's x after the move is at least this (or stays where it is if already less), metres"),
     )
 
     def plan(self) -> JointTrajectory:
         T = self.cell.kinematics.fk(self.joints())
+        x = T[0, 3]
         T[:3, 3] += [self.param["dx"], self.param["dy"], self.param["dz"]]
+        T[0, 3] = max(T[0, 3], min(x, self.param["min_x"]))
         return self.line_to(T)
 
 
 class MoveToBin(MotionLeaf):
     """Move above the bin of the target's class (or the bin of class ``any``), keeping the tool's orientation."""
 
-    params = (Param("height", float, 0.05, "height above the bin's drop pose, metres", minimum=0.0),)
+    params = (
+        Param("height", float, 0.05, "height above the bin's drop pose, metres", minimum=0.0),
+        Param("path", str, "joint", "joint: the quickest joint motion; line: the TCP on a straight line", choices=("joint", "line")),
+    )
     reads = (Port("target", "target", "the requested class"),)
 
     def plan(self) -> JointTrajectory:
@@ -189,6 +204,8 @@ class MoveToBin(MotionLeaf):
         q = self.joints()
         T = self.cell.kinematics.fk(q)
         T[:3, 3] = T_bin[:3, 3] + [0.0, 0.0, self.param["height"]]
+        if self.param["path"] == "line":
+            return self.line_to(T)
         solutions = self.cell.kinematics.ik(T, q_ref=q)
         if not solutions.reachable[0]:
             raise PlanningError(f"the bin of '{cls}' is out of reach")

@@ -486,6 +486,14 @@ def cmd_train_evaluator(args: argparse.Namespace) -> int:
                   "Labels: simulated trials of the 2F-140 (lift 15 cm and shake); input: the object's points in the grasp frame.")
 
 
+def cmd_train_sampler(args: argparse.Namespace) -> int:
+    from bt_grasp.grasping.train_vae import train
+
+    return _train(args, train, "Learned 6-DoF grasp sampler (conditional VAE)",
+                  "Data: the successful simulated trials of the 2F-140 (lift and shake); the proposals pass the geometric "
+                  "sampler's hand test before use.")
+
+
 def cmd_train_ggcnn(args: argparse.Namespace) -> int:
     from bt_grasp.grasping.train_ggcnn import train
 
@@ -693,6 +701,8 @@ def build_parser() -> argparse.ArgumentParser:
         ("ggcnn", "GG-CNN on a 'dataset grasps' folder", "weights/ggcnn.pt", 250, 32, 2e-3, cmd_train_ggcnn),
         ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 8, 2e-3, cmd_train_detector),
         ("evaluator", "the 6-DoF grasp evaluator on a 'dataset grasp-trials' folder", "weights/evaluator.pt", 60, 64, 1e-3, cmd_train_evaluator),
+        ("sampler", "the learned 6-DoF grasp sampler (a VAE) on a 'dataset grasp-trials' folder", "weights/grasp_vae.pt", 300, 64, 1e-3,
+         cmd_train_sampler),
     ):
         q = tr.add_parser(name, help=help_text)
         q.add_argument("--data", required=True, nargs="+" if name == "detector" else None,

@@ -96,6 +96,27 @@ def test_cartesian_segment_refuses_an_ik_branch_jump():
         plan_cartesian_path(KIN, q, goal, max_joint_step=0.05)
 
 
+def test_a_fast_but_continuous_wrist_near_its_singularity_is_followed_with_shorter_steps():
+    # q5 near 0: on 2 mm steps the wrist turns 0.103 rad, just over the limit; on 1 mm steps half that
+    q = np.array([3.0274, -1.4569, 1.321, -1.9703, -0.0068, 0.0])
+    goal = KIN.fk(q)
+    goal[:3, 3] += 0.08 * np.array([-0.9743, -0.1995, -0.1043])
+    trajectory = plan_cartesian_path(KIN, q, goal)
+    ENVELOPE.check(trajectory, current=q)
+    assert np.allclose(KIN.fk(trajectory.end), goal, atol=1e-6)
+    tcp = KIN.fk(trajectory.positions)[:, :3, 3]
+    off_line = np.linalg.norm(np.cross(tcp - tcp[0], goal[:3, 3] - tcp[0]), axis=1) / np.linalg.norm(goal[:3, 3] - tcp[0])
+    assert off_line.max() < 2e-3  # still the straight line between the IK samples
+
+
+def test_a_wrist_flip_is_refused_however_short_the_step():
+    q = np.array([2.7352, -1.4713, 1.3312, -1.8065, -0.0419, 0.0])  # the line passes through q5 = 0: q4 and q6 swap by pi
+    goal = KIN.fk(q)
+    goal[:3, 3] += 0.08 * np.array([0.0834, -0.6609, 0.7459])
+    with pytest.raises(PlanningError, match=r"IK branch changes at .* mm step\)"):
+        plan_cartesian_path(KIN, q, goal)
+
+
 # ------------------------------------------------------------ envelope
 def violations(q: np.ndarray, dt: float, current: np.ndarray | None) -> bool:
     """An independent statement of the envelope's rules: True when any is broken."""

@@ -22,6 +22,7 @@ params:
   samples: {type: int, default: 300, doc: "surface points the sampler tries"}
   min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
   max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
+  candidates: {type: int, default: 100, doc: "best-ranked grasps checked for collisions"}
   opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
   decisions: {type: str, default: out/decisions, doc: "folder for the pictures of each decision"}
@@ -47,7 +48,7 @@ root:
             - subtree: subtrees/sixdof_grasp.yaml
               name: plan
               params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
-                       pregrasp_distance: 0.15}
+                       pregrasp_distance: 0.15, candidates: $candidates}
               remap: {frame: frame, object_cloud: object_cloud, object_normals: object_normals, workspace_cloud: workspace_cloud,
                       grasps: grasps, grasp: grasp}
             - behaviour: SaveGraspPicture

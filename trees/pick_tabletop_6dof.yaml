@@ -38,7 +38,7 @@ root:
           children:
             - subtree: subtrees/printer_look.yaml
               name: look
-              params: {detector: $detector}
+              params: {detector: $detector, front_x: -10.0}   # no printer front to stop at on the table
               remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
                       object_normals: object_normals, workspace_cloud: workspace_cloud}
             - subtree: subtrees/sixdof_grasp.yaml

@@ -118,23 +118,31 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
         c = centres[s]
         inside = np.empty(m, dtype=np.int64)  # the closing region's points, and their x in the hand's frame
         xs = np.empty(m)
+        slab = np.empty(m, dtype=np.int64)  # the points within the pads' width (|y| <= half_w), in order, with x and z
+        slab_x, slab_z = np.empty(m), np.empty(m)
         for h in range(n_hands):
             R = rotations[s, h]
+            n_slab = 0
+            for k in range(m):  # the hand's frame once for all depths: a depth only shifts z
+                vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
+                ly = vx * R[0, 1] + vy * R[1, 1] + vz * R[2, 1]
+                if abs(ly) > half_w:
+                    continue
+                slab[n_slab] = k
+                slab_x[n_slab] = vx * R[0, 0] + vy * R[1, 0] + vz * R[2, 0]
+                slab_z[n_slab] = vx * R[0, 2] + vy * R[1, 2] + vz * R[2, 2]
+                n_slab += 1
             for d in range(depths.shape[0]):
                 count = 0
                 beyond = False
-                for k in range(m):
-                    vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
-                    ly = vx * R[0, 1] + vy * R[1, 1] + vz * R[2, 1]
-                    lz = vx * R[0, 2] + vy * R[1, 2] + vz * R[2, 2] - depths[d]
-                    if abs(ly) > half_w or abs(lz) > half_l:
+                for j in range(n_slab):
+                    if abs(slab_z[j] - depths[d]) > half_l:
                         continue
-                    lx = vx * R[0, 0] + vy * R[1, 0] + vz * R[2, 0]
-                    if abs(lx) > half_max:
+                    if abs(slab_x[j]) > half_max:
                         beyond = True
                         break
-                    inside[count] = k
-                    xs[count] = lx
+                    inside[count] = slab[j]
+                    xs[count] = slab_x[j]
                     count += 1
                 if beyond or count < min_points:
                     continue
@@ -189,20 +197,48 @@ def sample_grasps(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
             break
         batch = chosen[lo:lo + params.chunk]
         R = hand_rotations(normals[batch], t1[lo:lo + len(batch)], t2[lo:lo + len(batch)], params)  # (B, H, 3, 3)
-        shape = (len(batch), R.shape[1], len(depths))
-        valid, mid, width, score = np.zeros(shape, np.bool_), np.zeros(shape), np.zeros(shape), np.zeros(shape)
-        _hands_kernel(points, normals, points[batch], np.ascontiguousarray(R), depths, viewpoint, params.pad_width / 2, params.pad_length / 2,
-                      params.max_width / 2, params.contact_band, params.min_points, valid, mid, width, score)
-        s, h, d = np.nonzero(valid)
-        rot = R[s, h]
-        T = np.tile(np.eye(4), (len(s), 1, 1))
-        T[:, :3, :3] = rot
-        T[:, :3, 3] = points[batch[s]] + rot[:, :, 0] * mid[s, h, d][:, None] + rot[:, :, 2] * depths[d][:, None]
+        T, width, score = _hands(points, normals, viewpoint, points[batch], R, depths, params)
         poses.append(T)
-        widths.append(width[s, h, d])
-        scores.append(score[s, h, d])
+        widths.append(width)
+        scores.append(score)
     grasps = GraspSet.of(np.concatenate(poses), np.concatenate(widths), np.concatenate(scores), source="antipodal")
     return grasps.sorted_by(-grasps.scores)
+
+
+def _hands(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, centres: np.ndarray, R: np.ndarray, depths: np.ndarray,
+           params: SamplerParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The hands that fit, of rotations ``R`` (B, H, 3, 3) at ``centres`` (B, 3) pushed ``depths`` (D,) along their
+    approach: their poses (K, 4, 4), centred on their points along the closing axis, widths (K,) and scores (K,)."""
+    shape = (len(centres), R.shape[1], len(depths))
+    valid, mid, width, score = np.zeros(shape, np.bool_), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    _hands_kernel(points, normals, np.ascontiguousarray(centres, dtype=np.float64), np.ascontiguousarray(R, dtype=np.float64), depths,
+                  viewpoint, params.pad_width / 2, params.pad_length / 2, params.max_width / 2, params.contact_band, params.min_points,
+                  valid, mid, width, score)
+    s, h, d = np.nonzero(valid)
+    rot = R[s, h]
+    T = np.tile(np.eye(4), (len(s), 1, 1))
+    T[:, :3, :3] = rot
+    T[:, :3, 3] = centres[s] + rot[:, :, 0] * mid[s, h, d][:, None] + rot[:, :, 2] * depths[d][:, None]
+    return T, width[s, h, d], score[s, h, d]
+
+
+def score_hands(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, T_base_grasp: np.ndarray,
+                params: SamplerParams = SamplerParams(), source: str = "") -> GraspSet:
+    """The geometric sampler's hand test and score for grasps proposed elsewhere (a learned sampler): those whose closing
+    region holds at least ``min_points`` points and no point beyond the opening, centred on their points along the
+    closing axis, with their width and contact score (in the order given; the others dropped).
+
+    Raises:
+        ValueError: malformed points, normals or poses.
+    """
+    points = check_points(points)
+    normals = np.asarray(normals, dtype=np.float64)
+    if normals.shape != points.shape:
+        raise ValueError(f"normals {normals.shape} do not match points {points.shape}")
+    T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+    poses, widths, scores = _hands(points, normals, np.asarray(viewpoint, dtype=np.float64), T[:, :3, 3], T[:, None, :3, :3],
+                                   np.zeros(1), params)
+    return GraspSet.of(poses, widths, scores, source=source)
 
 
 def orientation_distance(R_grasps: np.ndarray, R_current: np.ndarray) -> np.ndarray:

@@ -31,6 +31,8 @@ from bt_grasp.specs import UR5, UR5Spec
 
 #: UR5 (CB3) controller period, seconds (125 Hz).
 CONTROL_PERIOD = 0.008
+#: How many times a Cartesian step whose joint change is too large is halved before it counts as an IK branch change.
+REFINEMENTS = 4
 
 
 class PlanningError(RuntimeError):
@@ -243,8 +245,12 @@ def plan_cartesian_path(
         limits: joint velocity, acceleration and jerk limits.
         dt: sampling period, seconds.
         linear_step, angular_step: IK spacing along the line, metres and radians.
-        max_joint_step: largest joint change between IK steps, radians; more
-            means the IK branch changed (a jump through a singularity).
+        max_joint_step: largest joint change between IK steps, radians.  A
+            larger change is looked at more closely: the step is halved (up to
+            :data:`REFINEMENTS` times) until every part of it is within the
+            limit; near a singularity the joints move fast but continuously, so
+            halving the step halves the change, while a change of IK branch
+            stays as large however short the step.
 
     Raises:
         PlanningError: a pose on the line is unreachable, or the IK branch jumps.
@@ -255,24 +261,54 @@ def plan_cartesian_path(
     distance = float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]))
     angle = float(rotation_angle(T0[:3, :3], T1[:3, :3]))
     steps = max(int(math.ceil(distance / linear_step)), int(math.ceil(angle / angular_step)), 1)
+
+    def line_poses(u: np.ndarray) -> np.ndarray:
+        """Poses (N, 4, 4) at fractions ``u`` (N,) of the line: position linear, orientation slerped."""
+        poses = np.repeat(np.eye(4)[None], len(u), axis=0)
+        poses[:, :3, :3] = slerp_rotation(T0[:3, :3], T1[:3, :3], u)
+        poses[:, :3, 3] = T0[:3, 3] + u[:, None] * (T1[:3, 3] - T0[:3, 3])
+        return poses
+
     s = np.linspace(0.0, 1.0, steps + 1)
-    poses = np.repeat(np.eye(4)[None], steps + 1, axis=0)
-    poses[:, :3, :3] = slerp_rotation(T0[:3, :3], T1[:3, :3], s)
-    poses[:, :3, 3] = T0[:3, 3] + s[:, None] * (T1[:3, 3] - T0[:3, 3])
-    solutions = kinematics.ik(poses[1:], q_ref=q_start)
+    solutions = kinematics.ik(line_poses(s[1:]), q_ref=q_start)
     path = [q_start]
+
+    def nearest(q_valid: np.ndarray, q_prev: np.ndarray) -> tuple[np.ndarray, float]:
+        # the same turn as the previous joints: shift each candidate by whole turns towards it
+        candidates = q_valid + np.rint((q_prev - q_valid) / (2 * np.pi)) * 2 * np.pi
+        jumps = np.abs(candidates - q_prev).max(axis=1)
+        best = int(np.argmin(jumps))
+        return candidates[best], float(jumps[best])
+
+    def refine(u0: float, u1: float, q_prev: np.ndarray, depth: int) -> list[np.ndarray]:
+        """Joints at the midpoint and the end of the stretch [u0, u1] of the line, each within max_joint_step of the last."""
+        u_mid = 0.5 * (u0 + u1)
+        out = []
+        for u in (u_mid, u1):
+            sol = kinematics.ik(line_poses(np.array([u])), q_ref=q_prev)
+            if not sol.valid[0].any():
+                raise PlanningError(f"the pose at {u:.1%} of the straight line is unreachable")
+            q, jump = nearest(sol.q[0][sol.valid[0]], q_prev)
+            if jump > max_joint_step:
+                if depth >= REFINEMENTS:
+                    raise PlanningError(f"IK branch changes at {u:.1%} of the straight line ({jump:.3f} rad jump in a "
+                                        f"{distance / steps / 2**depth * 1000:.2f} mm step)")
+                out += refine(u - (u_mid - u0), u, q_prev, depth + 1)
+                q = out[-1]
+            else:
+                out.append(q)
+            q_prev = q
+        return out
+
     for k in range(steps):
         valid = solutions.valid[k]
         if not valid.any():
             raise PlanningError(f"pose {k + 1} of {steps} on the straight line is unreachable")
-        candidates = solutions.q[k][valid]
-        # the same turn as the previous joints: shift each candidate by whole turns towards it
-        candidates = candidates + np.rint((path[-1] - candidates) / (2 * np.pi)) * 2 * np.pi
-        jumps = np.abs(candidates - path[-1]).max(axis=1)
-        best = int(np.argmin(jumps))
-        if jumps[best] > max_joint_step:
-            raise PlanningError(f"IK branch changes between steps {k} and {k + 1} of {steps} ({jumps[best]:.3f} rad jump)")
-        path.append(candidates[best])
+        q, jump = nearest(solutions.q[k][valid], path[-1])
+        if jump > max_joint_step:
+            path += refine(s[k], s[k + 1], path[-1], 1)
+        else:
+            path.append(q)
     return _time_parameterise(np.array(path), limits, dt)
 
 

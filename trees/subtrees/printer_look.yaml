@@ -5,6 +5,7 @@ name: printer_look
 description: Observe the printer, detect the target, build the object's and the workspace's clouds.
 params:
   detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+  front_x: {type: float, default: 0.47, doc: "TCP x at which the hand is out of the printer's front, metres"}
 root:
   sequence: look_and_segment
   children:
@@ -22,7 +23,7 @@ root:
                 children:
                   - behaviour: Retreat
                     name: back_out
-                    params: {dx: -0.2, dz: 0.02}
+                    params: {dx: -0.4, dz: 0.02, min_x: $front_x}
                   - behaviour: MoveToJoints
                     name: then_observe
                     params: {pose: observe}

@@ -1,10 +1,17 @@
 # Execute the chosen grasp inside the printer: open, to the pre-grasp, straight
-# in, close, lift off the bed, straight back out of the printer, check the hold,
-# and carry the object to the bin watching that it stays in the fingers.  When a
-# step fails, the hand lets go and backs out of the printer in a straight line
-# before the attempt fails (a joint move from inside it may sweep through its walls).
+# in, close, lift off the bed, straight back out of the printer as far as its
+# front and no further (further back, the wrist nears the base's axis, where the
+# arm cannot follow a line), sideways towards the bin past the front post,
+# check the hold, and carry the object to the bin watching that it stays in the
+# fingers (a straight line, or a joint motion when the line cannot be followed;
+# the held object is not in the arm's collision model, and a swing brought
+# large objects against the post).  When a step fails, the hand lets go and backs out of the printer
+# in a straight line before the attempt fails (a joint move from inside it may
+# sweep through its walls).
 name: printer_take_out
 description: Take the object out of the printer with the chosen grasp and carry it to the bin.
+params:
+  front_x: {type: float, default: 0.47, doc: "TCP x at which a held object is out of the printer's front (its posts stand at x = 0.55), metres"}
 root:
   selector: take_out_or_back_out
   children:
@@ -23,18 +30,22 @@ root:
           params: {dz: 0.04}
         - behaviour: Retreat
           name: out_of_printer
-          params: {dx: -0.28, dz: 0.04}
-        - behaviour: Retreat   # the held object, beyond the fingers, must clear the front posts before the move to the bin;
-          # up as well as back: 8 cm straight back met an IK branch change near the arm's base (bench: 51 of 120 picks, now 84)
+          params: {dx: -0.4, dz: 0.04, min_x: $front_x}
+        - behaviour: Retreat   # the held object, beyond the fingers, passes the front post on the bin's side before the swing
           name: clear_of_printer
-          params: {dx: -0.04, dz: 0.04}
+          params: {dy: -0.15, dz: 0.04}
         - behaviour: VerifyHold
         - parallel: transport
           policy: selected
           selected: [to_bin]
           children:
-            - behaviour: MoveToBin
-              name: to_bin
+            - selector: to_bin   # a straight line keeps the held object away from the post; a joint swing when the line cannot be followed
+              children:
+                - behaviour: MoveToBin
+                  name: line_to_bin
+                  params: {path: line}
+                - behaviour: MoveToBin
+                  name: swing_to_bin
             - behaviour: VerifyHold
               name: watch_hold
               params: {watch: true}
@@ -47,4 +58,4 @@ root:
             params: {action: open, speed: 0.25}
           - behaviour: Retreat
             name: back_out
-            params: {dx: -0.2, dz: 0.02}
+            params: {dx: -0.4, dz: 0.02, min_x: $front_x}

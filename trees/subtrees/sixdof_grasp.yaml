@@ -11,6 +11,7 @@ params:
   max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   pregrasp_distance: {type: float, default: 0.12, doc: "how far the pre-grasp backs off along the approach, metres"}
+  candidates: {type: int, default: 100, doc: "best-ranked grasps the filter passes to the collision check"}
 root:
   selector: plan_grasp
   children:
@@ -19,7 +20,7 @@ root:
         - behaviour: SampleGrasps
           params: {samples: $samples}
         - behaviour: FilterGrasps
-          params: {min_score: $min_score, max_angle: $max_angle}
+          params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates}
         - behaviour: CloudCollisions
           params: {opening_margin: $opening_margin, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
@@ -31,7 +32,7 @@ root:
           params: {samples: 600, seed: 1}
         - behaviour: FilterGrasps
           name: filter_wider
-          params: {min_score: $min_score, max_angle: 90.0}
+          params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates}
         - behaviour: CloudCollisions
           name: check_wider
           params: {opening_margin: $opening_margin, pregrasp_distance: $pregrasp_distance}
