@@ -86,10 +86,15 @@ class WorkspaceCloud(CellLeaf):
 
 
 class SampleGrasps(CellLeaf):
-    """6-DoF grasps of the object from its cloud: the geometric sampler (:func:`bt_grasp.grasping.sixdof.sample_grasps`)."""
+    """6-DoF grasps of the object from its cloud: the geometric sampler (:func:`bt_grasp.grasping.sixdof.sample_grasps`),
+    or the learned one (:class:`bt_grasp.grasping.vae.GraspVAESampler`: ``proposals`` decoded grasps that pass the
+    geometric sampler's hand test)."""
 
     params = (
-        Param("samples", int, 300, "surface points tried", minimum=1),
+        Param("generator", str, "geometric", "geometric: the antipodal sampler; learned: the VAE", choices=("geometric", "learned")),
+        Param("weights", str, "weights/grasp_vae.pt", "the learned sampler's weights (from 'bt-grasp train sampler')"),
+        Param("proposals", int, 2000, "grasps the learned sampler decodes", minimum=1),
+        Param("samples", int, 300, "surface points the geometric sampler tries", minimum=1),
         Param("budget", float, 0.0, "seconds of sampling before it returns what it has (0: no limit; wall clock, so not deterministic)",
               minimum=0.0),
         Param("min_points", int, 15, "fewest object points between the pads", minimum=1),
@@ -103,13 +108,25 @@ class SampleGrasps(CellLeaf):
     writes = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
     stage = "generate"
 
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.learned = None
+        if self.param["generator"] == "learned":
+            from bt_grasp.grasping.vae import GraspVAESampler
+
+            self.learned = GraspVAESampler(self.param["weights"])
+
     def update(self) -> Status:
         from bt_grasp.grasping.sixdof import SamplerParams, sample_grasps
 
         frame = self.read("frame")
-        params = SamplerParams(samples=self.param["samples"], min_points=self.param["min_points"], budget=self.param["budget"] or None)
         rng = np.random.default_rng([self.param["seed"], frame.index])
-        grasps = sample_grasps(self.read("cloud"), self.read("normals"), frame.T_base_cam[:3, 3], rng, params)
+        if self.learned is not None:
+            grasps = self.learned.sample(self.read("cloud"), self.read("normals"), frame.T_base_cam[:3, 3], self.param["proposals"], rng,
+                                         self.param["min_points"])
+        else:
+            params = SamplerParams(samples=self.param["samples"], min_points=self.param["min_points"], budget=self.param["budget"] or None)
+            grasps = sample_grasps(self.read("cloud"), self.read("normals"), frame.T_base_cam[:3, 3], rng, params)
         if len(grasps) == 0:
             return self.fail(ErrorCode.NO_GRASP, "no hand fits the object's cloud")
         self.write("grasps", grasps)

@@ -205,3 +205,61 @@ def test_grasp_trials_are_written_and_a_rerun_makes_only_the_missing_ones(tmp_pa
     assert {k: v for k, v in again.items() if k != "seconds"} == {k: v for k, v in summary.items() if k != "seconds"}
     with np.load(tmp_path / "trials.npz") as data:
         assert all(np.array_equal(data[k], first[k]) for k in first)
+
+
+def test_the_hand_test_scores_and_centres_proposed_grasps_as_the_sampler_does():
+    from bt_grasp.grasping.sixdof import score_hands
+
+    mesh = trimesh.creation.box(extents=(0.05, 0.08, 0.10))
+    mesh.apply_transform(pose(t=(0.0, 0.0, 0.06)))
+    cloud, normals = single_view(mesh)
+    across = np.eye(4)
+    across[:3, :3] = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])  # closing along y, approach along -x
+    off_centre, beside = across.copy(), across.copy()
+    across[:3, 3] = (0.0, 0.0, 0.06)
+    off_centre[:3, 3] = (0.0, 0.02, 0.06)  # 2 cm off along the closing axis: centred again on the points
+    beside[:3, 3] = (0.0, 0.2, 0.06)  # nothing between the pads
+    grasps = score_hands(cloud, normals, EYE, np.stack([across, off_centre, beside]), source="test")
+    assert len(grasps) == 2 and grasps.source == "test"
+    assert np.allclose(grasps.poses[:, :3, 3], [0.0, 0.0, 0.06], atol=0.004)
+    assert np.allclose(grasps.widths, 0.08, atol=0.006)  # the points' extent across the 8 cm side
+    assert np.all((grasps.scores >= 0.0) & (grasps.scores <= 1.0))
+
+
+def test_the_learned_sampler_learns_where_its_trials_grasp(tmp_path):
+    """Trials that all held a box from the front (approach along +x) train a sampler whose proposals come from the front."""
+    pytest.importorskip("torch")
+    from bt_grasp.grasping.train_vae import train
+    from bt_grasp.grasping.vae import GraspVAESampler, decode_grasps, encode_grasps
+
+    rng = np.random.default_rng(0)
+    n = 64
+    points, poses = [], []
+    for _ in range(n):
+        mesh = trimesh.creation.box(extents=(0.05, 0.07, 0.08))
+        centre = np.array([0.7, 0.0, 0.14]) + rng.uniform(-0.05, 0.05, 3) * (1, 1, 0)
+        mesh.apply_transform(pose(t=centre))
+        cloud, _ = single_view(mesh, eye=centre + (-0.35, 0.0, 0.25), n=1500)
+        T = np.eye(4)
+        T[:3, :3] = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]) @ rot_z(0.0)  # closing y, approach +x
+        T[:3, 3] = centre + (rng.normal(0.0, 0.005), 0.0, rng.normal(0.0, 0.005))
+        local = (cloud - T[:3, 3]) @ T[:3, :3]
+        points.append(local[rng.choice(len(local), 256)])
+        poses.append(T)
+    np.savez_compressed(tmp_path / "trials.npz", points=np.array(points, np.float16), widths=np.full(n, 0.07), labels=np.ones(n, bool),
+                        scores=np.ones(n), objects=np.array(["box"] * n), poses=np.array(poses), object_poses=np.array(poses))
+    T_check, w_check = decode_grasps(encode_grasps(np.array(poses[:3]), np.full(3, 0.07), np.zeros(3)), np.zeros(3))
+    assert np.allclose(T_check, poses[:3]) and np.allclose(w_check, 0.07)  # the code is the grasp
+    metrics = train(tmp_path, tmp_path / "vae.pt", epochs=25, batch_size=32, seed=0)
+    assert (tmp_path / "vae.json").is_file() and metrics["successful_trials"] == n
+    sampler = GraspVAESampler(tmp_path / "vae.pt")
+    box = trimesh.creation.box(extents=(0.05, 0.07, 0.08))
+    box.apply_transform(pose(t=(0.7, 0.0, 0.14)))
+    cloud, normals = single_view(box, eye=np.array([0.35, 0.0, 0.39]), n=1500)
+    T, _ = sampler.propose(cloud, 200, np.random.default_rng(1))
+    assert np.median(T[:, 0, 2]) > 0.7  # approaching along +x, as every trial did
+    assert np.median(np.linalg.norm(T[:, :3, 3] - (0.7, 0.0, 0.14), axis=1)) < 0.03
+    grasps = sampler.sample(cloud, normals, np.array([0.35, 0.0, 0.39]), 200, np.random.default_rng(1))
+    assert len(grasps) > 0 and grasps.source == "vae" and np.all(np.diff(grasps.scores) <= 0)
+    with pytest.raises(FileNotFoundError, match="bt-grasp train sampler"):
+        GraspVAESampler(tmp_path / "nowhere.pt")

@@ -19,10 +19,11 @@ scene: printer
 params:
   detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
-  samples: {type: int, default: 300, doc: "surface points the sampler tries"}
+  generator: {type: str, default: geometric, doc: "the grasp generator: geometric (antipodal) or learned (VAE)"}
+  samples: {type: int, default: 300, doc: "surface points the geometric sampler tries"}
   min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
   max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
-  candidates: {type: int, default: 100, doc: "best-ranked grasps checked for collisions"}
+  candidates: {type: int, default: 200, doc: "best-ranked grasps checked for collisions"}
   opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
   decisions: {type: str, default: out/decisions, doc: "folder for the pictures of each decision"}
@@ -47,7 +48,7 @@ root:
                       object_normals: object_normals, workspace_cloud: workspace_cloud}
             - subtree: subtrees/sixdof_grasp.yaml
               name: plan
-              params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+              params: {generator: $generator, samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
                        pregrasp_distance: 0.15, candidates: $candidates}
               remap: {frame: frame, object_cloud: object_cloud, object_normals: object_normals, workspace_cloud: workspace_cloud,
                       grasps: grasps, grasp: grasp}

@@ -111,7 +111,7 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 300, batch_size: 
     with torch.inference_mode():
         mu, _ = net.encode(torch.from_numpy(x), torch.from_numpy(code))
         rebuilt = net.decode(torch.from_numpy(x), mu).numpy()
-        samples = net.decode(torch.from_numpy(np.repeat(x, 64, axis=0)),
+        samples = net.decode(torch.from_numpy(np.repeat(x, 64, axis=0)),  # each cloud 64 times, with its own latents
                              torch.from_numpy(eval_rng.standard_normal((64 * len(held), LATENT)).astype(np.float32))).numpy()
     position_error, approach_error, nearest, nearest_angle = [], [], [], []
     for k, i in enumerate(held):

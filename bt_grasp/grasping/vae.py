@@ -98,8 +98,9 @@ def build_vae() -> Any:
             return out[:, :LATENT], out[:, LATENT:]
 
         def decode(self, cloud: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-            """cloud (B, P, 3), z (B, LATENT) -> codes (B, 10)."""
-            return self.decoder(torch.cat([self.features(self.decoder_cloud, cloud), z], dim=1))
+            """cloud (B, P, 3) or (1, P, 3) for all, z (B, LATENT) -> codes (B, 10)."""
+            features = self.features(self.decoder_cloud, cloud)
+            return self.decoder(torch.cat([features.expand(len(z), -1), z], dim=1))
 
     return GraspVAE()
 
@@ -136,7 +137,7 @@ class GraspVAESampler:
         cloud, centroid = cloud_input(points_base, rng)
         z = rng.standard_normal((n, LATENT)).astype(np.float32)
         with torch.inference_mode():
-            codes = self.net.decode(torch.from_numpy(np.repeat(cloud[None], n, axis=0)), torch.from_numpy(z)).numpy()
+            codes = self.net.decode(torch.from_numpy(cloud[None]), torch.from_numpy(z)).numpy()
         return decode_grasps(codes, centroid)
 
     def sample(self, points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, n: int, rng: np.random.Generator,

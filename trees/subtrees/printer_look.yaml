@@ -32,3 +32,4 @@ root:
             params: {weights: $detector}
     - behaviour: ObjectCloud
     - behaviour: WorkspaceCloud
+      params: {voxel: 0.006}   # about 11,000 points of the printer's frame

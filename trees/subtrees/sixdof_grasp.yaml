@@ -6,19 +6,20 @@
 name: sixdof_grasp
 description: Sample, filter, check and choose a 6-DoF grasp, with a wider search as the fallback.
 params:
-  samples: {type: int, default: 300, doc: "surface points the sampler tries"}
+  generator: {type: str, default: geometric, doc: "geometric: the antipodal sampler; learned: the VAE (weights/grasp_vae.pt)"}
+  samples: {type: int, default: 300, doc: "surface points the geometric sampler tries (the learned one decodes 2000 grasps, 4000 in the wider search)"}
   min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps"}
   max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   pregrasp_distance: {type: float, default: 0.12, doc: "how far the pre-grasp backs off along the approach, metres"}
-  candidates: {type: int, default: 100, doc: "best-ranked grasps the filter passes to the collision check"}
+  candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
 root:
   selector: plan_grasp
   children:
     - sequence: first_try
       children:
         - behaviour: SampleGrasps
-          params: {samples: $samples}
+          params: {generator: $generator, samples: $samples}
         - behaviour: FilterGrasps
           params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates}
         - behaviour: CloudCollisions
@@ -29,7 +30,7 @@ root:
       children:
         - behaviour: SampleGrasps
           name: sample_more
-          params: {samples: 600, seed: 1}
+          params: {generator: $generator, samples: 600, proposals: 4000, seed: 1}
         - behaviour: FilterGrasps
           name: filter_wider
           params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates}
