@@ -159,10 +159,10 @@ class SegmentationDetector:
     def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5):
         import torch
 
+        from bt_grasp.weights import read_weights
+
         path = Path(weights)
-        if not path.is_file():
-            raise FileNotFoundError(f"detector weights '{path}' not found: train them with 'bt-grasp train detector --data DIR --out {path}'")
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        state = read_weights(path, "detector", "detector")
         if not isinstance(state, dict) or not {"classes", "model", "width"} <= state.keys():
             raise ValueError(f"'{path}' is not a detector file written by 'bt-grasp train detector'")
         self.classes = tuple(state["classes"])

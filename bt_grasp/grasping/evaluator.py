@@ -77,16 +77,9 @@ class GraspEvaluatorModel:
     def __init__(self, weights: str | Path):
         import torch
 
-        path = Path(weights)
-        if not path.is_file():
-            raise FileNotFoundError(f"evaluator weights '{path}' not found: train them with 'bt-grasp train evaluator --data DIR --out {path}'")
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        self.net = build_evaluator()
-        try:
-            self.net.load_state_dict(state["model"] if isinstance(state, dict) and "model" in state else state)
-        except (RuntimeError, KeyError, TypeError) as exc:
-            raise ValueError(f"'{path}' is not a grasp evaluator file: {exc}") from None
-        self.net.eval()
+        from bt_grasp.weights import load_into
+
+        self.net = load_into(build_evaluator(), weights, "grasp evaluator", "evaluator")
         self._torch = torch
 
     def score(self, points_base: np.ndarray, T_base_grasp: np.ndarray, widths: np.ndarray, seed: int = 0) -> np.ndarray:

@@ -119,14 +119,6 @@ def load_ggcnn(path: str | Path) -> GGCNN:
         FileNotFoundError: no such file (with the command that makes one).
         ValueError: the file is not a GG-CNN state dict.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"GG-CNN weights '{path}' not found: train them with 'bt-grasp train ggcnn --data DIR --out {path}'")
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    model = GGCNN()
-    try:
-        model.load_state_dict(state["model"] if isinstance(state, dict) and "model" in state else state)
-    except (RuntimeError, KeyError, TypeError) as exc:
-        raise ValueError(f"'{path}' is not a GG-CNN state dict: {exc}") from None
-    model.eval()
-    return model
+    from bt_grasp.weights import load_into
+
+    return load_into(GGCNN(), path, "GG-CNN", "ggcnn")

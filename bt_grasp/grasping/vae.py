@@ -119,16 +119,9 @@ class GraspVAESampler:
     def __init__(self, weights: str | Path):
         import torch
 
-        path = Path(weights)
-        if not path.is_file():
-            raise FileNotFoundError(f"grasp sampler weights '{path}' not found: train them with 'bt-grasp train sampler --data DIR --out {path}'")
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        self.net = build_vae()
-        try:
-            self.net.load_state_dict(state["model"] if isinstance(state, dict) and "model" in state else state)
-        except (RuntimeError, KeyError, TypeError) as exc:
-            raise ValueError(f"'{path}' is not a grasp sampler file: {exc}") from None
-        self.net.eval()
+        from bt_grasp.weights import load_into
+
+        self.net = load_into(build_vae(), weights, "grasp sampler", "sampler")
         self._torch = torch
 
     def propose(self, points_base: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
