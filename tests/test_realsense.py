@@ -13,7 +13,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-rs = pytest.importorskip("pyrealsense2")
+try:
+    import pyrealsense2 as rs
+except ImportError as exc:  # the wheel loads the system's libusb-1.0 (Debian: libusb-1.0-0), which .ci/run installs
+    pytest.skip(f"pyrealsense2 cannot be imported ({exc})", allow_module_level=True)
 
 from bt_grasp.geometry import pose, rot_z  # noqa: E402
 from hal.interfaces import DeviceFault  # noqa: E402
