@@ -118,7 +118,10 @@ class MotionLeaf(CellLeaf):
         return self.fail(ErrorCode.MOTION_ABORTED, f"the arm reports {status.value}")
 
     def terminate(self, new_status: Status) -> None:
-        if new_status is Status.INVALID and self.cell is not None and self.cell.arm.status() is MotionStatus.MOVING:
+        # interrupted while its own motion runs: stop the arm.  A motion leaf that already finished (a selector's
+        # failed first child, reset when a later child runs) must not stop the motion a sibling started.
+        if (new_status is Status.INVALID and self.status is Status.RUNNING and self.cell is not None
+                and self.cell.arm.status() is MotionStatus.MOVING):
             self.cell.arm.stop()
 
     def joints(self) -> np.ndarray:

@@ -302,3 +302,21 @@ def test_closing_a_world_twice_leaves_a_newer_world_alone():
     first.world.__del__()
     assert second.ground_truth.object_pose(second.ground_truth.object_names()[0]).shape == (4, 4)
     second.close()
+
+
+def test_a_fallback_motion_is_not_stopped_by_the_motion_that_failed_before_it(tmp_path):
+    """A selector whose first motion fails at planning and whose second moves: when the selector ticks again it resets
+    the failed child, and that must not stop the arm its sibling is moving (it did: 'the arm reports stopped')."""
+    from behaviours import default_registry
+    from bt_grasp.tree import Runner, load_tree
+
+    path = tmp_path / "fallback.yaml"
+    path.write_text("root:\n  selector: move\n  children:\n"
+                    "    - {behaviour: Retreat, name: out_of_reach, params: {dz: 2.0}}\n"
+                    "    - {behaviour: Retreat, name: down_a_little, params: {dz: -0.05}}\n")
+    c = make_sim_cell("tabletop", seed=1)
+    try:
+        result = Runner(load_tree(path, default_registry()), c.clock, tick_rate=25.0, max_time=10.0, setup_kwargs={"cell": c}).run()
+    finally:
+        c.close()
+    assert result.status == "SUCCESS", result.message

@@ -25,15 +25,20 @@ root:
         - behaviour: Grip
           name: close
           params: {action: close, force: 40.0}
-        - behaviour: Retreat
-          name: lift_off_bed
-          params: {dz: 0.04}
+        - selector: lift_off_bed   # straight up; back and up where the palm, over the object, would meet the print head
+          children:
+            - behaviour: Retreat
+              name: lift_up
+              params: {dz: 0.04}
+            - behaviour: Retreat
+              name: lift_back
+              params: {dx: -0.04, dz: 0.015}
         - behaviour: Retreat
           name: out_of_printer
           params: {dx: -0.4, dz: 0.04, min_x: $front_x}
-        - behaviour: Retreat   # the held object, beyond the fingers, passes the front post on the bin's side before the swing
-          name: clear_of_printer
-          params: {dy: -0.15, dz: 0.04}
+        - behaviour: Retreat   # the held object, beyond the fingers, passes the front post on the bin's side, drawing back
+          name: clear_of_printer  # as it goes: a gear box's shaft reaches 8 cm past the TCP
+          params: {dx: -0.05, dy: -0.15, dz: 0.04}
         - behaviour: VerifyHold
         - parallel: transport
           policy: selected
