@@ -116,7 +116,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         if log is not None:
             log.close()
         if cell is not None:
-            cell.close()
+            from hal.interfaces import DeviceFault
+
+            try:
+                cell.close()
+            except DeviceFault as exc:  # the run's result stands; say what could not be closed
+                print(f"bt-grasp: {exc}", file=sys.stderr)
     return result.exit_code
 
 

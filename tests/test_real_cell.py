@@ -21,6 +21,7 @@ from bt_grasp.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from bt_grasp.tree.clock import WallClock
 from bt_grasp.geometry import axis_angle, invert, pose, random_rotations, rot_x, rot_z, rotation_angle
 from hal.real.cell import CellFileError, assemble_cell, envelope_for, load_cell_config, mount_from_xyz_rpy
+from hal.interfaces import DeviceFault
 from hal.real.robotiq import Robotiq2F140, URCapConnection
 from tests.conftest import REPO
 from tests.test_robotiq import FakeURCap
@@ -225,3 +226,17 @@ def test_hand_eye_recovers_the_mount_from_noisy_poses_and_refuses_too_few_rotati
         solve_hand_eye(about_z, np.array([invert(T @ X) @ T_base_target for T in about_z]))
     with pytest.raises(ValueError, match="at least 3"):
         solve_hand_eye(flanges[:2], seen[:2])
+
+
+def test_closing_the_cell_closes_every_device_even_when_one_fails(stand_ins):
+    made = stand_ins()
+    from hal.real.cell import connect_cell  # the stand-ins' connect
+
+    config = load_cell_config(EXAMPLE)
+    cell = connect_cell(config, 0.25)
+    controller = made["controller"]
+    controller.stopScript = lambda: (_ for _ in ()).throw(RuntimeError("the controller is gone"))
+    with pytest.raises(DeviceFault, match="arm: could not be closed cleanly .*the controller is gone"):
+        cell.close()
+    assert cell.gripper.connection._sock is None  # the URCap session closed all the same
+    assert cell.camera.pipeline is None

@@ -257,11 +257,19 @@ class RealCell(Cell):
     config: CellConfig | None = None
 
     def close(self) -> None:
-        """Stop the arm and disconnect it, then the gripper and the camera."""
-        for device in (self.arm, self.gripper, self.camera):
-            close = getattr(device, "close", None)
-            if close is not None:
-                close()
+        """Stop the arm and disconnect it, then the gripper and the camera: each is closed even when one before it fails.
+
+        Raises:
+            DeviceFault: the first device that could not be closed (the others were closed all the same).
+        """
+        first: Exception | None = None
+        for name, device in (("arm", self.arm), ("gripper", self.gripper), ("camera", self.camera)):
+            try:
+                device.close()
+            except Exception as exc:  # a dead connection must not leave the other devices open
+                first = first or DeviceFault(name, f"could not be closed cleanly ({type(exc).__name__}: {exc})")
+        if first is not None:
+            raise first
 
 
 def envelope_for(config: CellConfig) -> SafetyEnvelope:
