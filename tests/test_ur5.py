@@ -312,3 +312,27 @@ def test_a_refused_servoj_stops_the_motion_and_refuses_the_next():
     assert "refused servoJ" in arm.last_error
     with pytest.raises(DeviceFault, match="control script is not running"):
         arm.execute(plan_joint_motion(np.stack([arm.joint_positions(), Q0])))
+
+
+def test_a_controller_that_stops_answering_is_a_protective_stop():
+    controller = FakeController(Q0)
+    arm, log = make_arm(controller)
+    calls = {"n": 0}
+    servo = controller.servoJ
+
+    def servo_then_drop(*args):
+        calls["n"] += 1
+        if calls["n"] > 30:
+            raise RuntimeError("RTDE control: connection lost")
+        return servo(*args)
+
+    controller.servoJ = servo_then_drop
+    arm.execute(plan_joint_motion(np.stack([Q0, Q1])))
+    assert arm.wait(10.0) is MotionStatus.PROTECTIVE_STOP and "connection to the controller was lost" in arm.last_error
+    idle = FakeController(Q0)
+    arm, _ = make_arm(idle)
+    idle.getSafetyMode = lambda: (_ for _ in ()).throw(RuntimeError("RTDE receive: timeout"))
+    assert arm.status() is MotionStatus.PROTECTIVE_STOP and "no answer from the controller" in arm.last_error
+    idle.getActualQ = idle.getSafetyMode
+    with pytest.raises(DeviceFault, match="arm: no answer from the controller"):
+        arm.joint_positions()

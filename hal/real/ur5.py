@@ -27,7 +27,9 @@ already stopped it), and nothing is sent until :meth:`URArm.reset`.  A
 ``servoJ`` the controller refuses (ur_rtde returns ``False``: its control
 script is not running) ends the motion as ``STOPPED`` with the reason in
 :attr:`URArm.last_error`; ``execute`` then refuses to start
-(:class:`~hal.interfaces.DeviceFault`) until the script runs again.
+(:class:`~hal.interfaces.DeviceFault`) until the script runs again.  A
+controller that stops answering (ur_rtde raises) is ``PROTECTIVE_STOP`` too,
+while streaming or not: nothing is sent to an arm whose state is unknown.
 
 Nothing here is verified on a physical robot: the tests drive it through a
 recording seam that has the method names and signatures of ur_rtde's classes
@@ -163,25 +165,40 @@ class URArm(Arm):
             raise DeviceFault("arm", f"the controller refused the payload ({payload_mass} kg at {list(payload_cog)})")
 
     # ---------------------------------------------------------------- state
+    def _receive(self, name: str) -> Any:
+        """One reading of the receive interface; a lost connection is the arm's DeviceFault."""
+        try:
+            return getattr(self.receive, name)()
+        except RuntimeError as exc:  # ur_rtde raises RuntimeError when the controller stops answering
+            raise DeviceFault("arm", f"no answer from the controller ({name}: {exc})") from None
+
     def joint_positions(self) -> np.ndarray:
-        q = np.asarray(self.receive.getActualQ(), dtype=np.float64)
+        q = np.asarray(self._receive("getActualQ"), dtype=np.float64)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
             raise DeviceFault("arm", f"the controller sent joints {list(q)}, not 6 finite numbers")
         return q
 
     def tool0_pose(self) -> np.ndarray:
         """``T_base_tool0`` from the controller's measured TCP pose (the TCP set on connection)."""
-        return pose_from_vector(self.receive.getActualTCPPose()) @ invert(self.envelope.kinematics.T_tool0_tcp)
+        return pose_from_vector(self._receive("getActualTCPPose")) @ invert(self.envelope.kinematics.T_tool0_tcp)
 
     def safety_state(self) -> URSafetyState:
-        r = self.receive
-        return URSafetyState(int(r.getSafetyMode()), bool(r.isProtectiveStopped()), bool(r.isEmergencyStopped()), int(r.getRuntimeState()))
+        """The controller's safety state. Raises DeviceFault when the controller does not answer."""
+        read = self._receive
+        return URSafetyState(int(read("getSafetyMode")), bool(read("isProtectiveStopped")), bool(read("isEmergencyStopped")),
+                             int(read("getRuntimeState")))
 
     def status(self) -> MotionStatus:
+        """The motion's state; an arm that stopped itself, or a controller that no longer answers, is ``PROTECTIVE_STOP``
+        until :meth:`reset` (nothing is sent to an arm whose state is unknown)."""
         with self._lock:
             status = self._status
         if status is not MotionStatus.PROTECTIVE_STOP:
-            safety = self.safety_state()
+            try:
+                safety = self.safety_state()
+            except DeviceFault as exc:
+                self._finish(MotionStatus.PROTECTIVE_STOP, str(exc))
+                return MotionStatus.PROTECTIVE_STOP
             if safety.stopped:
                 with self._lock:
                     self._status, self.last_error = MotionStatus.PROTECTIVE_STOP, safety.describe()
@@ -248,7 +265,18 @@ class URArm(Arm):
             self._status, self.last_error = MotionStatus.IDLE, None
 
     def _stream(self, trajectory: JointTrajectory) -> None:
-        """The streaming thread: one servoJ per sample, a decelerating tail on a stop request, then servoStop."""
+        """The streaming thread; a connection lost on the way ends it as a protective stop (the arm's state is unknown)."""
+        try:
+            self._stream_samples(trajectory)
+        except (RuntimeError, DeviceFault) as exc:
+            try:
+                self.control.servoStop(self.stop_deceleration)
+            except RuntimeError:
+                pass  # nothing more can be sent: the arm holds the last target it was sent
+            self._finish(MotionStatus.PROTECTIVE_STOP, f"the connection to the controller was lost while streaming ({exc})")
+
+    def _stream_samples(self, trajectory: JointTrajectory) -> None:
+        """One servoJ per sample, a decelerating tail on a stop request, then servoStop."""
         dt, c = trajectory.dt, self.control
         samples = trajectory.positions
         k, stopping = 0, False
