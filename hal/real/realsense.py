@@ -161,11 +161,14 @@ class RealSenseD435(Camera):
             if frameset.get_depth_frame() and frameset.get_color_frame():
                 break
         T_base_cam = self.arm.tool0_pose() @ self.T_tool0_cam
-        for block in self.filters:
-            frameset = block.process(frameset).as_frameset()
-        aligned = self._align.process(frameset)
-        depth, colour = aligned.get_depth_frame(), aligned.get_color_frame()
-        i = colour.get_profile().as_video_stream_profile().get_intrinsics()
+        try:
+            for block in self.filters:
+                frameset = block.process(frameset).as_frameset()
+            aligned = self._align.process(frameset)
+            depth, colour = aligned.get_depth_frame(), aligned.get_color_frame()
+            i = colour.get_profile().as_video_stream_profile().get_intrinsics()
+        except RuntimeError as exc:  # librealsense's processing blocks raise RuntimeError
+            raise DeviceFault("camera", f"frameset {frameset.get_frame_number()} could not be filtered and aligned ({exc})") from None
         intrinsics = CameraIntrinsics(int(i.width), int(i.height), float(i.fx), float(i.fy), float(i.ppx), float(i.ppy))
         depth_m = np.asanyarray(depth.get_data()).astype(np.float32) * np.float32(depth.get_units())
         rgb = np.array(np.asanyarray(colour.get_data()), dtype=np.uint8)
