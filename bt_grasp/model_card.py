@@ -1,6 +1,6 @@
 """Model cards: the data, the command, the time and the metrics of a trained weights file, beside it.
 
-A card is markdown (``detector.pt`` -> ``detector.md``) that opens with a YAML
+A card is markdown beside the weights, named after them (``detector.pt`` -> ``detector.pt.md``), that opens with a YAML
 front matter holding the same facts for programs: ``weights``, ``data``
 (the data set folders and their settings), ``command``, ``time`` (training
 seconds on this machine's CPU) and ``metrics`` (held-out).
@@ -16,6 +16,12 @@ from pathlib import Path
 from typing import Any
 
 
+def card_path(weights: str | Path) -> Path:
+    """Where the card of a weights file lies: beside it, its name with ``.md`` added."""
+    weights = Path(weights)
+    return weights.with_name(weights.name + ".md")
+
+
 def front_matter(weights: str | Path, data: Sequence[dict[str, Any]], command: str, seconds: Any, metrics: dict[str, Any]) -> str:
     """The card's YAML front matter (between ``---`` lines): weights, data, command, time and the scalar metrics."""
     import yaml
@@ -27,7 +33,7 @@ def front_matter(weights: str | Path, data: Sequence[dict[str, Any]], command: s
 
 def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Sequence[str | Path], metrics: dict[str, Any],
                      notes: str = "") -> Path:
-    """Write ``<weights>.md`` (``detector.pt`` -> ``detector.md``) from the data sets' ``meta.json``, the command line, and the metrics; its path."""
+    """Write ``<weights>.md`` (``detector.pt`` -> ``detector.pt.md``) from the data sets' ``meta.json``, the command line, and the metrics; its path."""
     weights = Path(weights)
     folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
     data, sources = [], []
@@ -46,8 +52,8 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Seq
         "## Data", "",
         *data, "",
         "## Command", "", f"    {command}", "",
-        "## Training time", "",
-        f"{metrics.get('train_seconds', '?')} s on this machine's CPU (2 cores), seed {metrics.get('seed', '?')}.", "",
+        "## Time", "",
+        f"Training: {metrics.get('train_seconds', '?')} s on this machine's CPU (2 cores), seed {metrics.get('seed', '?')}.", "",
         "## Metrics (held-out split)", "", "| metric | value |", "|---|---|",
     ]
     lines += [f"| {k} | {v} |" for k, v in shown.items()]
@@ -59,6 +65,6 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Seq
         lines += [f"| `{d}` | {v['map50']} | {v['map50_95']} |" for d, v in metrics["by_data_set"].items()]
     if notes:
         lines += ["", "## Notes", "", notes]
-    card = weights.with_suffix(".md")
+    card = card_path(weights)
     card.write_text("\n".join(lines) + "\n")
     return card

@@ -142,10 +142,10 @@ def test_run_takes_the_scene_the_tree_names(capsys):
 def test_every_shipped_weights_file_has_a_model_card_with_its_facts(tmp_path):
     import yaml
 
-    from bt_grasp.model_card import write_model_card
+    from bt_grasp.model_card import card_path, write_model_card
 
     for weights in sorted((REPO / "weights").glob("*.pt")):
-        text = weights.with_suffix(".md").read_text()
+        text = card_path(weights).read_text()
         _, head, body = text.split("---\n", 2)
         card = yaml.safe_load(head)
         assert card["weights"] == weights.name and card["command"].startswith("bt-grasp train ")
