@@ -134,11 +134,10 @@ def _open_real_cell(path: str, speed: float | None = None) -> Any:
         config = load_cell_config(path)
     except CellFileError as exc:
         raise BadInput(str(exc)) from None
-    speed = config.speed_scaling if speed is None else speed
-    if not 0.0 < speed <= 1.0:
-        raise BadInput(f"--speed must be in (0, 1], got {speed}")
     try:
         cell = connect_cell(config, speed)
+    except ValueError as exc:
+        raise BadInput(f"--speed: {exc}") from None
     except DeviceFault as exc:
         raise BadInput(f"cannot open the cell of '{path}': {exc}") from None
     try:
@@ -148,7 +147,7 @@ def _open_real_cell(path: str, speed: float | None = None) -> Any:
         raise BadInput(f"cannot read the cell of '{path}': {exc}") from None
     print(f"cell '{config.name}' ({path}): arm at {config.arm.host}, joints [{', '.join(f'{x:.3f}' for x in q)}] rad; "
           f"gripper open {width * 1000:.0f} mm; camera {config.camera.settings.serial or '(first found)'}; "
-          f"speed {speed:.0%} of the UR5's", file=sys.stderr)
+          f"speed {cell.limits.speed_scaling:.0%} of the UR5's", file=sys.stderr)
     return cell
 
 

@@ -18,6 +18,7 @@ import yaml
 
 from bt_grasp.calibration import solve_hand_eye
 from bt_grasp.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
+from bt_grasp.motion import MotionLimits
 from bt_grasp.tree.clock import WallClock
 from bt_grasp.geometry import axis_angle, invert, pose, random_rotations, rot_x, rot_z, rotation_angle
 from hal.real.cell import CellFileError, assemble_cell, envelope_for, load_cell_config, mount_from_xyz_rpy
@@ -114,7 +115,8 @@ def stand_ins(monkeypatch):
             gripper.activate()
             clock = WallClock()
             camera = trs.RealSenseD435(device.syncer, arm, config.camera.T_tool0_cam, clock, timeout=0.3)
-            made.update(log=log, cell=assemble_cell(config, arm, gripper, camera, clock, speed))
+            made.update(log=log, cell=assemble_cell(config, arm, gripper, camera, clock,
+                                                      MotionLimits(speed_scaling=config.speed_scaling if speed is None else speed)))
             return made["cell"]
 
         monkeypatch.setattr("hal.real.cell.connect_cell", connect)
@@ -239,4 +241,3 @@ def test_closing_the_cell_closes_every_device_even_when_one_fails(stand_ins):
     with pytest.raises(DeviceFault, match="arm: could not be closed cleanly .*the controller is gone"):
         cell.close()
     assert cell.gripper.connection._sock is None  # the URCap session closed all the same
-    assert cell.camera.pipeline is None

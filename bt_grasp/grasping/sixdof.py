@@ -180,12 +180,9 @@ def sample_grasps(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
     Raises:
         ValueError: too few points, or normals of another shape.
     """
-    points = check_points(points)
-    normals = np.asarray(normals, dtype=np.float64)
+    points, normals = _cloud(points, normals)
     if len(points) < params.min_points:
         raise ValueError(f"the object's cloud has {len(points)} points, fewer than the {params.min_points} a grasp needs")
-    if normals.shape != points.shape:
-        raise ValueError(f"normals {normals.shape} do not match points {points.shape}")
     start = clock()
     chosen = rng.choice(len(points), size=min(params.samples, len(points)), replace=False)
     t1, t2 = tangent_frames(normals[chosen])
@@ -203,6 +200,15 @@ def sample_grasps(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
         scores.append(score)
     grasps = GraspSet.of(np.concatenate(poses), np.concatenate(widths), np.concatenate(scores), source="antipodal")
     return grasps.sorted_by(-grasps.scores)
+
+
+def _cloud(points: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The object's points and their normals as float64 arrays, checked (ValueError when malformed or mismatched)."""
+    points = check_points(points)
+    normals = np.asarray(normals, dtype=np.float64)
+    if normals.shape != points.shape:
+        raise ValueError(f"normals {normals.shape} do not match points {points.shape}")
+    return points, normals
 
 
 def _hands(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, centres: np.ndarray, R: np.ndarray, depths: np.ndarray,
@@ -231,10 +237,7 @@ def score_hands(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, 
     Raises:
         ValueError: malformed points, normals or poses.
     """
-    points = check_points(points)
-    normals = np.asarray(normals, dtype=np.float64)
-    if normals.shape != points.shape:
-        raise ValueError(f"normals {normals.shape} do not match points {points.shape}")
+    points, normals = _cloud(points, normals)
     T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
     poses, widths, scores = _hands(points, normals, np.asarray(viewpoint, dtype=np.float64), T[:, :3, 3], T[:, None, :3, :3],
                                    np.zeros(1), params)

@@ -161,7 +161,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
     except FileErrors as exc:
         raise CellFileError(exc.diagnostics) from None
     if not isinstance(data, YMap):
-        raise CellFileError([Diagnostic(file, 1, 1, "", "a cell file is a mapping (see examples/cell.yaml)")])
+        raise CellFileError([Diagnostic(file, 1, 1, "", "a cell file is a mapping (see hal/real/example_cell.yaml)")])
     r = Reader(file)
     r.check_keys(data, "", ("name", "arm", "gripper", "camera", "speed_scaling", "workspace", "home", "observe", "bins", "obstacles"))
     name = r.get(data, "name", "", "str", Path(path).stem)
@@ -286,8 +286,10 @@ def connect_cell(config: CellConfig, speed_scaling: float | None = None) -> Real
         speed_scaling: overrides the file's (in (0, 1]).
 
     Raises:
+        ValueError: a speed scaling outside (0, 1]; nothing was opened.
         DeviceFault: a device cannot be opened; those already open are closed again.
     """
+    limits = MotionLimits(speed_scaling=config.speed_scaling if speed_scaling is None else float(speed_scaling))  # checked before anything opens
     envelope = envelope_for(config)
     opened: list[Any] = []
     try:
@@ -304,15 +306,12 @@ def connect_cell(config: CellConfig, speed_scaling: float | None = None) -> Real
         for device in reversed(opened):
             device.close()
         raise
-    return assemble_cell(config, arm, gripper, camera, clock, speed_scaling)
+    return assemble_cell(config, arm, gripper, camera, clock, limits)
 
 
 def assemble_cell(config: CellConfig, arm: URArm, gripper: Robotiq2F140, camera: RealSenseD435, clock: Any,
-                  speed_scaling: float | None = None) -> RealCell:
-    """The cell around opened devices: the file's joints, bins and obstacles, the arm's kinematics, the planning speed."""
-    speed = config.speed_scaling if speed_scaling is None else float(speed_scaling)
-    if not 0.0 < speed <= 1.0:
-        raise ValueError(f"speed scaling must be in (0, 1], got {speed}")
+                  limits: MotionLimits) -> RealCell:
+    """The cell around opened devices: the file's joints, bins and obstacles, the arm's kinematics, the planning limits."""
     return RealCell(arm=arm, gripper=gripper, camera=camera, clock=clock, bins=dict(config.bins), home=config.home.copy(),
                     obstacles=list(config.obstacles), observe_joints=config.observe.copy(), kinematics=arm.envelope.kinematics,
-                    limits=MotionLimits(speed_scaling=speed), config=config)
+                    limits=limits, config=config)
