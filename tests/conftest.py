@@ -72,7 +72,7 @@ class ScenarioFile(pytest.File):
 
 class ScenarioItem(pytest.Item):
     def runtest(self) -> None:
-        from bt_grasp.scenario import load_scenario, run_scenario
+        from bt_grasp.tools.scenario import load_scenario, run_scenario
 
         result = run_scenario(load_scenario(self.path))
         if not result.passed:

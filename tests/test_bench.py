@@ -7,7 +7,7 @@ from collections import Counter
 
 import pytest
 
-from bt_grasp.bench import AttemptResult, BenchSettings, build_report, read_results, run_bench, to_markdown, wilson_interval
+from bt_grasp.tools.bench import AttemptResult, BenchSettings, build_report, read_results, run_bench, to_markdown, wilson_interval
 from conftest import REPO
 
 ORACLE = str(REPO / "trees" / "oracle_tabletop.yaml")
@@ -92,7 +92,7 @@ def test_report_tables_and_comparison():
 
 
 def test_a_sweep_benches_each_value_and_plots_success_against_generation_time(tmp_path):
-    from bt_grasp.bench.runner import run_sweep
+    from bt_grasp.tools.bench.runner import run_sweep
 
     def attempt(spec):  # more samples: more successes, and more time generating
         samples = dict(spec.params)["samples"]

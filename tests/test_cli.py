@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from bt_grasp.cli import main
+from bt_grasp.tools.cli import main
 from conftest import REPO
 
 EXAMPLE = str(REPO / "trees" / "example.yaml")
@@ -86,7 +86,7 @@ def test_ctrl_c_terminates_the_tree_and_exits_cleanly(write_tree, tmp_path):
     path = write_tree("root:\n  behaviour: SucceedAfter\n  params: {ticks: 100000}\n")
     log = tmp_path / "run.jsonl"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bt_grasp.cli", "run", str(path), "--realtime", "--quiet", "--log", str(log)],
+        [sys.executable, "-m", "bt_grasp.tools.cli", "run", str(path), "--realtime", "--quiet", "--log", str(log)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     deadline = time.monotonic() + 60
@@ -142,7 +142,7 @@ def test_run_takes_the_scene_the_tree_names(capsys):
 def test_every_shipped_weights_file_has_a_model_card_with_its_facts(tmp_path):
     import yaml
 
-    from bt_grasp.model_card import card_path, write_model_card
+    from bt_grasp.tools.model_card import card_path, write_model_card
 
     for weights in sorted((REPO / "weights").glob("*.pt")):
         text = card_path(weights).read_text()

@@ -46,7 +46,7 @@ def test_box_iou_and_average_precision():
 
 
 def test_detection_data_set_is_coco_like(tmp_path):
-    from bt_grasp.datasets.detection import generate
+    from bt_grasp.tools.datasets.detection import generate
 
     summary = generate(tmp_path, images=3, seed=1)
     coco = json.loads((tmp_path / "annotations.json").read_text())
@@ -70,7 +70,7 @@ def test_detection_data_set_is_coco_like(tmp_path):
 
 
 def test_grasp_data_set_has_labelled_maps(tmp_path):
-    from bt_grasp.datasets.grasps import generate
+    from bt_grasp.tools.datasets.grasps import generate
 
     meta = generate(tmp_path, images=2, seed=3)
     with np.load(tmp_path / "grasps.npz") as data:

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from bt_grasp.bench import AttemptSpec, BenchSettings, read_results, run_bench
-from bt_grasp.bench.attempt import warm_up
-from bt_grasp.executor import RAY_TASK, Bundle, Journal, LocalExecutor, TaskFailure
+from bt_grasp.tools.bench import AttemptSpec, BenchSettings, read_results, run_bench
+from bt_grasp.tools.bench.attempt import warm_up
+from bt_grasp.tools.executor import RAY_TASK, Bundle, Journal, LocalExecutor, TaskFailure
 from conftest import REPO
 
 ORACLE = str(REPO / "trees" / "oracle_tabletop.yaml")
@@ -132,7 +132,7 @@ def _ray_worker_running_a_task() -> int | None:
 
 def test_a_bench_on_a_local_ray_cluster_that_loses_a_worker_gets_the_same_report(tmp_path, reference):
     pytest.importorskip("ray")
-    from bt_grasp.executor import RayExecutor
+    from bt_grasp.tools.executor import RayExecutor
 
     executor = RayExecutor("auto", workers=2, initializer=warm_up, initargs=(1,))
     try:
@@ -145,7 +145,7 @@ def test_a_bench_on_a_local_ray_cluster_that_loses_a_worker_gets_the_same_report
 
 
 def test_a_bundle_carries_a_tree_its_subtrees_weights_and_meshes_to_a_worker_without_them(tmp_path, monkeypatch):
-    from bt_grasp.bench.runner import bench_files
+    from bt_grasp.tools.bench.runner import bench_files
 
     driver = tmp_path / "driver"
     (driver / "trees" / "sub").mkdir(parents=True)

@@ -8,7 +8,7 @@ import sys
 
 def test_engine_and_behaviours_import_without_simulator_or_torch():
     code = (
-        "import sys, behaviours, bt_grasp.tree, bt_grasp.cli;"
+        "import sys, behaviours, bt_grasp.tree, bt_grasp.tools.cli;"
         "behaviours.default_registry();"
         "heavy = [m for m in ('pybullet', 'torch') if m in sys.modules];"
         "print(heavy); sys.exit(1 if heavy else 0)"

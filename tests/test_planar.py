@@ -202,7 +202,7 @@ def test_the_realignment_decision(load):
 
 def test_grasps_are_generated_on_the_requested_object_only(load):
     """With the target's mask (from the simulator's ground truth), every GG-CNN grasp lands on the target, none on a neighbour."""
-    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.tools.bench.attempt import resolve_object_set
     from hal.sim.cell import make_sim_cell
 
     cell = make_sim_cell("tabletop", resolve_object_set("default", 0), target="vase", seed=4)

@@ -7,10 +7,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from bt_grasp.scenario import PROPERTIES, ScenarioError, load_scenario
-from bt_grasp.scenario.checks import check_run
-from bt_grasp.scenario.run import classify, random_schedule
-from bt_grasp.scenario.spec import Expectation
+from bt_grasp.tools.scenario import PROPERTIES, ScenarioError, load_scenario
+from bt_grasp.tools.scenario.checks import check_run
+from bt_grasp.tools.scenario.run import classify, random_schedule
+from bt_grasp.tools.scenario.spec import Expectation
 from bt_grasp.tree.errors import ErrorCode
 from hal.faults import FaultSpec, FaultyDetector, _Injector
 from tests.conftest import REPO, run_tree
@@ -164,7 +164,7 @@ def test_soak_classification():
 
 def test_an_unreachable_best_grasp_gives_way_to_the_next_one(load):
     """The matrix's "best grasps unreachable": SelectReachable walks the ranked list to the first grasp the arm reaches."""
-    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.tools.bench.attempt import resolve_object_set
     from bt_grasp.geometry import pose
     from bt_grasp.grasping.grasp_set import GraspSet
     from bt_grasp.tree import Runner

@@ -24,7 +24,7 @@ def single_view(mesh: trimesh.Trimesh, eye: np.ndarray = EYE, n: int = 6000) -> 
 
 def test_back_projection_of_a_rendered_object_lies_on_it():
     """The vase's masked depth in the printer, back-projected into the base frame, lies on the vase (radius 4.2 cm)."""
-    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.tools.bench.attempt import resolve_object_set
     from hal.sim.cell import make_sim_cell
 
     cell = make_sim_cell("printer", resolve_object_set("default", 0), target="vase", seed=0)
@@ -192,7 +192,7 @@ def test_a_window_of_the_frame_back_projects_to_the_same_points():
 
 
 def test_grasp_trials_are_written_and_a_rerun_makes_only_the_missing_ones(tmp_path):
-    from bt_grasp.datasets.grasp_trials import generate
+    from bt_grasp.tools.datasets.grasp_trials import generate
 
     summary = generate(tmp_path, trials=4, seed=0)
     with np.load(tmp_path / "trials.npz") as data:

@@ -340,7 +340,7 @@ def cmd_sim_snapshot(args: argparse.Namespace) -> int:
 
 def _object_set(spec: str, seed: int = 0) -> Any:
     """``default`` (the six classes), ``random:N`` (pybullet_data's random objects) or a directory of meshes."""
-    from bt_grasp.bench.attempt import resolve_object_set as resolve
+    from bt_grasp.tools.bench.attempt import resolve_object_set as resolve
 
     try:
         return resolve(spec, seed)
@@ -351,8 +351,8 @@ def _object_set(spec: str, seed: int = 0) -> Any:
 def _executor(args: argparse.Namespace, warm: bool = False) -> Any:
     """The executor the command's ``--workers``, ``--ray``, ``--time-limit`` and ``--retries`` ask for (``warm``: workers import the
     networks first, as bench attempts want)."""
-    from bt_grasp.bench.attempt import warm_up, worker_threads
-    from bt_grasp.executor import make_executor
+    from bt_grasp.tools.bench.attempt import warm_up, worker_threads
+    from bt_grasp.tools.executor import make_executor
 
     if args.workers is not None and args.workers < 1 or args.retries < 0 or args.time_limit <= 0:
         raise BadInput("--workers must be at least 1, --retries at least 0 and --time-limit positive")
@@ -366,7 +366,7 @@ def _executor(args: argparse.Namespace, warm: bool = False) -> Any:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from bt_grasp.bench import BenchSettings, run_bench, to_markdown
+    from bt_grasp.tools.bench import BenchSettings, run_bench, to_markdown
     from bt_grasp.tree import TreeError, load_tree
     from hal.sim.scene import SceneError, load_scene
 
@@ -404,8 +404,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     executor = _executor(args, warm=True)
     try:
         if sweep_name:
-            from bt_grasp.bench.report import sweep_markdown
-            from bt_grasp.bench.runner import run_sweep
+            from bt_grasp.tools.bench.report import sweep_markdown
+            from bt_grasp.tools.bench.runner import run_sweep
 
             print(sweep_markdown(run_sweep(settings, sweep_name, sweep_values, args.out, executor=executor)))
             print(f"sweep: {Path(args.out) / 'sweep.md'} (and sweep.json, the plots, a bench per value in {args.out}/{sweep_name}=VALUE)")
@@ -421,12 +421,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_grasps(args: argparse.Namespace) -> int:
-    from bt_grasp.datasets.grasps import generate
+    from bt_grasp.tools.datasets.grasps import generate
 
     _object_set(args.objects, args.seed)  # a bad set is bad input before any work
     meta = _generate(args, generate, args.out, args.objects, args.images, args.seed)
     if args.check:
-        from bt_grasp.datasets.grasps import check_labels
+        from bt_grasp.tools.datasets.grasps import check_labels
 
         meta["label_check"] = check_labels(args.check, args.objects, args.seed)
         (Path(args.out) / "meta.json").write_text(json.dumps(meta, indent=2))
@@ -435,7 +435,7 @@ def cmd_dataset_grasps(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
-    from bt_grasp.datasets.grasp_trials import generate
+    from bt_grasp.tools.datasets.grasp_trials import generate
 
     _object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.trials, args.seed, args.scene, args.random_share)))
@@ -443,7 +443,7 @@ def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_detection(args: argparse.Namespace) -> int:
-    from bt_grasp.datasets.detection import generate
+    from bt_grasp.tools.datasets.detection import generate
 
     _object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene,
@@ -464,7 +464,7 @@ def _generate(args: argparse.Namespace, generate: Callable[..., dict[str, Any]],
 
 def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str, **options: Any) -> int:
     """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics."""
-    from bt_grasp.model_card import write_model_card
+    from bt_grasp.tools.model_card import write_model_card
 
     try:
         metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr,
@@ -508,7 +508,7 @@ def cmd_train_ggcnn(args: argparse.Namespace) -> int:
 def cmd_scenario(args: argparse.Namespace) -> int:
     from collections import Counter
 
-    from bt_grasp.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
+    from bt_grasp.tools.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
     from bt_grasp.tree import TreeError
 
     if args.random is not None:
@@ -548,7 +548,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_perf(args: argparse.Namespace) -> int:
-    from bt_grasp import perf
+    from bt_grasp.tools import perf
 
     figures = perf.run_all(quick=args.quick, only=args.only)
     print(json.dumps(figures) if args.json else perf.format_figures(figures))
@@ -557,8 +557,8 @@ def cmd_perf(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ parser
 def _executor_arguments(p: argparse.ArgumentParser, task: str) -> None:
-    """The options of where a command's tasks run (see :mod:`bt_grasp.executor`)."""
-    from bt_grasp.executor import RETRIES, TIME_LIMIT
+    """The options of where a command's tasks run (see :mod:`bt_grasp.tools.executor`)."""
+    from bt_grasp.tools.executor import RETRIES, TIME_LIMIT
 
     p.add_argument("--workers", type=int, default=None,
                    help="local worker processes (default 1); with --ray, tasks at once (default: the cluster's CPUs)")

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.bench.attempt import COMPUTE_STAGES, MOTION_STAGES
+from bt_grasp.tools.bench.attempt import COMPUTE_STAGES, MOTION_STAGES
 
 #: The stages that decide the grasp (the thesis' computation: detection to IK, motion planning excluded).
 DECISION_STAGES = ("detect", "generate", "filter", "collision", "ik")
@@ -181,7 +181,7 @@ def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: 
 
 
 def sweep_markdown(sweep: dict[str, Any]) -> str:
-    """A sweep (:func:`~bt_grasp.bench.runner.run_sweep`) as a markdown table per tree."""
+    """A sweep (:func:`~bt_grasp.tools.bench.runner.run_sweep`) as a markdown table per tree."""
     s, name = sweep["settings"], sweep["parameter"]
     lines = [f"# bt-grasp bench sweep of {name}: {s['scene']}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
     for tree, rs in sweep["trees"].items():

@@ -1,10 +1,10 @@
 """``bt-grasp bench``: many seeded attempts in parallel (local processes or a Ray cluster), resumable, with a report.
 
 Attempts are independent: each worker runs
-:func:`~bt_grasp.bench.attempt.run_attempt` on a spec and builds its own
+:func:`~bt_grasp.tools.bench.attempt.run_attempt` on a spec and builds its own
 cell with its own pybullet client, so nothing is shared between attempts;
-an :class:`~bt_grasp.executor.Executor` runs them (Ray workers get the
-trees, weights, scene and meshes in a :class:`~bt_grasp.executor.Bundle`).
+an :class:`~bt_grasp.tools.executor.Executor` runs them (Ray workers get the
+trees, weights, scene and meshes in a :class:`~bt_grasp.tools.executor.Bundle`).
 Results are appended to ``OUT/results.jsonl`` as they finish; a rerun with
 the same ``--out`` skips the attempts already there, so an interrupted bench
 loses nothing.  ``OUT/bench.json`` records the settings, and a rerun with
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from bt_grasp.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
-from bt_grasp.bench.report import build_report, sweep_markdown, to_markdown, write_plots, write_sweep_plots
-from bt_grasp.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
+from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
+from bt_grasp.tools.bench.report import build_report, sweep_markdown, to_markdown, write_plots, write_sweep_plots
+from bt_grasp.tools.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def bench_files(settings: BenchSettings) -> list[Path]:
     """The files a bench's attempts read: tree files (subtrees included) and the files their nodes name (weights),
     the scene file and its meshes, the object directory."""
     from behaviours import default_registry
-    from bt_grasp.datasets import input_files
+    from bt_grasp.tools.datasets import input_files
     from bt_grasp.tree import load_tree
 
     files = input_files(settings.scene, settings.objects)
@@ -119,7 +119,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
         stream: where the progress line goes.
         limit: stop after this many new attempts (the rest stay to do: for tests of resuming).
         attempt: the function that runs one attempt (a test double in unit tests).
-        executor: where attempts run (default: a :class:`~bt_grasp.executor.LocalExecutor` of ``workers`` processes).
+        executor: where attempts run (default: a :class:`~bt_grasp.tools.executor.LocalExecutor` of ``workers`` processes).
 
     Raises:
         ValueError: ``out`` holds a bench with other settings.

@@ -21,7 +21,7 @@ grasp frame (:func:`bt_grasp.grasping.evaluator.grasp_frame_points`);
 ``widths`` (N,), ``labels`` (N,) bool, ``scores`` (N,) the sampler's,
 ``objects`` (N,) names, ``poses`` (N, 4, 4) and ``object_poses`` (N, 4, 4)
 base frame; ``OUT/meta.json``; the trials one by one in ``OUT/samples.jsonl``
-and ``OUT/samples/`` (see :mod:`bt_grasp.datasets`).
+and ``OUT/samples/`` (see :mod:`bt_grasp.tools.datasets`).
 """
 
 from __future__ import annotations
@@ -97,8 +97,8 @@ class TrialJob:
 def run_trial(job: TrialJob) -> dict[str, Any]:
     """One trial (a worker's task): ``skipped`` (why no trial ran) or the tried grasp, its arrays and ``label``."""
     from bt_grasp.collision import ArmCheckers, clear_along_approach, without_own_gripper
-    from bt_grasp.datasets import object_sets
-    from bt_grasp.datasets.grasps import random_view
+    from bt_grasp.tools.datasets import object_sets
+    from bt_grasp.tools.datasets.grasps import random_view
     from bt_grasp.geometry import pose
     from bt_grasp.grasping.evaluator import grasp_frame_points
     from bt_grasp.grasping.sixdof import SamplerParams, sample_grasps
@@ -147,7 +147,7 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
 
     ``executor``: where trials run (default: this process).
     """
-    from bt_grasp.datasets import input_files, load_arrays, run_samples, save_arrays
+    from bt_grasp.tools.datasets import input_files, load_arrays, run_samples, save_arrays
 
     out = Path(out)
 

@@ -2,7 +2,7 @@
 
 Every data set is a list of samples, each a pure function of the data set's
 settings and its index, so :func:`run_samples` runs them on any
-:class:`~bt_grasp.executor.Executor` (local processes or a Ray cluster) and
+:class:`~bt_grasp.tools.executor.Executor` (local processes or a Ray cluster) and
 journals each as it comes back (``OUT/samples.jsonl``, arrays in
 ``OUT/samples/NNNNN.npz``): a rerun with the same ``--out`` makes only the
 samples that are missing, then writes the data set's files from all of them.
@@ -24,7 +24,7 @@ import numpy as np
 def object_sets(objects: str, seed: int, extra: int = 0, extra_seed: int = 0) -> tuple[Any, Any]:
     """The named object set and ``extra`` of pybullet_data's random objects (chosen by ``extra_seed``; none when 0),
     built once per worker process."""
-    from bt_grasp.bench.attempt import resolve_object_set
+    from bt_grasp.tools.bench.attempt import resolve_object_set
     from hal.sim.objects import random_objects
 
     return resolve_object_set(objects, seed), (random_objects(extra, extra_seed) if extra else {})
@@ -72,7 +72,7 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
     Raises:
         ValueError: ``out`` holds a data set made with other settings, or samples failed (every try).
     """
-    from bt_grasp.executor import Bundle, Journal, LocalExecutor, report_failures
+    from bt_grasp.tools.executor import Bundle, Journal, LocalExecutor, report_failures
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

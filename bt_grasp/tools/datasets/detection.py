@@ -43,8 +43,8 @@ class DetectionJob:
 def render_image(job: DetectionJob) -> dict[str, Any]:
     """Render one image (a worker's task): ``rgb``, ``depth`` (float16 metres), ``labels`` (instance ids) and ``annotations``
     (``bbox``, ``area``, ``category_id``, ``instance``; no ids yet)."""
-    from bt_grasp.datasets import object_sets
-    from bt_grasp.datasets.grasps import random_view
+    from bt_grasp.tools.datasets import object_sets
+    from bt_grasp.tools.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
     from hal.sim.scene import load_scene
 
@@ -98,7 +98,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     """
     from PIL import Image
 
-    from bt_grasp.datasets import input_files, object_sets, run_samples
+    from bt_grasp.tools.datasets import input_files, object_sets, run_samples
 
     out = Path(out)
     for sub in ("images", "depth", "labels"):

@@ -39,7 +39,7 @@ from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YList, YMap, is_number, load_yaml
 from hal.faults import FaultSpec
 
-#: Properties that must hold over a whole run (see :mod:`bt_grasp.scenario.checks`).
+#: Properties that must hold over a whole run (see :mod:`bt_grasp.tools.scenario.checks`).
 PROPERTIES = ("open_before_approach", "no_motion_after_protective_stop", "no_motion_while_camera_faulted",
               "arm_still_at_end", "no_exceptions")
 _TOP_KEYS = ("name", "description", "tree", "scene", "seed", "objects", "classes", "target", "params", "max_time", "tick_rate",

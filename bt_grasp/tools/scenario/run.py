@@ -1,9 +1,9 @@
 """Running scenarios: one run of a tree in the simulated cell with faults injected, judged against its expectations.
 
 :func:`run_scenario` builds the cell (its own pybullet client), injects the
-faults, records the devices (:mod:`bt_grasp.scenario.monitor`), runs the
+faults, records the devices (:mod:`bt_grasp.tools.scenario.monitor`), runs the
 tree against the simulated clock, and checks the run
-(:mod:`bt_grasp.scenario.checks`).  :func:`soak` runs a tree under random
+(:mod:`bt_grasp.tools.scenario.checks`).  :func:`soak` runs a tree under random
 fault schedules and sorts the runs into successes, safe failures (a failure
 whose error code the faults explain, with every property holding) and the
 rest.
@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.scenario.checks import Violation, check_run
-from bt_grasp.scenario.spec import PROPERTIES, Expectation, Scenario
+from bt_grasp.tools.scenario.checks import Violation, check_run
+from bt_grasp.tools.scenario.spec import PROPERTIES, Expectation, Scenario
 from bt_grasp.tree.errors import ErrorCode
 from hal.faults import FaultSpec
 
@@ -98,8 +98,8 @@ class _TextByTick:
 def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
     """Run one scenario and check it (never raises for what the run does; a crash is reported in the result)."""
     from behaviours import default_registry
-    from bt_grasp.bench.attempt import judge, resolve_object_set
-    from bt_grasp.scenario.monitor import monitored
+    from bt_grasp.tools.bench.attempt import judge, resolve_object_set
+    from bt_grasp.tools.scenario.monitor import monitored
     from bt_grasp.tree import Runner, load_tree
     from hal.faults import inject_faults
     from hal.sim.cell import make_sim_cell
@@ -210,8 +210,8 @@ def soak(base: Scenario, runs: int, seed: int = 0, workers: int = 1, on_run: Cal
     """
     import dataclasses
 
-    from bt_grasp.bench.attempt import warm_up, worker_threads
-    from bt_grasp.executor import LocalExecutor, TaskFailure
+    from bt_grasp.tools.bench.attempt import warm_up, worker_threads
+    from bt_grasp.tools.executor import LocalExecutor, TaskFailure
 
     jobs = []
     for i in range(runs):

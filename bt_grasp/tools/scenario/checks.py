@@ -2,7 +2,7 @@
 
 The properties read the run's events: the runner's ``start`` and ``tick``
 events, the injected faults, and the device records of
-:mod:`bt_grasp.scenario.monitor`.
+:mod:`bt_grasp.tools.scenario.monitor`.
 
 ``open_before_approach``
     every trajectory an ``ApproachGrasp`` node starts begins with the
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.scenario.spec import Expectation
+from bt_grasp.tools.scenario.spec import Expectation
 
 #: How far the fingers may stand inside their last commanded opening at an approach, metres.
 OPENING_TOLERANCE = 0.005
