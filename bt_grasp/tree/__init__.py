@@ -10,7 +10,7 @@ Typical use::
 """
 
 from bt_grasp.tree.blackboard import Blackboard
-from bt_grasp.tree.clock import Clock, SimulatedClock, WallClock
+from bt_grasp.clock import Clock, SimulatedClock, WallClock
 from bt_grasp.tree.errors import Diagnostic, ErrorCode, NodeFailure, TreeError
 from bt_grasp.tree.leaf import Leaf
 from bt_grasp.tree.loader import LoadedTree, NodeInfo, load_tree

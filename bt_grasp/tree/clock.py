@@ -1,59 +1,6 @@
-"""Clocks the runner ticks against.
+"""The clocks the runner ticks against (defined in :mod:`bt_grasp.clock`, outside the tree
+package, so that the devices can use them without the tree engine)."""
 
-The executive never reads the wall clock for behaviour: timeouts, tick
-periods and the times in the tick text all come from a :class:`Clock`.  In
-simulation that is simulated time (the cell advances physics up to the next
-tick), so a run is deterministic; on hardware it is the monotonic wall clock.
-"""
+from bt_grasp.clock import Clock, SimulatedClock, WallClock
 
-from __future__ import annotations
-
-import time
-from typing import Protocol, runtime_checkable
-
-
-@runtime_checkable
-class Clock(Protocol):
-    """Time source of a run, in seconds since the run's start."""
-
-    def now(self) -> float:
-        """Current time in seconds."""
-        ...
-
-    def advance_to(self, t: float) -> None:
-        """Return once the time is at least ``t`` seconds (step the world, or sleep)."""
-        ...
-
-
-class SimulatedClock:
-    """A clock that jumps to the requested time at once.
-
-    A simulated cell wraps or replaces this with a clock that steps its physics
-    while advancing; on its own it gives a run with no world, as the scripted
-    example trees use.
-    """
-
-    def __init__(self, start: float = 0.0):
-        self._t = float(start)
-
-    def now(self) -> float:
-        return self._t
-
-    def advance_to(self, t: float) -> None:
-        if t > self._t:
-            self._t = float(t)
-
-
-class WallClock:
-    """Monotonic wall-clock time since construction; ``advance_to`` sleeps."""
-
-    def __init__(self) -> None:
-        self._t0 = time.monotonic()
-
-    def now(self) -> float:
-        return time.monotonic() - self._t0
-
-    def advance_to(self, t: float) -> None:
-        delay = t - self.now()
-        if delay > 0:
-            time.sleep(delay)
+__all__ = ["Clock", "SimulatedClock", "WallClock"]

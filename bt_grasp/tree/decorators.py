@@ -18,7 +18,7 @@ import py_trees
 from py_trees.common import Status
 
 from bt_grasp.tree.blackboard import Blackboard
-from bt_grasp.tree.clock import Clock
+from bt_grasp.clock import Clock
 from bt_grasp.tree.errors import ErrorCode, NodeFailure
 
 

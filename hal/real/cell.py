@@ -39,7 +39,7 @@ from bt_grasp.geometry import pose
 from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.motion import MotionLimits, SafetyEnvelope
 from bt_grasp.specs import ROBOTIQ_2F140, UR5
-from bt_grasp.tree.clock import WallClock
+from bt_grasp.clock import WallClock
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
 from hal.interfaces import Cell, DeviceFault
 from hal.real.realsense import RealSenseD435, RealSenseSettings
