@@ -164,7 +164,7 @@ def test_soak_classification():
 
 def test_an_unreachable_best_grasp_gives_way_to_the_next_one(load):
     """The matrix's "best grasps unreachable": SelectReachable walks the ranked list to the first grasp the arm reaches."""
-    from bt_grasp.tools.bench.attempt import resolve_object_set
+    from hal.sim.objects import resolve_object_set
     from bt_grasp.geometry import pose
     from bt_grasp.grasping.grasp_set import GraspSet
     from bt_grasp.tree import Runner

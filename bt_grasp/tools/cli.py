@@ -340,7 +340,7 @@ def cmd_sim_snapshot(args: argparse.Namespace) -> int:
 
 def _object_set(spec: str, seed: int = 0) -> Any:
     """``default`` (the six classes), ``random:N`` (pybullet_data's random objects) or a directory of meshes."""
-    from bt_grasp.tools.bench.attempt import resolve_object_set as resolve
+    from hal.sim.objects import resolve_object_set as resolve
 
     try:
         return resolve(spec, seed)

@@ -200,3 +200,12 @@ def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
         out[name] = ObjectSpec(name, mesh_path=folder / f"{folder.name}.obj", scale=float(scale.group(1)) if scale else 1.0,
                                mass=float(mass.group(1)) if mass else 0.1)
     return out
+
+
+def resolve_object_set(spec: str, seed: int) -> dict[str, ObjectSpec]:
+    """Object classes by name: ``default``, ``random:N`` (pybullet_data's random objects, chosen by ``seed``) or a directory of meshes."""
+    if spec == "default":
+        return default_objects()
+    if spec.startswith("random:"):
+        return random_objects(int(spec.split(":", 1)[1]), seed)
+    return mesh_objects(spec)

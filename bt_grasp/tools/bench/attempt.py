@@ -32,6 +32,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hal.sim.objects import resolve_object_set  # noqa: F401  (where it lived before; the cell's own now)
+
 #: Stages whose busy time is computation.
 COMPUTE_STAGES = ("detect", "generate", "filter", "collision", "ik", "plan")
 #: Stages whose simulated duration is motion.
@@ -161,17 +163,6 @@ def judge(cell: Any, target: str, error: str) -> str:
     if error in GRASP_FAILURE_CODES:
         return "grasp_failure"
     return error
-
-
-def resolve_object_set(spec: str, seed: int) -> Any:
-    """Object classes by name: ``default``, ``random:N`` (pybullet_data's random objects) or a directory of meshes."""
-    from hal.sim.objects import default_objects, mesh_objects, random_objects
-
-    if spec == "default":
-        return default_objects()
-    if spec.startswith("random:"):
-        return random_objects(int(spec.split(":", 1)[1]), seed)
-    return mesh_objects(spec)
 
 
 def worker_threads(workers: int) -> int:

@@ -72,7 +72,7 @@ def bench_files(settings: BenchSettings) -> list[Path]:
     """The files a bench's attempts read: tree files (subtrees included) and the files their nodes name (weights),
     the scene file and its meshes, the object directory."""
     from behaviours import default_registry
-    from bt_grasp.tools.datasets import input_files
+    from hal.sim.inputs import input_files
     from bt_grasp.tree import load_tree
 
     files = input_files(settings.scene, settings.objects)

@@ -24,22 +24,9 @@ import numpy as np
 def object_sets(objects: str, seed: int, extra: int = 0, extra_seed: int = 0) -> tuple[Any, Any]:
     """The named object set and ``extra`` of pybullet_data's random objects (chosen by ``extra_seed``; none when 0),
     built once per worker process."""
-    from bt_grasp.tools.bench.attempt import resolve_object_set
-    from hal.sim.objects import random_objects
+    from hal.sim.objects import random_objects, resolve_object_set
 
     return resolve_object_set(objects, seed), (random_objects(extra, extra_seed) if extra else {})
-
-
-def input_files(scene: str, objects: str) -> list[Path]:
-    """The user files a scene and an object set name (a scene file and its meshes; a mesh directory); packaged ones need none."""
-    from hal.sim.scene import PACKAGED, load_scene
-
-    files: list[Path] = []
-    if scene not in PACKAGED:
-        files += [Path(scene)] + [Path(f.mesh) for f in load_scene(scene).furniture if f.mesh]
-    if Path(objects).is_dir():
-        files.append(Path(objects))
-    return files
 
 
 def save_arrays(out: Path, index: int, arrays: dict[str, np.ndarray]) -> None:

@@ -98,7 +98,9 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     """
     from PIL import Image
 
-    from bt_grasp.tools.datasets import input_files, object_sets, run_samples
+    from bt_grasp.tools.datasets import object_sets, run_samples
+
+    from hal.sim.inputs import input_files
 
     out = Path(out)
     for sub in ("images", "depth", "labels"):

@@ -147,7 +147,8 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
 
     ``executor``: where trials run (default: this process).
     """
-    from bt_grasp.tools.datasets import input_files, load_arrays, run_samples, save_arrays
+    from bt_grasp.tools.datasets import load_arrays, run_samples, save_arrays
+    from hal.sim.inputs import input_files
 
     out = Path(out)
 

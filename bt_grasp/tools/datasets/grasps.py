@@ -207,7 +207,8 @@ def generate(out: str | Path, objects: str = "default", images: int = 200, seed:
 
     ``executor``: where samples are made (default: this process).
     """
-    from bt_grasp.tools.datasets import input_files, load_arrays, run_samples, save_arrays
+    from bt_grasp.tools.datasets import load_arrays, run_samples, save_arrays
+    from hal.sim.inputs import input_files
 
     out = Path(out)
     maps = ("depth", "quality", "angle", "width")
@@ -236,7 +237,7 @@ def check_labels(trials: int = 20, objects: str = "default", seed: int = 0) -> d
     rejects that), and runs each as a scripted top-down pick in a fresh copy
     of the scene: a success is the object 15 cm up and between the fingers.
     """
-    from bt_grasp.tools.bench.attempt import resolve_object_set
+    from hal.sim.objects import resolve_object_set
     from hal.sim.cell import make_sim_cell
     from hal.sim.scripted import pick
 

@@ -98,7 +98,8 @@ class _TextByTick:
 def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
     """Run one scenario and check it (never raises for what the run does; a crash is reported in the result)."""
     from behaviours import default_registry
-    from bt_grasp.tools.bench.attempt import judge, resolve_object_set
+    from bt_grasp.tools.bench.attempt import judge
+    from hal.sim.objects import resolve_object_set
     from bt_grasp.tools.scenario.monitor import monitored
     from bt_grasp.tree import Runner, load_tree
     from hal.faults import inject_faults
