@@ -1,0 +1,25 @@
+"""``bt-grasp perf``: benchmarks, each side by side with its baseline (:mod:`bt_grasp.tools.perf`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from bt_grasp.tools.cli.common import EXIT_OK
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("perf", help="benchmarks, each side by side with its baseline")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--quick", action="store_true", help="smaller workloads (for smoke tests)")
+    p.add_argument("--only", action="append", default=None, help="run only this section (repeatable)")
+    p.set_defaults(func=cmd_perf)
+
+
+def cmd_perf(args: argparse.Namespace) -> int:
+    from bt_grasp.tools import perf
+
+    figures = perf.run_all(quick=args.quick, only=args.only)
+    print(json.dumps(figures) if args.json else perf.format_figures(figures))
+    return EXIT_OK

@@ -1,0 +1,55 @@
+"""``bt-grasp sim``: the simulated cell (``snapshot``: what the wrist camera sees, and an overview)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_OK, BadInput, object_set
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("sim", help="the simulated cell")
+    sim = p.add_subparsers(dest="sim_command", required=True, metavar="SIM_COMMAND")
+    q = sim.add_parser("snapshot", help="write what the wrist camera sees (RGB, depth) and an overview of the cell")
+    q.add_argument("--scene", default="tabletop", help="tabletop, printer, or a scene file (default tabletop)")
+    q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
+    q.add_argument("--target", default=None, help="a class that must be in the scene")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--light", type=float, default=None, help="light level 0 to 1 (default: the scene's)")
+    q.add_argument("--out", required=True, help="folder to write the images to")
+    q.add_argument("--gui", action="store_true", help="also open pybullet's window (needs a display)")
+    q.set_defaults(func=cmd_sim_snapshot)
+
+
+def cmd_sim_snapshot(args: argparse.Namespace) -> int:
+    import os
+
+    from hal.sim.cell import make_sim_cell
+    from hal.sim.scene import SceneError
+    from hal.sim.snapshot import write_snapshot
+
+    if args.gui and not os.environ.get("DISPLAY"):
+        raise BadInput("--gui needs a display (DISPLAY is not set)")
+    try:
+        cell = make_sim_cell(args.scene, object_set(args.objects, args.seed), target=args.target, seed=args.seed, light=args.light, gui=args.gui)
+    except SceneError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        frame = cell.camera.capture()
+        assert cell.world is not None
+        paths = write_snapshot(frame, cell.world.render_overview(), args.out)
+        print(f"scene {cell.scene.name if cell.scene else args.scene}, seed {args.seed}: {', '.join(cell.ground_truth.object_names()) if cell.ground_truth else ''}")
+        for path in paths:
+            print(f"wrote {path}")
+        if args.gui:
+            print("close the window or press Ctrl-C to finish")
+            import pybullet
+
+            while pybullet.isConnected(cell.world.client):
+                cell.world.step()
+    finally:
+        cell.close()
+    return EXIT_OK

@@ -1,0 +1,79 @@
+"""``bt-grasp train``: a network trained on a generated data set, on the CPU, and its model card."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput
+
+
+def add_parser(sub: Any) -> None:
+    from bt_grasp.detection.detector import DEFAULT_WIDTH
+
+    p = sub.add_parser("train", help="train a network on a generated data set, on the CPU")
+    tr = p.add_subparsers(dest="train_command", required=True, metavar="NETWORK")
+    for name, help_text, default_out, epochs, batch_size, lr, func in (
+        ("ggcnn", "GG-CNN on a 'dataset grasps' folder", "weights/ggcnn.pt", 250, 32, 2e-3, cmd_train_ggcnn),
+        ("detector", "the RGB-D segmentation detector on a 'dataset detection' folder", "weights/detector.pt", 12, 8, 2e-3, cmd_train_detector),
+        ("evaluator", "the 6-DoF grasp evaluator on a 'dataset grasp-trials' folder", "weights/evaluator.pt", 60, 64, 1e-3, cmd_train_evaluator),
+        ("sampler", "the learned 6-DoF grasp sampler (a VAE) on a 'dataset grasp-trials' folder", "weights/grasp_vae.pt", 300, 64, 1e-3,
+         cmd_train_sampler),
+    ):
+        q = tr.add_parser(name, help=help_text)
+        q.add_argument("--data", required=True, nargs="+" if name == "detector" else None,
+                       help="data set folder(s)" if name == "detector" else "data set folder")
+        q.add_argument("--out", default=default_out)
+        q.add_argument("--epochs", type=int, default=epochs)
+        q.add_argument("--batch-size", type=int, default=batch_size)
+        q.add_argument("--lr", type=float, default=lr)
+        q.add_argument("--seed", type=int, default=0)
+        if name == "detector":
+            q.add_argument("--width", type=int, default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
+        q.set_defaults(func=func)
+
+
+def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str, **options: Any) -> int:
+    """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics."""
+    from bt_grasp.tools.model_card import write_model_card
+
+    try:
+        metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr,
+                        **options)
+    except (FileNotFoundError, ValueError) as exc:
+        raise BadInput(str(exc)) from None
+    write_model_card(args.out, title, args.data, metrics, notes)
+    print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
+    return EXIT_OK
+
+
+def cmd_train_detector(args: argparse.Namespace) -> int:
+    from bt_grasp.detection.train import train
+
+    return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.",
+                  width=args.width)
+
+
+def cmd_train_evaluator(args: argparse.Namespace) -> int:
+    from bt_grasp.grasping.train_evaluator import train
+
+    return _train(args, train, "6-DoF grasp evaluator (PointNet)",
+                  "Labels: simulated trials of the 2F-140 (lift 15 cm and shake); input: the object's points in the grasp frame.")
+
+
+def cmd_train_sampler(args: argparse.Namespace) -> int:
+    from bt_grasp.grasping.train_vae import train
+
+    return _train(args, train, "Learned 6-DoF grasp sampler (conditional VAE)",
+                  "Data: the successful simulated trials of the 2F-140 (lift and shake); the proposals pass the geometric "
+                  "sampler's hand test before use.")
+
+
+def cmd_train_ggcnn(args: argparse.Namespace) -> int:
+    from bt_grasp.grasping.train_ggcnn import train
+
+    return _train(args, train, "GG-CNN (62,420 parameters)",
+                  "Labels: antipodal analysis of the object meshes (friction 0.5, fingers clear of the table and neighbours).")
