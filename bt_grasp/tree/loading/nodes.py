@@ -1,0 +1,282 @@
+"""Node definitions: each node's kind, name and attributes checked, behaviours against the registry, subtree files included.
+
+The walk turns the YAML of a file (and of every subtree it includes) into
+plain :class:`~bt_grasp.tree.loading.model.Def` records, reporting every problem
+as a located diagnostic; nothing is built here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from bt_grasp.tree.decorators import GUARD_OPS
+from bt_grasp.tree.errors import ErrorCode
+from bt_grasp.tree.loading.model import BAD, Context, Def, Scope, a, key_mark, mark_of, type_name, value_mark
+from bt_grasp.tree.loading.params import bind_params, declared_params, subst
+from bt_grasp.tree.loading.reading import blackboard_values, read_file
+from bt_grasp.tree.registry import suggest
+from bt_grasp.tree.spec import REQUIRED, Param
+from bt_grasp.yamlsrc import Mark, YList, YMap
+
+#: Sequences and selectors keep their place between ticks unless a node says ``memory: false``.
+DEFAULT_MEMORY = True
+#: Upper bound on the nodes of one tree, subtrees included.
+MAX_TREE_NODES = 10_000
+
+COMPOSITE_ATTRS: dict[str, tuple[Param, ...]] = {
+    "sequence": (Param("memory", bool, DEFAULT_MEMORY, "resume at the running child (true) or restart each tick (false)"),),
+    "selector": (Param("memory", bool, DEFAULT_MEMORY, "resume at the running child (true) or re-check higher priorities each tick (false)"),),
+    "parallel": (
+        Param("policy", str, "all", "succeed when all, one, or the selected children succeed", choices=("all", "one", "selected")),
+        Param("synchronise", bool, True, "stop ticking children that already succeeded (policies all and selected)"),
+        Param("selected", list, [], "names of the children that must succeed (policy selected)"),
+    ),
+}
+DECORATOR_ATTRS: dict[str, tuple[Param, ...]] = {
+    "retry": (
+        Param("attempts", int, REQUIRED, "tries of the child before failing", minimum=1),
+        Param("give_up_on", list, [ErrorCode.PROTECTIVE_STOP.value], "error codes that end the retries at once (a protective stop is never retried unless [] says so)",
+              choices=tuple(c.value for c in ErrorCode)),
+    ),
+    "timeout": (Param("seconds", float, REQUIRED, "time limit in seconds of the run's clock", minimum=0.001),),
+    "repeat": (Param("count", int, REQUIRED, "successes of the child needed", minimum=1),),
+    "inverter": (),
+    "force_success": (),
+    "force_failure": (),
+    "guard": (
+        Param("key", str, REQUIRED, "blackboard key compared"),
+        Param("op", str, "==", "comparison operator", choices=tuple(GUARD_OPS)),
+        Param("value", object, None, "reference value"),
+    ),
+    "oneshot": (Param("policy", str, "on_completion", "run once to completion, or until it succeeds", choices=("on_completion", "on_success")),),
+}
+LEAF_KINDS = ("behaviour", "subtree")
+ALL_KINDS = (*COMPOSITE_ATTRS, *DECORATOR_ATTRS, *LEAF_KINDS)
+
+
+class NodeReader:
+    """Reads node definitions in a load's context (its registry, diagnostics and node count)."""
+
+    def __init__(self, ctx: Context):
+        self.ctx = ctx
+
+    def check_attrs(self, data: YMap, specs: tuple[Param, ...], path: str, scope: Scope) -> dict[str, Any]:
+        attrs: dict[str, Any] = {}
+        for p in specs:
+            if p.name not in data:
+                if p.required:
+                    self.ctx.error(data.mark, path, f"missing required attribute '{p.name}' ({p.doc})")
+                else:
+                    attrs[p.name] = p.default
+                continue
+            mark = value_mark(data, p.name)
+            value = subst(self.ctx, data[p.name], mark, path, scope)
+            if value is BAD:
+                continue
+            value, msg = p.check(value)
+            if msg:
+                self.ctx.error(mark, path, msg.replace("parameter", "attribute", 1))
+            else:
+                attrs[p.name] = value
+        return attrs
+
+    def node(self, data: Any, mark: Mark, parent: str, depth: int, scope: Scope) -> Def | None:
+        if not isinstance(data, YMap):
+            self.ctx.error(mark_of(data, mark), parent, f"a node must be a mapping with one of the keys {', '.join(ALL_KINDS)}; got {type_name(data)} {data!r:.40}")
+            return None
+        kinds = [k for k in data if k in ALL_KINDS]
+        if not kinds:
+            keys = [str(k) for k in data]
+            hint = next((suggest(k, ALL_KINDS) for k in keys if suggest(k, ALL_KINDS)), "")
+            self.ctx.error(data.mark, parent, f"node has no kind{hint}: expected one of {', '.join(ALL_KINDS)} (found keys: {', '.join(keys) or 'none'})")
+            return None
+        if len(kinds) > 1:
+            self.ctx.error(key_mark(data, kinds[1]), parent, f"node has several kinds ({', '.join(kinds)}); split it into nested nodes")
+            return None
+        self.ctx.count += 1
+        if self.ctx.count > MAX_TREE_NODES:
+            if self.ctx.count == MAX_TREE_NODES + 1:
+                self.ctx.error(data.mark, parent, f"tree has more than {MAX_TREE_NODES} nodes")
+            return None
+        kind = kinds[0]
+        head = data[kind]
+        head_mark = value_mark(data, kind)
+
+        # the node's name and type
+        if kind in ("behaviour", "subtree"):
+            if not isinstance(head, str) or not head:
+                what = "a registered behaviour name" if kind == "behaviour" else "the path of a tree file"
+                self.ctx.error(head_mark, parent, f"'{kind}:' must be {what}, got {head!r}")
+                return None
+            default_name = head if kind == "behaviour" else Path(head).stem
+            name = data.get("name", default_name)
+            name_mark = value_mark(data, "name") if "name" in data else head_mark
+        else:
+            name = kind if head is None else head
+            name_mark = head_mark
+        if not isinstance(name, str) or not name or "/" in name:
+            self.ctx.error(name_mark, parent, f"node name must be a non-empty string without '/', got {name!r}")
+            return None
+        path = f"{parent}/{name}"
+
+        # unknown keys
+        structural = {"children"} if kind in COMPOSITE_ATTRS else {"child"} if kind in DECORATOR_ATTRS else {"name", "params"} | ({"remap"} if kind == "subtree" else set())
+        attr_specs = COMPOSITE_ATTRS.get(kind) or DECORATOR_ATTRS.get(kind) or ()
+        allowed = {kind} | structural | {p.name for p in attr_specs}
+        for key in data:
+            if key in allowed or (key in ("child", "children") and kind not in LEAF_KINDS):
+                continue  # a misplaced child/children is reported by the arity check
+            km = key_mark(data, key)
+            if key == "name":
+                self.ctx.error(km, path, f"{a(kind)} takes its name from '{kind}: NAME', not from 'name:'")
+            elif kind == "behaviour" and key not in ALL_KINDS:
+                self.ctx.error(km, path, f"unknown key {key!r} on a behaviour node{suggest(str(key), allowed)}; behaviour parameters go under 'params:'")
+            else:
+                self.ctx.error(km, path, f"unknown attribute {key!r} for {a(kind)}{suggest(str(key), allowed)} (allowed: {', '.join(sorted(allowed - {kind}))})")
+
+        d = Def(kind, name, path, data.mark, head if kind == "behaviour" else kind)
+        d.attrs = self.check_attrs(data, attr_specs, path, scope)
+
+        if kind in COMPOSITE_ATTRS:
+            self.composite(d, data, depth, scope)
+        elif kind in DECORATOR_ATTRS:
+            self.decorator(d, data, depth, scope)
+        elif kind == "behaviour":
+            self.behaviour(d, data, head, head_mark, scope)
+        else:
+            self.subtree(d, data, head, head_mark, depth, scope)
+        return d
+
+    def composite(self, d: Def, data: YMap, depth: int, scope: Scope) -> None:
+        children = data.get("children")
+        if not isinstance(children, YList) or not children:
+            if "child" in data and children is None:
+                got = "'child:'; a composite takes 'children:'"
+            elif children is None:
+                got = "none"
+            else:
+                got = "an empty list" if isinstance(children, list) else f"{type_name(children)} {children!r:.40}"
+            self.ctx.error(value_mark(data, "children") if "children" in data else data.mark, d.path,
+                       f"{a(d.kind)} needs 'children:', a list of at least one node (got {got})")
+            return
+        seen: dict[str, Mark] = {}
+        for item, mark in zip(children, children.item_marks):
+            child = self.node(item, mark, d.path, depth + 1, scope)
+            if child is None:
+                continue
+            if child.name in seen:
+                self.ctx.error(mark, d.path, f"duplicate name '{child.name}' among the children of '{d.path}' (first at line {seen[child.name].line}); give each child a distinct name")
+                continue
+            seen[child.name] = mark
+            d.children.append(child)
+        if d.kind == "parallel":
+            selected = d.attrs.get("selected", [])
+            mark = value_mark(data, "selected") if "selected" in data else data.mark
+            if d.attrs.get("policy") == "selected":
+                if not selected:
+                    self.ctx.error(mark, d.path, "policy 'selected' needs 'selected:', the names of the children that must succeed")
+                for s in selected:
+                    if s not in seen:
+                        self.ctx.error(mark, d.path, f"selected child {s!r} is not a child of '{d.path}'{suggest(str(s), seen)}")
+            elif selected:
+                self.ctx.error(mark, d.path, f"'selected' is only used with policy 'selected' (policy is {d.attrs.get('policy')!r})")
+
+    def decorator(self, d: Def, data: YMap, depth: int, scope: Scope) -> None:
+        child = data.get("child")
+        if "child" not in data:
+            hint = " (got 'children:'; a decorator has exactly one child)" if "children" in data else ""
+            self.ctx.error(data.mark, d.path, f"{a(d.kind)} needs 'child:', exactly one node{hint}")
+            return
+        mark = value_mark(data, "child")
+        if isinstance(child, list):
+            self.ctx.error(mark, d.path, f"{a(d.kind)} has exactly one child: 'child:' takes one node, not a list of {len(child)}")
+            return
+        c = self.node(child, mark, d.path, depth + 1, scope)
+        if c is not None:
+            d.children.append(c)
+        if d.kind == "guard" and "key" in d.attrs:
+            d.attrs["key"] = scope.resolve(d.attrs["key"])
+
+    def behaviour(self, d: Def, data: YMap, type_name: str, mark: Mark, scope: Scope) -> None:
+        try:
+            spec = self.ctx.registry.get(type_name)
+        except KeyError as exc:
+            self.ctx.error(mark, d.path, str(exc.args[0]))
+            return
+        d.spec = spec
+        given = data.get("params") or YMap()
+        if not isinstance(given, YMap):
+            self.ctx.error(value_mark(data, "params"), d.path, f"'params' must be a mapping of parameter name to value, got {type(given).__name__}")
+            return
+        table = spec.all_params
+        for name, raw in given.items():
+            vmark = value_mark(given, name)
+            if name not in table:
+                known = ", ".join(table) or "none"
+                self.ctx.error(key_mark(given, name), d.path,
+                           f"unknown parameter {name!r} for behaviour '{spec.name}'{suggest(str(name), table)} (parameters: {known})")
+                continue
+            value = subst(self.ctx, raw, vmark, d.path, scope)
+            if value is BAD:
+                continue
+            value, msg = table[name].check(value)
+            if msg:
+                self.ctx.error(vmark, d.path, f"behaviour '{spec.name}': {msg}")
+                continue
+            d.params[name] = value
+        for name, p in table.items():
+            if name not in d.params and name not in given:
+                if p.required:
+                    self.ctx.error(mark, d.path, f"behaviour '{spec.name}' needs parameter '{name}' ({p.doc or p.type_name})")
+                else:
+                    d.params[name] = p.default
+        for port in (*spec.reads, *spec.writes):
+            key = d.params.pop(port.name, None)
+            if key is None:
+                continue
+            if not key or any(c.isspace() for c in key):
+                self.ctx.error(mark, d.path, f"port '{port.name}' must name a blackboard key without spaces, got {key!r}")
+                continue
+            d.keys[port.name] = scope.resolve(key)
+        d.reads = [(d.keys[p.name], p.name, p.optional) for p in spec.reads if p.name in d.keys]
+        d.writes = [d.keys[p.name] for p in spec.writes if p.name in d.keys]
+
+    def subtree(self, d: Def, data: YMap, file: str, mark: Mark, depth: int, scope: Scope) -> None:
+        path = (scope.dir / file).resolve()
+        display = str(Path(scope.file).parent / file) if not Path(file).is_absolute() else file
+        if path in scope.stack:
+            chain = " -> ".join(p.name for p in (*scope.stack, path))
+            self.ctx.error(mark, d.path, f"subtree include cycle: {chain}")
+            return
+        if not path.is_file():
+            self.ctx.error(mark, d.path, f"subtree file '{file}' not found (looked for {path})")
+            return
+        sub = read_file(self.ctx, path, display, mark, d.path)
+        if sub is None:
+            return
+        declared = declared_params(self.ctx, sub, display)
+        given = data.get("params") or YMap()
+        if not isinstance(given, YMap):
+            self.ctx.error(value_mark(data, "params"), d.path, "'params' of a subtree must be a mapping")
+            given = YMap()
+        values = {k: subst(self.ctx, v, value_mark(given, k), d.path, scope) for k, v in given.items()}
+        params = bind_params(self.ctx, declared, {k: v for k, v in values.items() if v is not BAD}, given, mark, d.path, display)
+        remap_data = data.get("remap", YMap()) or YMap()
+        remap: dict[str, str] = {}
+        if not isinstance(remap_data, dict):
+            self.ctx.error(value_mark(data, "remap"), d.path, "'remap' must be a mapping of the subtree's key to this tree's key")
+        else:
+            for inner, outer in remap_data.items():
+                if not isinstance(inner, str) or not isinstance(outer, str) or not inner or not outer:
+                    rm = key_mark(remap_data, inner) if isinstance(remap_data, YMap) else mark
+                    self.ctx.error(rm, d.path, f"remap entries are key: key strings, got {inner!r}: {outer!r}")
+                    continue
+                remap[inner] = scope.resolve(outer)
+        inner_scope = Scope(display, path.parent, params, remap, d.path, (*scope.stack, path))
+        blackboard_values(self.ctx, sub, inner_scope)
+        d.attrs = {"file": file, **({"params": params} if params else {}), **({"remap": dict(remap_data)} if remap else {})}
+        if "root" in sub:
+            child = self.node(sub["root"], value_mark(sub, "root"), d.path, depth + 1, inner_scope)
+            if child is not None:
+                d.children.append(child)

@@ -1,0 +1,59 @@
+"""Reading tree files: the YAML (with the marks of every key and value), the file's top-level keys, its initial blackboard values."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bt_grasp.tree.loading.model import Context, Scope, key_mark, mark_of, type_name, value_mark
+from bt_grasp.tree.loading.params import subst
+from bt_grasp.tree.registry import suggest
+from bt_grasp.yamlsrc import FileErrors, Mark, YMap, load_yaml
+
+FILE_KEYS = ("name", "description", "scene", "blackboard", "params", "root")
+
+
+def read_file(ctx: Context, path: Path, display: str, at: Mark | None, node: str) -> YMap | None:
+    """The file's top-level mapping, its top-level keys checked; None (with a diagnostic) when it cannot be used."""
+    try:
+        text = path.read_text(encoding="utf-8")
+        ctx.files.append(str(path.resolve()))
+    except (OSError, UnicodeDecodeError) as exc:
+        where = at or Mark(display, 0, 0)
+        ctx.error(where, node, f"cannot read tree file '{display}': {exc.__class__.__name__}: {exc}")
+        return None
+    try:
+        data = load_yaml(text, display)
+    except FileErrors as exc:
+        ctx.diags.extend(exc.diagnostics)
+        return None
+    top = Mark(display, 1, 1)
+    if data is None:
+        ctx.error(top, "", "empty file: a tree file is a mapping with a 'root' node")
+        return None
+    if not isinstance(data, YMap):
+        ctx.error(mark_of(data, top), "", f"a tree file is a mapping with a 'root' node, not a {type_name(data)}")
+        return None
+    for key in data:
+        if key not in FILE_KEYS:
+            ctx.error(key_mark(data, key), "", f"unknown top-level key {key!r}{suggest(str(key), FILE_KEYS)}; expected {', '.join(FILE_KEYS)}")
+    for key in ("name", "description", "scene"):
+        if key in data and not isinstance(data[key], str):
+            ctx.error(value_mark(data, key), "", f"'{key}' must be a string")
+    if "root" not in data:
+        ctx.error(data.mark, "", "missing 'root': a tree file needs one root node")
+    return data
+
+
+def blackboard_values(ctx: Context, data: YMap, scope: Scope) -> None:
+    """The file's ``blackboard:`` initial values, by absolute key, into ``ctx.initial``."""
+    bb = data.get("blackboard")
+    if bb is None:
+        return
+    if not isinstance(bb, YMap):
+        ctx.error(value_mark(data, "blackboard"), "", "'blackboard' must be a mapping of key to initial value")
+        return
+    for key, value in bb.items():
+        if not isinstance(key, str) or not key:
+            ctx.error(key_mark(bb, key), "", f"blackboard key {key!r} must be a non-empty string")
+            continue
+        ctx.initial[scope.resolve(key)] = subst(ctx, value, value_mark(bb, key), "", scope)
