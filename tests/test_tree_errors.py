@@ -11,7 +11,7 @@ CASES = [
     ('01_syntax.yaml', 'root:\n  sequence: a\n  children: [\n', ["01_syntax.yaml:4:1: YAML syntax: while parsing a flow node expected the node content, but found '<stream end>'"]),
     ('02_not_mapping.yaml', '- just\n- a list\n', ["02_not_mapping.yaml:1:1: a tree file is a mapping with a 'root' node, not a list"]),
     ('03_no_root.yaml', 'name: x\n', ["03_no_root.yaml:1:1: missing 'root': a tree file needs one root node"]),
-    ('04_unknown_top.yaml', 'nmae: x\nroot:\n  behaviour: SucceedAfter\n', ["04_unknown_top.yaml:1:1: unknown top-level key 'nmae' (did you mean 'name'?); expected name, description, scene, blackboard, params, root"]),
+    ('04_unknown_top.yaml', 'nmae: x\nroot:\n  behaviour: SucceedAfter\n', ["04_unknown_top.yaml:1:1: unknown top-level key 'nmae' (did you mean 'name'?); expected name, description, scene, blackboard, params, ports, root"]),
     ('05_node_scalar.yaml', 'root:\n  sequence: a\n  children:\n    - SucceedAfter\n', ["05_node_scalar.yaml:4:7: /a: a node must be a mapping with one of the keys sequence, selector, parallel, retry, timeout, repeat, inverter, force_success, force_failure, guard, oneshot, behaviour, subtree; got str 'SucceedAfter'"]),
     ('06_kind_typo.yaml', 'root:\n  sequense: a\n  children:\n    - behaviour: SucceedAfter\n', ["06_kind_typo.yaml:2:3: node has no kind (did you mean 'sequence'?): expected one of sequence, selector, parallel, retry, timeout, repeat, inverter, force_success, force_failure, guard, oneshot, behaviour, subtree (found keys: sequense, children)"]),
     ('07_two_kinds.yaml', 'root:\n  sequence: a\n  selector: b\n  children:\n    - behaviour: SucceedAfter\n', ['07_two_kinds.yaml:3:3: node has several kinds (sequence, selector); split it into nested nodes']),

@@ -16,17 +16,18 @@
 name: pick_printer
 description: Selective 6-DoF pick in the printer with a detector, a cloud, sampled grasps, the thesis' filter and collision checks.
 scene: printer
-params:
-  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+params:   # those without type and default take them from the subtree or behaviour parameter they are substituted into
+  detector: {doc: "detector weights"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
-  generator: {type: str, default: geometric, doc: "the grasp generator: geometric (antipodal) or learned (VAE)"}
-  samples: {type: int, default: 300, doc: "surface points the geometric sampler tries"}
-  min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
-  max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
-  candidates: {type: int, default: 200, doc: "best-ranked grasps checked for collisions"}
-  opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  generator: {doc: "the grasp generator: geometric (antipodal) or learned (VAE)"}
+  samples: {doc: "surface points the geometric sampler tries"}
+  min_score: {doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
+  max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
+  candidates: {doc: "best-ranked grasps checked for collisions"}
+  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
-  decisions: {type: str, default: out/decisions, doc: "folder for the pictures of each decision"}
+  decisions: {doc: "folder for the pictures of each decision"}
+  front_x: {type: float, default: 0.47, doc: "TCP x at which the hand and a held object are out of the printer's front (its posts stand at x = 0.55), metres"}
 blackboard:
   target: vase
 root:
@@ -43,19 +44,15 @@ root:
           children:
             - subtree: subtrees/printer_look.yaml
               name: look
-              params: {detector: $detector}
-              remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
-                      object_normals: object_normals, workspace_cloud: workspace_cloud}
+              params: {detector: $detector, front_x: $front_x}
             - subtree: subtrees/sixdof_grasp.yaml
               name: plan
               params: {generator: $generator, samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
                        pregrasp_distance: 0.15, candidates: $candidates}
-              remap: {frame: frame, object_cloud: object_cloud, object_normals: object_normals, workspace_cloud: workspace_cloud,
-                      grasps: grasps, grasp: grasp}
             - behaviour: SaveGraspPicture
               params: {out: $decisions}
             - subtree: subtrees/printer_take_out.yaml
               name: take_out
-              remap: {grasp: grasp, target: target}
+              params: {front_x: $front_x}
     - subtree: subtrees/release.yaml
       name: finish

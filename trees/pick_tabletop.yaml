@@ -14,12 +14,12 @@
 name: pick_tabletop
 description: Selective planar pick with a detector and GG-CNN; realignment, retries and fallbacks.
 scene: tabletop
-params:
-  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+params:   # those without type and default take them from the behaviour parameter they are substituted into
+  detector: {doc: "detector weights"}
   ggcnn: {type: str, default: weights/ggcnn.pt, doc: "GG-CNN weights"}
-  decisions: {type: str, default: out/decisions, doc: "folder for the annotated images of each decision"}
+  decisions: {doc: "folder for the annotated images of each decision"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
-  opening_margin: {type: float, default: 0.04, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take"}
 blackboard:
   target: vase
@@ -70,7 +70,6 @@ root:
               params: {out: $decisions}
             - subtree: subtrees/grasp_and_bin.yaml
               name: take
-              remap: {grasp: grasp, target: target}
     - timeout: finish_time
       seconds: 20.0
       child:

@@ -13,15 +13,15 @@
 name: pick_tabletop_6dof
 description: Selective 6-DoF pick on the table with a detector, a cloud, sampled grasps, the thesis' filter and collision checks.
 scene: tabletop
-params:
-  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
+params:   # those without type and default take them from the subtree or behaviour parameter they are substituted into
+  detector: {doc: "detector weights"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
-  samples: {type: int, default: 300, doc: "surface points the sampler tries"}
-  min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps"}
-  max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
-  opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  samples: {doc: "surface points the sampler tries"}
+  min_score: {doc: "least grasp score the filter keeps"}
+  max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
+  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
-  decisions: {type: str, default: out/decisions, doc: "folder for the pictures of each decision"}
+  decisions: {doc: "folder for the pictures of each decision"}
 blackboard:
   target: vase
 root:
@@ -39,18 +39,13 @@ root:
             - subtree: subtrees/printer_look.yaml
               name: look
               params: {detector: $detector, front_x: -10.0}   # no printer front to stop at on the table
-              remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
-                      object_normals: object_normals, workspace_cloud: workspace_cloud}
             - subtree: subtrees/sixdof_grasp.yaml
               name: plan
               params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
                        pregrasp_distance: 0.12}
-              remap: {frame: frame, object_cloud: object_cloud, object_normals: object_normals, workspace_cloud: workspace_cloud,
-                      grasps: grasps, grasp: grasp}
             - behaviour: SaveGraspPicture
               params: {out: $decisions}
             - subtree: subtrees/grasp_and_bin.yaml
               name: take
-              remap: {grasp: grasp, target: target}
     - subtree: subtrees/release.yaml
       name: finish

@@ -29,11 +29,13 @@ from bt_grasp.tree.errors import Diagnostic, TreeError
 from bt_grasp.tree.loading.building import build
 from bt_grasp.tree.loading.dataflow import check_data_flow
 from bt_grasp.tree.loading.model import Context, LoadedTree, NodeInfo, Scope, value_mark
-from bt_grasp.tree.loading.nodes import (  # noqa: F401  (the node kinds and their attributes, importable from here as before)
-    ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, DEFAULT_MEMORY, LEAF_KINDS, MAX_TREE_NODES, NodeReader,
+from bt_grasp.tree.loading.kinds import (  # noqa: F401  (the node kinds and their attributes, importable from here as before)
+    ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, DEFAULT_MEMORY, LEAF_KINDS, MAX_TREE_NODES,
 )
-from bt_grasp.tree.loading.params import bind_params, declared_params
-from bt_grasp.tree.loading.reading import FILE_KEYS, blackboard_values, read_file  # noqa: F401
+from bt_grasp.tree.loading.nodes import NodeReader
+from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params
+from bt_grasp.tree.loading.ports import check_outputs, declared_ports
+from bt_grasp.tree.loading.reading import FILE_KEYS, read_file  # noqa: F401
 from bt_grasp.tree.registry import Registry
 from bt_grasp.yamlsrc import Mark, YMap
 
@@ -53,6 +55,9 @@ def load_tree(
         path: the YAML tree file.
         registry: the behaviours the file may name.
         params: values for the parameters the file declares under ``params:``.
+            The file's input ports (``ports:``) count as written before the
+            tree starts (a subtree validates on its own); give their values
+            with ``blackboard`` to run it.
         blackboard: initial blackboard values that override the file's, by key
             (relative keys are taken at the root, ``target`` is ``/target``).
 
@@ -68,13 +73,16 @@ def load_tree(
     data = read_file(ctx, path, display, None, "")
     if data is None or "root" not in data:
         raise TreeError(ctx.diags)
-    declared = declared_params(ctx, data, display)
+    declared = declared_params(ctx, data, display, path.resolve().parent, (path.resolve(),))
     bound = bind_params(ctx, declared, params or {}, YMap(), Mark(display, 1, 1), "", display)
     scope = Scope(display, path.resolve().parent, bound, {}, "", (path.resolve(),))
+    ports = declared_ports(ctx, data)
+    ctx.inputs = {scope.resolve(p.name) for p in (ports or {}).values() if p.is_input}  # loaded on its own: given from outside
     blackboard_values(ctx, data, scope)
     for key, value in (blackboard or {}).items():
         ctx.initial[scope.resolve(key)] = value
     root = NodeReader(ctx).node(data["root"], value_mark(data, "root"), "", 0, scope)
+    check_outputs(ctx, ports, scope, root, display)
     if root is not None and not ctx.diags:
         check_data_flow(ctx, root)
     if ctx.diags or root is None:

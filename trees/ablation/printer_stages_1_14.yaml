@@ -10,6 +10,8 @@
 name: printer_stages_1_14
 description: "6-DoF pick in the printer, ablation: stages 1 to 14, the full pipeline in one attempt."
 scene: printer
+params:
+  front_x: {type: float, default: 0.47, doc: "TCP x at which the hand and a held object are out of the printer's front (its posts stand at x = 0.55), metres"}
 blackboard:
   target: vase
 root:
@@ -19,8 +21,7 @@ root:
       children:
         - subtree: ../subtrees/printer_look.yaml
           name: look
-          remap: {target: target, frame: frame, target_mask: target_mask, object_cloud: object_cloud,
-                  object_normals: object_normals, workspace_cloud: workspace_cloud}
+          params: {front_x: $front_x}
         - sequence: plan_grasp
           children:
             - behaviour: SampleGrasps
@@ -32,6 +33,6 @@ root:
               params: {pregrasp_distance: 0.15}
         - subtree: ../subtrees/printer_take_out.yaml
           name: take_out
-          remap: {grasp: grasp, target: target}
+          params: {front_x: $front_x}
     - subtree: ../subtrees/release.yaml
       name: finish

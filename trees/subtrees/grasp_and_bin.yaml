@@ -3,6 +3,9 @@
 # that it stays in the fingers.
 name: grasp_and_bin
 description: Pick the object with the chosen grasp and carry it to its bin.
+ports:
+  grasp: {direction: in, type: PlannedGrasp, doc: "the chosen grasp"}
+  target: {direction: in, type: str, doc: "the requested class (its bin)"}
 root:
   sequence: grasp_and_carry
   children:

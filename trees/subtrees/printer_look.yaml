@@ -4,8 +4,15 @@
 name: printer_look
 description: Observe the printer, detect the target, build the object's and the workspace's clouds.
 params:
-  detector: {type: str, default: weights/detector.pt, doc: "detector weights"}
-  front_x: {type: float, default: 0.47, doc: "TCP x at which the hand is out of the printer's front, metres"}
+  detector: {}   # Detect's weights
+  front_x: {doc: "TCP x at which the hand is out of the printer's front, metres (default: Retreat's min_x, no bound)"}
+ports:
+  target: {direction: in, type: str, doc: "the requested class"}
+  frame: {direction: out, type: RGBDFrame, doc: "the frame the target was found in"}
+  target_mask: {direction: out, type: "(H, W) bool", doc: "the target's pixels"}
+  object_cloud: {direction: out, type: "(M, 3) float", doc: "the target's points N_f, base frame, metres"}
+  object_normals: {direction: out, type: "(M, 3) float", doc: "their unit normals"}
+  workspace_cloud: {direction: out, type: "(K, 3) float", doc: "the workspace's points K_d, base frame, metres"}
 root:
   sequence: look_and_segment
   children:

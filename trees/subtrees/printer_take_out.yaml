@@ -11,7 +11,10 @@
 name: printer_take_out
 description: Take the object out of the printer with the chosen grasp and carry it to the bin.
 params:
-  front_x: {type: float, default: 0.47, doc: "TCP x at which a held object is out of the printer's front (its posts stand at x = 0.55), metres"}
+  front_x: {doc: "TCP x at which a held object is out of the printer's front, metres (default: Retreat's min_x, no bound)"}
+ports:
+  grasp: {direction: in, type: PlannedGrasp, doc: "the chosen grasp"}
+  target: {direction: in, type: str, doc: "the requested class (its bin)"}
 root:
   selector: take_out_or_back_out
   children:

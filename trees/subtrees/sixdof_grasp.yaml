@@ -5,14 +5,21 @@
 # sample again with twice the samples and a wider orientation interval.
 name: sixdof_grasp
 description: Sample, filter, check and choose a 6-DoF grasp, with a wider search as the fallback.
-params:
+params:   # those without type and default take them from the behaviour parameters they are substituted into
   generator: {type: str, default: geometric, doc: "geometric: the antipodal sampler; learned: the VAE (weights/grasp_vae.pt)"}
   samples: {type: int, default: 300, doc: "surface points the geometric sampler tries (the learned one decodes 2000 grasps, 4000 in the wider search)"}
-  min_score: {type: float, default: 0.5, doc: "least grasp score the filter keeps"}
-  max_angle: {type: float, default: 60.0, doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
-  opening_margin: {type: float, default: 0.02, doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
-  pregrasp_distance: {type: float, default: 0.12, doc: "how far the pre-grasp backs off along the approach, metres"}
+  min_score: {doc: "least grasp score the filter keeps"}
+  max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
+  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  pregrasp_distance: {doc: "how far the pre-grasp backs off along the approach, metres"}
   candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
+ports:
+  frame: {direction: in, type: RGBDFrame, doc: "the frame the clouds are from (its camera position)"}
+  object_cloud: {direction: in, type: "(M, 3) float", doc: "the object's points, base frame, metres"}
+  object_normals: {direction: in, type: "(M, 3) float", doc: "their unit normals"}
+  workspace_cloud: {direction: in, type: "(K, 3) float", doc: "the workspace's points, base frame, metres"}
+  grasps: {direction: out, type: GraspSet, doc: "the grasps that reached the choice, best first"}
+  grasp: {direction: out, type: PlannedGrasp, doc: "the chosen grasp"}
 root:
   selector: plan_grasp
   children:

@@ -5,6 +5,8 @@
   :class:`LoadedTree`);
 * :mod:`~bt_grasp.tree.loading.reading`: files, YAML marks, the file's
   top-level keys and its initial blackboard values; the diagnostics collected;
+* :mod:`~bt_grasp.tree.loading.kinds`: the node kinds and the attributes of
+  composites and decorators;
 * :mod:`~bt_grasp.tree.loading.params`: parameter declarations, their binding
   to the values given, and ``$name`` substitution;
 * :mod:`~bt_grasp.tree.loading.nodes`: node definitions and their attributes

@@ -89,6 +89,7 @@ class Def:
     keys: dict[str, str] = field(default_factory=dict)
     reads: list[tuple[str, str, bool]] = field(default_factory=list)  # (key, port, optional)
     writes: list[str] = field(default_factory=list)
+    inputs: list[tuple[str, str]] = field(default_factory=list)  # a subtree's input ports: (key in the includer, port)
 
 
 @dataclass
@@ -127,17 +128,32 @@ def a(word: str) -> str:
 
 
 class Context:
-    """The state of one load: the registry, the diagnostics so far, the files read, the initial blackboard values."""
+    """The state of one load: the registry, the diagnostics so far, the files read, the initial blackboard values.
 
-    def __init__(self, registry: Any):
+    Attributes:
+        inputs: the keys the top-level file's input ports name (provided from
+            outside: they count as written for the data-flow check).
+        parsed: files parsed without reporting (for the declarations a
+            parameter inherits), by absolute path.
+    """
+
+    def __init__(self, registry: Any, parsed: dict[Path, Any] | None = None):
         self.registry = registry
         self.diags: list[Diagnostic] = []
         self.initial: dict[str, Any] = {}
+        self.inputs: set[str] = set()
         self.count = 0
         self.files: list[str] = []
+        self.parsed: dict[Path, Any] = {} if parsed is None else parsed
 
     def error(self, mark: Mark, node: str, message: str) -> None:
-        self.diags.append(Diagnostic(mark.file, mark.line, mark.column, node, message))
+        diag = Diagnostic(mark.file, mark.line, mark.column, node, message)
+        if diag not in self.diags:  # a file included twice reports a problem of its own once
+            self.diags.append(diag)
+
+    def quiet(self) -> "Context":
+        """A context of the same registry whose diagnostics are dropped (to look ahead into a file that the walk reads later)."""
+        return Context(self.registry, self.parsed)
 
 
 def mark_of(data: Any, default: Mark) -> Mark:

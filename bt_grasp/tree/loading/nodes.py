@@ -10,49 +10,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tree.decorators import GUARD_OPS
-from bt_grasp.tree.errors import ErrorCode
+from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, LEAF_KINDS, MAX_TREE_NODES
 from bt_grasp.tree.loading.model import BAD, Context, Def, Scope, a, key_mark, mark_of, type_name, value_mark
-from bt_grasp.tree.loading.params import bind_params, declared_params, subst
-from bt_grasp.tree.loading.reading import blackboard_values, read_file
+from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params, subst
+from bt_grasp.tree.loading.ports import check_outputs, declared_ports, implicit_remap
+from bt_grasp.tree.loading.reading import read_file
 from bt_grasp.tree.registry import suggest
-from bt_grasp.tree.spec import REQUIRED, Param
+from bt_grasp.tree.spec import Param
 from bt_grasp.yamlsrc import Mark, YList, YMap
-
-#: Sequences and selectors keep their place between ticks unless a node says ``memory: false``.
-DEFAULT_MEMORY = True
-#: Upper bound on the nodes of one tree, subtrees included.
-MAX_TREE_NODES = 10_000
-
-COMPOSITE_ATTRS: dict[str, tuple[Param, ...]] = {
-    "sequence": (Param("memory", bool, DEFAULT_MEMORY, "resume at the running child (true) or restart each tick (false)"),),
-    "selector": (Param("memory", bool, DEFAULT_MEMORY, "resume at the running child (true) or re-check higher priorities each tick (false)"),),
-    "parallel": (
-        Param("policy", str, "all", "succeed when all, one, or the selected children succeed", choices=("all", "one", "selected")),
-        Param("synchronise", bool, True, "stop ticking children that already succeeded (policies all and selected)"),
-        Param("selected", list, [], "names of the children that must succeed (policy selected)"),
-    ),
-}
-DECORATOR_ATTRS: dict[str, tuple[Param, ...]] = {
-    "retry": (
-        Param("attempts", int, REQUIRED, "tries of the child before failing", minimum=1),
-        Param("give_up_on", list, [ErrorCode.PROTECTIVE_STOP.value], "error codes that end the retries at once (a protective stop is never retried unless [] says so)",
-              choices=tuple(c.value for c in ErrorCode)),
-    ),
-    "timeout": (Param("seconds", float, REQUIRED, "time limit in seconds of the run's clock", minimum=0.001),),
-    "repeat": (Param("count", int, REQUIRED, "successes of the child needed", minimum=1),),
-    "inverter": (),
-    "force_success": (),
-    "force_failure": (),
-    "guard": (
-        Param("key", str, REQUIRED, "blackboard key compared"),
-        Param("op", str, "==", "comparison operator", choices=tuple(GUARD_OPS)),
-        Param("value", object, None, "reference value"),
-    ),
-    "oneshot": (Param("policy", str, "on_completion", "run once to completion, or until it succeeds", choices=("on_completion", "on_success")),),
-}
-LEAF_KINDS = ("behaviour", "subtree")
-ALL_KINDS = (*COMPOSITE_ATTRS, *DECORATOR_ATTRS, *LEAF_KINDS)
 
 
 class NodeReader:
@@ -255,7 +220,8 @@ class NodeReader:
         sub = read_file(self.ctx, path, display, mark, d.path)
         if sub is None:
             return
-        declared = declared_params(self.ctx, sub, display)
+        declared = declared_params(self.ctx, sub, display, path.parent, (*scope.stack, path))
+        ports = declared_ports(self.ctx, sub)
         given = data.get("params") or YMap()
         if not isinstance(given, YMap):
             self.ctx.error(value_mark(data, "params"), d.path, "'params' of a subtree must be a mapping")
@@ -272,11 +238,21 @@ class NodeReader:
                     rm = key_mark(remap_data, inner) if isinstance(remap_data, YMap) else mark
                     self.ctx.error(rm, d.path, f"remap entries are key: key strings, got {inner!r}: {outer!r}")
                     continue
+                if ports is not None and inner not in ports:
+                    rm = key_mark(remap_data, inner) if isinstance(remap_data, YMap) else mark
+                    self.ctx.error(rm, d.path, f"'{inner}' is not a port of '{display}'{suggest(inner, ports)} (ports: {', '.join(ports) or 'none'}); "
+                                               "only a declared port can be remapped")
+                    continue
                 remap[inner] = scope.resolve(outer)
+        explicit = bool(remap)
+        if ports:
+            remap = implicit_remap(ports, remap, scope)
+            d.inputs = [(remap[p.name], p.name) for p in ports.values() if p.is_input]
         inner_scope = Scope(display, path.parent, params, remap, d.path, (*scope.stack, path))
         blackboard_values(self.ctx, sub, inner_scope)
-        d.attrs = {"file": file, **({"params": params} if params else {}), **({"remap": dict(remap_data)} if remap else {})}
+        d.attrs = {"file": file, **({"params": params} if params else {}), **({"remap": dict(remap_data)} if explicit else {})}
         if "root" in sub:
             child = self.node(sub["root"], value_mark(sub, "root"), d.path, depth + 1, inner_scope)
             if child is not None:
                 d.children.append(child)
+                check_outputs(self.ctx, ports, inner_scope, child, display)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from bt_grasp.tree.loading.model import BAD, Context, Scope, key_mark, value_mark
@@ -13,8 +14,18 @@ PARAM_TYPES = {"int": int, "float": float, "bool": bool, "str": str, "list": lis
 DECLARATION_KEYS = ("type", "default", "doc", "minimum", "maximum", "choices")
 
 
-def declared_params(ctx: Context, data: YMap, file: str) -> dict[str, Param]:
-    """The parameters a file declares under ``params:``."""
+def declared_params(ctx: Context, data: YMap, file: str, folder: Path, stack: tuple[Path, ...] = ()) -> dict[str, Param]:
+    """The parameters a file declares under ``params:``.
+
+    A declaration with neither ``type`` nor ``default`` (``samples: {}``,
+    ``samples: {doc: ...}``) inherits them, with the range, choices and doc,
+    from the behaviour, subtree or node attribute it is substituted into
+    (``$samples``); keys it gives itself override those.
+
+    Args:
+        folder: the file's directory (its subtree includes are relative to it).
+        stack: the files including it, itself last (to stop at an include cycle).
+    """
     decl = data.get("params")
     if decl is None:
         return {}
@@ -22,6 +33,8 @@ def declared_params(ctx: Context, data: YMap, file: str) -> dict[str, Param]:
         ctx.error(value_mark(data, "params"), "", "'params' must be a mapping of parameter name to declaration")
         return {}
     out: dict[str, Param] = {}
+    inheriting = [name for name, spec in decl.items() if isinstance(spec, YMap) and "type" not in spec and "default" not in spec]
+    uses = substitutions(ctx, data.get("root"), set(inheriting), folder, stack) if inheriting else {}
     for name, spec in decl.items():
         mark = key_mark(decl, name)
         if not isinstance(name, str) or not name.isidentifier():
@@ -31,22 +44,112 @@ def declared_params(ctx: Context, data: YMap, file: str) -> dict[str, Param]:
             unknown = [k for k in spec if k not in DECLARATION_KEYS]
             for k in unknown:
                 ctx.error(key_mark(spec, k), "", f"unknown key {k!r} in the declaration of parameter '{name}'")
-            tname = spec.get("type", "any")
-            if tname not in PARAM_TYPES:
-                ctx.error(value_mark(spec, "type"), "", f"parameter '{name}': unknown type {tname!r}{suggest(str(tname), PARAM_TYPES)}")
-                continue
-            choices = spec.get("choices")
-            param = Param(name, PARAM_TYPES[tname], spec.get("default", REQUIRED), str(spec.get("doc", "")),
-                          spec.get("minimum"), spec.get("maximum"), tuple(choices) if isinstance(choices, list) else None)
+            if name in inheriting:
+                param = inherited(ctx, name, spec, uses.get(name, []), mark)
+                if param is None:
+                    continue
+            else:
+                tname = spec.get("type", "any")
+                if tname not in PARAM_TYPES:
+                    ctx.error(value_mark(spec, "type"), "", f"parameter '{name}': unknown type {tname!r}{suggest(str(tname), PARAM_TYPES)}")
+                    continue
+                choices = spec.get("choices")
+                param = Param(name, PARAM_TYPES[tname], spec.get("default", REQUIRED), str(spec.get("doc", "")),
+                              spec.get("minimum"), spec.get("maximum"), tuple(choices) if isinstance(choices, list) else None)
             if not param.required:
                 _, msg = param.check(param.default)
                 if msg:
-                    ctx.error(value_mark(spec, "default"), "", f"default of {msg}")
+                    ctx.error(value_mark(spec, "default") if "default" in spec else mark, "", f"default of {msg}")
                     continue
         else:
             param = Param(name, type(spec) if isinstance(spec, (int, float, bool, str)) else object, spec)
         out[name] = param
     return out
+
+
+def _reference(value: Any) -> str | None:
+    """``name`` for a ``$name`` value (not ``$$...``), else None."""
+    if isinstance(value, str) and value.startswith("$") and not value.startswith("$$"):
+        return value[1:]
+    return None
+
+
+def substitutions(ctx: Context, node: Any, names: set[str], folder: Path, stack: tuple[Path, ...]) -> dict[str, list[tuple[Param, str]]]:
+    """Where each of ``names`` is substituted in a file's nodes: the declaration of the parameter or attribute it is
+    substituted into, and a few words naming it.  Looks ahead without reporting anything (the walk reports)."""
+    from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS
+    from bt_grasp.tree.loading.reading import parse_quietly
+
+    found: dict[str, list[tuple[Param, str]]] = {}
+
+    def use(value: Any, target: Param | None, where: str) -> None:
+        name = _reference(value)
+        if name in names and target is not None:
+            found.setdefault(name, []).append((target, where))
+
+    def visit(n: Any) -> None:
+        if isinstance(n, list):
+            for item in n:
+                visit(item)
+            return
+        if not isinstance(n, YMap):
+            return
+        kinds = [k for k in n if k in ALL_KINDS]
+        if len(kinds) != 1:
+            return
+        kind, head = kinds[0], n[kinds[0]]
+        given = n.get("params")
+        given = given if isinstance(given, YMap) else YMap()
+        if kind == "behaviour":
+            try:
+                spec = ctx.registry.get(head)
+            except (KeyError, TypeError):
+                spec = None
+            for key, value in given.items():
+                if spec is not None:
+                    use(value, spec.all_params.get(key), f"parameter '{key}' of behaviour {spec.name}")
+        elif kind == "subtree":
+            if isinstance(head, str) and head:
+                path = (folder / head).resolve()
+                sub = parse_quietly(ctx, path) if path not in stack and path.is_file() else None
+                if sub is not None:
+                    declared = declared_params(ctx.quiet(), sub, head, path.parent, (*stack, path))
+                    for key, value in given.items():
+                        use(value, declared.get(key), f"parameter '{key}' of subtree {head}")
+        else:
+            for p in COMPOSITE_ATTRS.get(kind) or DECORATOR_ATTRS.get(kind) or ():
+                if p.name in n:
+                    use(n[p.name], p, f"attribute '{p.name}' of {kind} '{head}'")
+        visit(n.get("child"))
+        visit(n.get("children"))
+
+    visit(node)
+    return found
+
+
+def _brief(p: Param) -> str:
+    return f"{p.type_name}, {'required' if p.required else f'default {p.default!r}'}"
+
+
+def inherited(ctx: Context, name: str, spec: YMap, uses: list[tuple[Param, str]], mark: Mark) -> Param | None:
+    """The declaration a parameter without type and default takes from where it is substituted (None, reported, when it cannot)."""
+    if not uses:
+        ctx.error(mark, "", f"parameter '{name}' declares neither 'type' nor 'default', and is substituted ('${name}') into no behaviour "
+                            "parameter, subtree parameter or node attribute to take them from; declare them")
+        return None
+    first, where = uses[0]
+    for other, other_where in uses[1:]:
+        if other.type is not first.type or (other.required, None if other.required else other.default) != (first.required, None if first.required else first.default):
+            ctx.error(mark, "", f"parameter '{name}' declares neither 'type' nor 'default', and the parameters it is substituted into differ: "
+                                f"{where} ({_brief(first)}) and {other_where} ({_brief(other)}); declare them")
+            return None
+    minimums = [p.minimum for p, _ in uses if p.minimum is not None]
+    maximums = [p.maximum for p, _ in uses if p.maximum is not None]
+    choices = next((p.choices for p, _ in uses if p.choices is not None), None)
+    given = spec.get("choices")
+    return Param(name, first.type, first.default, str(spec.get("doc", first.doc)),
+                 spec.get("minimum", max(minimums) if minimums else None), spec.get("maximum", min(maximums) if maximums else None),
+                 tuple(given) if isinstance(given, list) else choices)
 
 
 def bind_params(ctx: Context, declared: dict[str, Param], given: dict[str, Any], marks: YMap, mark: Mark, node: str, file: str) -> dict[str, Any]:
@@ -72,7 +175,14 @@ def bind_params(ctx: Context, declared: dict[str, Param], given: dict[str, Any],
 
 
 def subst(ctx: Context, value: Any, mark: Mark, node: str, scope: Scope) -> Any:
-    """``$name``: the value of the scope's parameter ``name`` (``$$`` escapes a ``$``); any other value as it is."""
+    """``$name``: the value of the scope's parameter ``name`` (``$$`` escapes a ``$``), also inside lists and mappings
+    (``options: {samples: $samples}``); any other value as it is."""
+    if isinstance(value, dict):
+        items = {k: subst(ctx, v, getattr(value, "value_marks", {}).get(k, mark), node, scope) for k, v in value.items()}
+        return BAD if any(v is BAD for v in items.values()) else items
+    if isinstance(value, list):
+        seq = [subst(ctx, v, mark, node, scope) for v in value]
+        return BAD if any(v is BAD for v in seq) else seq
     if not (isinstance(value, str) and value.startswith("$")):
         return value
     if value.startswith("$$"):
@@ -82,3 +192,18 @@ def subst(ctx: Context, value: Any, mark: Mark, node: str, scope: Scope) -> Any:
         return scope.params[name]
     ctx.error(mark, node, f"unknown parameter '{value}'{suggest(name, scope.params)} (parameters of '{scope.file}': {', '.join(scope.params) or 'none'})")
     return BAD
+
+
+def blackboard_values(ctx: Context, data: YMap, scope: Scope) -> None:
+    """The file's ``blackboard:`` initial values, by absolute key, into ``ctx.initial``."""
+    bb = data.get("blackboard")
+    if bb is None:
+        return
+    if not isinstance(bb, YMap):
+        ctx.error(value_mark(data, "blackboard"), "", "'blackboard' must be a mapping of key to initial value")
+        return
+    for key, value in bb.items():
+        if not isinstance(key, str) or not key:
+            ctx.error(key_mark(bb, key), "", f"blackboard key {key!r} must be a non-empty string")
+            continue
+        ctx.initial[scope.resolve(key)] = subst(ctx, value, value_mark(bb, key), "", scope)

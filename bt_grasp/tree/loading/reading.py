@@ -1,15 +1,14 @@
-"""Reading tree files: the YAML (with the marks of every key and value), the file's top-level keys, its initial blackboard values."""
+"""Reading tree files: the YAML (with the marks of every key and value) and the file's top-level keys."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from bt_grasp.tree.loading.model import Context, Scope, key_mark, mark_of, type_name, value_mark
-from bt_grasp.tree.loading.params import subst
+from bt_grasp.tree.loading.model import Context, key_mark, mark_of, type_name, value_mark
 from bt_grasp.tree.registry import suggest
 from bt_grasp.yamlsrc import FileErrors, Mark, YMap, load_yaml
 
-FILE_KEYS = ("name", "description", "scene", "blackboard", "params", "root")
+FILE_KEYS = ("name", "description", "scene", "blackboard", "params", "ports", "root")
 
 
 def read_file(ctx: Context, path: Path, display: str, at: Mark | None, node: str) -> YMap | None:
@@ -44,16 +43,13 @@ def read_file(ctx: Context, path: Path, display: str, at: Mark | None, node: str
     return data
 
 
-def blackboard_values(ctx: Context, data: YMap, scope: Scope) -> None:
-    """The file's ``blackboard:`` initial values, by absolute key, into ``ctx.initial``."""
-    bb = data.get("blackboard")
-    if bb is None:
-        return
-    if not isinstance(bb, YMap):
-        ctx.error(value_mark(data, "blackboard"), "", "'blackboard' must be a mapping of key to initial value")
-        return
-    for key, value in bb.items():
-        if not isinstance(key, str) or not key:
-            ctx.error(key_mark(bb, key), "", f"blackboard key {key!r} must be a non-empty string")
-            continue
-        ctx.initial[scope.resolve(key)] = subst(ctx, value, value_mark(bb, key), "", scope)
+def parse_quietly(ctx: Context, path: Path) -> YMap | None:
+    """The file's top-level mapping, or None when it cannot be read or parsed, reporting nothing (the walk reports it when it gets there)."""
+    path = path.resolve()
+    if path not in ctx.parsed:
+        try:
+            data = load_yaml(path.read_text(encoding="utf-8"), str(path))
+        except (OSError, UnicodeDecodeError, FileErrors):
+            data = None
+        ctx.parsed[path] = data if isinstance(data, YMap) else None
+    return ctx.parsed[path]
