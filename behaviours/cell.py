@@ -1,10 +1,11 @@
 """Behaviours that drive the cell's devices: observe, move, grip.
 
-They follow py_trees' lifecycle strictly: ``initialise`` plans and starts the
-action (planning is computation and takes milliseconds), ``update`` only
-polls the device and reports RUNNING while the cell's clock advances, and
-``terminate`` stops the arm when the behaviour is interrupted.  Device and
-planning errors become typed failures:
+They follow py_trees' lifecycle strictly: ``initialise`` hands the planning
+to the run's work (it never runs in the tick on the wall clock), ``update``
+polls it, starts the action once it is planned, then polls the device and
+reports RUNNING while the cell's clock advances, and ``terminate`` stops the
+arm when the behaviour is interrupted.  Device and planning errors become
+typed failures:
 
 * camera faults and unusable frames: ``camera_fault``;
 * planning failures, envelope refusals, a refused start: ``motion_aborted``; a protective stop: ``protective_stop``;
@@ -14,26 +15,28 @@ planning errors become typed failures:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 from py_trees.common import Status
 
 from bt_grasp.collision import ArmCheckers
-from bt_grasp.geometry import pose
-from bt_grasp.grasping import PlannedGrasp
+from bt_grasp.grasping import GraspSet
 from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_cartesian_path, plan_joint_motion
-from bt_grasp.tree.errors import ErrorCode
-from bt_grasp.tree.leaf import Leaf
+from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
+from bt_grasp.specs import ROBOTIQ_2F140
+from bt_grasp.tree.errors import ErrorCode, PlanningFailed
+from bt_grasp.tree.leaf import ComputeLeaf, Leaf
 from bt_grasp.tree.spec import Param, Port
+from bt_grasp.tree.work import Job
 from hal.interfaces import DeviceFault, GripperStatus, MotionStatus
 
 #: Gripper speed (m/s) and force (N) when the tree does not say.
 DEFAULT_SPEED, DEFAULT_FORCE = 0.1, 40.0
 #: Least fraction of valid depth pixels of a usable frame (Observe's default).
 MIN_VALID_DEPTH = 0.05
-#: Extra opening before a grasp, beyond the object's width, metres.
-OPENING_MARGIN = 0.04
 
 
 class CellLeaf(Leaf):
@@ -46,18 +49,28 @@ class CellLeaf(Leaf):
             raise RuntimeError(f"behaviour '{self.path}' ({type(self).__name__}) needs a cell: run the tree with a simulated or real cell")
 
 
-class Observe(CellLeaf):
-    """Take the camera's latest aligned RGB-D frame."""
+class CellComputeLeaf(ComputeLeaf, CellLeaf):
+    """A behaviour that needs the cell and computes off the tick (see :class:`~bt_grasp.tree.leaf.ComputeLeaf`)."""
+
+
+class Observe(CellComputeLeaf):
+    """Take the camera's latest aligned RGB-D frame (waiting for it off the tick: a camera may take a frame period, and
+    the simulated one renders it)."""
 
     params = (Param("min_valid", float, MIN_VALID_DEPTH, "least fraction of valid depth pixels for a usable frame", minimum=0.0, maximum=1.0),)
     writes = (Port("frame", "frame", "the RGB-D frame (colour, depth in metres, intrinsics, T_base_cam)"),)
     stage = "observe"
 
-    def update(self) -> Status:
+    def request(self) -> Callable[[], Any]:
+        return self._capture
+
+    def _capture(self) -> Any:
         try:
-            frame = self.cell.camera.capture()
+            return self.cell.camera.capture()
         except DeviceFault as exc:
-            return self.fail(ErrorCode.CAMERA_FAULT, str(exc))
+            raise PlanningFailed(ErrorCode.CAMERA_FAULT, str(exc)) from None
+
+    def finish(self, frame: Any) -> Status:
         valid = float((frame.depth > 0).mean())
         if valid < self.param["min_valid"]:
             return self.fail(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: only {valid:.1%} of depth pixels valid")
@@ -67,11 +80,14 @@ class Observe(CellLeaf):
 
 
 class MotionLeaf(CellLeaf):
-    """Base of behaviours that plan a trajectory in ``initialise`` and wait for the arm in ``update``.
+    """Base of behaviours that move the arm: the trajectory is planned off the tick, then executed, then the arm is polled.
 
-    Every planned trajectory is checked against the cell's known obstacles
-    (arm links and the gripper as open as it stands, every few samples)
-    before it is sent, and nothing is sent to an arm in a protective stop.
+    ``initialise`` reads the arm's joints and hands :meth:`motion`'s planner to
+    the run's work; once it is done, the trajectory is checked against the
+    cell's known obstacles (arm links and the gripper as open as it stands,
+    every few samples, also off the tick), sent to the arm, and ``update``
+    reports RUNNING while the arm moves.  Nothing is sent to an arm in a
+    protective stop, before planning or after it.
     """
 
     stage = "motion"
@@ -82,28 +98,43 @@ class MotionLeaf(CellLeaf):
         super().setup(**kwargs)
         self._checkers = ArmCheckers(getattr(self.cell, "obstacles", []), self.cell.kinematics)
 
-    def plan(self) -> JointTrajectory:
-        """The trajectory to execute, from the arm's current joints."""
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+        """Read what the motion needs now (the blackboard, the cell's figures), and return the planner that makes the
+        trajectory from the joints ``q`` (6,) radians, off the tick.
+
+        Raises:
+            PlanningError: nothing to plan (a missing bin, an empty mask).
+        """
         raise NotImplementedError
+
+    def _planned(self, plan: Callable[[], JointTrajectory], opening: float) -> JointTrajectory:
+        trajectory = plan()
+        checker = self._checkers.at(opening)  # a held object is not modelled (yet)
+        if checker is not None:
+            hit = checker.first_collision(trajectory.positions, self.collision_stride)
+            if hit is not None:
+                raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion")
+        return trajectory
 
     def initialise(self) -> None:
         self._error: str | None = None
+        self._moving = False
         if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:  # never command an arm that stopped itself, whatever the tree
             self._error = "the arm is in a protective stop: a person must reset it before it moves again"
             return
         try:
-            trajectory = self.plan()
-            checker = self._checkers.at(self.cell.gripper.width())  # a held object is not modelled (yet)
-            if checker is not None:
-                hit = checker.first_collision(trajectory.positions, self.collision_stride)
-                if hit is not None:
-                    raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion")
-            self.cell.arm.execute(trajectory)
-            self.feedback_message = f"moving ({trajectory.duration:.2f} s)"
-        except (PlanningError, EnvelopeViolation, DeviceFault) as exc:
+            q = self.cell.arm.joint_positions()
+            opening = self.cell.gripper.width()
+            self.job = self.work.submit(partial(self._planned, self.motion(q), opening), self.stage)
+        except (PlanningError, PlanningFailed, DeviceFault) as exc:
             self._error = f"{type(exc).__name__}: {exc}"
 
     def update(self) -> Status:
+        if self._error is None and self.job is not None:
+            if not self.job.done():
+                self.feedback_message = "planning"
+                return Status.RUNNING
+            self._start(self.job)
         if self._error is not None:
             stopped = self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP
             return self.fail(ErrorCode.PROTECTIVE_STOP if stopped else ErrorCode.MOTION_ABORTED, self._error)
@@ -117,21 +148,36 @@ class MotionLeaf(CellLeaf):
             return self.fail(ErrorCode.PROTECTIVE_STOP, "the arm reports a protective stop")
         return self.fail(ErrorCode.MOTION_ABORTED, f"the arm reports {status.value}")
 
+    def _start(self, job: Job) -> None:
+        """Send the planned trajectory to the arm (or record why not)."""
+        self.job = None
+        if job.off_tick:
+            self.busy_s += job.seconds
+        try:
+            trajectory = job.result()
+            if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:  # it stopped itself while the motion was planned
+                self._error = "the arm went into a protective stop while the motion was planned"
+                return
+            self.cell.arm.execute(trajectory)
+            self._moving = True
+            self.feedback_message = f"moving ({trajectory.duration:.2f} s)"
+        except (PlanningError, PlanningFailed, EnvelopeViolation, DeviceFault) as exc:
+            self._error = f"{type(exc).__name__}: {exc}"
+
     def terminate(self, new_status: Status) -> None:
         # interrupted while its own motion runs: stop the arm.  A motion leaf that already finished (a selector's
         # failed first child, reset when a later child runs) must not stop the motion a sibling started.
-        if (new_status is Status.INVALID and self.status is Status.RUNNING and self.cell is not None
+        if (new_status is Status.INVALID and self.status is Status.RUNNING and getattr(self, "_moving", False) and self.cell is not None
                 and self.cell.arm.status() is MotionStatus.MOVING):
             self.cell.arm.stop()
 
-    def joints(self) -> np.ndarray:
-        return self.cell.arm.joint_positions()
+    def line_to(self, q: np.ndarray, T_goal: np.ndarray) -> Callable[[], JointTrajectory]:
+        """The planner of a straight TCP line from ``q`` to ``T_goal`` (4, 4)."""
+        return partial(plan_cartesian_path, self.cell.kinematics, q, T_goal, limits=self.cell.limits)
 
-    def line_to(self, T_goal: np.ndarray) -> JointTrajectory:
-        return plan_cartesian_path(self.cell.kinematics, self.joints(), T_goal, limits=self.cell.limits)
-
-    def joints_to(self, q_goal: np.ndarray) -> JointTrajectory:
-        return plan_joint_motion(np.stack([self.joints(), np.asarray(q_goal, dtype=np.float64)]), self.cell.limits)
+    def joints_to(self, q: np.ndarray, q_goal: np.ndarray) -> Callable[[], JointTrajectory]:
+        """The planner of the quickest jerk-limited joint motion from ``q`` to ``q_goal`` (6,)."""
+        return partial(plan_joint_motion, np.stack([q, np.asarray(q_goal, dtype=np.float64)]), self.cell.limits)
 
 
 class MoveToJoints(MotionLeaf):
@@ -139,9 +185,8 @@ class MoveToJoints(MotionLeaf):
 
     params = (Param("pose", str, "observe", "the cell's named joints", choices=("observe", "home")),)
 
-    def plan(self) -> JointTrajectory:
-        q = self.cell.observe_joints if self.param["pose"] == "observe" else self.cell.home
-        return self.joints_to(q)
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+        return self.joints_to(q, self.cell.observe_joints if self.param["pose"] == "observe" else self.cell.home)
 
 
 class MoveToPregrasp(MotionLeaf):
@@ -149,8 +194,8 @@ class MoveToPregrasp(MotionLeaf):
 
     reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"),)
 
-    def plan(self) -> JointTrajectory:
-        return self.joints_to(self.read("grasp").q_pregrasp)
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+        return self.joints_to(q, self.read("grasp").q_pregrasp)
 
 
 class ApproachGrasp(MotionLeaf):
@@ -158,8 +203,8 @@ class ApproachGrasp(MotionLeaf):
 
     reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"),)
 
-    def plan(self) -> JointTrajectory:
-        return self.line_to(self.read("grasp").T_base_grasp)
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+        return self.line_to(q, self.read("grasp").T_base_grasp)
 
 
 #: ``Retreat``'s ``min_x`` when the tree sets none: no bound.
@@ -181,12 +226,12 @@ class Retreat(MotionLeaf):
         Param("min_x", float, NO_BOUND, "the TCP's x after the move is at least this (or stays where it is if already less), metres"),
     )
 
-    def plan(self) -> JointTrajectory:
-        T = self.cell.kinematics.fk(self.joints())
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+        T = self.cell.kinematics.fk(q)
         x = T[0, 3]
         T[:3, 3] += [self.param["dx"], self.param["dy"], self.param["dz"]]
         T[0, 3] = max(T[0, 3], min(x, self.param["min_x"]))
-        return self.line_to(T)
+        return self.line_to(q, T)
 
 
 class MoveToBin(MotionLeaf):
@@ -198,21 +243,37 @@ class MoveToBin(MotionLeaf):
     )
     reads = (Port("target", "target", "the requested class"),)
 
-    def plan(self) -> JointTrajectory:
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         bins = self.cell.bins
         cls = self.read("target")
         T_bin = bins.get(cls, bins.get("any"))
         if T_bin is None:
             raise PlanningError(f"no bin for class '{cls}' (bins: {', '.join(bins) or 'none'})")
-        q = self.joints()
-        T = self.cell.kinematics.fk(q)
-        T[:3, 3] = T_bin[:3, 3] + [0.0, 0.0, self.param["height"]]
+        T = above_bin(self.cell.kinematics, q, T_bin, self.param["height"])
         if self.param["path"] == "line":
-            return self.line_to(T)
+            return self.line_to(q, T)
+        return partial(self._swing, q, T, cls)
+
+    def _swing(self, q: np.ndarray, T: np.ndarray, cls: str) -> JointTrajectory:
         solutions = self.cell.kinematics.ik(T, q_ref=q)
         if not solutions.reachable[0]:
             raise PlanningError(f"the bin of '{cls}' is out of reach")
-        return self.joints_to(solutions.best()[0])
+        return plan_joint_motion(np.stack([q, solutions.best()[0]]), self.cell.limits)
+
+
+class WatchArm(CellLeaf):
+    """RUNNING while the arm is not in a protective stop; FAILURE ``protective_stop`` the tick it is.
+
+    Beside a stage that computes (a ``parallel`` with the attempt), it ends the
+    attempt the tick after the arm stops itself, whatever is being planned; the
+    halted stage's computation is cancelled.
+    """
+
+    def update(self) -> Status:
+        if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:
+            return self.fail(ErrorCode.PROTECTIVE_STOP, "the arm reports a protective stop")
+        self.feedback_message = "the arm is not stopped"
+        return Status.RUNNING
 
 
 def read_gripper(cell: Any) -> tuple[GripperStatus, float]:
@@ -227,11 +288,12 @@ class Grip(CellLeaf):
     """Open the gripper, open it for the chosen grasp, or close it on the object."""
 
     params = (
-        Param("action", str, "close", "open: to 'width'; pre_grasp: the grasp's width plus a margin; close: until contact",
+        Param("action", str, "close", "open: to 'width'; pre_grasp: the chosen grasp's approach opening (the one its checks cleared); "
+              "close: until contact",
               choices=("open", "pre_grasp", "close")),
-        Param("width", float, 0.14, "opening for 'open', metres", minimum=0.0, maximum=0.14),
-        Param("speed", float, DEFAULT_SPEED, "finger speed, m/s", minimum=0.03, maximum=0.25),
-        Param("force", float, DEFAULT_FORCE, "grip force, newtons", minimum=10.0, maximum=125.0),
+        Param("width", float, ROBOTIQ_2F140.stroke, "opening for 'open', metres", minimum=0.0, maximum=ROBOTIQ_2F140.stroke),
+        Param("speed", float, DEFAULT_SPEED, "finger speed, m/s", minimum=ROBOTIQ_2F140.speed_min, maximum=ROBOTIQ_2F140.speed_max),
+        Param("force", float, DEFAULT_FORCE, "grip force, newtons", minimum=ROBOTIQ_2F140.force_min, maximum=ROBOTIQ_2F140.force_max),
     )
     reads = (Port("grasp", "grasp", "the chosen grasp, for 'pre_grasp'", optional=True),)
     stage = "gripper"
@@ -241,7 +303,7 @@ class Grip(CellLeaf):
         if action == "close":
             width = 0.0
         elif action == "pre_grasp":
-            width = min(float(self.read("grasp").width) + OPENING_MARGIN, 0.14)
+            width = float(self.read("grasp").opening)
         else:
             width = self.param["width"]
         self._error: str | None = None
@@ -294,46 +356,61 @@ class VerifyHold(CellLeaf):
 def approach_check_params(opening_margin: float) -> tuple[Param, ...]:
     """The parameters of a check of grasps along their approach (:class:`CloudCollisions` and its kin)."""
     return (
-        Param("opening_margin", float, opening_margin, "opening beyond the grasp's width, metres", minimum=0.0),
+        Param("opening_margin", float, opening_margin, "how much wider than the grasp the fingers open for the approach: the "
+              "opening checked, and the one the motion then takes (Grip pre_grasp), metres", minimum=0.0),
         Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
         Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
     )
 
 
-class CloudCollisions(CellLeaf):
+class CloudCollisions(CellComputeLeaf):
     """Drop the grasps whose open gripper, at the grasp or anywhere on its straight approach from the pre-grasp,
     contains a point of a cloud (the batched check of :mod:`bt_grasp.collision`).  Subclasses make their own cloud
-    (:meth:`cloud`)."""
+    (:meth:`cloud`).
+
+    The kept grasps carry the opening that was checked (width plus ``opening_margin``), which the approach's
+    arm check and the gripper's ``pre_grasp`` opening then use."""
 
     params = approach_check_params(0.02)
     reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "workspace_cloud", "(K, 3) workspace points, base frame"))
-    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet)"),)
+    writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet), with the openings checked"),)
     stage = "collision"
 
-    def cloud(self, grasps: Any) -> np.ndarray:
-        """(K, 3) the points the grasps are checked against, base frame, metres."""
-        return self.read("cloud")
+    def cloud(self, grasps: GraspSet) -> Callable[[], np.ndarray]:
+        """Read what the cloud is made of now; return what makes the (K, 3) points the grasps are checked against,
+        base frame, metres (off the tick)."""
+        cloud = self.read("cloud")
+        return lambda: cloud
 
-    def update(self) -> Status:
+    def request(self) -> Callable[[], tuple[GraspSet, int]]:
+        grasps = self.read("grasps")
+        return partial(self._check, grasps, self.cloud(grasps))
+
+    def _check(self, grasps: GraspSet, make_cloud: Callable[[], np.ndarray]) -> tuple[GraspSet, int]:
         from bt_grasp.collision import clear_along_approach
 
-        grasps = self.read("grasps")
-        cloud = self.cloud(grasps)
-        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, self.param["opening_margin"], self.param["pregrasp_distance"],
-                                     self.param["path_checks"])
-        kept = grasps.keep(clear, "collision", "the open gripper meets the scene's points")
+        cloud = make_cloud()
+        margin = self.param["opening_margin"]
+        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, margin, self.param["pregrasp_distance"], self.param["path_checks"])
+        kept = grasps.keep(clear, "collision", "the open gripper meets the scene's points").with_openings(margin)
         if len(kept) == 0:
-            return self.fail(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the scene's points ({len(cloud)} points checked)")
+            raise PlanningFailed(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the scene's points ({len(cloud)} points checked)")
+        return kept, len(grasps)
+
+    def finish(self, result: tuple[GraspSet, int]) -> Status:
+        kept, checked = result
         self.write("kept", kept)
-        self.feedback_message = f"{len(kept)} of {len(grasps)} grasps clear"
+        self.feedback_message = f"{len(kept)} of {checked} grasps clear"
         return Status.SUCCESS
 
 
-class SelectReachable(CellLeaf):
-    """Choose the best grasp whose grasp and pre-grasp the arm reaches, and whose approach clears the cell's obstacles.
+class SelectReachable(CellComputeLeaf):
+    """Choose the best grasp whose grasp and pre-grasp the arm reaches, and whose approach clears the cell's obstacles
+    (:class:`bt_grasp.planning.ReachSelector`).
 
     The approach is checked at the pre-grasp, the grasp and points between
-    (the arm's links and the open gripper against the known static geometry).
+    (the arm's links and the gripper, open as the grasps' checked opening,
+    against the known static geometry).
     """
 
     params = (
@@ -346,32 +423,19 @@ class SelectReachable(CellLeaf):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        self._checkers = ArmCheckers(getattr(self.cell, "obstacles", []), self.cell.kinematics)
+        self.selector = ReachSelector(self.cell.kinematics, ArmCheckers(getattr(self.cell, "obstacles", []), self.cell.kinematics),
+                                      self.param["pregrasp_distance"], self.param["approach_checks"])
 
-    def update(self) -> Status:
+    def request(self) -> Callable[[], ReachChoice]:
         grasps = self.read("grasps")
-        if len(grasps) == 0:
-            return self.fail(ErrorCode.NO_GRASP, "no grasp to choose from")
-        kin, q = self.cell.kinematics, self.cell.arm.joint_positions()
-        d = self.param["pregrasp_distance"]
-        n = len(grasps)
-        both = kin.ik(np.concatenate([grasps.poses, grasps.poses @ pose(t=(0.0, 0.0, -d))]), q_ref=q)  # grasps, then pre-grasps: one batch
-        reachable = both.reachable[:n] & both.reachable[n:]
-        if not reachable.any():
-            return self.fail(ErrorCode.NO_IK_SOLUTION, f"none of {len(grasps)} grasps is reachable")
-        q_grasp, q_pregrasp = both.best()[:n], both.best()[n:]
-        blocked: dict[str, int] = {}
-        for i in np.flatnonzero(reachable):
-            # the gripper as open as the approach opens it (the grasp's width and the margin of Grip pre_grasp)
-            why = self._checkers.approach_blocked(grasps.poses[i], float(grasps.widths[i]) + OPENING_MARGIN, q_grasp[i], d,
-                                                  self.param["approach_checks"])
-            if why is None:
-                self.write("grasp", PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), q_pregrasp[i], q_grasp[i], d))
-                self.feedback_message = f"grasp {i + 1} of {len(grasps)} ({int(reachable.sum())} reachable)"
-                return Status.SUCCESS
-            blocked[why] = blocked.get(why, 0) + 1
-        reasons = ", ".join(f"{why} ({count})" for why, count in sorted(blocked.items(), key=lambda kv: -kv[1]))
-        return self.fail(ErrorCode.ALL_IN_COLLISION, f"every reachable grasp ({int(reachable.sum())} of {len(grasps)}) hits the cell on its approach: {reasons}")
+        self._count = len(grasps)
+        return partial(self.selector, grasps, self.cell.arm.joint_positions())
+
+    def finish(self, result: ReachChoice) -> Status:
+        self.write("grasp", result.grasp)
+        self.feedback_message = f"grasp {result.rank + 1} of {self._count} ({result.reachable} reachable)"
+        return Status.SUCCESS
 
 
-CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, Grip, VerifyHold, SelectReachable, CloudCollisions)
+CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, WatchArm, Grip, VerifyHold, SelectReachable,
+                   CloudCollisions)

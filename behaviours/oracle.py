@@ -1,42 +1,14 @@
-"""Grasps from the simulator's ground truth, for benchmarking the cell (never part of the pipeline)."""
+"""The simulator's oracle as a grasp planner (``GenerateGrasps`` with ``planner: oracle``), for benchmarking the cell.
 
-from __future__ import annotations
+The planner itself lives with the simulated cell (:class:`hal.sim.oracle.OraclePlanner`), the only cell that has a
+ground truth; it is registered here, by name, so that importing the behaviours loads no simulator.  On any other cell
+it refuses to be built, with the reason.
+"""
 
-from typing import Any
+from bt_grasp.planning import PLANNERS, PlannerSpec
+from bt_grasp.tree.spec import Param
 
-from py_trees.common import Status
-
-from behaviours.cell import CellLeaf
-from bt_grasp.grasping import GraspSet
-from bt_grasp.tree.errors import ErrorCode
-from bt_grasp.tree.spec import Param, Port
-
-
-class OracleGrasps(CellLeaf):
-    """Grasps of the target from the simulator's ground truth: its pose and shape (an oracle for benchmarks)."""
-
-    params = (Param("style", str, "top", "top: approach from above; side: approach along the base x axis", choices=("top", "side")),)
-    reads = (Port("target", "target", "the requested class"),)
-    writes = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
-    stage = "generate"
-
-    def setup(self, **kwargs: Any) -> None:
-        super().setup(**kwargs)
-        if getattr(self.cell, "ground_truth", None) is None:
-            raise RuntimeError(f"behaviour '{self.path}' (OracleGrasps) reads the simulator's ground truth: it needs the simulated cell")
-
-    def update(self) -> Status:
-        from hal.sim.oracle import oracle_grasps
-
-        truth = self.cell.ground_truth
-        target = self.read("target")
-        names = [n for n in truth.object_names() if truth.object_class(n) == target]
-        if not names:
-            return self.fail(ErrorCode.DETECTION_MISS, f"no '{target}' in the scene")
-        poses, widths = oracle_grasps(truth, names[0], self.param["style"])
-        grasps = GraspSet.of(poses, widths, source="oracle")
-        if len(grasps) == 0:
-            return self.fail(ErrorCode.NO_GRASP, f"no {self.param['style']} grasp of '{names[0]}'")
-        self.write("grasps", grasps)
-        self.feedback_message = f"{len(grasps)} grasps of {names[0]}"
-        return Status.SUCCESS
+ORACLE = PLANNERS.register(PlannerSpec(
+    "oracle", "hal.sim.oracle:OraclePlanner", "grasps of the target from the simulator's ground truth: its pose and shape (benchmarks only)",
+    params=(Param("style", str, "top", "top: approach from above; side: approach along the base x axis", choices=("top", "side")),),
+    needs=("target",), wants_cell=True))

@@ -1,107 +1,33 @@
-"""GG-CNN grasp generation as a behaviour: from the latest frame to a ranked GraspSet in the base frame."""
+"""The planar pipeline's behaviours: detection, the GG-CNN window and realignment, the frame's collision check, a picture.
+
+GG-CNN itself is a planner (``GenerateGrasps`` with ``planner: ggcnn``, :class:`bt_grasp.planning.generators.GGCNNPlanner`).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from py_trees.common import Status
-from scipy import ndimage
 
-from behaviours.cell import CellLeaf, CloudCollisions, MotionLeaf, approach_check_params
-from bt_grasp.grasping.planar import (
-    crop_window,
-    grasp_maps,
-    inpaint_depth,
-    local_maxima,
-    mask_extent,
-    network_input,
-    planar_grasps,
-    plane_depth,
-    selective_depth,
-    window_on_mask,
-)
+from behaviours.cell import CellComputeLeaf, CellLeaf, CloudCollisions, MotionLeaf, approach_check_params
 from bt_grasp.collision import own_gripper_depth
 from bt_grasp.detection.detector import not_own_gripper
 from bt_grasp.geometry import project_points
-from bt_grasp.motion import JointTrajectory, PlanningError
+from bt_grasp.grasping import GraspSet
+from bt_grasp.grasping.planar import crop_window, mask_extent
+from bt_grasp.motion import JointTrajectory, PlanningError, plan_joint_motion
 from bt_grasp.perception import fill_depth_holes
-from bt_grasp.tree.errors import ErrorCode
+from bt_grasp.planning import ViewPlanner
+from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
+from bt_grasp.tree.work import Job
 
 
-class PlanarGrasps(CellLeaf):
-    """Top-down grasps from GG-CNN on a 300x300 depth window, the k best local maxima of its quality map.
-
-    With a ``mask`` (the requested object's pixels, from detection), the
-    depth GG-CNN sees is the live depth on the mask and the empty table
-    elsewhere (computed from the table's known height), and the window is
-    centred on the mask, and grasp centres are kept on the mask (and
-    ``mask_margin`` pixels around it): GG-CNN cannot propose a grasp on
-    another object, nor on the table beside the target.
-    """
-
-    params = (
-        Param("weights", str, "weights/ggcnn.pt", "GG-CNN weights file (from 'bt-grasp train ggcnn')"),
-        Param("top_k", int, 10, "grasps returned, best first", minimum=1),
-        Param("min_quality", float, 0.05, "least smoothed quality of a grasp", minimum=0.0),
-        Param("depth_offset", float, 0.02, "how far below the grasped surface the TCP goes, metres", minimum=0.0),
-        Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
-        Param("mask_margin", int, 0, "pixels around the mask where a grasp centre may also lie", minimum=0),
-    )
-    reads = (
-        Port("frame", "frame", "the RGB-D frame"),
-        Port("mask", "target_mask", "(H, W) bool pixels of the requested object", optional=True),
-    )
-    writes = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
-    stage = "generate"
-
-    def setup(self, **kwargs: Any) -> None:
-        super().setup(**kwargs)
-        import torch
-
-        from bt_grasp.grasping.ggcnn import InferenceGGCNN, load_ggcnn
-
-        self.model = InferenceGGCNN(load_ggcnn(self.param["weights"])).to(memory_format=torch.channels_last)
-        self._torch = torch
-
-    def update(self) -> Status:
-        frame = self.read("frame")
-        K = frame.intrinsics.matrix
-        depth = frame.depth
-        mask = self.read("mask", None)
-        if mask is not None:
-            if not mask.any():
-                return self.fail(ErrorCode.DETECTION_MISS, "the target's mask is empty")
-            window = window_on_mask(mask)
-            K_window = K.copy()
-            K_window[:2, 2] -= (window.left, window.top)
-            empty = plane_depth((window.size, window.size), K_window, frame.T_base_cam, self.param["table_z"])  # I_0 of the window only
-            crop = selective_depth(window.crop(depth), empty, window.crop(mask))
-        else:
-            window = crop_window(depth.shape, depth.shape[0] / 2, depth.shape[1] / 2)
-            crop = window.crop(depth)
-        try:
-            crop = inpaint_depth(crop)
-        except ValueError as exc:
-            return self.fail(ErrorCode.CAMERA_FAULT, f"no usable depth in the GG-CNN window: {exc}")
-        x = self._torch.from_numpy(network_input(crop)[None, None]).contiguous(memory_format=self._torch.channels_last)
-        with self._torch.inference_mode():
-            raw = self.model(x)[0].contiguous().numpy()
-        quality, angle, width_px = grasp_maps(raw, window.size)
-        if mask is not None:  # grasps on the object only: GG-CNN may still see a weak grasp in the flat table around it
-            keep, margin = window.crop(mask), self.param["mask_margin"]
-            quality = quality * (ndimage.binary_dilation(keep, iterations=margin) if margin else keep)  # (iterations=0 dilates without end)
-        peaks = local_maxima(quality, self.param["top_k"], threshold=self.param["min_quality"])
-        grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.param["table_z"], self.param["depth_offset"])
-        if len(grasps) == 0:
-            return self.fail(ErrorCode.NO_GRASP, f"GG-CNN found no grasp above quality {self.param['min_quality']}")
-        self.write("grasps", grasps)
-        self.feedback_message = f"{len(grasps)} grasps, best quality {grasps.scores[0]:.2f}"
-        return Status.SUCCESS
-
-
-class Detect(CellLeaf):
+class Detect(CellComputeLeaf):
     """Find the requested class in the latest frame; its mask goes to the blackboard.
 
     The frame goes to the detector as its training images were, with the
@@ -131,16 +57,23 @@ class Detect(CellLeaf):
         if intrinsics is not None:  # the gripper's image is computed once per camera: before the first frame, not in it
             own_gripper_depth(intrinsics.matrix, (intrinsics.height, intrinsics.width))
 
-    def update(self) -> Status:
+    def request(self) -> Callable[[], list[Any]]:
         frame, target = self.read("frame"), self.read("target")
         if target not in self.detector.classes:
-            return self.fail(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
+            raise PlanningFailed(ErrorCode.DETECTION_MISS, f"the detector does not know '{target}' (classes: {', '.join(self.detector.classes)})")
+        self._frame, self._target = frame, target
+        return partial(self._detect, frame)
+
+    def _detect(self, frame: Any) -> list[Any]:
         try:
             depth = fill_depth_holes(frame.depth)  # the detector was trained on whole depth: holes look like shapes to it
         except ValueError as exc:
-            return self.fail(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: {exc}")
+            raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: {exc}") from None
         own = own_gripper_depth(frame.intrinsics.matrix, frame.depth.shape)  # the open fingers look like objects against a dark bed
-        detections = not_own_gripper(self.detector.detect(frame.rgb, depth), frame.depth, own, self.param["max_own_share"])
+        return not_own_gripper(self.detector.detect(frame.rgb, depth), frame.depth, own, self.param["max_own_share"])
+
+    def finish(self, detections: list[Any]) -> Status:
+        frame, target = self._frame, self._target
         self.write("detections", detections)
         mine = [d for d in detections if d.cls == target]
         if not mine:
@@ -177,36 +110,40 @@ class InWindow(CellLeaf):
 
 
 class Realign(MotionLeaf):
-    """Move the camera over the target: the observation pose's view, re-centred on the target's pixels.
+    """Move the camera over the target: the cell's observation view (its line of sight), re-centred on the target's
+    pixels (:class:`bt_grasp.planning.ViewPlanner`).
 
     When that view is out of the arm's reach, nearer views along the same
-    line of sight are tried (:attr:`VIEW_SCALES` of the observation distance).
+    line of sight are tried (the planner's scales of the observation distance).
     """
-
-    #: Camera distances tried, as fractions of the observation pose's distance to its target.
-    VIEW_SCALES = (1.0, 0.85, 0.7)
 
     reads = (Port("frame", "frame", "the frame the mask is from"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"))
 
-    def plan(self) -> JointTrajectory:
-        from bt_grasp.collision import camera_pose_in_grasp_frame
-        from bt_grasp.geometry import invert, look_at
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        view = self.cell.observe_view
+        if view is None:
+            raise RuntimeError(f"behaviour '{self.path}' (Realign) needs the cell's observation view (Cell.observe_view)")
+        self.planner = ViewPlanner(self.cell.kinematics, view.offset, self.cell.T_tcp_cam)
+
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+        return partial(self._view, self.read("frame"), self.read("mask"), q)
+
+    def _view(self, frame: Any, mask: np.ndarray, q: np.ndarray) -> JointTrajectory:
         from bt_grasp.perception import depth_to_points
 
-        frame, mask = self.read("frame"), self.read("mask")
         points = depth_to_points(frame.depth, frame.intrinsics.matrix, mask)
         if len(points) == 0:
             raise PlanningError("the target's mask has no valid depth")
         target = frame.T_base_cam[:3, :3] @ np.median(points, axis=0) + frame.T_base_cam[:3, 3]
-        scene = self.cell.scene
-        offset = np.array(scene.observe_eye) - np.array(scene.observe_target)
-        for scale in self.VIEW_SCALES:  # the observation's view first, then nearer ones, which the arm reaches further out
-            T_tcp = look_at(target + scale * offset, target) @ invert(camera_pose_in_grasp_frame())
-            solutions = self.cell.kinematics.ik(T_tcp, q_ref=self.joints())
-            if solutions.reachable[0]:
-                self.feedback_message = f"view at {scale:.0%} of the observation distance"
-                return self.joints_to(solutions.best()[0])
-        raise PlanningError(f"no view over the target at {', '.join(f'{s:.0%}' for s in self.VIEW_SCALES)} of the observation distance is in reach")
+        q_view, scale = self.planner(target, q)
+        self.scale = scale
+        return plan_joint_motion(np.stack([q, q_view]), self.cell.limits)
+
+    def _start(self, job: Job) -> None:
+        super()._start(job)
+        if self._error is None:
+            self.feedback_message = f"view at {self.scale:.0%} of the observation distance"
 
 
 class FilterCollisions(CloudCollisions):
@@ -230,10 +167,13 @@ class FilterCollisions(CloudCollisions):
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))
 
-    def cloud(self, grasps: Any) -> np.ndarray:
+    def cloud(self, grasps: GraspSet) -> Callable[[], np.ndarray]:
+        return partial(self._frame_cloud, self.read("frame"), grasps)
+
+    def _frame_cloud(self, frame: Any, grasps: GraspSet) -> np.ndarray:
         from bt_grasp.collision import without_own_gripper
         from bt_grasp.perception import frame_cloud
-        frame = self.read("frame")
+
         uv = project_points(grasps.poses[:, :3, 3], frame.intrinsics.matrix, frame.T_base_cam)
         r = self.param["reach_px"]
         window = (np.nanmin(uv[:, 1]) - r, np.nanmax(uv[:, 1]) + r, np.nanmin(uv[:, 0]) - r, np.nanmax(uv[:, 0]) + r)
@@ -241,7 +181,7 @@ class FilterCollisions(CloudCollisions):
         return without_own_gripper(cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]], frame.T_base_cam)
 
 
-class SaveDecision(CellLeaf):
+class SaveDecision(CellComputeLeaf):
     """Write an annotated image of the decision: detections, the GG-CNN window, kept and chosen grasps (for people)."""
 
     params = (Param("out", str, "out/decisions", "folder for the images"),)
@@ -253,36 +193,16 @@ class SaveDecision(CellLeaf):
         Port("grasp", "grasp", "the chosen grasp", optional=True),
     )
 
-    def update(self) -> Status:
-        from pathlib import Path
-
-        from PIL import Image, ImageDraw
+    def request(self) -> Callable[[], Path]:
+        from bt_grasp.pictures import decision_picture
 
         frame = self.read("frame")
-        image = Image.fromarray(frame.rgb)
-        draw = ImageDraw.Draw(image)
-        for d in self.read("detections", None) or []:
-            draw.rectangle(d.box, outline=(255, 255, 0), width=2)
-            draw.text((d.box[0] + 2, max(d.box[1] - 12, 0)), f"{d.cls} {d.score:.2f}", fill=(255, 255, 0))
-        mask = self.read("mask", None)
-        if mask is not None and mask.any():
-            w = window_on_mask(mask)
-            draw.rectangle((w.left, w.top, w.left + w.size, w.top + w.size), outline=(0, 160, 255), width=1)
-        grasps = self.read("grasps", None)
-        chosen = self.read("grasp", None)
-        items = [] if grasps is None else [(T, w, (255, 80, 80)) for T, w in zip(grasps.poses, grasps.widths)]
-        if chosen is not None:
-            items.append((chosen.T_base_grasp, chosen.width, (0, 255, 0)))
-        for T, width, colour in items:
-            ends = project_points(np.stack([T[:3, 3] - T[:3, 0] * width / 2, T[:3, 3] + T[:3, 0] * width / 2]), frame.intrinsics.matrix,
-                                  frame.T_base_cam)
-            draw.line([tuple(e) for e in ends], fill=colour, width=3 if colour == (0, 255, 0) else 1)
-        folder = Path(self.param["out"])
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"decision_{frame.index:05d}.png"
-        image.save(path)
+        return partial(decision_picture, Path(self.param["out"]) / f"decision_{frame.index:05d}.png", frame, self.read("detections", None) or [],
+                       self.read("mask", None), self.read("grasps", None), self.read("grasp", None))
+
+    def finish(self, path: Path) -> Status:
         self.feedback_message = f"wrote {path}"
         return Status.SUCCESS
 
 
-PLANAR_BEHAVIOURS = (PlanarGrasps, Detect, InWindow, Realign, FilterCollisions, SaveDecision)
+PLANAR_BEHAVIOURS = (Detect, InWindow, Realign, FilterCollisions, SaveDecision)

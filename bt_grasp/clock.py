@@ -47,6 +47,9 @@ class SimulatedClock:
 class WallClock:
     """Monotonic wall-clock time since construction; ``advance_to`` sleeps."""
 
+    #: Time passes whether or not the run waits (the runner hands computation to worker threads).
+    realtime = True
+
     def __init__(self) -> None:
         self._t0 = time.monotonic()
 
@@ -55,5 +58,32 @@ class WallClock:
 
     def advance_to(self, t: float) -> None:
         delay = t - self.now()
+        if delay > 0:
+            time.sleep(delay)
+
+
+class PacedClock:
+    """A simulated clock held to the wall clock: ``advance_to(t)`` steps the inner clock to ``t``, then sleeps
+    until ``t`` seconds of wall time have passed since construction.
+
+    A simulated cell run this way behaves as a real one does in time: the tree
+    ticks at its rate while its computations run on worker threads, and the
+    world moves on meanwhile (``bt-grasp run --realtime``, the tick-duration
+    benchmark).  Not deterministic.
+    """
+
+    realtime = True
+
+    def __init__(self, inner: Clock):
+        self.inner = inner
+        self._t0_wall = time.monotonic()
+        self._t0 = inner.now()
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def advance_to(self, t: float) -> None:
+        self.inner.advance_to(t)
+        delay = (t - self._t0) - (time.monotonic() - self._t0_wall)
         if delay > 0:
             time.sleep(delay)

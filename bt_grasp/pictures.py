@@ -95,3 +95,32 @@ def grasp_picture(path: str | Path, frame: Any, object_cloud: np.ndarray, worksp
     out.parent.mkdir(parents=True, exist_ok=True)
     image.save(out)
     return out
+
+
+def decision_picture(path: str | Path, frame: Any, detections: list[Any], mask: np.ndarray | None, grasps: GraspSet | None,
+                     chosen: Any | None) -> Path:
+    """Write the planar decision over the frame's colour image: detections (yellow, with class and score), the GG-CNN
+    window over the mask (blue), the candidate grasps (red) and the chosen one (green, thick); the path written."""
+    from PIL import Image, ImageDraw
+
+    from bt_grasp.grasping.planar import window_on_mask
+
+    image = Image.fromarray(frame.rgb)
+    draw = ImageDraw.Draw(image)
+    for d in detections:
+        draw.rectangle(d.box, outline=(255, 255, 0), width=2)
+        draw.text((d.box[0] + 2, max(d.box[1] - 12, 0)), f"{d.cls} {d.score:.2f}", fill=(255, 255, 0))
+    if mask is not None and mask.any():
+        w = window_on_mask(mask)
+        draw.rectangle((w.left, w.top, w.left + w.size, w.top + w.size), outline=(0, 160, 255), width=1)
+    items = [] if grasps is None else [(T, w, (255, 80, 80)) for T, w in zip(grasps.poses, grasps.widths)]
+    if chosen is not None:
+        items.append((chosen.T_base_grasp, chosen.width, (0, 255, 0)))
+    for T, width, colour in items:
+        ends = project_points(np.stack([T[:3, 3] - T[:3, 0] * width / 2, T[:3, 3] + T[:3, 0] * width / 2]), frame.intrinsics.matrix,
+                              frame.T_base_cam)
+        draw.line([tuple(e) for e in ends], fill=colour, width=3 if colour == (0, 255, 0) else 1)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image.save(path)
+    return path

@@ -20,7 +20,9 @@ camera    stale_frame       ``capture`` returns the last frame taken before the 
 camera    holes             a ``fraction`` (default 0.3) of depth pixels, in blobs, read 0
 arm       protective_stop   part-way (``progress``, default 0.5) through the ``motion``-th
                             trajectory started after ``at`` (default the first), the arm
-                            stops and reports a protective stop until ``reset``
+                            stops and reports a protective stop until ``reset``; with
+                            ``motion: 0``, at ``at`` whatever the arm is doing (still,
+                            while the tree plans)
 arm       refuse_start      ``execute`` raises DeviceFault
 arm       lag               trajectories start ``delay`` seconds (default 0.5) late
 gripper   no_response       commands are ignored and the status reads FAULT
@@ -98,9 +100,9 @@ class FaultSpec:
         for key in ("at", "duration", "fraction", "progress", "delay", "after", "level", "gap", "height"):
             if key in entry and (not isinstance(entry[key], (int, float)) or isinstance(entry[key], bool) or entry[key] < 0):
                 raise ValueError(f"{where}: '{key}' must be a non-negative number, got {entry[key]!r}")
-        for key in ("count", "motion"):
-            if key in entry and (not isinstance(entry[key], int) or isinstance(entry[key], bool) or entry[key] < 1):
-                raise ValueError(f"{where}: '{key}' must be a positive integer, got {entry[key]!r}")
+        for key, least in (("count", 1), ("motion", 0)):
+            if key in entry and (not isinstance(entry[key], int) or isinstance(entry[key], bool) or entry[key] < least):
+                raise ValueError(f"{where}: '{key}' must be an integer of at least {least}, got {entry[key]!r}")
         if "offset" in entry and (not isinstance(entry["offset"], (list, tuple)) or len(entry["offset"]) != 2):
             raise ValueError(f"{where}: 'offset' must be [dx, dy] in metres, got {entry['offset']!r}")
         params = {k: v for k, v in entry.items() if k not in ("device", "kind", "at", "duration", "count")}
@@ -247,6 +249,14 @@ class FaultyArm(Arm):
             self._pending = None
             self._start(trajectory)
         status = self.inner.status()
+        for i, f in enumerate(inj.faults):  # a stop at a time, moving or not
+            if f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0 and inj.now() >= f.at and i not in inj.calls:
+                inj.calls[i] = 1
+                inj.report(i, f, f"at t={inj.now():.3f} s, the arm {status.value}")
+                if status is MotionStatus.MOVING:
+                    self.inner.stop()
+                self._stopped = True
+                return MotionStatus.PROTECTIVE_STOP
         if status is MotionStatus.MOVING:
             t = inj.now()
             for i, f in enumerate(inj.faults):

@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bt_grasp.collision import Obstacle
+from bt_grasp.collision import Obstacle, camera_pose_in_grasp_frame
 from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.motion import JointTrajectory, MotionLimits, SafetyEnvelope
 
@@ -181,6 +181,24 @@ class Camera(ABC):
 EventSink = Callable[[dict[str, Any]], None]
 
 
+@dataclass(frozen=True)
+class ObservationView:
+    """Where the wrist camera looks from, and at, in the cell's observation pose.
+
+    Attributes:
+        eye: (3,) the colour optical frame's origin, base frame, metres.
+        target: (3,) the point it looks at (on its optical axis), base frame, metres.
+    """
+
+    eye: np.ndarray
+    target: np.ndarray
+
+    @property
+    def offset(self) -> np.ndarray:
+        """(3,) the eye seen from the target, base frame, metres."""
+        return np.asarray(self.eye, dtype=np.float64) - np.asarray(self.target, dtype=np.float64)
+
+
 @dataclass
 class Cell:
     """The devices of a cell, its clock and what is known of its scene.
@@ -192,6 +210,10 @@ class Cell:
         bins: class name -> ``T_base_bin`` (4, 4) drop pose above each bin.
         home: (6,) the arm's home joints, radians.
         observe_joints: (6,) joints that put the camera at the cell's observation pose, radians.
+        observe_view: where the camera looks from and at in that pose (a view
+            over another point keeps the same line of sight).
+        T_tcp_cam: (4, 4) the camera's colour optical frame in the TCP frame
+            (the calibrated mount on a real cell).
         kinematics: the arm's kinematics with the gripper's TCP (``T_tool0_tcp``).
         limits: the limits motions are planned with; their ``speed_scaling``
             slows every planned motion (a real cell starts at reduced speed).
@@ -210,6 +232,8 @@ class Cell:
     bins: dict[str, np.ndarray] = field(default_factory=dict)
     home: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
     observe_joints: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
+    observe_view: ObservationView | None = None
+    T_tcp_cam: np.ndarray = field(default_factory=camera_pose_in_grasp_frame)
     kinematics: UR5Kinematics = field(default_factory=UR5Kinematics)
     limits: MotionLimits = field(default_factory=MotionLimits)
     obstacles: list[Obstacle] = field(default_factory=list)

@@ -149,7 +149,7 @@ def test_bad_schedules_name_the_entry():
         ([{"device": "camera", "kind": "explode"}], "faults[0]: unknown camera fault 'explode'"),
         ([{"device": "arm", "kind": "lag", "delay": -1}], "faults[0]: 'delay' must be a non-negative number"),
         ([{"device": "arm", "kind": "lag"}, {"device": "arm", "kind": "lag", "colour": 1}], "faults[1]: unknown key(s) colour"),
-        ([{"device": "camera", "kind": "holes", "count": 0}], "faults[0]: 'count' must be a positive integer"),
+        ([{"device": "camera", "kind": "holes", "count": 0}], "faults[0]: 'count' must be an integer of at least 1"),
         ("camera", "a fault schedule is a list"),
     ]
     for schedule, message in cases:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from bt_grasp.errors import ErrorCode, PlanningFailed
 from bt_grasp.geometry import look_at
 from bt_grasp.grasping.antipodal import antipodal_grasps
 from bt_grasp.grasping.planar import (
@@ -200,26 +201,32 @@ def test_the_realignment_decision(load):
     assert result.error.value == "detection_miss"
 
 
-def test_grasps_are_generated_on_the_requested_object_only(load):
-    """With the target's mask (from the simulator's ground truth), every GG-CNN grasp lands on the target, none on a neighbour."""
+def test_grasps_are_generated_on_the_requested_object_only():
+    """With the target's mask (from the simulator's ground truth), every GG-CNN grasp lands on the target, none on a neighbour
+    (the ggcnn planner, called as every planner is: an observation in, a GraspSet out)."""
+    from bt_grasp.grasping import GraspObservation
+    from bt_grasp.planning import PLANNERS
     from bt_grasp.tools.bench.attempt import resolve_object_set
     from hal.sim.cell import make_sim_cell
 
+    spec = PLANNERS.get("ggcnn")
+    planner = spec.build(spec.options({"weights": str(REPO / "weights" / "ggcnn.pt"), "top_k": 24, "min_quality": 0.02}))
     cell = make_sim_cell("tabletop", resolve_object_set("default", 0), target="vase", seed=4)
     try:
         frame = cell.camera.capture()
         seg = cell.ground_truth.segmentation(frame.index)
         names = [o.name for o in cell.world.objects]
         mask = seg == names.index("vase")
-        result, bb = _run_leaf(load, f"root:\n  behaviour: PlanarGrasps\n  params: {{weights: {REPO / 'weights' / 'ggcnn.pt'}, top_k: 24, min_quality: 0.02}}\n",
-                               {"frame": frame, "target_mask": mask}, cell)
-        assert result.succeeded
-        grasps = bb.get("/grasps")
+        grasps = planner(GraspObservation(target="vase", frame=frame, mask=mask))
+        assert len(grasps) > 0 and grasps.source == "ggcnn"
         vase = cell.ground_truth.object_pose("vase")[:2, 3]
         others = [cell.ground_truth.object_pose(n)[:2, 3] for n in names if n != "vase"]
         for centre in grasps.poses[:, :2, 3]:
             assert np.linalg.norm(centre - vase) < 0.05  # within the vase's 4.2 cm radius, and its outline seen from an angle
             assert all(np.linalg.norm(centre - o) > 0.08 for o in others)
+        with pytest.raises(PlanningFailed) as missed:  # an empty mask: the detection missed, a typed failure the tree acts on
+            planner(GraspObservation(target="vase", frame=frame, mask=np.zeros_like(mask)))
+        assert missed.value.code is ErrorCode.DETECTION_MISS
     finally:
         cell.close()
 

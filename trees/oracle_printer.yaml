@@ -19,8 +19,8 @@ root:
       child:
         sequence: grasp_object
         children:
-          - behaviour: OracleGrasps
-            params: {style: side}
+          - behaviour: GenerateGrasps
+            params: {planner: oracle, options: {style: side}}
           - behaviour: SelectReachable
             params: {pregrasp_distance: 0.22}
           - behaviour: Grip

@@ -19,8 +19,8 @@ root:
       child:
         sequence: grasp_object
         children:
-          - behaviour: OracleGrasps
-            params: {style: top}
+          - behaviour: GenerateGrasps
+            params: {planner: oracle, options: {style: top}}
           - behaviour: SelectReachable
             params: {pregrasp_distance: 0.12}
           - behaviour: Grip

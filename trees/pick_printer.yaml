@@ -19,8 +19,8 @@ scene: printer
 params:   # those without type and default take them from the subtree or behaviour parameter they are substituted into
   detector: {doc: "detector weights"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
-  generator: {doc: "the grasp generator: geometric (antipodal) or learned (VAE)"}
-  samples: {doc: "surface points the geometric sampler tries"}
+  planner: {doc: "the grasp generator: geometric (antipodal) or learned (VAE; give it samples=2000)"}
+  samples: {doc: "the generator's samples: surface points the geometric sampler tries, grasps the learned one decodes"}
   min_score: {doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   candidates: {doc: "best-ranked grasps checked for collisions"}
@@ -40,19 +40,25 @@ root:
         timeout: attempt_time
         seconds: $attempt_timeout
         child:
-          sequence: attempt
+          parallel: watched_attempt   # the arm is watched at every tick, while the attempt looks, plans or moves
+          policy: selected
+          selected: [attempt]
           children:
-            - subtree: subtrees/printer_look.yaml
-              name: look
-              params: {detector: $detector, front_x: $front_x}
-            - subtree: subtrees/sixdof_grasp.yaml
-              name: plan
-              params: {generator: $generator, samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
-                       pregrasp_distance: 0.15, candidates: $candidates}
-            - behaviour: SaveGraspPicture
-              params: {out: $decisions}
-            - subtree: subtrees/printer_take_out.yaml
-              name: take_out
-              params: {front_x: $front_x}
+            - sequence: attempt
+              children:
+                - subtree: subtrees/printer_look.yaml
+                  name: look
+                  params: {detector: $detector, front_x: $front_x}
+                - subtree: subtrees/sixdof_grasp.yaml
+                  name: plan
+                  params: {planner: $planner, samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+                           pregrasp_distance: 0.15, candidates: $candidates}
+                - behaviour: SaveGraspPicture
+                  params: {out: $decisions}
+                - subtree: subtrees/printer_take_out.yaml
+                  name: take_out
+                  params: {front_x: $front_x}
+            - behaviour: WatchArm
+              name: watch_arm
     - subtree: subtrees/release.yaml
       name: finish

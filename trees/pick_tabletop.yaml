@@ -33,43 +33,50 @@ root:
         timeout: attempt_time
         seconds: $attempt_timeout
         child:
-          sequence: attempt
+          parallel: watched_attempt   # the arm is watched at every tick, while the attempt looks, plans or moves
+          policy: selected
+          selected: [attempt]
           children:
-            - retry: find_target
-              attempts: 2
-              child:
-                sequence: look
-                children:
-                  - behaviour: MoveToJoints
-                    name: go_observe
-                    params: {pose: observe}
-                  - behaviour: Observe
-                  - behaviour: Detect
-                    params: {weights: $detector}
-            - selector: window
+            - sequence: attempt
               children:
-                - behaviour: InWindow
-                - sequence: realign
+                - retry: find_target
+                  attempts: 2
+                  child:
+                    sequence: look
+                    children:
+                      - behaviour: MoveToJoints
+                        name: go_observe
+                        params: {pose: observe}
+                      - behaviour: Observe
+                      - behaviour: Detect
+                        params: {weights: $detector}
+                - selector: window
                   children:
-                    - behaviour: Realign
-                    - behaviour: Observe
-                      name: observe_again
-                    - behaviour: Detect
-                      name: detect_again
-                      params: {weights: $detector}
-                - behaviour: InWindow
-                  name: whole_in_view
-                  params: {margin: 2}
-            - behaviour: PlanarGrasps
-              params: {weights: $ggcnn, top_k: 24, min_quality: 0.02}
-            - behaviour: FilterCollisions
-              params: {opening_margin: $opening_margin}
-            - behaviour: SelectReachable
-              params: {pregrasp_distance: 0.12}
-            - behaviour: SaveDecision
-              params: {out: $decisions}
-            - subtree: subtrees/grasp_and_bin.yaml
-              name: take
+                    - behaviour: InWindow
+                    - sequence: realign
+                      children:
+                        - behaviour: Realign
+                        - behaviour: Observe
+                          name: observe_again
+                        - behaviour: Detect
+                          name: detect_again
+                          params: {weights: $detector}
+                    - behaviour: InWindow
+                      name: whole_in_view
+                      params: {margin: 2}
+                - behaviour: GenerateGrasps
+                  name: ggcnn
+                  params: {planner: ggcnn, options: {weights: $ggcnn, top_k: 24, min_quality: 0.02}}
+                - behaviour: FilterCollisions
+                  params: {opening_margin: $opening_margin}
+                - behaviour: SelectReachable
+                  params: {pregrasp_distance: 0.12}
+                - behaviour: SaveDecision
+                  params: {out: $decisions}
+                - subtree: subtrees/grasp_and_bin.yaml
+                  name: take
+            - behaviour: WatchArm
+              name: watch_arm
     - timeout: finish_time
       seconds: 20.0
       child:

@@ -34,18 +34,24 @@ root:
         timeout: attempt_time
         seconds: $attempt_timeout
         child:
-          sequence: attempt
+          parallel: watched_attempt   # the arm is watched at every tick, while the attempt looks, plans or moves
+          policy: selected
+          selected: [attempt]
           children:
-            - subtree: subtrees/printer_look.yaml
-              name: look
-              params: {detector: $detector, front_x: -10.0}   # no printer front to stop at on the table
-            - subtree: subtrees/sixdof_grasp.yaml
-              name: plan
-              params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
-                       pregrasp_distance: 0.12}
-            - behaviour: SaveGraspPicture
-              params: {out: $decisions}
-            - subtree: subtrees/grasp_and_bin.yaml
-              name: take
+            - sequence: attempt
+              children:
+                - subtree: subtrees/printer_look.yaml
+                  name: look
+                  params: {detector: $detector, front_x: -10.0}   # no printer front to stop at on the table
+                - subtree: subtrees/sixdof_grasp.yaml
+                  name: plan
+                  params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+                           pregrasp_distance: 0.12}
+                - behaviour: SaveGraspPicture
+                  params: {out: $decisions}
+                - subtree: subtrees/grasp_and_bin.yaml
+                  name: take
+            - behaviour: WatchArm
+              name: watch_arm
     - subtree: subtrees/release.yaml
       name: finish

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.geometry import check_points, check_poses
+from bt_grasp.grasping.grasp_set import GraspSet
 
 #: Points the network sees per grasp.
 POINTS = 256
@@ -89,6 +90,21 @@ class GraspEvaluatorModel:
         with torch.inference_mode():
             logits = self.net(torch.from_numpy(x), torch.as_tensor(np.asarray(widths, dtype=np.float32)))
         return torch.sigmoid(logits).numpy().astype(np.float64)
+
+    def evaluate(self, grasps: GraspSet, points_base: np.ndarray, top_k: int = 400, refine_steps: int = 3, refine_top: int = 30) -> GraspSet:
+        """The ``top_k`` best grasps of a set (by their present score) scored by the evaluator, the ``refine_top`` best of
+        those refined by ``refine_steps`` gradient steps, best first; the others are recorded as rejected."""
+        from dataclasses import replace
+
+        grasps = grasps.keep(np.arange(len(grasps)) < top_k, "generate", f"beyond the best {top_k} evaluated")
+        scored = replace(grasps, scores=self.score(points_base, grasps.poses, grasps.widths), source=f"{grasps.source}+evaluator")
+        scored = scored.sorted_by(-scored.scores)
+        k = min(refine_top, len(scored))
+        if refine_steps and k:
+            poses, scores = scored.poses.copy(), scored.scores.copy()
+            poses[:k], scores[:k] = self.refine(points_base, poses[:k], scored.widths[:k], steps=refine_steps)
+            scored = replace(scored, poses=poses, scores=scores).sorted_by(-scores)
+        return scored
 
     def refine(self, points_base: np.ndarray, T_base_grasp: np.ndarray, widths: np.ndarray, steps: int = 5, step_m: float = 0.003,
                step_rad: float = 0.05, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -20,6 +20,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bt_grasp.geometry import check_poses
+from bt_grasp.specs import ROBOTIQ_2F140
+
+#: How much wider than a grasp the fingers open for its approach when no check has set the opening, metres.
+DEFAULT_OPENING_MARGIN = 0.04
+
+
+def approach_openings(widths: np.ndarray, margin: float) -> np.ndarray:
+    """(N,) the fingers' opening on the approach of grasps of ``widths``: each width plus ``margin``, at most the stroke, metres."""
+    return np.minimum(np.asarray(widths, dtype=np.float64) + float(margin), ROBOTIQ_2F140.stroke)
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,11 @@ class GraspSet:
         scores: (N,) quality, higher is better.
         source: the generator that proposed them.
         rejections: each stage's rejections so far, in order.
+        openings: (N,) how far the fingers open on each grasp's approach,
+            metres: set by the check that cleared that opening
+            (:meth:`with_openings`), so that the motion opens exactly as
+            wide as was checked; until then each width plus
+            :data:`DEFAULT_OPENING_MARGIN`.
     """
 
     poses: np.ndarray
@@ -55,6 +69,7 @@ class GraspSet:
     scores: np.ndarray
     source: str = ""
     rejections: tuple[Rejection, ...] = field(default_factory=tuple)
+    openings: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         n = len(self.poses)
@@ -62,6 +77,14 @@ class GraspSet:
             check_poses(self.poses, "GraspSet.poses")
         if self.poses.shape != (n, 4, 4) or self.widths.shape != (n,) or self.scores.shape != (n,):
             raise ValueError(f"GraspSet arrays disagree: poses {self.poses.shape}, widths {self.widths.shape}, scores {self.scores.shape}")
+        if self.openings is None:
+            object.__setattr__(self, "openings", approach_openings(self.widths, DEFAULT_OPENING_MARGIN))
+        elif self.openings.shape != (n,):
+            raise ValueError(f"GraspSet.openings of shape {self.openings.shape} for {n} grasps")
+
+    def with_openings(self, margin: float) -> "GraspSet":
+        """The same grasps, opening ``margin`` metres wider than each width on the approach (at most the stroke)."""
+        return GraspSet(self.poses, self.widths, self.scores, self.source, self.rejections, approach_openings(self.widths, margin))
 
     @classmethod
     def empty(cls, source: str = "") -> "GraspSet":
@@ -84,12 +107,12 @@ class GraspSet:
         if mask.shape != (len(self),):
             raise ValueError(f"stage '{stage}': mask of shape {mask.shape} for {len(self)} grasps")
         rejected = Rejection(stage, int((~mask).sum()), reason, self.poses[~mask], self.widths[~mask])
-        return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected))
+        return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected), self.openings[mask])
 
     def sorted_by(self, key: np.ndarray) -> "GraspSet":
         """The grasps ordered by ascending ``key`` (N,)."""
         order = np.argsort(np.asarray(key), kind="stable")
-        return GraspSet(self.poses[order], self.widths[order], self.scores[order], self.source, self.rejections)
+        return GraspSet(self.poses[order], self.widths[order], self.scores[order], self.source, self.rejections, self.openings[order])
 
     def summary(self) -> dict[str, object]:
         """A small description for logs: count, source, best score, and the rejections."""
@@ -111,6 +134,7 @@ class PlannedGrasp:
         q_pregrasp: (6,) joints at the pre-grasp pose (backed off along the approach), radians.
         q_grasp: (6,) joints at the grasp pose, radians.
         pregrasp_distance: how far the pre-grasp is backed off, metres.
+        opening: how far the fingers open for the approach, metres (the opening its checks cleared).
     """
 
     T_base_grasp: np.ndarray
@@ -118,3 +142,4 @@ class PlannedGrasp:
     q_pregrasp: np.ndarray
     q_grasp: np.ndarray
     pregrasp_distance: float
+    opening: float

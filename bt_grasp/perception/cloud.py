@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -137,3 +138,38 @@ def frame_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1, win
         K = np.array([[K[0, 0] / stride, 0.0, K[0, 2] / stride], [0.0, K[1, 1] / stride, K[1, 2] / stride], [0.0, 0.0, 1.0]])
     T = frame.T_base_cam
     return depth_to_points(depth, K, mask) @ T[:3, :3].T + T[:3, 3]
+
+
+@dataclass(frozen=True)
+class ObjectCloud:
+    """An object's cloud from its mask: the points N_f and their normals (base frame, metres), and how many points the
+    mask gave before filtering."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    raw_count: int
+
+
+def object_cloud(frame: Any, mask: np.ndarray, erode_px: int = 2, neighbours: int = 20, std_ratio: float = 2.0, voxel: float = 0.003,
+                 min_points: int = 30) -> ObjectCloud:
+    """The object's cloud: its mask eroded by ``erode_px`` (off the edges, where depth belongs to what lies behind),
+    back-projected into the base frame (N_r), statistical outliers removed (N_f), voxel-downsampled (``voxel`` metres,
+    0: none); normals facing the camera.
+
+    Raises:
+        PlanningFailed: ``camera_fault`` when fewer than ``min_points`` points are valid, or are left after filtering.
+    """
+    from scipy import ndimage
+
+    from bt_grasp.errors import ErrorCode, PlanningFailed
+
+    core = ndimage.binary_erosion(mask, iterations=erode_px) if erode_px else mask
+    raw = frame_cloud(frame, core)
+    if len(raw) < min_points:
+        raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"the target's mask holds {len(raw)} valid depth points (fewer than {min_points})")
+    cloud = raw[remove_outliers(raw, neighbours, std_ratio)]
+    if voxel > 0:
+        cloud = voxel_downsample(cloud, voxel)
+    if len(cloud) < min_points:
+        raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"{len(cloud)} of the target's points are left after filtering (fewer than {min_points})")
+    return ObjectCloud(cloud, estimate_normals(cloud, frame.T_base_cam[:3, 3]), len(raw))

@@ -363,3 +363,45 @@ def _over(T_bin: Any, T_grasp: Any) -> Any:
     T = T_grasp.copy()
     T[:3, 3] = T_bin[:3, 3] + [0.0, 0.0, 0.05]
     return T
+
+
+#: The tree of the tick-duration benchmark: the 6-DoF pick (a decision takes a quarter of a second and more).
+TICK_TREE = Path(__file__).resolve().parents[2] / "trees" / "pick_printer.yaml"
+
+
+@section("ticks")
+def tick_durations(quick: bool) -> dict[str, Any]:
+    """Tick durations on the wall clock at 25 Hz while the 6-DoF tree picks in the printer (the simulated cell held to the
+    wall clock): the computations in the tick (as every leaf ran before it handed its work to a worker) against the
+    computations on a worker thread (the default on the wall clock).  p50, p99 and max of the time one tick of the tree
+    takes, milliseconds; the target is p99 at most 10 ms."""
+    import numpy as np
+
+    from behaviours import default_registry
+    from bt_grasp.clock import PacedClock
+    from bt_grasp.tree import Runner, load_tree
+    from bt_grasp.tree.work import InlineWork, ThreadWork
+    from hal.sim.cell import make_sim_cell
+
+    if not TICK_TREE.is_file():
+        raise FileNotFoundError(f"the tick benchmark needs the project's trees: no {TICK_TREE} (run it from a checkout)")
+    registry = default_registry()
+    out: dict[str, Any] = {"tree": TICK_TREE.name, "tick_rate_hz": 25.0}
+    for label, make_work in (("in_tick", lambda clock: InlineWork()), ("worker_thread", lambda clock: ThreadWork())):
+        durations: list[float] = []
+        for seed in ((3,) if quick else (3, 4)):
+            tree = load_tree(TICK_TREE, registry, blackboard={"target": "vase"})
+            cell = make_sim_cell("printer", target="vase", seed=seed)
+            clock = PacedClock(cell.clock)
+            try:
+                result = Runner(tree, clock, tick_rate=25.0, max_time=30.0 if quick else 60.0, seed=seed, setup_kwargs={"cell": cell},
+                                work=make_work(clock), on_tick=durations.append).run()
+            finally:
+                cell.close()
+            out[f"{label}_result_seed{seed}"] = result.status if result.succeeded else f"{result.status} {result.error.value}"
+        ms = np.array(durations) * 1000.0
+        out[f"{label}_ticks"] = len(ms)
+        out[f"{label}_p50_ms"] = round(float(np.percentile(ms, 50)), 2)
+        out[f"{label}_p99_ms"] = round(float(np.percentile(ms, 99)), 2)
+        out[f"{label}_max_ms"] = round(float(ms.max()), 2)
+    return out

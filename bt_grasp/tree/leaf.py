@@ -8,9 +8,15 @@ Lifecycle, as in py_trees:
   absolute blackboard key.  A subclass that checks combinations of parameters
   raises ``ValueError``; the loader reports it at the node's line.
 * ``setup(**kwargs)`` connects to the infrastructure: the runner passes
-  ``blackboard``, ``clock`` and ``seed``, and a cell passes its devices.
+  ``blackboard``, ``clock``, ``seed`` and ``work`` (where computations run,
+  see :mod:`bt_grasp.tree.work`), and a cell passes its devices.
 * ``initialise()`` starts work; ``update()`` polls it, is almost instantaneous
   and never blocks; ``terminate(new_status)`` cancels what was started.
+
+A leaf that computes (detection, grasp planning, checks, IK, motion planning)
+is a :class:`ComputeLeaf`: on the tick it reads the blackboard and hands a
+callable of the engine to the run's work; later ticks poll it and write the
+result back.  ``docs/leaves.md`` shows how one is written.
 
 What the base adds: an exception raised by ``initialise``, ``update`` or
 ``terminate`` never escapes into the tree.  The node becomes FAILURE with a
@@ -23,7 +29,7 @@ from __future__ import annotations
 
 import time
 import zlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
@@ -31,9 +37,10 @@ import py_trees
 from py_trees.common import Status
 
 from bt_grasp.tree.blackboard import Blackboard
-from bt_grasp.tree.clock import Clock
-from bt_grasp.tree.errors import ErrorCode, NodeFailure
+from bt_grasp.clock import Clock
+from bt_grasp.tree.errors import ErrorCode, NodeFailure, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
+from bt_grasp.tree.work import InlineWork, Job, Work
 
 
 class Leaf(py_trees.behaviour.Behaviour):
@@ -51,7 +58,9 @@ class Leaf(py_trees.behaviour.Behaviour):
         path: the node's path in the tree, ``/root/.../name`` (set by the loader).
         param: the validated parameter values, by name.
         failure: the typed failure of the current or last activation, if any.
-        busy_s: wall time spent in this node's own ``initialise``/``update``/``terminate``.
+        busy_s: wall time spent in this node's own ``initialise``/``update``/``terminate``,
+            and in the jobs it handed to worker threads.
+        work: where the node's computations run (the runner's, from ``setup``).
     """
 
     params: ClassVar[tuple[Param, ...]] = ()
@@ -68,6 +77,8 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.busy_s = 0.0
         self.blackboard: Blackboard = Blackboard()
         self.clock: Clock | None = None
+        self.work: Work = InlineWork()
+        self.job: Job | None = None
         self.rng = np.random.default_rng(0)
 
     # ------------------------------------------------------------------ setup
@@ -82,6 +93,8 @@ class Leaf(py_trees.behaviour.Behaviour):
             self.blackboard = kwargs["blackboard"]
         if "clock" in kwargs:
             self.clock = kwargs["clock"]
+        if "work" in kwargs:
+            self.work = kwargs["work"]
         self.rng = np.random.default_rng([int(kwargs.get("seed", 0)), zlib.crc32(self.path.encode())])
 
     def now(self) -> float:
@@ -149,7 +162,10 @@ class Leaf(py_trees.behaviour.Behaviour):
         yield self
 
     def stop(self, new_status: Status) -> None:
-        """py_trees' stop, with an exception in ``terminate`` recorded, not raised."""
+        """py_trees' stop, with an exception in ``terminate`` recorded, not raised; a job still running is cancelled."""
+        if self.job is not None:
+            self.job.cancel()
+            self.job = None
         try:
             self.terminate(new_status)
         except Exception as exc:
@@ -158,3 +174,52 @@ class Leaf(py_trees.behaviour.Behaviour):
                 new_status = Status.FAILURE
         self.status = new_status
         self.iterator = self.tick()
+
+
+class ComputeLeaf(Leaf):
+    """A leaf whose computation runs off the tick: ``request`` on the tick, the run's work does it, ``finish`` writes back.
+
+    Subclasses implement:
+
+    * ``request()``: read the blackboard (and the devices' state) now, and return a
+      callable with no arguments that does the computation with what was read,
+      by value, touching neither the blackboard nor a device.  Raise
+      :class:`PlanningFailed` when there is nothing to compute (a missing mask).
+    * ``finish(result)``: write the result back and return SUCCESS (or fail).
+
+    The job is submitted in ``initialise`` and polled in ``update``; the leaf
+    reports RUNNING until it is done.  A :class:`PlanningFailed` from the job
+    becomes a typed failure; any other exception is contained as ``exception``
+    as in every leaf.  Halting the leaf cancels its job.
+    """
+
+    def request(self) -> Callable[[], Any]:
+        raise NotImplementedError
+
+    def finish(self, result: Any) -> Status:
+        raise NotImplementedError
+
+    def initialise(self) -> None:
+        self._refused: PlanningFailed | None = None
+        try:
+            self.job = self.work.submit(self.request(), self.stage)
+        except PlanningFailed as exc:
+            self._refused = exc
+
+    def update(self) -> Status:
+        if self._refused is not None:
+            return self.fail(self._refused.code, self._refused.message)
+        job = self.job
+        if job is None:
+            raise RuntimeError("update() before initialise()")
+        if not job.done():
+            self.feedback_message = "computing"
+            return Status.RUNNING
+        self.job = None
+        if job.off_tick:
+            self.busy_s += job.seconds
+        try:
+            result = job.result()
+        except PlanningFailed as exc:
+            return self.fail(exc.code, exc.message)
+        return self.finish(result)

@@ -12,6 +12,7 @@ before the process exits.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -19,10 +20,11 @@ from typing import Any
 from py_trees.common import Status
 
 from bt_grasp.tree.blackboard import Blackboard
-from bt_grasp.tree.clock import Clock, SimulatedClock
+from bt_grasp.clock import Clock, SimulatedClock
 from bt_grasp.tree.errors import ErrorCode, NodeFailure
 from bt_grasp.tree.loader import LoadedTree
 from bt_grasp.tree.runlog import summarise
+from bt_grasp.tree.work import Work, work_for
 
 Listener = Callable[[dict[str, Any]], None]
 
@@ -110,6 +112,12 @@ class Runner:
         setup_kwargs: more keyword arguments for every node's ``setup``
             (a cell passes its devices this way).
         listeners: callables given every event (a run log, a text printer).
+        work: where the behaviours' computations run (default: worker threads on
+            a real-time clock, such as the wall clock; inline, within the tick,
+            on a simulated one, so that the run is deterministic).  The runner
+            closes it when the run ends.
+        on_tick: called with each tick's wall duration in seconds (the time
+            the tree's tick itself took, for benchmarks).
     """
 
     def __init__(
@@ -123,6 +131,8 @@ class Runner:
         seed: int = 0,
         setup_kwargs: dict[str, Any] | None = None,
         listeners: list[Listener] | None = None,
+        work: Work | None = None,
+        on_tick: Callable[[float], None] | None = None,
     ):
         if tick_rate <= 0:
             raise ValueError(f"tick_rate must be positive, got {tick_rate}")
@@ -134,6 +144,8 @@ class Runner:
         self.seed = seed
         self.setup_kwargs = dict(setup_kwargs or {})
         self.listeners = list(listeners or [])
+        self.work: Work = work if work is not None else work_for(self.clock)
+        self.on_tick = on_tick
         self.blackboard = Blackboard(tree.blackboard)
         self._writes: list[list[Any]] = []
         self._depth = [n.depth for n in tree.nodes]
@@ -152,7 +164,7 @@ class Runner:
         self._writes.append([key, summarise(value)])
 
     def _setup(self) -> NodeFailure | None:
-        kwargs = {"blackboard": self.blackboard, "clock": self.clock, "seed": self.seed, **self.setup_kwargs}
+        kwargs = {"blackboard": self.blackboard, "clock": self.clock, "seed": self.seed, "work": self.work, **self.setup_kwargs}
         for path, node in zip(self._paths, self.tree.objects):
             try:
                 node.setup(**kwargs)
@@ -193,6 +205,7 @@ class Runner:
         failed_setup = self._setup()
         if failed_setup is not None:
             result = RunResult("FAILURE", failed_setup.code, failed_setup.path, failed_setup.message, exceptions=[failed_setup])
+            self.work.close()
             self._finish(result, ticks, successes, failures)
             return result
         root = tree.root
@@ -209,12 +222,15 @@ class Runner:
                 tick += 1
                 escaped: Exception | None = None
                 ticked: list[int] = []
+                tick_start = time.perf_counter()
                 try:
                     for node in root.tick():
                         ticked.append(index(id(node)))
                 except Exception as exc:  # a fault outside any leaf: stop everything safely
                     escaped = exc
                     root.stop(Status.INVALID)
+                if self.on_tick is not None:
+                    self.on_tick(time.perf_counter() - tick_start)
                 # a ticked node that ends the tick terminal has completed an activation
                 candidates: list[int] = []
                 for i in ticked:
@@ -253,6 +269,8 @@ class Runner:
                 self.clock.advance_to(t0 + tick * period)
         except KeyboardInterrupt:
             result = self._stop(ErrorCode.INTERRUPTED, "interrupted: running behaviours terminated", tick, self.clock.now() - t0)
+        finally:
+            self.work.close()
         result.exceptions = exceptions
         self._finish(result, ticks, successes, failures)
         return result

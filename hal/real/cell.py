@@ -35,13 +35,14 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from bt_grasp.collision import Obstacle, camera_pose_in_grasp_frame, tcp_in_flange_frame
-from bt_grasp.geometry import pose
+from bt_grasp.geometry import invert, pose
 from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.motion import MotionLimits, SafetyEnvelope
-from bt_grasp.specs import ROBOTIQ_2F140, UR5
 from bt_grasp.clock import WallClock
+from bt_grasp.planning.reach import view_from_joints
+from bt_grasp.specs import ROBOTIQ_2F140, UR5
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
-from hal.interfaces import Cell, DeviceFault
+from hal.interfaces import Cell, DeviceFault, ObservationView
 from hal.real.realsense import RealSenseD435, RealSenseSettings
 from hal.real.robotiq import URCAP_PORT, Robotiq2F140, RobotiqCalibration, URCapConnection
 from hal.real.ur5 import URArm
@@ -231,6 +232,12 @@ def load_cell_config(path: str | Path) -> CellConfig:
         if not all(a < b for a, b in zip(lo, hi)):
             r.error(wm.mark, "workspace", f"lo {list(lo)} must be below hi {list(hi)} on every axis")
     home, observe = _joints(r, data, "home"), _joints(r, data, "observe")
+    if "observe" in data.value_marks and not r.diags:
+        kinematics = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+        try:  # a realigning tree keeps the observation's line of sight: the camera must look down at the table there
+            view_from_joints(kinematics, observe, invert(kinematics.T_tool0_tcp) @ camera.T_tool0_cam)
+        except ValueError as exc:
+            r.error(data.value_marks["observe"], "observe", str(exc))
 
     bins: dict[str, np.ndarray] = {}
     for where, item in r.mappings(data, "bins", ("class", "at")):
@@ -312,6 +319,9 @@ def connect_cell(config: CellConfig, speed_scaling: float | None = None) -> Real
 def assemble_cell(config: CellConfig, arm: URArm, gripper: Robotiq2F140, camera: RealSenseD435, clock: Any,
                   limits: MotionLimits) -> RealCell:
     """The cell around opened devices: the file's joints, bins and obstacles, the arm's kinematics, the planning limits."""
+    kinematics = arm.envelope.kinematics
+    T_tcp_cam = invert(kinematics.T_tool0_tcp) @ config.camera.T_tool0_cam
+    eye, target = view_from_joints(kinematics, config.observe, T_tcp_cam)  # checked when the file is read
     return RealCell(arm=arm, gripper=gripper, camera=camera, clock=clock, bins=dict(config.bins), home=config.home.copy(),
-                    obstacles=list(config.obstacles), observe_joints=config.observe.copy(), kinematics=arm.envelope.kinematics,
-                    limits=limits, config=config)
+                    obstacles=list(config.obstacles), observe_joints=config.observe.copy(), kinematics=kinematics,
+                    observe_view=ObservationView(eye, target), T_tcp_cam=T_tcp_cam, limits=limits, config=config)

@@ -12,7 +12,7 @@ from bt_grasp.geometry import invert, look_at
 from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.motion import SafetyEnvelope
 from bt_grasp.specs import D435, D435Spec
-from hal.interfaces import Cell
+from hal.interfaces import Cell, ObservationView
 from hal.sim.devices import SimArm, SimCamera, SimGripper
 from hal.sim.objects import ObjectSpec, default_objects
 from hal.sim.scene import SceneSpec, load_scene
@@ -127,4 +127,6 @@ def make_sim_cell(
         arm=arm, gripper=gripper, camera=SimCamera(world, ground_truth, camera), clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
         obstacles=world.obstacles(),
         world=world, ground_truth=ground_truth, kinematics=kinematics, observe_joints=observe, scene=spec,
+        observe_view=ObservationView(np.array(spec.observe_eye, dtype=np.float64), np.array(spec.observe_target, dtype=np.float64)),
+        T_tcp_cam=camera_pose_in_grasp_frame(camera=camera),
     )

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from bt_grasp.geometry import pose
+from bt_grasp.errors import ErrorCode, PlanningFailed
+from bt_grasp.grasping import GraspObservation, GraspSet
 from bt_grasp.grasping.planar import MIN_TCP_HEIGHT
 from bt_grasp.specs import ROBOTIQ_2F140
 from hal.sim.world import GroundTruth
@@ -80,3 +82,32 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
         poses.append(pose(R, middle))
         widths.append(width)
     return np.stack(poses), np.array(widths)
+
+
+class OraclePlanner:
+    """The oracle as a grasp planner (``planner: oracle``): grasps of the observation's target class from the ground truth.
+
+    Args:
+        cell: the simulated cell (the only one with a ground truth).
+        style: ``top`` or ``side`` (see :func:`oracle_grasps`).
+
+    Raises:
+        ValueError: the cell is not simulated.
+    """
+
+    def __init__(self, *, cell: object, style: str):
+        truth = getattr(cell, "ground_truth", None)
+        if not isinstance(truth, GroundTruth):
+            raise ValueError("the oracle planner reads the simulator's ground truth: it needs the simulated cell")
+        self.truth, self.style = truth, style
+
+    def __call__(self, observation: GraspObservation) -> GraspSet:
+        observation.require("oracle", "target")
+        names = [n for n in self.truth.object_names() if self.truth.object_class(n) == observation.target]
+        if not names:
+            raise PlanningFailed(ErrorCode.DETECTION_MISS, f"no '{observation.target}' in the scene")
+        poses, widths = oracle_grasps(self.truth, names[0], self.style)
+        grasps = GraspSet.of(poses, widths, source="oracle")
+        if len(grasps) == 0:
+            raise PlanningFailed(ErrorCode.NO_GRASP, f"no {self.style} grasp of '{names[0]}'")
+        return grasps

@@ -24,7 +24,8 @@ root:
           params: {front_x: $front_x}
         - sequence: plan_grasp
           children:
-            - behaviour: SampleGrasps
+            - behaviour: GenerateGrasps
+              params: {planner: geometric}
             - behaviour: FilterGrasps
               params: {min_score: 0.5, max_angle: 60.0}
             - behaviour: SelectReachable

@@ -24,7 +24,8 @@ root:
           params: {front_x: $front_x}
         - sequence: plan_grasp
           children:
-            - behaviour: SampleGrasps
+            - behaviour: GenerateGrasps
+              params: {planner: geometric}
             - behaviour: SelectReachable
               params: {pregrasp_distance: 0.15, approach_checks: 0}
         - subtree: ../subtrees/printer_take_out.yaml

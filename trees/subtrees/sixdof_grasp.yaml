@@ -6,8 +6,8 @@
 name: sixdof_grasp
 description: Sample, filter, check and choose a 6-DoF grasp, with a wider search as the fallback.
 params:   # those without type and default take them from the behaviour parameters they are substituted into
-  generator: {type: str, default: geometric, doc: "geometric: the antipodal sampler; learned: the VAE (weights/grasp_vae.pt)"}
-  samples: {type: int, default: 300, doc: "surface points the geometric sampler tries (the learned one decodes 2000 grasps, 4000 in the wider search)"}
+  planner: {type: str, default: geometric, doc: "the grasp generator: geometric (the antipodal sampler) or learned (the VAE, weights/grasp_vae.pt)"}
+  samples: {type: int, default: 300, doc: "the generator's samples: surface points the geometric sampler tries, grasps the learned one decodes (2000 is its own default); twice as many in the wider search"}
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
@@ -25,8 +25,9 @@ root:
   children:
     - sequence: first_try
       children:
-        - behaviour: SampleGrasps
-          params: {generator: $generator, samples: $samples}
+        - behaviour: GenerateGrasps
+          name: sample
+          params: {planner: $planner, options: {samples: $samples}}
         - behaviour: FilterGrasps
           params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates}
         - behaviour: CloudCollisions
@@ -35,9 +36,9 @@ root:
           params: {pregrasp_distance: $pregrasp_distance}
     - sequence: wider_search
       children:
-        - behaviour: SampleGrasps
+        - behaviour: GenerateGrasps
           name: sample_more
-          params: {generator: $generator, samples: 600, proposals: 4000, seed: 1}
+          params: {planner: $planner, options: {samples: $samples}, scale: 2.0, seed: 1}
         - behaviour: FilterGrasps
           name: filter_wider
           params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates}

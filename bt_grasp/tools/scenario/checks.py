@@ -110,6 +110,20 @@ def _no_motion_while_camera_faulted(view: _RunView, safe_poses: Sequence[np.ndar
     return []
 
 
+def _reaction(events: Sequence[dict[str, Any]], most: int) -> list[Violation]:
+    """The run must end within ``most`` ticks of the tick in which the first injected fault was reported."""
+    faults = [e["time"] for e in events if e.get("event") == "fault"]
+    ticks = [(int(e["tick"]), float(e["time"])) for e in events if e.get("event") == "tick"]
+    if not faults:
+        return [Violation("reaction_ticks", "no fault was injected, so there is no reaction to time")]
+    seen = next((tick for tick, t in ticks if t >= faults[0] - 1e-9), None)
+    last = ticks[-1][0] if ticks else 0
+    if seen is None or last - seen > most:
+        return [Violation("reaction_ticks", f"the fault at t={faults[0]:.3f} s was reported in tick {seen}, and the run ended in tick {last}: "
+                                            f"{'never' if seen is None else last - seen} ticks later, at most {most} expected")]
+    return []
+
+
 def check_run(expect: Expectation, result: Any, outcome: str, events: Sequence[dict[str, Any]], final_status: str,
               final_joints: np.ndarray, poses: dict[str, np.ndarray]) -> list[Violation]:
     """Everything that broke in a finished run.
@@ -148,6 +162,8 @@ def check_run(expect: Expectation, result: Any, outcome: str, events: Sequence[d
     if expect.ends_at is not None and np.abs(final_joints - poses[expect.ends_at]).max() > AT_POSE_RAD:
         out.append(Violation("ends_at", f"the arm ends {np.degrees(np.abs(final_joints - poses[expect.ends_at]).max()):.1f} degrees "
                                         f"from its {expect.ends_at} pose"))
+    if expect.reaction_ticks is not None:
+        out.extend(_reaction(events, expect.reaction_ticks))
     view = _RunView(events)
     for prop in expect.properties:
         if prop == "open_before_approach":

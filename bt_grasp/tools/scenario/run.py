@@ -102,6 +102,7 @@ def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
     from hal.sim.objects import resolve_object_set
     from bt_grasp.tools.scenario.monitor import monitored
     from bt_grasp.tree import Runner, load_tree
+    from bt_grasp.tree.work import InlineWork
     from hal.faults import inject_faults
     from hal.sim.cell import make_sim_cell
 
@@ -118,7 +119,8 @@ def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
         watched.events.extend([events.append, text])
         try:
             result = Runner(tree, watched.clock, tick_rate=scenario.tick_rate, max_time=scenario.max_time, seed=scenario.seed,
-                            listeners=[events.append, tap.on_event, text], setup_kwargs={"cell": watched}).run()
+                            listeners=[events.append, tap.on_event, text], setup_kwargs={"cell": watched},
+                            work=InlineWork(watched.clock, scenario.latency)).run()
         except Exception as exc:  # noqa: BLE001  (a crash of the executive is what a scenario reports)
             return ScenarioResult(scenario, "CRASH", "exception", "", str(exc), "crash", 0.0, [], text.chunks,
                                   crash=f"{type(exc).__name__}: {exc}")

@@ -12,6 +12,7 @@ A scenario file (YAML)::
     target: vase
     params: {}                               # values of the tree's declared params
     max_time: 120                            # simulated seconds before the run is stopped
+    latency: {generate: 5.0}                 # a slow planner: seconds of the run's clock before a stage's computation is done
     faults:                                  # the schedule format of hal/faults.py
       - {device: detector, kind: miss, count: 1}
     expect:
@@ -22,6 +23,7 @@ A scenario file (YAML)::
       max_time: 60                           # simulated seconds
       starts: {detect: {min: 2, max: 4}}     # activations of a node (path or name)
       ends_at: observe                       # observe or home: where the arm is at the end
+      reaction_ticks: 1                      # the run ends at most this many ticks after the first injected fault
       properties: [open_before_approach]     # default: every property of checks.PROPERTIES
 
 Every problem of a file is reported at once, located (``FILE:LINE:COL``),
@@ -43,8 +45,8 @@ from hal.faults import FaultSpec
 PROPERTIES = ("open_before_approach", "no_motion_after_protective_stop", "no_motion_while_camera_faulted",
               "arm_still_at_end", "no_exceptions")
 _TOP_KEYS = ("name", "description", "tree", "scene", "seed", "objects", "classes", "target", "params", "max_time", "tick_rate",
-             "faults", "expect")
-_EXPECT_KEYS = ("status", "outcome", "error", "node", "max_time", "starts", "ends_at", "properties")
+             "latency", "faults", "expect")
+_EXPECT_KEYS = ("status", "outcome", "error", "node", "max_time", "starts", "ends_at", "reaction_ticks", "properties")
 _OUTCOMES = ("success", "wrong_object", "recognition_failure", "grasp_failure", *(c.value for c in ErrorCode))
 
 
@@ -71,6 +73,7 @@ class Expectation:
     max_time: float | None = None
     starts: Mapping[str, Bounds] = field(default_factory=dict)
     ends_at: str | None = None
+    reaction_ticks: int | None = None
     properties: tuple[str, ...] = PROPERTIES
 
 
@@ -92,6 +95,7 @@ class Scenario:
     faults: tuple[FaultSpec, ...] = ()
     expect: Expectation = field(default_factory=Expectation)
     description: str = ""
+    latency: Mapping[str, float] = field(default_factory=dict)
 
 
 def _resolve(path: str, base: Path) -> str:
@@ -142,12 +146,16 @@ def load_scenario(path: str | Path) -> Scenario:
     for key, where in (("max_time", max_time), ("tick_rate", tick_rate)):
         if where is not None and where <= 0:
             r.error(data.value_marks[key], key, f"must be positive, got {where!r}")
+    latency = data.get("latency", {})
+    if not (isinstance(latency, dict) and all(isinstance(k, str) and is_number(v) and v >= 0 for k, v in latency.items())):
+        r.error(data.value_marks.get("latency", data.mark), "latency", f"must map stage names to seconds (at least 0), got {latency!r}")
+        latency = {}
     faults = _faults(r, data)
     expect = _expectation(r, data)
     if r.diags:
         raise ScenarioError(r.diags)
     return Scenario(name, file, tree, scene, seed, objects, tuple(classes) if classes else None, target, dict(params), max_time,
-                    tick_rate, faults, expect, description)
+                    tick_rate, faults, expect, description, {k: float(v) for k, v in latency.items()})
 
 
 def _faults(r: Reader, data: YMap) -> tuple[FaultSpec, ...]:
@@ -191,6 +199,9 @@ def _expectation(r: Reader, data: YMap) -> Expectation:
     ends_at = r.get(e, "ends_at", "expect", "str", default=None)
     if ends_at not in (None, "observe", "home"):
         r.error(e.value_marks["ends_at"], "expect.ends_at", f"must be observe or home, got {ends_at!r}")
+    reaction = r.get(e, "reaction_ticks", "expect", "int", default=None)
+    if reaction is not None and reaction < 0:
+        r.error(e.value_marks["reaction_ticks"], "expect.reaction_ticks", f"must be at least 0, got {reaction}")
     properties = e.get("properties", list(PROPERTIES))
     if not isinstance(properties, list) or not all(isinstance(p, str) for p in properties):
         r.error(e.value_marks["properties"], "expect.properties", f"must be a list of property names, got {properties!r}")
@@ -198,7 +209,7 @@ def _expectation(r: Reader, data: YMap) -> Expectation:
     for p in properties:
         if p not in PROPERTIES:
             r.error(e.value_marks["properties"], "expect.properties", f"unknown property {p!r} (one of {', '.join(PROPERTIES)})")
-    return Expectation(status, outcome, error, node, max_time, _starts(r, e), ends_at, tuple(properties))
+    return Expectation(status, outcome, error, node, max_time, _starts(r, e), ends_at, reaction, tuple(properties))
 
 
 def _starts(r: Reader, e: YMap) -> dict[str, Bounds]:
