@@ -46,7 +46,8 @@ def declared_params(ctx: Context, data: YMap, file: str, folder: Path, stack: tu
                 ctx.error(key_mark(spec, k), "", f"unknown key {k!r} in the declaration of parameter '{name}'")
             if name in inheriting:
                 param = inherited(ctx, name, spec, uses.get(name, []), mark)
-                if param is None:
+                if param is None:  # reported: declared as taking anything, its uses substitute nothing and report nothing more
+                    out[name] = Param(name, object, BAD)
                     continue
             else:
                 tname = spec.get("type", "any")
@@ -163,6 +164,7 @@ def bind_params(ctx: Context, declared: dict[str, Param], given: dict[str, Any],
         value, msg = declared[name].check(value)
         if msg:
             ctx.error(vmark, node, msg)
+            values[name] = BAD  # reported: its uses are not reported again
             continue
         values[name] = value
     for name, p in declared.items():
