@@ -7,8 +7,10 @@ The file format is documented in ``docs/trees.md``.  Loading has two phases
    node definitions, collecting every problem as a located
    :class:`~bt_grasp.tree.errors.Diagnostic`: YAML syntax, unknown keys and
    node kinds, arity, parameter types and ranges, unknown behaviours (with a
-   did-you-mean), duplicate sibling names, subtree include cycles, and the
-   static data flow of blackboard keys.
+   did-you-mean), duplicate sibling names, subtree include cycles, parameter
+   declarations (those without type and default inherit them), subtree ports
+   (remapped implicitly by name; input ports written before the include,
+   output ports written inside), and the static data flow of blackboard keys.
 2. If nothing is wrong, *build* the py_trees nodes.  Otherwise raise one
    :class:`~bt_grasp.tree.errors.TreeError` listing all problems.
 
