@@ -100,7 +100,10 @@ class InWindow(CellLeaf):
             return self.fail(ErrorCode.DETECTION_MISS, "the target's mask is empty")
         row, col, (top, left, bottom, right) = mask_extent(mask)
         m, (h, w) = self.param["margin"], mask.shape
-        window = crop_window(mask.shape, row, col)
+        try:
+            window = crop_window(mask.shape, row, col)
+        except ValueError as exc:  # a camera whose image is smaller than GG-CNN's window
+            return self.fail(ErrorCode.CAMERA_FAULT, str(exc))
         fits = window.contains(top, left, m) and window.contains(bottom, right, m)
         fits = fits and top >= m and left >= m and bottom < h - m and right < w - m
         if fits:

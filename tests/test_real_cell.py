@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 
 import numpy as np
+import py_trees
 import pytest
 import yaml
 
@@ -241,3 +243,94 @@ def test_closing_the_cell_closes_every_device_even_when_one_fails(stand_ins):
     with pytest.raises(DeviceFault, match="arm: could not be closed cleanly .*the controller is gone"):
         cell.close()
     assert cell.gripper.connection._sock is None  # the URCap session closed all the same
+
+
+def _real_cell_on_stand_ins(stand_ins):
+    """The real cell (hal.real.cell.RealCell) of the example file, its devices on their stand-ins."""
+    import hal.real.cell as real
+
+    made = stand_ins()
+    return real.connect_cell(load_cell_config(EXAMPLE), None), made
+
+
+def _box_mask(frame):
+    """The box face of the stand-in camera's scene (0.6 m away, against a wall at 1 m), in the aligned frame."""
+    mask = (frame.depth > 0) & (frame.depth < 0.8)
+    assert mask.sum() > 50
+    return mask
+
+
+SHIPPED_TREES = sorted(p for p in (REPO / "trees").rglob("*.yaml") if "subtrees" not in p.parts and p.name != "example.yaml")
+
+
+@pytest.mark.parametrize("tree_file", SHIPPED_TREES, ids=lambda p: p.relative_to(REPO / "trees").as_posix())
+def test_every_shipped_trees_behaviours_set_up_and_update_on_the_real_cell(stand_ins, tmp_path, tree_file):
+    """Every leaf of every shipped tree goes through setup and a first update against the real cell class on its
+    stand-ins, with its inputs on the blackboard: none touches what only the simulator has (it would raise, and be an
+    ``exception``); the oracle, which reads the simulator's ground truth by nature, refuses the real cell at setup, saying so."""
+    from behaviours import default_registry
+    from bt_grasp.grasping import GraspSet, PlannedGrasp
+    from bt_grasp.perception import estimate_normals, frame_cloud
+    from bt_grasp.tree import Blackboard, load_tree
+    from bt_grasp.tree.errors import ErrorCode
+    from bt_grasp.tree.work import InlineWork
+
+    registry = default_registry()
+    params = {"decisions": str(tmp_path / "decisions")} if "decisions" in tree_file.read_text() else {}
+    tree = load_tree(tree_file, registry, params=params, blackboard={"target": "vase"})
+    cell, _ = _real_cell_on_stand_ins(stand_ins)
+    try:
+        frame = cell.camera.capture()
+        mask = _box_mask(frame)
+        cloud = frame_cloud(frame, mask)
+        q = cell.arm.joint_positions()
+        T_tcp = cell.kinematics.fk(q)
+        T_grasp = T_tcp.copy()
+        T_grasp[:3, 3] += T_tcp[:3, 2] * 0.05
+        values = {"target": "vase", "frame": frame, "target_mask": mask, "detections": [], "object_cloud": cloud,
+                  "object_normals": estimate_normals(cloud, frame.T_base_cam[:3, 3]), "workspace_cloud": frame_cloud(frame, stride=2),
+                  "grasps": GraspSet.of(T_grasp[None], [0.05]), "grasp": PlannedGrasp(T_grasp, 0.05, q, q, 0.05, 0.07)}
+        blackboard = Blackboard()
+        leaves = [node for node in tree.objects if not node.children]
+        for leaf in leaves:
+            for port in (*type(leaf).reads, *type(leaf).writes):
+                if port.default in values and port.name in getattr(leaf, "_keys", {}):
+                    blackboard.set(leaf.key(port.name), values[port.default])
+        kwargs = {"blackboard": blackboard, "clock": cell.clock, "seed": 0, "work": InlineWork(), "cell": cell}
+        for leaf in leaves:
+            if type(leaf).__name__ == "GenerateGrasps" and leaf.param["planner"] == "oracle":
+                with pytest.raises(ValueError, match="needs the simulated cell"):
+                    leaf.setup(**kwargs)
+                continue
+            leaf.setup(**kwargs)
+            list(leaf.tick())  # initialise and a first update
+            assert leaf.failure is None or leaf.failure.code is not ErrorCode.EXCEPTION, f"{leaf.path}: {leaf.failure.message}"
+            leaf.stop(py_trees.common.Status.INVALID)  # a motion it started is stopped before the next leaf
+            deadline = time.monotonic() + 2.0
+            while cell.arm.status().value == "moving" and time.monotonic() < deadline:
+                time.sleep(0.01)
+    finally:
+        cell.close()
+
+
+def test_realign_runs_on_the_real_backends(stand_ins):
+    """Realign on the real cell: the view over the target from the cell's observation view and calibrated mount, planned
+    off the tick and streamed to the UR5 backend."""
+    from behaviours import default_registry
+    from bt_grasp.tree import Runner
+    from bt_grasp.tree.loader import load_tree
+
+    cell, made = _real_cell_on_stand_ins(stand_ins)
+    try:
+        frame = cell.camera.capture()
+        tree_file = REPO / "out" / "realign_test.yaml"
+        tree_file.parent.mkdir(exist_ok=True)
+        tree_file.write_text("name: realign\nroot:\n  behaviour: Realign\n")
+        tree = load_tree(tree_file, default_registry(), blackboard={"frame": frame, "target_mask": _box_mask(frame)})
+        result = Runner(tree, cell.clock, tick_rate=25.0, max_time=30.0, setup_kwargs={"cell": cell}).run()
+        assert result.succeeded, result.message
+        streamed = _servo_targets(made)
+        assert len(streamed) > 10 and np.allclose(streamed[-1], cell.arm.joint_positions(), atol=5e-3)
+        assert not np.allclose(streamed[-1], load_cell_config(EXAMPLE).observe, atol=1e-3)  # it moved to another view
+    finally:
+        cell.close()

@@ -20,6 +20,7 @@ from scipy import ndimage
 
 from bt_grasp.grasping import GraspSet
 from bt_grasp.grasping.planar import (
+    WINDOW,
     crop_window,
     grasp_maps,
     inpaint_depth,
@@ -66,6 +67,9 @@ class GGCNNPlanner:
         observation.require("ggcnn", "frame")
         frame, mask = observation.frame, observation.mask
         K, depth = frame.intrinsics.matrix, frame.depth
+        if min(depth.shape) < WINDOW:
+            raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"the camera's {depth.shape[0]}x{depth.shape[1]} image is smaller than GG-CNN's "
+                                                         f"{WINDOW}x{WINDOW} window")
         if mask is not None:
             if not mask.any():
                 raise PlanningFailed(ErrorCode.DETECTION_MISS, "the target's mask is empty")
