@@ -101,11 +101,16 @@ def stand_ins(monkeypatch):
 
     servers, devices, feeders = [], [], []
 
-    def install(protective_stop_after=None, gripper_mode="normal", frames=True, stdin_tty=False):
+    def install(protective_stop_after=None, gripper_mode="normal", frames=True, stdin_tty=False, scene=None):
+        """``scene``: (depth in metres, rgb, (fx, fy, cx, cy)) the camera sees instead of the box on a wall."""
         config = load_cell_config(EXAMPLE)
         controller = tur.FakeController(config.home, protective_stop_after=protective_stop_after)
         server = FakeURCap(object_at=150, mode=gripper_mode, drop_after=8)  # after activation and the first reading
-        device = trs.SoftwareD435()
+        if scene is None:
+            device, depth, rgb = trs.SoftwareD435(), trs.depth_scene(), trs.colour_scene()
+        else:
+            depth, rgb, k = scene
+            device = trs.SoftwareD435((depth.shape[1], depth.shape[0]), k, k, 0.0)
         servers.append(server)
         devices.append(device)
         made = {"controller": controller}
@@ -124,7 +129,7 @@ def stand_ins(monkeypatch):
         monkeypatch.setattr("hal.real.cell.connect_cell", connect)
         monkeypatch.setattr("sys.stdin.isatty", lambda: stdin_tty, raising=False)
         if frames:
-            feeder = Feeder(device, trs.depth_scene(), trs.colour_scene())
+            feeder = Feeder(device, depth, rgb)
             feeders.append(feeder)
             feeder.thread.start()
         return made
@@ -334,3 +339,27 @@ def test_realign_runs_on_the_real_backends(stand_ins):
         assert not np.allclose(streamed[-1], load_cell_config(EXAMPLE).observe, atol=1e-3)  # it moved to another view
     finally:
         cell.close()
+
+
+def test_the_planar_pick_realigns_on_the_real_backends(stand_ins, tmp_path):
+    """`bt-grasp run trees/pick_tabletop.yaml --cell ...` on the three real backends, the camera's stand-in showing what
+    the simulated wrist camera sees with the target pushed to the edge of the view: the tree detects it, finds it outside
+    GG-CNN's window, and realigns (a view planned from the real cell's observation view and mount, streamed to the UR5)."""
+    from hal.sim.cell import make_sim_cell
+
+    sim = make_sim_cell("tabletop", target="nozzle", seed=3)
+    try:
+        sim.move_object(None, 0.0, 0.29)
+        frame = sim.camera.capture()
+    finally:
+        sim.close()
+    i = frame.intrinsics
+    made = stand_ins(scene=(frame.depth, frame.rgb, (i.fx, i.fy, i.cx, i.cy)))
+    log = tmp_path / "run.jsonl"
+    code = main(["run", str(REPO / "trees" / "pick_tabletop.yaml"), "--cell", str(EXAMPLE), "--yes", "--target", "nozzle",
+                 "--param", f"decisions={tmp_path}", "--max-time", "20", "--log", str(log), "--quiet"])
+    assert code in (EXIT_OK, EXIT_FAILED)
+    changes = [c for line in log.read_text().splitlines() for c in json.loads(line).get("status", []) if json.loads(line)["event"] == "tick"]
+    realigned = [c for c in changes if c[0].endswith("/realign/Realign")]
+    assert any(status == "SUCCESS" for _, status, _ in realigned), realigned
+    assert len(_servo_targets(made)) > 10

@@ -29,9 +29,9 @@ COLOUR_K = (115.0, 114.0, 66.0, 45.0)
 BASELINE = 0.015  # depth -> colour, metres along x
 
 
-def _intrinsics(k: tuple[float, float, float, float]) -> "rs.intrinsics":
+def _intrinsics(k: tuple[float, float, float, float], size: tuple[int, int] = (W, H)) -> "rs.intrinsics":
     i = rs.intrinsics()
-    i.width, i.height = W, H
+    i.width, i.height = size
     i.fx, i.fy, i.ppx, i.ppy = k
     i.model, i.coeffs = rs.distortion.none, [0.0] * 5
     return i
@@ -40,14 +40,16 @@ def _intrinsics(k: tuple[float, float, float, float]) -> "rs.intrinsics":
 class SoftwareD435:
     """A software device with a depth and a colour sensor feeding a syncer."""
 
-    def __init__(self):
+    def __init__(self, size: tuple[int, int] = (W, H), depth_k: tuple[float, ...] = DEPTH_K, colour_k: tuple[float, ...] = COLOUR_K,
+                 baseline: float = BASELINE):
+        self.size = size
         self.device = rs.software_device()
         self.depth_sensor, self.colour_sensor = self.device.add_sensor("Stereo Module"), self.device.add_sensor("RGB Camera")
-        self.depth_profile = self._stream(self.depth_sensor, rs.stream.depth, 0, rs.format.z16, 2, DEPTH_K)
-        self.colour_profile = self._stream(self.colour_sensor, rs.stream.color, 1, rs.format.rgb8, 3, COLOUR_K)
+        self.depth_profile = self._stream(self.depth_sensor, rs.stream.depth, 0, rs.format.z16, 2, depth_k, size)
+        self.colour_profile = self._stream(self.colour_sensor, rs.stream.color, 1, rs.format.rgb8, 3, colour_k, size)
         self.depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS)
         extrinsics = rs.extrinsics()
-        extrinsics.rotation, extrinsics.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [BASELINE, 0.0, 0.0]
+        extrinsics.rotation, extrinsics.translation = [1, 0, 0, 0, 1, 0, 0, 0, 1], [baseline, 0.0, 0.0]
         self.depth_profile.register_extrinsics_to(self.colour_profile, extrinsics)
         self.device.create_matcher(rs.matchers.default)
         self.syncer = rs.syncer()
@@ -57,18 +59,18 @@ class SoftwareD435:
         self.count = 0
 
     @staticmethod
-    def _stream(sensor, kind, uid, fmt, bpp, k):
+    def _stream(sensor, kind, uid, fmt, bpp, k, size):
         stream = rs.video_stream()
         stream.type, stream.index, stream.uid = kind, 0, uid
-        stream.width, stream.height, stream.fps, stream.bpp, stream.fmt = W, H, 30, bpp, fmt
-        stream.intrinsics = _intrinsics(k)
+        stream.width, stream.height, stream.fps, stream.bpp, stream.fmt = size[0], size[1], 30, bpp, fmt
+        stream.intrinsics = _intrinsics(k, size)
         return sensor.add_video_stream(stream)
 
     def feed(self, depth_m: np.ndarray, rgb: np.ndarray) -> None:
         raw = np.round(depth_m / DEPTH_UNITS).astype(np.uint16)
         for sensor, profile, pixels, bpp in ((self.depth_sensor, self.depth_profile, raw, 2), (self.colour_sensor, self.colour_profile, rgb, 3)):
             frame = rs.software_video_frame()
-            frame.pixels, frame.bpp, frame.stride = np.ascontiguousarray(pixels), bpp, bpp * W
+            frame.pixels, frame.bpp, frame.stride = np.ascontiguousarray(pixels), bpp, bpp * self.size[0]
             frame.timestamp, frame.domain, frame.frame_number = self.count * 1000.0 / 30, rs.timestamp_domain.hardware_clock, self.count
             frame.profile = profile.as_video_stream_profile()
             if bpp == 2:
