@@ -221,21 +221,21 @@ class Runner:
                     break
                 tick += 1
                 escaped: Exception | None = None
-                ticked: list[int] = []
+                ticked: list[tuple[int, Status]] = []
                 tick_start = time.perf_counter()
                 try:
-                    for node in root.tick():
-                        ticked.append(index(id(node)))
+                    for node in root.tick():  # each node's status as its own tick left it (a parent may reset it later in the tick)
+                        ticked.append((index(id(node)), node.status))
                 except Exception as exc:  # a fault outside any leaf: stop everything safely
                     escaped = exc
                     root.stop(Status.INVALID)
                 if self.on_tick is not None:
                     self.on_tick(time.perf_counter() - tick_start)
-                # a ticked node that ends the tick terminal has completed an activation
+                # a ticked node whose tick left it terminal has completed an activation, even when a parent halted it
+                # later in the same tick (a watch beside it that failed too)
                 candidates: list[int] = []
-                for i in ticked:
+                for i, status in ticked:
                     ticks[i] += 1
-                    status = objects[i].status
                     if status is success:
                         successes[i] += 1
                     elif status is failure_status:

@@ -1,5 +1,5 @@
 name: printer_protective_stop_in_approach
-description: "a protective stop half-way into the printer: nothing moves after it (the tree's back-out is refused), and the run ends protective_stop"
+description: "a protective stop half-way into the printer: the watch beside the attempt ends it in the same tick, so nothing is even tried after it (no back-out), and the run ends protective_stop at the approach"
 tree: ../../trees/pick_printer.yaml
 scene: printer
 seed: 1
@@ -9,5 +9,6 @@ faults:
 expect:
   status: FAILURE
   error: protective_stop
-  node: back_out
-  starts: {ApproachGrasp: {min: 1, max: 1}, back_out: {min: 1, max: 1}}
+  node: ApproachGrasp
+  reaction_ticks: 0
+  starts: {ApproachGrasp: {min: 1, max: 1}, back_out: {max: 0}}

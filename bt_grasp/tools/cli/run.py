@@ -17,7 +17,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--tick-rate", type=float, default=None, help=f"ticks per second of the clock (default 10; {SIM_TICK_RATE:g} in a simulated cell)")
     p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
     p.add_argument("--max-time", type=float, default=None, help="stop after this many seconds of the clock")
-    p.add_argument("--realtime", action="store_true", help="tick against the wall clock instead of simulated time")
+    p.add_argument("--realtime", action="store_true", help="tick against the wall clock instead of simulated time (a simulated cell is "
+                   "held to it, and the behaviours' computations run on a worker thread while the tree ticks)")
     p.add_argument("--log", help="write the run log (JSONL) to this file")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value (YAML), overriding the file's")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the tree file declares")
@@ -41,6 +42,7 @@ def needs_cell(tree: Any) -> bool:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from bt_grasp.clock import PacedClock
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
 
     if args.target is not None:
@@ -72,7 +74,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         except (SceneError, KeyError) as exc:
             raise BadInput(str(exc).strip('"')) from None
         cell.events.extend(listeners)
-        clock: Any = cell.clock
+        clock: Any = PacedClock(cell.clock) if args.realtime else cell.clock  # held to the wall clock: computations on a worker
     elif args.cell:
         cell = real_cell(args)
         cell.events.extend(listeners)
