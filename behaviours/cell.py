@@ -353,11 +353,12 @@ class VerifyHold(CellLeaf):
         return self.fail(ErrorCode.SLIP, f"the object is gone ({status.value}, {width * 1000:.0f} mm)")
 
 
-def approach_check_params(opening_margin: float) -> tuple[Param, ...]:
+def approach_check_params(*opening_margins: float) -> tuple[Param, ...]:
     """The parameters of a check of grasps along their approach (:class:`CloudCollisions` and its kin)."""
     return (
-        Param("opening_margin", float, opening_margin, "how much wider than the grasp the fingers open for the approach: the "
-              "opening checked, and the one the motion then takes (Grip pre_grasp), metres", minimum=0.0),
+        Param("opening_margins", list, list(opening_margins), "how much wider than the grasp the fingers may open for the approach, "
+              "metres, widest first: each grasp keeps the widest that clears the scene, and the motion then opens exactly that wide "
+              "(Grip pre_grasp)"),
         Param("pregrasp_distance", float, 0.12, "length of the approach checked, metres", minimum=0.0),
         Param("path_checks", int, 4, "poses checked along the approach besides the grasp", minimum=0),
     )
@@ -368,13 +369,23 @@ class CloudCollisions(CellComputeLeaf):
     contains a point of a cloud (the batched check of :mod:`bt_grasp.collision`).  Subclasses make their own cloud
     (:meth:`cloud`).
 
-    The kept grasps carry the opening that was checked (width plus ``opening_margin``), which the approach's
-    arm check and the gripper's ``pre_grasp`` opening then use."""
+    Each grasp is checked with the fingers opened by the widest of ``opening_margins`` first, and by the
+    narrower ones where that meets the scene; the kept grasps carry the opening that cleared (width plus that
+    margin), which the approach's arm check and the gripper's ``pre_grasp`` opening then use."""
 
-    params = approach_check_params(0.02)
+    params = approach_check_params(0.04, 0.02)
     reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"), Port("cloud", "workspace_cloud", "(K, 3) workspace points, base frame"))
     writes = (Port("kept", "grasps", "the collision-free grasps (GraspSet), with the openings checked"),)
     stage = "collision"
+
+    def __init__(self, name: str, params: Any = None, keys: Any = None):
+        super().__init__(name, params, keys)
+        margins = self.param["opening_margins"]
+        if not margins or not all(isinstance(m, (int, float)) and not isinstance(m, bool) and 0.0 <= m <= ROBOTIQ_2F140.stroke
+                                  for m in margins):
+            raise ValueError(f"opening_margins must be a non-empty list of margins from 0 to the stroke ({ROBOTIQ_2F140.stroke} m), "
+                             f"got {margins!r}")
+        self.margins = sorted((float(m) for m in margins), reverse=True)
 
     def cloud(self, grasps: GraspSet) -> Callable[[], np.ndarray]:
         """Read what the cloud is made of now; return what makes the (K, 3) points the grasps are checked against,
@@ -390,9 +401,17 @@ class CloudCollisions(CellComputeLeaf):
         from bt_grasp.collision import clear_along_approach
 
         cloud = make_cloud()
-        margin = self.param["opening_margin"]
-        clear = clear_along_approach(grasps.poses, grasps.widths, cloud, margin, self.param["pregrasp_distance"], self.param["path_checks"])
-        kept = grasps.keep(clear, "collision", "the open gripper meets the scene's points").with_openings(margin)
+        margin = np.full(len(grasps), np.nan)
+        left = np.arange(len(grasps))
+        for m in self.margins:  # the widest opening first; the grasps it does not clear are tried narrower
+            clear = clear_along_approach(grasps.poses[left], grasps.widths[left], cloud, m, self.param["pregrasp_distance"],
+                                         self.param["path_checks"])
+            margin[left[clear]] = m
+            left = left[~clear]
+            if len(left) == 0:
+                break
+        ok = np.isfinite(margin)
+        kept = grasps.with_openings(np.where(ok, margin, 0.0)).keep(ok, "collision", "the open gripper meets the scene's points")
         if len(kept) == 0:
             raise PlanningFailed(ErrorCode.ALL_IN_COLLISION, f"all {len(grasps)} grasps meet the scene's points ({len(cloud)} points checked)")
         return kept, len(grasps)

@@ -263,3 +263,29 @@ def test_the_learned_sampler_learns_where_its_trials_grasp(tmp_path):
     assert len(grasps) > 0 and grasps.source == "vae" and np.all(np.diff(grasps.scores) <= 0)
     with pytest.raises(FileNotFoundError, match="bt-grasp train sampler"):
         GraspVAESampler(tmp_path / "nowhere.pt")
+
+
+def test_each_grasp_opens_as_wide_as_its_check_cleared_and_the_motion_opens_that_wide(load):
+    """CloudCollisions tries the widest opening first: a grasp with a wall 3.5 cm off its pad keeps the narrow margin, a
+    free one the wide margin; SelectReachable's choice carries that opening, and Grip pre_grasp opens to it."""
+    from bt_grasp.collision import clear_along_approach
+    from bt_grasp.grasping import PlannedGrasp
+
+    T_free, T_tight = pose(rot_x(np.pi), (0.5, 0.3, 0.2)), pose(rot_x(np.pi), (0.5, 0.0, 0.2))
+    grasps = GraspSet.of(np.stack([T_tight, T_free]), np.array([0.04, 0.04]))
+    for x in np.linspace(0.015, 0.08, 30):  # walls beside the tight grasp's fingers, along its closing axis (base x)
+        wall = np.array([[0.5 + s * x, y, z] for s in (-1, 1) for y in np.linspace(-0.05, 0.05, 15) for z in np.linspace(0.15, 0.25, 15)])
+        if clear_along_approach(T_tight[None], [0.04], wall, 0.02, 0.1, 4)[0] and not clear_along_approach(T_tight[None], [0.04], wall, 0.04, 0.1, 4)[0]:
+            break
+    else:
+        pytest.fail("no wall distance that a 2 cm margin clears and a 4 cm one does not")
+    tree = "root:\n  behaviour: CloudCollisions\n  params: {opening_margins: [0.04, 0.02], pregrasp_distance: 0.1}\n"
+    from bt_grasp.tree import Runner
+
+    runner = Runner(load(tree, blackboard={"grasps": grasps, "workspace_cloud": wall}), setup_kwargs={"cell": object()})
+    assert runner.run().succeeded
+    kept = runner.blackboard.get("/grasps")
+    assert len(kept) == 2 and np.allclose(kept.openings, [0.06, 0.08])
+    assert PlannedGrasp(kept.poses[0], 0.04, np.zeros(6), np.zeros(6), 0.1, float(kept.openings[0])).opening == pytest.approx(0.06)
+    with pytest.raises(Exception, match="opening_margins"):
+        load("root:\n  behaviour: CloudCollisions\n  params: {opening_margins: [-0.01]}\n", blackboard={"grasps": grasps, "workspace_cloud": wall})

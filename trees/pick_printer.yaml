@@ -24,7 +24,7 @@ params:   # those without type and default take them from the subtree or behavio
   min_score: {doc: "least grasp score the filter keeps (0.5: no seen contact contradicts the grasp)"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   candidates: {doc: "best-ranked grasps checked for collisions"}
-  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
   decisions: {doc: "folder for the pictures of each decision"}
   front_x: {type: float, default: 0.47, doc: "TCP x at which the hand and a held object are out of the printer's front (its posts stand at x = 0.55), metres"}
@@ -51,7 +51,7 @@ root:
                   params: {detector: $detector, front_x: $front_x}
                 - subtree: subtrees/sixdof_grasp.yaml
                   name: plan
-                  params: {planner: $planner, samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+                  params: {planner: $planner, samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                            pregrasp_distance: 0.15, candidates: $candidates}
                 - behaviour: SaveGraspPicture
                   params: {out: $decisions}

@@ -19,7 +19,7 @@ params:   # those without type and default take them from the behaviour paramete
   ggcnn: {type: str, default: weights/ggcnn.pt, doc: "GG-CNN weights"}
   decisions: {doc: "folder for the annotated images of each decision"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
-  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
   attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take"}
 blackboard:
   target: vase
@@ -68,7 +68,7 @@ root:
                   name: ggcnn
                   params: {planner: ggcnn, options: {weights: $ggcnn, top_k: 24, min_quality: 0.02}}
                 - behaviour: FilterCollisions
-                  params: {opening_margin: $opening_margin}
+                  params: {opening_margins: $opening_margins}
                 - behaviour: SelectReachable
                   params: {pregrasp_distance: 0.12}
                 - behaviour: SaveDecision

@@ -19,7 +19,7 @@ params:   # those without type and default take them from the subtree or behavio
   samples: {doc: "surface points the sampler tries"}
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
-  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
   attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
   decisions: {doc: "folder for the pictures of each decision"}
 blackboard:
@@ -45,7 +45,7 @@ root:
                   params: {detector: $detector, front_x: -10.0}   # no printer front to stop at on the table
                 - subtree: subtrees/sixdof_grasp.yaml
                   name: plan
-                  params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margin: $opening_margin,
+                  params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                            pregrasp_distance: 0.12}
                 - behaviour: SaveGraspPicture
                   params: {out: $decisions}

@@ -26,9 +26,10 @@ from bt_grasp.specs import ROBOTIQ_2F140
 DEFAULT_OPENING_MARGIN = 0.04
 
 
-def approach_openings(widths: np.ndarray, margin: float) -> np.ndarray:
-    """(N,) the fingers' opening on the approach of grasps of ``widths``: each width plus ``margin``, at most the stroke, metres."""
-    return np.minimum(np.asarray(widths, dtype=np.float64) + float(margin), ROBOTIQ_2F140.stroke)
+def approach_openings(widths: np.ndarray, margin: float | np.ndarray) -> np.ndarray:
+    """(N,) the fingers' opening on the approach of grasps of ``widths``: each width plus ``margin`` (a scalar or (N,)),
+    at most the stroke, metres."""
+    return np.minimum(np.asarray(widths, dtype=np.float64) + np.asarray(margin, dtype=np.float64), ROBOTIQ_2F140.stroke)
 
 
 @dataclass(frozen=True)
@@ -82,8 +83,9 @@ class GraspSet:
         elif self.openings.shape != (n,):
             raise ValueError(f"GraspSet.openings of shape {self.openings.shape} for {n} grasps")
 
-    def with_openings(self, margin: float) -> "GraspSet":
-        """The same grasps, opening ``margin`` metres wider than each width on the approach (at most the stroke)."""
+    def with_openings(self, margin: float | np.ndarray) -> "GraspSet":
+        """The same grasps, opening ``margin`` metres (one for all, or (N,) one each) wider than each width on the approach
+        (at most the stroke)."""
         return GraspSet(self.poses, self.widths, self.scores, self.source, self.rejections, approach_openings(self.widths, margin))
 
     @classmethod

@@ -29,7 +29,7 @@ root:
             - behaviour: FilterGrasps
               params: {min_score: 0.5, max_angle: 60.0}
             - behaviour: CloudCollisions
-              params: {opening_margin: 0.02, pregrasp_distance: 0.15}
+              params: {pregrasp_distance: 0.15}
             - behaviour: SelectReachable
               params: {pregrasp_distance: 0.15}
         - subtree: ../subtrees/printer_take_out.yaml

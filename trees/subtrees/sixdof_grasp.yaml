@@ -10,7 +10,7 @@ params:   # those without type and default take them from the behaviour paramete
   samples: {type: int, default: 300, doc: "the generator's samples: surface points the geometric sampler tries, grasps the learned one decodes (2000 is its own default); twice as many in the wider search"}
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
-  opening_margin: {doc: "how much wider than the grasp the fingers open for the approach (and are checked), metres"}
+  opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
   pregrasp_distance: {doc: "how far the pre-grasp backs off along the approach, metres"}
   candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
 ports:
@@ -31,7 +31,7 @@ root:
         - behaviour: FilterGrasps
           params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates}
         - behaviour: CloudCollisions
-          params: {opening_margin: $opening_margin, pregrasp_distance: $pregrasp_distance}
+          params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
           params: {pregrasp_distance: $pregrasp_distance}
     - sequence: wider_search
@@ -44,7 +44,7 @@ root:
           params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates}
         - behaviour: CloudCollisions
           name: check_wider
-          params: {opening_margin: $opening_margin, pregrasp_distance: $pregrasp_distance}
+          params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
           name: select_wider
           params: {pregrasp_distance: $pregrasp_distance}
