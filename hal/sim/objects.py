@@ -29,6 +29,10 @@ from bt_grasp.geometry import pose, rot_x, rot_y
 
 #: Default class names, in the order the bins are laid out.
 DEFAULT_CLASSES = ("bar_clamp", "gear_box", "nozzle", "part_1", "part_3", "vase")
+#: Density of a user mesh whose folder's manifest gives none: solid plastic (PLA, ABS), kg/m^3.
+DEFAULT_DENSITY = 1200.0
+#: The manifest beside a folder of meshes: per class (file stem), or ``default``, its ``density`` in kg/m^3.
+MANIFEST = "objects.yaml"
 
 
 @dataclass(frozen=True)
@@ -74,20 +78,23 @@ class ObjectSpec:
     Attributes:
         name: the class name.
         pieces: its primitives (empty for a mesh object).
-        mass: kilograms.
+        mass: kilograms; for a mesh, None: its closed volume times ``density``.
         friction: lateral friction coefficient.
-        mesh_path: a user mesh (OBJ or STL) instead of pieces.
+        mesh_path: a user mesh (OBJ or STL) instead of pieces; the simulator decomposes it into convex parts
+            (:mod:`hal.sim.decompose`), and its mass and inertia come from its closed volume.
         scale: scale of the mesh.
+        density: kg/m^3 of a mesh whose ``mass`` is None.
         grasps: known good grasps (ground truth for scripted picks; none for a user mesh).
     """
 
     name: str
     pieces: tuple[Piece, ...] = ()
-    mass: float = 0.2
+    mass: float | None = 0.2
     friction: float = 0.5
     mesh_path: Path | None = None
     scale: float = 1.0
     grasps: tuple[ReferenceGrasp, ...] = ()
+    density: float = DEFAULT_DENSITY
 
     def to_trimesh(self):  # type: ignore[no-untyped-def]
         """The object's surface as one trimesh mesh in its frame (for grasp labels and point clouds)."""
@@ -164,11 +171,14 @@ def default_objects() -> dict[str, ObjectSpec]:
     return {o.name: o for o in objects}
 
 
-def mesh_objects(directory: str | Path, scale: float = 1.0, mass: float = 0.2) -> dict[str, ObjectSpec]:
-    """User meshes (``*.obj``, ``*.stl``) of a directory, one class per file named after its stem.
+def mesh_objects(directory: str | Path, scale: float = 1.0) -> dict[str, ObjectSpec]:
+    """User meshes (``*.obj``, ``*.stl``) of a directory, one class per file named after its stem; each weighs its closed
+    volume times its density, from the folder's manifest (:data:`MANIFEST`, ``{CLASS: {density: KG_M3}, default:
+    {density: KG_M3}}``) or :data:`DEFAULT_DENSITY`.
 
     Raises:
         FileNotFoundError: the directory does not exist or holds no mesh.
+        ValueError: the manifest is malformed (its file and line named), or names a class that has no mesh.
     """
     directory = Path(directory)
     if not directory.is_dir():
@@ -176,7 +186,40 @@ def mesh_objects(directory: str | Path, scale: float = 1.0, mass: float = 0.2) -
     files = sorted(p for p in directory.iterdir() if p.suffix.lower() in (".obj", ".stl"))
     if not files:
         raise FileNotFoundError(f"object directory '{directory}' has no .obj or .stl mesh")
-    return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=mass) for p in files}
+    densities = _manifest_densities(directory, [p.stem for p in files])
+    return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=None, density=densities.get(p.stem, densities.get("default", DEFAULT_DENSITY)))
+            for p in files}
+
+
+def _manifest_densities(directory: Path, classes: list[str]) -> dict[str, float]:
+    """The densities of a mesh folder's manifest by class (and ``default``), checked, kg/m^3."""
+    from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
+
+    path = directory / MANIFEST
+    if not path.is_file():
+        return {}
+    data = load_yaml(path.read_text(encoding="utf-8"), str(path))
+    r = Reader(str(path))
+    out: dict[str, float] = {}
+    if not isinstance(data, YMap):
+        raise FileErrors([Diagnostic(str(path), 1, 1, "", "the manifest is a mapping of class (or default) to {density: KG_M3}")])
+    for cls, entry in data.items():
+        where = str(cls)
+        if cls != "default" and cls not in classes:
+            r.error(data.key_marks.get(cls, data.mark), where, f"no mesh of class '{cls}' in {directory} (classes: {', '.join(classes)})")
+            continue
+        if not isinstance(entry, YMap):
+            r.error(data.value_marks.get(cls, data.mark), where, "must be a mapping {density: KG_M3}")
+            continue
+        r.check_keys(entry, where, ("density",))
+        density = r.get(entry, "density", where, "float")
+        if density is not None and not 1.0 <= density <= 25_000.0:
+            r.error(entry.value_marks["density"], f"{where}.density", f"must be a density in kg/m^3 from 1 to 25000, got {density}")
+        elif density is not None:
+            out[str(cls)] = float(density)
+    if r.diags:
+        raise FileErrors(r.diags)
+    return out
 
 
 def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
