@@ -235,7 +235,8 @@ class Retreat(MotionLeaf):
 
 
 class MoveToBin(MotionLeaf):
-    """Move above the bin of the target's class (or the bin of class ``any``), keeping the tool's orientation."""
+    """Move above the bin the cell's bin assignment gives the target's class (``cell.bins.bin_for``: its own bin, or an
+    ``any`` bin), keeping the tool's orientation."""
 
     params = (
         Param("height", float, 0.05, "height above the bin's drop pose, metres", minimum=0.0),
@@ -246,10 +247,10 @@ class MoveToBin(MotionLeaf):
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         bins = self.cell.bins
         cls = self.read("target")
-        T_bin = bins.get(cls, bins.get("any"))
-        if T_bin is None:
-            raise PlanningError(f"no bin for class '{cls}' (bins: {', '.join(bins) or 'none'})")
-        T = above_bin(self.cell.kinematics, q, T_bin, self.param["height"])
+        drop_in = bins.bin_for(cls)
+        if drop_in is None:
+            raise PlanningError(f"no bin takes class '{cls}' (bins: {bins.describe()}){'; ' + bins.note if bins.note else ''}")
+        T = above_bin(self.cell.kinematics, q, drop_in.T_base_drop, self.param["height"])
         if self.param["path"] == "line":
             return self.line_to(q, T)
         return partial(self._swing, q, T, cls)

@@ -199,6 +199,147 @@ class ObservationView:
         return np.asarray(self.eye, dtype=np.float64) - np.asarray(self.target, dtype=np.float64)
 
 
+#: The class name of a bin that takes every class no other bin names.
+ANY_CLASS = "any"
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The inside of a bin seen from above: a rectangle centred at ``centre`` (x, y), ``extents`` (x, y) wide, base frame, metres."""
+
+    centre: tuple[float, float]
+    extents: tuple[float, float]
+
+    @property
+    def lo(self) -> tuple[float, float]:
+        return (self.centre[0] - self.extents[0] / 2, self.centre[1] - self.extents[1] / 2)
+
+    @property
+    def hi(self) -> tuple[float, float]:
+        return (self.centre[0] + self.extents[0] / 2, self.centre[1] + self.extents[1] / 2)
+
+    def holds(self, x: float, y: float) -> bool:
+        """Whether (x, y) lies strictly inside."""
+        return abs(x - self.centre[0]) < self.extents[0] / 2 and abs(y - self.centre[1]) < self.extents[1] / 2
+
+
+@dataclass(frozen=True, eq=False)
+class Bin:
+    """A bin of a cell: where objects of some classes are dropped.
+
+    Attributes:
+        name: unique among the cell's bins (``vase``, ``any``, ``any_2``, ``auto_1``).
+        classes: the classes it takes; empty: every class that no bin names (a bin of class ``any``).
+        T_base_drop: (4, 4) the drop pose above it, base frame.
+        footprint: its inside seen from above; None where the cell knows only the drop point (a real
+            cell's file without ``size``).
+        rim: height (z) of its rim, metres (None with no footprint).
+    """
+
+    name: str
+    classes: tuple[str, ...]
+    T_base_drop: np.ndarray
+    footprint: Footprint | None = None
+    rim: float | None = None
+
+    @property
+    def takes_any(self) -> bool:
+        """Whether it takes every class that no bin names."""
+        return not self.classes
+
+    def contains(self, point: np.ndarray, above_rim: float = 0.05) -> bool:
+        """Whether a point (3,) lies inside the footprint, at most ``above_rim`` metres over the rim (False with no footprint)."""
+        if self.footprint is None or self.rim is None:
+            return False
+        x, y, z = (float(v) for v in np.asarray(point)[:3])
+        return self.footprint.holds(x, y) and z < self.rim + above_rim
+
+    def describe(self) -> str:
+        """``name (takes a, b)`` or ``name (takes any)``."""
+        return f"{self.name} (takes {', '.join(self.classes) or ANY_CLASS})"
+
+
+@dataclass(frozen=True)
+class Bins:
+    """A cell's bins and which class goes to which: the one assignment the tree's choice of bin and the
+    bench's judge both read.
+
+    A bin takes the classes it names; a bin that names none (``any``) takes every class no bin names.
+    :meth:`taking` answers which bins take a class (any of them counts as the class' bin), :meth:`bin_for`
+    which one a class is dropped in: the one ``assigned`` gives it (a simulated cell spreads the classes
+    of its object set over several ``any`` bins), else the first that takes it.
+
+    Attributes:
+        bins: the bins, in the cell's order.
+        assigned: (class, name of the bin it is dropped in) pairs; each bin must take its class.
+        note: why some class has no bin, where the cell knows (for messages).
+    """
+
+    bins: tuple[Bin, ...] = ()
+    assigned: tuple[tuple[str, str], ...] = ()
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        names = [b.name for b in self.bins]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"bin names must be unique, got {', '.join(twice)} more than once")
+        for cls, name in self.assigned:
+            if name not in names:
+                raise ValueError(f"class '{cls}' is assigned to bin '{name}', which the cell does not have (bins: {', '.join(names)})")
+            if self.get(name) not in self.taking(cls):
+                raise ValueError(f"class '{cls}' is assigned to bin {self.get(name).describe()}, which does not take it")  # type: ignore[union-attr]
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        return iter(self.bins)
+
+    def __len__(self) -> int:
+        return len(self.bins)
+
+    def names(self) -> list[str]:
+        return [b.name for b in self.bins]
+
+    def get(self, name: str) -> Bin | None:
+        """The bin of that name, or None."""
+        return next((b for b in self.bins if b.name == name), None)
+
+    def taking(self, cls: str) -> tuple[Bin, ...]:
+        """The bins that take ``cls``: those that name it, else the ``any`` bins (empty: it has no bin)."""
+        own = tuple(b for b in self.bins if cls in b.classes)
+        return own or tuple(b for b in self.bins if b.takes_any)
+
+    def bin_for(self, cls: str) -> Bin | None:
+        """The bin ``cls`` is dropped in (always one of :meth:`taking`), or None where no bin takes it."""
+        name = dict(self.assigned).get(cls)
+        if name is not None:
+            return self.get(name)
+        taking = self.taking(cls)
+        return taking[0] if taking else None
+
+    def holding(self, point: np.ndarray) -> Bin | None:
+        """The bin whose footprint holds a point (3,), below its rim (see :meth:`Bin.contains`), or None."""
+        return next((b for b in self.bins if b.contains(point)), None)
+
+    def describe(self) -> str:
+        """The bins and what each takes, for messages."""
+        return "; ".join(b.describe() for b in self.bins) or "none"
+
+
+def bin_names(entries: list[tuple[str | None, tuple[str, ...]]]) -> list[str]:
+    """Names for bins given as (name or None, classes): a bin without a name is called after its class (``any`` for
+    none; joined with ``+`` for several), with ``_2``, ``_3`` after the first where that name repeats."""
+    names: list[str] = []
+    for name, classes in entries:
+        if name is None:
+            base = "+".join(classes) or ANY_CLASS
+            name, k = base, 1
+            while name in names or any(n == name for n, _ in entries):
+                k += 1
+                name = f"{base}_{k}"
+        names.append(name)
+    return names
+
+
 @dataclass
 class Cell:
     """The devices of a cell, its clock and what is known of its scene.
@@ -207,7 +348,8 @@ class Cell:
         arm, gripper, camera: the devices.
         clock: the cell's clock (``now()``, ``advance_to(t)``); in simulation
             advancing it steps the physics.
-        bins: class name -> ``T_base_bin`` (4, 4) drop pose above each bin.
+        bins: the cell's bins and which class goes to which (:class:`Bins`): MoveToBin drops
+            the target in ``bins.bin_for(cls)``, and a simulated bench counts it in any of ``bins.taking(cls)``.
         home: (6,) the arm's home joints, radians.
         observe_joints: (6,) joints that put the camera at the cell's observation pose, radians.
         observe_view: where the camera looks from and at in that pose (a view
@@ -229,7 +371,7 @@ class Cell:
     gripper: Gripper
     camera: Camera
     clock: Any
-    bins: dict[str, np.ndarray] = field(default_factory=dict)
+    bins: Bins = field(default_factory=Bins)
     home: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
     observe_joints: np.ndarray = field(default_factory=lambda: np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0]))
     observe_view: ObservationView | None = None

@@ -35,7 +35,7 @@ EXAMPLE = REPO / "hal" / "real" / "example_cell.yaml"
 def test_the_example_cell_file_loads():
     config = load_cell_config(EXAMPLE)
     assert config.arm.host == "192.168.1.10" and config.camera.settings.serial == "000000000000"
-    assert config.speed_scaling == 0.25 and set(config.bins) == {"any"} and config.obstacles[0].name == "table"
+    assert config.speed_scaling == 0.25 and config.bins.names() == ["any"] and config.obstacles[0].name == "table"
     assert np.allclose(config.camera.T_tool0_cam[:3, :3].T @ config.camera.T_tool0_cam[:3, :3], np.eye(3))
 
 

@@ -111,12 +111,12 @@ def test_each_object_is_lifted_and_carried_to_its_bin(cls):
     assert pick(c, T, width) is GripperStatus.OBJECT_DETECTED
     assert c.ground_truth.object_pose(cls)[2, 3] - z0 > 0.15
     above_bin = T.copy()
-    above_bin[:3, 3] = c.bins[cls][:3, 3] + [0.0, 0.0, 0.05]
+    above_bin[:3, 3] = c.bins.bin_for(cls).T_base_drop[:3, 3] + [0.0, 0.0, 0.05]
     assert move_joints(c, c.kinematics.ik(above_bin, q_ref=c.arm.joint_positions()).best()[0]) is MotionStatus.SUCCEEDED
     assert c.ground_truth.in_contact_with_fingers(cls)  # held through the transport
     grip(c, 0.14)
     c.clock.advance_to(c.clock.now() + 1.0)
-    assert c.ground_truth.in_bin(cls, cls)
+    assert c.ground_truth.in_bin(cls, cls) and c.ground_truth.bin_of(cls) is c.bins.bin_for(cls)
     c.close()
 
 

@@ -340,7 +340,7 @@ def simulator(quick: bool) -> dict[str, Any]:
         T, width = reference_grasp(cell, cls)
         pick(cell, T, width)
         frame()  # verify the hold
-        move_joints(cell, cell.kinematics.ik(_over(cell.bins[cls], T), q_ref=cell.arm.joint_positions()).best()[0])
+        move_joints(cell, cell.kinematics.ik(_over(cell.bins.bin_for(cls).T_base_drop, T), q_ref=cell.arm.joint_positions()).best()[0])
         grip(cell, 0.14)
         frame()  # check the bin
         move_joints(cell, cell.observe_joints)

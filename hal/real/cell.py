@@ -18,8 +18,13 @@ arm's base frame, the controller's base frame)::
     workspace: {lo: [-0.8, -0.8, 0.0], hi: [0.8, 0.8, 0.9]}
     home: [3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
     observe: [3.1416, -1.2, 1.4, -1.77, -1.5708, 0.0]
-    bins: [{class: any, at: [0.0, 0.55, 0.25]}]  # drop points
+    bins: [{class: any, at: [0.0, 0.55, 0.25]}]  # drop points; {class: C} or {classes: [C, D]}, {name: N}
     obstacles: [{name: table, size: [1.2, 0.8, 0.05], at: [0.6, 0.0, -0.025]}]
+
+A bin takes the classes it names (``class`` or ``classes``); a bin of class ``any`` takes every class no bin
+names, and several may be given (``MoveToBin`` drops in the first).  Bins are named after their class
+(``any``, ``any_2``) unless ``name`` says otherwise.  The cell knows only their drop points
+(:class:`hal.interfaces.Bins`); it lays out none of its own.
 
 Every problem of a file is reported with its line (:class:`CellFileError`).
 ``examples/cell.yaml`` is a complete file; ``docs/hardware.md`` the procedure.
@@ -42,7 +47,7 @@ from bt_grasp.clock import WallClock
 from bt_grasp.planning.reach import view_from_joints
 from bt_grasp.specs import ROBOTIQ_2F140, UR5
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
-from hal.interfaces import Cell, DeviceFault, ObservationView
+from hal.interfaces import ANY_CLASS, Bin, Bins, Cell, DeviceFault, ObservationView, bin_names
 from hal.real.realsense import RealSenseD435, RealSenseSettings
 from hal.real.robotiq import URCAP_PORT, Robotiq2F140, RobotiqCalibration, URCapConnection
 from hal.real.ur5 import URArm
@@ -118,7 +123,7 @@ class CellConfig:
     workspace_hi: tuple[float, float, float]
     home: np.ndarray
     observe: np.ndarray
-    bins: dict[str, np.ndarray]
+    bins: Bins
     obstacles: list[Obstacle]
 
 
@@ -239,11 +244,26 @@ def load_cell_config(path: str | Path) -> CellConfig:
         except ValueError as exc:
             r.error(data.value_marks["observe"], "observe", str(exc))
 
-    bins: dict[str, np.ndarray] = {}
-    for where, item in r.mappings(data, "bins", ("class", "at")):
+    entries: list[tuple[str | None, tuple[str, ...], tuple[float, float, float]]] = []
+    for where, item in r.mappings(data, "bins", ("name", "class", "classes", "at")):
         at = r.get(item, "at", where, "vector", length=3)
+        if "class" in item and "classes" in item:
+            r.error(item.mark, where, "give 'class' or 'classes', not both")
+        if "classes" in item:
+            value = item["classes"]
+            if not isinstance(value, list) or not value or not all(isinstance(c, str) and c and c != ANY_CLASS for c in value):
+                r.error(item.value_marks["classes"], f"{where}.classes", f"must be a non-empty list of class names, got {value!r}")
+                value = []
+            classes = tuple(str(c) for c in value)
+        else:
+            cls = r.get(item, "class", where, "str", ANY_CLASS) or ANY_CLASS
+            classes = () if cls == ANY_CLASS else (cls,)
         if at is not None:
-            bins[r.get(item, "class", where, "str", "any") or "any"] = pose(t=at)
+            entries.append((r.get(item, "name", where, "str", None), classes, at))
+    names = bin_names([(n, c) for n, c, _ in entries])
+    for n in sorted({n for n in names if names.count(n) > 1}):
+        r.error(data.value_marks.get("bins", data.mark), "bins", f"bin name {n!r} is given more than once")
+    bins = Bins(tuple(Bin(n, c, pose(t=at)) for n, (_, c, at) in zip(names, entries))) if not r.diags else Bins()
     obstacles = []
     for where, item in r.mappings(data, "obstacles", ("name", "size", "at", "rpy")):
         size, at = r.get(item, "size", where, "vector", length=3), r.get(item, "at", where, "vector", length=3)
@@ -322,6 +342,6 @@ def assemble_cell(config: CellConfig, arm: URArm, gripper: Robotiq2F140, camera:
     kinematics = arm.envelope.kinematics
     T_tcp_cam = invert(kinematics.T_tool0_tcp) @ config.camera.T_tool0_cam
     eye, target = view_from_joints(kinematics, config.observe, T_tcp_cam)  # checked when the file is read
-    return RealCell(arm=arm, gripper=gripper, camera=camera, clock=clock, bins=dict(config.bins), home=config.home.copy(),
+    return RealCell(arm=arm, gripper=gripper, camera=camera, clock=clock, bins=config.bins, home=config.home.copy(),
                     obstacles=list(config.obstacles), observe_joints=config.observe.copy(), kinematics=kinematics,
                     observe_view=ObservationView(eye, target), T_tcp_cam=T_tcp_cam, limits=limits, config=config)

@@ -35,7 +35,7 @@ workspace:                    # the box the TCP must stay in (the safety envelop
   hi: [0.9, 0.7, 0.8]
 home: [3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
 observe: [2.8586, -1.8111, 1.6116, -1.6063, -1.5032, 2.8666]   # the camera over the table
-bins:                         # drop points above the bins, per class ("any": every class without its own)
-  - {class: any, at: [0.4, 0.42, 0.18]}
+bins:                         # drop points above the bins: {class: C}, {classes: [C, D]} or {class: any} (every class no bin names;
+  - {class: any, at: [0.4, 0.42, 0.18]}   # several may be given, the first is used); {name: N} to name one (default: its class)
 obstacles:                    # boxes the arm must not touch (centre, extents, roll-pitch-yaw)
   - {name: table, size: [1.5, 1.3, 0.04], at: [0.25, 0.0, -0.02]}

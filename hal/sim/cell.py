@@ -124,7 +124,7 @@ def make_sim_cell(
     if light is not None:
         world.light = float(light)
     return SimCell(
-        arm=arm, gripper=gripper, camera=SimCamera(world, ground_truth, camera), clock=SimClock(world), bins=dict(world.bins), home=SIM_HOME.copy(),
+        arm=arm, gripper=gripper, camera=SimCamera(world, ground_truth, camera), clock=SimClock(world), bins=world.bins, home=SIM_HOME.copy(),
         obstacles=world.obstacles(),
         world=world, ground_truth=ground_truth, kinematics=kinematics, observe_joints=observe, scene=spec,
         observe_view=ObservationView(np.array(spec.observe_eye, dtype=np.float64), np.array(spec.observe_target, dtype=np.float64)),

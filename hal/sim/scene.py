@@ -12,8 +12,10 @@ Format::
     furniture:                      # boxes (full extents, centre) or meshes (path relative to the file, origin), colour
       - {name: table, box: [1.5, 1.3, 0.04], at: [0.25, 0.0, -0.02], rgba: [0.5, 0.4, 0.3, 1]}
       - {name: fixture, mesh: fixture.stl, scale: 0.001, at: [0.5, 0.3, 0.0]}
-    bins:                           # one per class (or class: any), on the table
-      - {class: vase, at: [0.6, 0.42]}
+    bins:                           # bins on the table (z = 0), centred at `at`; or `bins: auto` (see below)
+      - {class: vase, at: [0.6, 0.42]}                        # takes one class
+      - {name: small_parts, classes: [nozzle, part_3], at: [0.4, 0.42]}   # takes several
+      - {class: any, at: [0.2, 0.42]}                         # takes every class no bin names; several may be given
     bin_size: [0.17, 0.17, 0.06]    # inner extents and wall height
     placement:                      # where objects are dropped at random, without overlap
       lo: [0.38, -0.22]
@@ -25,6 +27,14 @@ Format::
     light: 1.0                      # 0 (dark) to 1 (full light)
     success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`, or in a bin
     interior: {lo: [0.55, -0.22, 0.06], hi: [0.97, 0.22, 0.54]}   # for `removed`: the box it must leave
+
+Every class of the object set gets a bin (:func:`hal.sim.bins.assign_bins`): the one that names it; else
+a bin named for a class the set does not have, in the file's order (a set of the user's own classes
+takes over the packaged scenes' bins); else the ``any`` bins, spread over the classes in turn; else a
+bin laid out for it on the table beside the others, where the arm reaches its drop pose, out of the
+camera's view at ``observe`` and clear of the placement region and of the way from the robot to it.
+``bins: auto`` (or ``bins: []``) names none: the cell lays out one bin per class.  A bin's name
+(``name``, default its class, ``any_2`` for a second ``any``) is unique; a laid-out bin is ``auto_N``.
 """
 
 from __future__ import annotations
@@ -34,6 +44,7 @@ from importlib import resources
 from pathlib import Path
 
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
+from hal.interfaces import ANY_CLASS, bin_names
 
 PACKAGED = ("tabletop", "printer")
 
@@ -59,9 +70,10 @@ class FurnitureBox:
 
 @dataclass(frozen=True)
 class BinSpec:
-    """A bin for one class (``any`` takes every class), centred at ``at`` (x, y) on the table."""
+    """A bin named ``name``, centred at ``at`` (x, y) on the table, for ``classes`` (empty: ``any``, every class no bin names)."""
 
-    cls: str
+    name: str
+    classes: tuple[str, ...]
     at: tuple[float, float]
 
 
@@ -92,6 +104,31 @@ class SceneSpec:
     file: str
     success: str = "bin"
     interior: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+
+
+def _read_bins(r: Reader, data: YMap) -> list[BinSpec]:
+    """The ``bins`` list (``class`` or ``classes``, ``at``, optional ``name``), or none for ``auto``."""
+    if data.get("bins") == "auto":
+        return []
+    entries: list[tuple[str | None, tuple[str, ...], tuple[float, float]]] = []
+    for where, item in r.mappings(data, "bins", ("name", "class", "classes", "at")):
+        if "class" in item and "classes" in item:
+            r.error(item.mark, where, "give 'class' or 'classes', not both")
+        if "classes" in item:
+            value = item["classes"]
+            if not isinstance(value, list) or not value or not all(isinstance(c, str) and c and c != ANY_CLASS for c in value):
+                r.error(item.value_marks["classes"], f"{where}.classes", f"must be a non-empty list of class names, got {value!r}")
+                value = []
+            classes = tuple(str(c) for c in value)
+        else:
+            cls = r.get(item, "class", where, "str", ANY_CLASS) or ANY_CLASS
+            classes = () if cls == ANY_CLASS else (cls,)
+        name = r.get(item, "name", where, "str", None)
+        entries.append((name, classes, r.get(item, "at", where, "vector", length=2) or (0, 0)))
+    names = bin_names([(n, c) for n, c, _ in entries])
+    for n in sorted({n for n in names if names.count(n) > 1}):
+        r.error(data.value_marks.get("bins", data.mark), "bins", f"bin name {n!r} is given more than once")
+    return [BinSpec(n, c, tuple(at)) for n, (_, c, at) in zip(names, entries)]  # type: ignore[arg-type]
 
 
 def scene_path(name_or_path: str | Path) -> Path:
@@ -139,9 +176,7 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         furniture.append(FurnitureBox(r.get(item, "name", where, "str") or where, box or (1, 1, 1), r.get(item, "at", where, "vector", length=3) or (0, 0, 0),
                                       r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4) or (0.7, 0.7, 0.7, 1.0),
                                       mesh, r.get(item, "scale", where, "float", 1.0) or 1.0))
-    bins = []
-    for where, item in r.mappings(data, "bins", ("class", "at")):
-        bins.append(BinSpec(r.get(item, "class", where, "str") or "any", r.get(item, "at", where, "vector", length=2) or (0, 0)))
+    bins = _read_bins(r, data)
     bin_size = r.get(data, "bin_size", "", "vector", (0.17, 0.17, 0.06), length=3)
     placement = None
     pm = data.get("placement")

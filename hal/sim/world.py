@@ -26,6 +26,8 @@ from bt_grasp.collision import Obstacle
 from bt_grasp.geometry import matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
 from bt_grasp.specs import D435, D435Spec
 from hal.sim.objects import ObjectSpec, recentred
+from hal.interfaces import Bin, Bins
+from hal.sim.bins import BIN_WALL, assign_bins
 from hal.sim.scene import SceneSpec
 from hal.sim.urdf import ARM_JOINTS, FINGER_JOINTS, robot_urdf
 
@@ -93,9 +95,10 @@ class SimWorld:
                 self.furniture[part.name] = self._static_box(part.size, part.at, part.rgba)
             else:
                 self.furniture[part.name] = self._static_mesh(part.mesh, part.scale, part.at, part.rgba)
-        self.bins: dict[str, np.ndarray] = {}
-        for b in scene.bins:
-            self._bin(b.cls, b.at)
+        self.bins: Bins = assign_bins(scene, list(objects), self._furniture_boxes(), camera=camera)
+        """The bins and which class goes to which: the cell's, read by MoveToBin and by :meth:`GroundTruth.in_bin`."""
+        for b in self.bins:
+            self._bin(b)
         urdf = Path(self._tmp.name) / "robot.urdf"
         urdf.write_text(robot_urdf(camera=camera))
         self.robot = p.loadURDF(str(urdf), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
@@ -118,7 +121,6 @@ class SimWorld:
         if unknown:
             raise KeyError(f"unknown object class(es) {', '.join(unknown)}; known: {', '.join(available)}")
         self._place(list(classes), objects, random_colours)
-        self._assign_bins(list(objects))
 
     # ----------------------------------------------------------- building
     def _static_box(self, size: Sequence[float], at: Sequence[float], rgba: Sequence[float]) -> int:
@@ -140,24 +142,21 @@ class SimWorld:
         p.changeDynamics(body, -1, lateralFriction=SURFACE_FRICTION, physicsClientId=c)
         return body
 
-    def _bin(self, cls: str, at: Sequence[float]) -> None:
-        sx, sy, h = self.scene.bin_size
-        wall, x, y = 0.006, at[0], at[1]
+    def _furniture_boxes(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The furniture built so far as axis-aligned boxes (lo, hi), base frame."""
+        return [tuple(np.array(v) for v in p.getAABB(body, physicsClientId=self.client)) for body in self.furniture.values()]  # type: ignore[misc]
+
+    def _bin(self, b: Bin) -> None:
+        """The floor and four walls of a bin around its footprint, standing on the table."""
+        assert b.footprint is not None and b.rim is not None
+        (x, y), (sx, sy), h, wall = b.footprint.centre, b.footprint.extents, b.rim, BIN_WALL
         grey = (0.35, 0.5, 0.35, 1.0)
-        self.furniture[f"bin/{cls}/floor"] = self._static_box((sx, sy, wall), (x, y, wall / 2), grey)
+        self.furniture[f"bin/{b.name}/floor"] = self._static_box((sx, sy, wall), (x, y, wall / 2), grey)
         for name, size, centre in (
             ("front", (wall, sy, h), (x - sx / 2, y, h / 2)), ("back", (wall, sy, h), (x + sx / 2, y, h / 2)),
             ("left", (sx, wall, h), (x, y - sy / 2, h / 2)), ("right", (sx, wall, h), (x, y + sy / 2, h / 2)),
         ):
-            self.furniture[f"bin/{cls}/{name}"] = self._static_box(size, centre, grey)
-        self.bins[cls] = pose(t=(x, y, h + 0.12))
-
-    def _assign_bins(self, classes: list[str]) -> None:
-        """Give every class of the object set a bin: its own where the scene names it, else the scene's unclaimed bins in order."""
-        free = [c for c in self.bins if c not in classes and c != "any"]
-        for cls in classes:
-            if cls not in self.bins and free:
-                self.bins[cls] = self.bins[free.pop(0)]
+            self.furniture[f"bin/{b.name}/{name}"] = self._static_box(size, centre, grey)
 
     def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> tuple[int, list[float]]:
         c = self.client
@@ -361,14 +360,15 @@ class GroundTruth:
         body = self._object(name).body
         return all(p.getContactPoints(w.robot, body, linkIndexA=j, physicsClientId=w.client) for j in w.finger_joints)
 
-    def in_bin(self, name: str, cls: str) -> bool:
-        """Whether the object's centre lies inside the footprint of the bin of ``cls``, below its rim."""
-        if cls not in self.world.bins:
-            return False
-        T_bin = self.world.bins[cls]
-        sx, sy, h = self.world.scene.bin_size
-        c = self.object_pose(name)[:3, 3]
-        return bool(abs(c[0] - T_bin[0, 3]) < sx / 2 and abs(c[1] - T_bin[1, 3]) < sy / 2 and c[2] < h + 0.05)
+    def bin_of(self, name: str) -> Bin | None:
+        """The bin whose footprint holds the object's centre, below its rim (:meth:`hal.interfaces.Bin.contains`), or None."""
+        return self.world.bins.holding(self.object_pose(name)[:3, 3])
+
+    def in_bin(self, name: str, cls: str | None = None) -> bool:
+        """Whether the object lies in a bin that takes ``cls`` (default: the object's own class), by the world's one bin
+        assignment (``bins.taking``), the one the cell's MoveToBin reads."""
+        held_in = self.bin_of(name)
+        return held_in is not None and held_in in self.world.bins.taking(self.object_class(name) if cls is None else cls)
 
     def segmentation(self, frame_index: int) -> np.ndarray:
         """(H, W) int32 of a captured frame: the index in :meth:`object_names` of the object seen at each pixel, -1 elsewhere."""

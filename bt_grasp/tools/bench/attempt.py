@@ -5,8 +5,9 @@ tree to the end against the cell's simulated clock, and judges the outcome
 from the simulator's ground truth after the tree has finished, never from
 the tree's own status:
 
-* ``bin`` scenes (the table): success when the requested object lies in its
-  class' bin;
+* ``bin`` scenes (the table): success when the requested object lies in a
+  bin that takes its class (the cell's one bin assignment, ``cell.bins``,
+  which MoveToBin reads too: several ``any`` bins all count);
 * ``removed`` scenes (the printer): success when the requested object is
   held by both fingers with its centre outside the scene's interior box (the
   thesis' criterion), or lies in one of the scene's bins (taken out and
@@ -136,25 +137,33 @@ def _held(truth: Any, name: str) -> bool:
 
 
 def judge(cell: Any, target: str, error: str) -> str:
-    """The outcome of an attempt from the ground truth: success, wrong_object, recognition_failure, grasp_failure, or the error code."""
+    """The outcome of an attempt from the ground truth: success, wrong_object, recognition_failure, grasp_failure, or the error code.
+
+    On a ``bin`` scene the target must lie in a bin that takes its class, by the cell's one bin assignment
+    (``cell.bins.taking``: the bin MoveToBin chose, or another that takes the class, such as a second ``any``
+    bin); another object in any bin, or held, is a wrong object."""
     truth = cell.ground_truth
     names = truth.object_names()
     target_name = next(n for n in names if truth.object_class(n) == target)
     others = [n for n in names if n != target_name]
     scene = cell.scene
+    bins = cell.bins
+
+    def in_a_bin(n: str) -> bool:
+        return bins.holding(truth.object_pose(n)[:3, 3]) is not None
+
     if scene.success == "removed":
         lo, hi = scene.interior
 
         def delivered(n: str) -> bool:
             c = truth.object_pose(n)[:3, 3]
-            return _held(truth, n) and not all(lo[k] <= c[k] <= hi[k] for k in range(3)) or any(truth.in_bin(n, b) for b in cell.bins)
+            return _held(truth, n) and not all(lo[k] <= c[k] <= hi[k] for k in range(3)) or in_a_bin(n)
     else:
 
         def delivered(n: str) -> bool:
-            cls = truth.object_class(n)
-            return truth.in_bin(n, cls) or any(truth.in_bin(n, b) for b in cell.bins) or _held(truth, n)
+            return in_a_bin(n) or _held(truth, n)
 
-    if scene.success == "removed" and delivered(target_name) or scene.success != "removed" and truth.in_bin(target_name, target):
+    if scene.success == "removed" and delivered(target_name) or scene.success != "removed" and in_its_bin(cell, target_name, target):
         return "success"
     if any(delivered(n) for n in others):
         return "wrong_object"
@@ -163,6 +172,13 @@ def judge(cell: Any, target: str, error: str) -> str:
     if error in GRASP_FAILURE_CODES:
         return "grasp_failure"
     return error
+
+
+def in_its_bin(cell: Any, name: str, cls: str) -> bool:
+    """Whether the object ``name`` lies in a bin that takes ``cls``, by the cell's bin assignment (``cell.bins``, the one
+    MoveToBin reads and the simulated world keeps)."""
+    inside = cell.bins.holding(cell.ground_truth.object_pose(name)[:3, 3])
+    return inside is not None and inside in cell.bins.taking(cls)
 
 
 def worker_threads(workers: int) -> int:
