@@ -52,6 +52,8 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
     mesh = _world_mesh(ground_truth, name)
     base, top = float(mesh.bounds[0][2]), float(mesh.bounds[1][2])
     height = top - base
+    if style == "top" and not spec.grasps:
+        return clear_top_grasps(mesh)
     z_grasp = float(spec.grasps[0].T_obj_grasp[2, 3]) if spec.grasps and upright else min(max(0.5 * height, MIN_TCP_HEIGHT), height - 0.005)
     if style == "side":
         z_grasp = max(z_grasp, MIN_SIDE_HEIGHT)
@@ -82,6 +84,60 @@ def oracle_grasps(ground_truth: GroundTruth, name: str, style: str = "top") -> t
         poses.append(pose(R, middle))
         widths.append(width)
     return np.stack(poses), np.array(widths)
+
+
+#: Heights of the sections a concave part is grasped at (fractions of its height), and closing directions tried, degrees.
+SECTION_HEIGHTS = (0.5, 0.7, 0.35, 0.85, 0.2)
+CLOSING_YAWS = tuple(range(0, 180, 15))
+
+
+def clear_top_grasps(mesh, margin: float = 0.02, samples: int = 4000) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """Top-down grasps of a mesh (base frame) whose open gripper, all the way down its approach, meets none of the
+    mesh's own surface outside the pads' grip: sections at several heights, closed across each of several directions on
+    the material under the pads' strip; best first (the stroke's middle widths, then the height order of
+    :data:`SECTION_HEIGHTS`).  A concave part's overhangs and walls rule out the grasps a single section would choose.
+
+    Returns:
+        ``T_base_grasp`` (N, 4, 4) and widths (N,), metres.
+    """
+    import trimesh
+
+    from bt_grasp.collision import clear_along_approach
+
+    base, top = float(mesh.bounds[0][2]), float(mesh.bounds[1][2])
+    height = top - base
+    surface = np.asarray(trimesh.sample.sample_surface(mesh, samples, seed=0)[0])
+    half_pad = ROBOTIQ_2F140.pad_width / 2
+    poses, widths, keys = [], [], []
+    for rank, fraction in enumerate(SECTION_HEIGHTS):
+        z = base + min(max(fraction * height, MIN_TCP_HEIGHT), height - 0.003)
+        points = _section(mesh, z)
+        if len(points) < 3:
+            continue
+        for yaw in np.radians(CLOSING_YAWS):
+            closing = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            across = np.array([-closing[1], closing[0], 0.0])
+            offsets = (points - points.mean(axis=0)) @ across
+            for centre_offset in np.unique(np.round(np.quantile(offsets, [0.5, 0.2, 0.8]), 3)):  # pad strips through the section
+                strip = points[np.abs(offsets - centre_offset) <= half_pad]
+                if len(strip) < 2:
+                    continue
+                along = strip @ closing
+                width = float(along.max() - along.min())
+                if not 0.005 <= width <= ROBOTIQ_2F140.stroke - margin:
+                    continue
+                middle = strip.mean(axis=0) + closing * ((along.max() + along.min()) / 2 - strip.mean(axis=0) @ closing)
+                middle[2] = max(z, base + MIN_TCP_HEIGHT)
+                R = np.column_stack([closing, np.cross([0.0, 0.0, -1.0], closing), [0.0, 0.0, -1.0]])
+                poses.append(pose(R, middle))
+                widths.append(width)
+                keys.append((abs(width - 0.06), rank))
+    if not poses:
+        return np.zeros((0, 4, 4)), np.zeros(0)
+    T, w = np.stack(poses), np.array(widths)
+    clear = clear_along_approach(T, w, surface, margin, 0.12, 4)
+    order = [i for i in sorted(range(len(T)), key=lambda i: keys[i]) if clear[i]]
+    return T[order], w[order]
 
 
 class OraclePlanner:

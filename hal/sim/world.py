@@ -23,9 +23,9 @@ import numpy as np
 import pybullet as p
 
 from bt_grasp.collision import Obstacle
-from bt_grasp.geometry import matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
+from bt_grasp.geometry import invert, matrix_from_quat_xyzw, pose, quat_xyzw_from_matrix, rot_z
 from bt_grasp.specs import D435, D435Spec
-from hal.sim.objects import ObjectSpec, recentred
+from hal.sim.objects import ObjectSpec
 from hal.interfaces import Bin, Bins
 from hal.sim.bins import BIN_WALL, assign_bins
 from hal.sim.scene import SceneSpec
@@ -48,6 +48,9 @@ class SpawnedObject:
     rgba: tuple[float, float, float, float]
     com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Centre of mass in the object frame: pybullet reports the base pose at it."""
+    inertial: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    """Orientation of the principal axes of inertia in the object frame (quaternion x, y, z, w): pybullet reports
+    the base's orientation as theirs."""
 
 
 class SimWorld:
@@ -135,7 +138,7 @@ class SimWorld:
     def _static_mesh(self, path: str, scale: float, at: Sequence[float], rgba: Sequence[float]) -> int:
         """A static mesh (concave allowed: static bodies collide with its triangles)."""
         c = self.client
-        mesh_file = self._as_obj(Path(path), f"furniture_{len(self.furniture)}", recentre=False)
+        mesh_file = self._as_obj(Path(path), f"furniture_{len(self.furniture)}")
         col = p.createCollisionShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[scale] * 3, flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=c)
         vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[scale] * 3, rgbaColor=list(rgba), physicsClientId=c)
         body = p.createMultiBody(0.0, col, vis, basePosition=list(at), physicsClientId=c)
@@ -158,15 +161,24 @@ class SimWorld:
         ):
             self.furniture[f"bin/{b.name}/{name}"] = self._static_box(size, centre, grey)
 
-    def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> tuple[int, list[float]]:
+    def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> tuple[int, list[float], list[float]]:
+        """A pybullet body of an object; its id, its centre of mass and the orientation of its principal axes in its frame."""
         c = self.client
         q = quat_xyzw_from_matrix(rot_z(yaw)).tolist()
+        inertial = [0.0, 0.0, 0.0, 1.0]
+        inertia_diagonal = None
+        mass = spec.mass
         if spec.mesh_path is not None:
-            assert spec.mesh_path is not None
-            mesh_file = self._as_obj(spec.mesh_path, spec.name, recentre=True)
-            col = p.createCollisionShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[spec.scale] * 3, physicsClientId=c)
-            vis = p.createVisualShape(p.GEOM_MESH, fileName=mesh_file, meshScale=[spec.scale] * 3, rgbaColor=list(rgba), physicsClientId=c)
-            com = [0.0, 0.0, 0.0]
+            from hal.sim.decompose import physical_mesh
+
+            shape = physical_mesh(spec.mesh_path, spec.scale)  # convex parts for the contacts; the true surface for the camera
+            col = p.createCollisionShape(p.GEOM_MESH, fileName=str(shape.collision), meshScale=[spec.scale] * 3, physicsClientId=c)
+            vis = p.createVisualShape(p.GEOM_MESH, fileName=str(shape.visual), meshScale=[spec.scale] * 3, rgbaColor=list(rgba),
+                                      physicsClientId=c)
+            mass = spec.density * shape.volume if mass is None else mass
+            com = shape.centre_of_mass.tolist()
+            inertial = quat_xyzw_from_matrix(shape.inertia_axes if np.linalg.det(shape.inertia_axes) > 0 else -shape.inertia_axes).tolist()
+            inertia_diagonal = (shape.inertia_principal * mass).tolist()
         else:
             types, radii, halves, lengths, positions, orientations = [], [], [], [], [], []
             for piece in spec.pieces:
@@ -187,21 +199,20 @@ class SimWorld:
             vis = p.createVisualShapeArray(types, radii=radii, halfExtents=halves, lengths=lengths,
                                            visualFramePositions=positions, visualFrameOrientations=orientations, physicsClientId=c)
             com = _centre_of_mass(spec).tolist()
-        body = p.createMultiBody(spec.mass, col, vis, basePosition=list(position), baseOrientation=q,
-                                 baseInertialFramePosition=com, physicsClientId=c)
+        body = p.createMultiBody(mass, col, vis, basePosition=list(position), baseOrientation=q,
+                                 baseInertialFramePosition=com, baseInertialFrameOrientation=inertial, physicsClientId=c)
+        if inertia_diagonal is not None:  # Bullet's own estimate for a compound is its bounding box's
+            p.changeDynamics(body, -1, localInertiaDiagonal=inertia_diagonal, physicsClientId=c)
         p.changeVisualShape(body, -1, rgbaColor=list(rgba), physicsClientId=c)
         p.changeDynamics(body, -1, lateralFriction=spec.friction, spinningFriction=0.002, rollingFriction=0.0001, physicsClientId=c)
-        return body, com
+        return body, com, inertial
 
-    def _as_obj(self, path: Path, name: str, recentre: bool) -> str:
-        """A user mesh (OBJ or STL) as an OBJ pybullet reads; ``recentre`` puts its lowest point at z = 0 and its x-y centre at the origin."""
+    def _as_obj(self, path: Path, name: str) -> str:
+        """A user mesh (OBJ or STL) as an OBJ pybullet reads."""
         import trimesh
 
-        mesh = trimesh.load(path, force="mesh")
-        if recentre:
-            mesh = recentred(mesh)
         out = Path(self._tmp.name) / f"{name}.obj"
-        mesh.export(out)
+        trimesh.load(path, force="mesh").export(out)
         return str(out)
 
     def _place(self, classes: list[str], objects: Mapping[str, ObjectSpec], random_colours: bool) -> None:
@@ -220,8 +231,8 @@ class SimWorld:
             name = cls if counts[cls] == 1 else f"{cls}_{counts[cls]}"
             rgba = (*self.rng.uniform(0.15, 0.95, 3), 1.0) if random_colours else (0.5, 0.5, 0.5, 1.0)
             yaw = float(self.rng.uniform(-math.pi, math.pi))
-            body, com = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
-            self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba), tuple(com)))
+            body, com, inertial = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
+            self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba), tuple(com), tuple(inertial)))
         self.settle(0.4)
 
     def obstacles(self) -> list[Obstacle]:
@@ -336,8 +347,8 @@ class GroundTruth:
         """``T_base_obj`` (4, 4) of an object by instance name."""
         obj = self._object(name)
         position, q = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.world.client)
-        T_base_com = pose(matrix_from_quat_xyzw(np.array(q)), position)
-        return T_base_com @ pose(t=-np.array(obj.com))  # pybullet reports the centre of mass
+        T_base_inertial = pose(matrix_from_quat_xyzw(np.array(q)), position)  # pybullet reports the inertial frame
+        return T_base_inertial @ invert(pose(matrix_from_quat_xyzw(np.array(obj.inertial)), obj.com))
 
     def object_names(self) -> list[str]:
         return [o.name for o in self.world.objects]

@@ -1,4 +1,5 @@
-"""``bt-grasp sim``: the simulated cell (``snapshot``: what the wrist camera sees, and an overview)."""
+"""``bt-grasp sim``: the simulated cell (``snapshot``: what the wrist camera sees, and an overview; ``parts``: generated
+concave parts as an object set)."""
 
 from __future__ import annotations
 
@@ -21,6 +22,24 @@ def add_parser(sub: Any) -> None:
     q.add_argument("--out", required=True, help="folder to write the images to")
     q.add_argument("--gui", action="store_true", help="also open pybullet's window (needs a display)")
     q.set_defaults(func=cmd_sim_snapshot)
+    g = sim.add_parser("parts", help="write generated concave parts (U channels, C clamps, L and T brackets, E profiles, rings) "
+                                     "as a folder of OBJ meshes, one class each, for --objects")
+    g.add_argument("--out", required=True, help="folder to write the meshes to")
+    g.add_argument("--seed", type=int, default=0, help="seed of the parts' dimensions")
+    g.set_defaults(func=cmd_sim_parts)
+
+
+def cmd_sim_parts(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hal.sim.parts import write_concave_parts
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out: '{out}' is a file, not a folder")
+    for path in write_concave_parts(out, args.seed):
+        print(f"wrote {path}")
+    return EXIT_OK
 
 
 def cmd_sim_snapshot(args: argparse.Namespace) -> int:
