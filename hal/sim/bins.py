@@ -111,10 +111,10 @@ def lay_out_bins(
     """Centres (x, y) of up to ``count`` new bins of the scene's ``bin_size`` (fewer where there is no more room).
 
     A bin goes on the table (a furniture box whose top is at z = 0), next to the bins already there (the
-    ``taken`` inner footprints, continuing their rows at their spacing), or where there are none on a grid
-    around the placement region; clear of the other furniture, of :func:`working_area` and of
+    ``taken`` inner footprints, continuing their rows at their spacing) or on a grid of that spacing around
+    the placement region; clear of the other furniture, of :func:`working_area` and of
     :func:`camera_footprint`; where :func:`drop_reachable`-style ``reachable`` accepts its drop pose.  Of the
-    places that qualify, the one nearest the robot's base is taken first.
+    places that qualify, the one nearest the placement region's centre (the shortest carry) is taken first.
     """
     sx, sy, h = (float(v) for v in scene.bin_size)
     pitch = (sx + BIN_GAP, sy + BIN_GAP)
@@ -139,22 +139,20 @@ def lay_out_bins(
         return reachable(pose(t=(x, y, h + DROP_ABOVE_RIM)))
 
     def grid() -> list[tuple[float, float]]:
-        cx, cy = (scene.placement.lo[0] + scene.placement.hi[0]) / 2, (scene.placement.lo[1] + scene.placement.hi[1]) / 2
         return [(cx + i * pitch[0], cy + j * pitch[1]) for i in range(-8, 9) for j in range(-8, 9)]
 
+    cx, cy = (scene.placement.lo[0] + scene.placement.hi[0]) / 2, (scene.placement.lo[1] + scene.placement.hi[1]) / 2
     out: list[tuple[float, float]] = []
     while len(out) < count:
         neighbours = [(bx + dx, by + dy) for bx, by, _, _ in bins for dx, dy in ((pitch[0], 0), (-pitch[0], 0), (0, pitch[1]), (0, -pitch[1]))]
         chosen = None
-        for candidates in (neighbours, grid()):
-            ranked = sorted({(round(x, 6), round(y, 6)) for x, y in candidates} - rejected, key=lambda c: (round(math.hypot(*c), 6), c[1], c[0]))
-            for c in ranked:
-                if fits(*c):
-                    chosen = c
-                    break
-                rejected.add(c)
-            if chosen is not None:
+        ranked = sorted({(round(x, 6), round(y, 6)) for x, y in neighbours + grid()} - rejected,
+                        key=lambda c: (round(math.hypot(c[0] - cx, c[1] - cy), 6), c[1], c[0]))
+        for c in ranked:
+            if fits(*c):
+                chosen = c
                 break
+            rejected.add(c)  # what does not fit now never will: bins are only added
         if chosen is None:
             break
         out.append(chosen)
