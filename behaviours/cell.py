@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from bt_grasp.collision import ArmCheckers
+from bt_grasp.collision import ArmCheckers, HeldObject
 from bt_grasp.grasping import GraspSet
 from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_cartesian_path, plan_joint_motion
 from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
@@ -93,6 +93,13 @@ class MotionLeaf(CellLeaf):
     stage = "motion"
     #: Samples between collision checks of a trajectory (at 125 Hz: 40 ms).
     collision_stride = 5
+    #: Every motion checks the object in the hand, when a verified hold put one there.
+    held_port = Port("held", "held_object", "the object in the hand (HeldObject), carried in the collision checks", optional=True)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if MotionLeaf.held_port not in cls.reads:
+            cls.reads = (*cls.reads, MotionLeaf.held_port)
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
@@ -107,13 +114,14 @@ class MotionLeaf(CellLeaf):
         """
         raise NotImplementedError
 
-    def _planned(self, plan: Callable[[], JointTrajectory], opening: float) -> JointTrajectory:
+    def _planned(self, plan: Callable[[], JointTrajectory], opening: float, held: HeldObject | None) -> JointTrajectory:
         trajectory = plan()
-        checker = self._checkers.at(opening)  # a held object is not modelled (yet)
+        checker = self._checkers.at(opening, held)
         if checker is not None:
             hit = checker.first_collision(trajectory.positions, self.collision_stride)
             if hit is not None:
-                raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion")
+                too_large = " (the part is too large for the cell's clearances on this path)" if hit[1] == "held object" else ""
+                raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion{too_large}")
         return trajectory
 
     def initialise(self) -> None:
@@ -125,7 +133,8 @@ class MotionLeaf(CellLeaf):
         try:
             q = self.cell.arm.joint_positions()
             opening = self.cell.gripper.width()
-            self.job = self.work.submit(partial(self._planned, self.motion(q), opening), self.stage)
+            held = self.read("held", None) if "held" in self._keys else None
+            self.job = self.work.submit(partial(self._planned, self.motion(q), opening, held), self.stage)
         except (PlanningError, PlanningFailed, DeviceFault) as exc:
             self._error = f"{type(exc).__name__}: {exc}"
 
@@ -297,6 +306,7 @@ class Grip(CellLeaf):
         Param("force", float, DEFAULT_FORCE, "grip force, newtons", minimum=ROBOTIQ_2F140.force_min, maximum=ROBOTIQ_2F140.force_max),
     )
     reads = (Port("grasp", "grasp", "the chosen grasp, for 'pre_grasp'", optional=True),)
+    writes = (Port("held", "held_object", "cleared when the hand opens: it holds nothing more"),)
     stage = "gripper"
 
     def initialise(self) -> None:
@@ -307,6 +317,8 @@ class Grip(CellLeaf):
             width = float(self.read("grasp").opening)
         else:
             width = self.param["width"]
+        if action != "close":
+            self.write("held", None)  # an opening hand holds nothing
         self._error: str | None = None
         try:
             self.cell.gripper.move(width, self.param["speed"], self.param["force"])
@@ -342,13 +354,23 @@ class VerifyHold(CellLeaf):
         Param("min_width", float, 0.004, "least opening that counts as holding, metres", minimum=0.0),
         Param("watch", bool, False, "keep RUNNING while holding (fail when the object is lost) instead of succeeding"),
     )
+    reads = (Port("grasp", "grasp", "the grasp that took the object (its points give the held object's shape)", optional=True),)
+    writes = (Port("held", "held_object", "the object in the hand (HeldObject), once the hold is verified; None without its points"),)
     stage = "gripper"
 
     def update(self) -> Status:
         status, width = read_gripper(self.cell)
         if status is GripperStatus.OBJECT_DETECTED and width >= self.param["min_width"]:
             self.feedback_message = f"holding, {width * 1000:.0f} mm"
-            return Status.RUNNING if self.param["watch"] else Status.SUCCESS
+            if self.param["watch"]:
+                return Status.RUNNING
+            grasp = self.read("grasp", None)
+            points = getattr(grasp, "object_points", None)
+            held = HeldObject.from_points(points, grasp.T_base_grasp) if points is not None else None
+            self.write("held", held)  # from here on the motions carry it in their checks
+            if held is not None:
+                self.feedback_message += f"; carrying a {' x '.join(f'{s * 100:.0f}' for s in held.size)} cm box"
+            return Status.SUCCESS
         if status is GripperStatus.FAULT:
             return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault or does not answer")
         return self.fail(ErrorCode.SLIP, f"the object is gone ({status.value}, {width * 1000:.0f} mm)")

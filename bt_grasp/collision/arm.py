@@ -18,6 +18,7 @@ import fcl
 import numpy as np
 
 from bt_grasp.collision.gripper import GripperModel, tcp_in_flange_frame
+from bt_grasp.collision.held import HeldObject
 from bt_grasp.geometry import pose, rot_y
 from bt_grasp.kinematics.ur5 import UR5Kinematics
 from bt_grasp.specs import UR5, UR5Spec
@@ -192,17 +193,22 @@ class ArmCheckers:
 
     def __init__(self, obstacles: Sequence[Obstacle], kinematics: UR5Kinematics):
         self.obstacles, self.kinematics = list(obstacles), kinematics
-        self._by_opening: dict[float, ArmCollisionChecker] = {}
+        self._by_opening: dict[tuple[float, tuple[float, ...] | None], ArmCollisionChecker] = {}
 
-    def at(self, opening: float) -> ArmCollisionChecker | None:
-        """The checker for fingers ``opening`` metres apart (None when there are no obstacles)."""
+    def at(self, opening: float, held: HeldObject | None = None) -> ArmCollisionChecker | None:
+        """The checker for fingers ``opening`` metres apart, carrying ``held`` (the object in the hand) if given (None
+        when there are no obstacles)."""
         from bt_grasp.collision.gripper import covering_model, model_opening
 
         if not self.obstacles:
             return None
-        key = float(model_opening(opening))
+        key = (float(model_opening(opening)), held.key() if held is not None else None)
         if key not in self._by_opening:
-            self._by_opening[key] = ArmCollisionChecker(self.obstacles, self.kinematics, covering_model(key))
+            links = None
+            if held is not None:
+                T_tool0_tcp = self.kinematics.T_tool0_tcp
+                links = [*ur5_link_shapes(self.kinematics.spec), LinkShape("held object", 6, "box", held.size, T_tool0_tcp @ held.T_tcp_box)]
+            self._by_opening[key] = ArmCollisionChecker(self.obstacles, self.kinematics, covering_model(key[0]), links=links)
         return self._by_opening[key]
 
     def approach_blocked(self, T_base_grasp: np.ndarray, opening: float, q_grasp: np.ndarray, distance: float, checks: int = 4) -> str | None:

@@ -15,7 +15,7 @@ stage rejected and why.  Stages never invent their own format: they call
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -63,6 +63,9 @@ class GraspSet:
             (:meth:`with_openings`), so that the motion opens exactly as
             wide as was checked; until then each width plus
             :data:`DEFAULT_OPENING_MARGIN`.
+        object_points: (M, 3) the object's points these grasps are of, base
+            frame, metres, when the generator knew them (its cloud); once held,
+            the object is carried in the arm's collision model from them.
     """
 
     poses: np.ndarray
@@ -71,6 +74,7 @@ class GraspSet:
     source: str = ""
     rejections: tuple[Rejection, ...] = field(default_factory=tuple)
     openings: np.ndarray | None = field(default=None, repr=False)
+    object_points: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.poses)
@@ -86,7 +90,11 @@ class GraspSet:
     def with_openings(self, margin: float | np.ndarray) -> "GraspSet":
         """The same grasps, opening ``margin`` metres (one for all, or (N,) one each) wider than each width on the approach
         (at most the stroke)."""
-        return GraspSet(self.poses, self.widths, self.scores, self.source, self.rejections, approach_openings(self.widths, margin))
+        return replace(self, openings=approach_openings(self.widths, margin))
+
+    def of_object(self, points_base: np.ndarray | None) -> "GraspSet":
+        """The same grasps, with the (M, 3) points of the object they are of, base frame."""
+        return replace(self, object_points=None if points_base is None else np.asarray(points_base, dtype=np.float64).reshape(-1, 3))
 
     @classmethod
     def empty(cls, source: str = "") -> "GraspSet":
@@ -109,12 +117,14 @@ class GraspSet:
         if mask.shape != (len(self),):
             raise ValueError(f"stage '{stage}': mask of shape {mask.shape} for {len(self)} grasps")
         rejected = Rejection(stage, int((~mask).sum()), reason, self.poses[~mask], self.widths[~mask])
-        return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected), self.openings[mask])
+        return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected), self.openings[mask],
+                        self.object_points)
 
     def sorted_by(self, key: np.ndarray) -> "GraspSet":
         """The grasps ordered by ascending ``key`` (N,)."""
         order = np.argsort(np.asarray(key), kind="stable")
-        return GraspSet(self.poses[order], self.widths[order], self.scores[order], self.source, self.rejections, self.openings[order])
+        return GraspSet(self.poses[order], self.widths[order], self.scores[order], self.source, self.rejections, self.openings[order],
+                        self.object_points)
 
     def summary(self) -> dict[str, object]:
         """A small description for logs: count, source, best score, and the rejections."""
@@ -137,6 +147,7 @@ class PlannedGrasp:
         q_grasp: (6,) joints at the grasp pose, radians.
         pregrasp_distance: how far the pre-grasp is backed off, metres.
         opening: how far the fingers open for the approach, metres (the opening its checks cleared).
+        object_points: (M, 3) the object's points, base frame, when known (see :attr:`GraspSet.object_points`).
     """
 
     T_base_grasp: np.ndarray
@@ -145,3 +156,4 @@ class PlannedGrasp:
     q_grasp: np.ndarray
     pregrasp_distance: float
     opening: float
+    object_points: np.ndarray | None = field(default=None, repr=False, compare=False)

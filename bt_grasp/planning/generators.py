@@ -32,6 +32,7 @@ from bt_grasp.grasping.planar import (
     window_on_mask,
 )
 from bt_grasp.grasping.sixdof import SamplerParams, sample_grasps
+from bt_grasp.perception import frame_cloud
 from bt_grasp.errors import ErrorCode, PlanningFailed
 from bt_grasp.grasping import GraspObservation
 
@@ -97,7 +98,7 @@ class GGCNNPlanner:
         grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.table_z, self.depth_offset)
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, f"GG-CNN found no grasp above quality {self.min_quality}")
-        return grasps
+        return grasps.of_object(frame_cloud(frame, mask, stride=2) if mask is not None else None)
 
 
 class GeometricSampler:
@@ -117,7 +118,7 @@ class GeometricSampler:
         grasps = sample_grasps(observation.cloud, observation.normals, observation.frame.T_base_cam[:3, 3], observation.rng(), self.params)
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, "no hand fits the object's cloud")
-        return grasps
+        return grasps.of_object(observation.cloud)
 
 
 class LearnedSampler:
@@ -141,5 +142,5 @@ class LearnedSampler:
                                      observation.rng(), self.min_points)
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, "no decoded hand fits the object's cloud")
-        return grasps
+        return grasps.of_object(observation.cloud)
 

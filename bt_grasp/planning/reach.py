@@ -66,7 +66,7 @@ class ReachSelector:
             opening = float(grasps.openings[i])
             why = self.checkers.approach_blocked(grasps.poses[i], opening, q_grasp[i], d, self.approach_checks)
             if why is None:
-                chosen = PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), q_pregrasp[i], q_grasp[i], d, opening)
+                chosen = PlannedGrasp(grasps.poses[i], float(grasps.widths[i]), q_pregrasp[i], q_grasp[i], d, opening, grasps.object_points)
                 return ReachChoice(chosen, int(i), int(reachable.sum()))
             blocked[why] = blocked.get(why, 0) + 1
         reasons = ", ".join(f"{why} ({count})" for why, count in sorted(blocked.items(), key=lambda kv: -kv[1]))

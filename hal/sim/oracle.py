@@ -166,4 +166,4 @@ class OraclePlanner:
         grasps = GraspSet.of(poses, widths, source="oracle")
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, f"no {self.style} grasp of '{names[0]}'")
-        return grasps
+        return grasps.of_object(_world_mesh(self.truth, names[0]).vertices)  # the object as the oracle knows it
