@@ -1,7 +1,8 @@
-"""Reading the weights that ``bt-grasp train`` writes: one place for the checks and their messages.
+"""Reading and writing the weights that ``bt-grasp train`` writes: one place for the checks and their messages.
 
 Files are read with ``torch.load(..., weights_only=True)`` (tensors and plain
-containers only, never code), on the CPU.
+containers only, never code), on the CPU, and written whole or not at all
+(:func:`save_weights`: an interrupted training leaves the previous file, or none).
 """
 
 from __future__ import annotations
@@ -27,6 +28,19 @@ def read_weights(path: str | Path, what: str, network: str) -> Any:
     if not path.is_file():
         raise FileNotFoundError(f"{what} weights '{path}' not found: train them with 'bt-grasp train {network} --data DIR --out {path}'")
     return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def save_weights(state: Any, path: str | Path) -> Path:
+    """``torch.save(state, path)`` through a temporary file renamed over ``path`` (its folder made if needed); the path."""
+    import torch
+
+    from bt_grasp.files import replacing
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with replacing(path) as temporary:
+        torch.save(state, temporary)
+    return path
 
 
 def load_into(model: Any, path: str | Path, what: str, network: str) -> Any:

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.detection.detector import DEFAULT_WIDTH, DOWNSCALE, Detection, instances, network_input
+from bt_grasp.files import write_text
+from bt_grasp.weights import save_weights
 
 
 def load_detection_set(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -196,11 +198,11 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
         by_folder[str(folder)] = _mean_ap(_per_class_ap([detections[i] for i in pick], [val_truths[i] for i in pick], classes))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": net.state_dict(), "classes": list(classes), "width": width}, out)
+    save_weights({"model": net.state_dict(), "classes": list(classes), "width": width}, out)
     metrics = {
         "images": len(train_set) + len(val_set), "held_out": len(val_set), "epochs": epochs, "seed": seed, "width": width,
         "classes": list(classes), "parameters": int(sum(p.numel() for p in net.parameters())), "train_seconds": round(seconds, 1),
         **_mean_ap(per_class), "per_class": per_class, "by_data_set": by_folder, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
     }
-    out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
+    write_text(out.with_suffix(".json"), json.dumps(metrics, indent=2))
     return metrics

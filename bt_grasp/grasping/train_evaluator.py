@@ -18,6 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.files import write_text
+from bt_grasp.weights import save_weights
+
 
 def load_trials(path: str | Path) -> dict[str, np.ndarray]:
     """The arrays of ``trials.npz`` in a data set folder.
@@ -80,7 +83,7 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 60, batch_size: i
     top = np.argsort(-p)[: max(n_val // 4, 1)]
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": net.state_dict()}, out)
+    save_weights({"model": net.state_dict()}, out)
     metrics = {
         "trials": len(labels), "held_out": n_val, "successes": int(labels.sum()), "epochs": epochs, "seed": seed,
         "parameters": int(sum(t.numel() for t in net.parameters())), "train_seconds": round(seconds, 1),
@@ -91,5 +94,5 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 60, batch_size: i
         "top_quarter_success_rate": round(float(truth[top].mean()), 4),
         "history": history,
     }
-    out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
+    write_text(out.with_suffix(".json"), json.dumps(metrics, indent=2))
     return metrics

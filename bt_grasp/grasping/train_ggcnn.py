@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.files import write_text
 from bt_grasp.grasping.planar import (
     NETWORK_MULTIPLE,
     NETWORK_STRIDE,
@@ -30,6 +31,7 @@ from bt_grasp.grasping.planar import (
     local_maxima,
     network_input,
 )
+from bt_grasp.weights import save_weights
 
 
 def load_dataset(path: str | Path) -> dict[str, np.ndarray]:
@@ -206,12 +208,12 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 250, batch_size: 
     accuracy = rectangle_accuracy(outputs, data["quality"][val_idx], data["angle"][val_idx].astype(np.float32), data["width"][val_idx].astype(np.float32))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": {k: v.contiguous() for k, v in model.state_dict().items()}}, out)
+    save_weights({"model": {k: v.contiguous() for k, v in model.state_dict().items()}}, out)
     metrics = {"samples": n, "held_out": n_val, "epochs": epochs, "batch_size": batch_size, "lr": lr, "crop_px": crop, "seed": seed,
                "parameters": parameter_count(model), "train_seconds": round(seconds, 1), "held_out_loss": history[-1]["val_loss"],
                "held_out_angle_loss": round(angle_loss(outputs, y[val_idx]), 4),
                "rectangle_accuracy_iou25_angle30": round(accuracy, 4), "history": history}
-    out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
+    write_text(out.with_suffix(".json"), json.dumps(metrics, indent=2))
     return metrics
 
 

@@ -24,6 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.files import write_text
+from bt_grasp.weights import save_weights
+
 from bt_grasp.geometry import rot_z
 
 
@@ -127,7 +130,7 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 300, batch_size: 
         nearest_angle.append(np.degrees(np.arccos(np.clip(T_samples[j, :3, 2] @ T_true[:3, 2], -1.0, 1.0))))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"model": net.state_dict()}, out)
+    save_weights({"model": net.state_dict()}, out)
     metrics = {
         "successful_trials": len(clouds), "held_out": n_val, "epochs": epochs, "seed": seed, "beta": beta,
         "parameters": int(sum(t.numel() for t in net.parameters())), "train_seconds": round(seconds, 1),
@@ -137,5 +140,5 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 300, batch_size: 
         "nearest_of_64_samples_approach_deg": round(float(np.median(nearest_angle)), 1),
         "history": history,
     }
-    out.with_suffix(".json").write_text(json.dumps(metrics, indent=2))
+    write_text(out.with_suffix(".json"), json.dumps(metrics, indent=2))
     return metrics

@@ -25,6 +25,14 @@ after a lost worker or an interrupted driver runs only what is missing
 (:func:`run_journaled`).  Failures go to ``failures.jsonl`` beside it and are
 tried again by the next run.
 
+A driver that is interrupted (:func:`handling_interrupts`: Ctrl-C raises
+:class:`KeyboardInterrupt`, SIGTERM :class:`Terminated`, in its main thread)
+stops its workers on the way out: a pool's processes are terminated and
+joined (they ignore Ctrl-C themselves, which a terminal sends to all of
+them, and leave it to the driver), Ray tasks in flight are cancelled.  A
+record is written with the signals held back (:func:`interrupts_deferred`),
+so a journal line, and the files a record writes, are complete or absent.
+
 Files a task reads (tree files, weights, scene files, user meshes) reach Ray
 workers in a :class:`Bundle` put once into Ray's object store, not through a
 shared file system: a worker unpacks it under its temporary directory,
@@ -47,6 +55,7 @@ import tempfile
 import threading
 import time
 from collections import deque
+from contextlib import closing, contextmanager
 from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +86,79 @@ class ExecutorStats:
 
     retried: int = 0
     failed: int = 0
+
+
+# ----------------------------------------------------------------------------- interruption
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in a driver's main thread as Ctrl-C raises :class:`KeyboardInterrupt` (a subclass of it, so that whatever
+    stops cleanly on Ctrl-C stops cleanly on SIGTERM too)."""
+
+    def __init__(self, signum: int = signal.SIGTERM):
+        super().__init__(f"received {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+#: The signals :func:`handling_interrupts` turns into exceptions.
+INTERRUPTS = (signal.SIGINT, signal.SIGTERM)
+_deferred: dict[str, Any] = {"depth": 0, "pending": None, "received": None}
+
+
+def _interrupt(signum: int) -> KeyboardInterrupt:
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum)
+
+
+def _on_interrupt(signum: int, frame: Any) -> None:
+    _deferred["received"] = _deferred["received"] or signum
+    if _deferred["depth"]:
+        _deferred["pending"] = _deferred["pending"] or signum  # the first one decides the exit code
+        return
+    raise _interrupt(signum)
+
+
+@contextmanager
+def handling_interrupts() -> Iterator[None]:
+    """Within the block (in the main thread; elsewhere a no-op), SIGINT raises :class:`KeyboardInterrupt` and SIGTERM
+    :class:`Terminated`, or after the :func:`interrupts_deferred` section that holds them back; the previous handlers afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _on_interrupt) for s in INTERRUPTS}
+    _deferred["received"] = None
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler if handler is not None else signal.SIG_DFL)
+
+
+def interrupted_by() -> int | None:
+    """The first signal :func:`handling_interrupts` has caught in its current (or last) block, if any."""
+    return _deferred["received"]
+
+
+@contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Hold back the interrupts of :func:`handling_interrupts` until the block ends (in the main thread), then raise the first."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _deferred["depth"] += 1
+    try:
+        yield
+    finally:
+        _deferred["depth"] -= 1
+        if not _deferred["depth"] and _deferred["pending"] is not None:
+            signum, _deferred["pending"] = _deferred["pending"], None
+            raise _interrupt(signum)
+
+
+def _reinstall_interrupts(previous: dict[int, Any]) -> None:
+    """Put back :func:`handling_interrupts`' handlers where a library (``ray.init``) replaced them."""
+    for s, handler in previous.items():
+        if handler is _on_interrupt and signal.getsignal(s) is not _on_interrupt:
+            signal.signal(s, _on_interrupt)
 
 
 # ----------------------------------------------------------------------------- files for remote workers
@@ -156,6 +238,40 @@ def _initialise(initializer: Callable[..., None] | None, initargs: tuple[Any, ..
     if initializer is not None and (initializer, initargs) not in _INITIALISED:
         initializer(*initargs)
         _INITIALISED.add((initializer, initargs))
+
+
+def _pool_initialise(initializer: Callable[..., None] | None, initargs: tuple[Any, ...]) -> None:
+    """A pool worker's start: Ctrl-C is the driver's to handle (it terminates the workers), then the initializer."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _initialise(initializer, initargs)
+
+
+@contextmanager
+def _ctrl_c_held() -> Iterator[None]:
+    """Block SIGINT while a pool may start a worker: the worker inherits the blocked signal, so a Ctrl-C that a terminal sends
+    to it before its initializer ignores the signal cannot raise in it; the driver gets its own as the block ends."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _stop_pool(pool: Any) -> None:
+    """Terminate a pool's worker processes at once (their tasks are lost, never journaled), join them, shut the pool down."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(5.0)
+        if process.is_alive():
+            process.kill()
+            process.join()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _raise_timeout(signum: int, frame: Any) -> None:
@@ -250,6 +366,7 @@ class LocalExecutor(Executor):
         if workers < 1:
             raise ValueError(f"workers must be at least 1, got {workers}")
         self._workers = workers
+        self._pools: list[Any] = []
 
     @property
     def workers(self) -> int:
@@ -284,8 +401,10 @@ class LocalExecutor(Executor):
         from concurrent.futures.process import BrokenProcessPool
 
         def new_pool() -> ProcessPoolExecutor:
-            return ProcessPoolExecutor(max_workers=self._workers, mp_context=multiprocessing.get_context("spawn"), initializer=_initialise,
+            made = ProcessPoolExecutor(max_workers=self._workers, mp_context=multiprocessing.get_context("spawn"), initializer=_pool_initialise,
                                        initargs=(self.initializer, self.initargs))
+            self._pools.append(made)
+            return made
 
         queue, tries = deque(range(len(args))), {}
         running: dict[Future[Any], int] = {}
@@ -294,7 +413,8 @@ class LocalExecutor(Executor):
             while queue or running:
                 while queue and len(running) < self._workers:
                     i = queue.popleft()
-                    running[pool.submit(_pool_task, fn, args[i], self.time_limit)] = i
+                    with _ctrl_c_held():
+                        running[pool.submit(_pool_task, fn, args[i], self.time_limit)] = i
                 finished, _ = wait(running, return_when=FIRST_COMPLETED)
                 broken = False
                 for future in finished:
@@ -320,9 +440,22 @@ class LocalExecutor(Executor):
                             yield i, failure
                     running.clear()
                     pool.shutdown(wait=False, cancel_futures=True)
+                    self._pools.remove(pool)
                     pool = new_pool()
+        except BaseException:  # interrupted (or the consumer stopped early): the workers go now, not after their tasks
+            with interrupts_deferred():
+                _stop_pool(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+            if pool in self._pools:
+                self._pools.remove(pool)
+
+    def close(self) -> None:
+        """Terminate the workers of a pool still open (a ``map`` left unfinished and not closed)."""
+        while self._pools:
+            with interrupts_deferred():
+                _stop_pool(self._pools.pop())
 
 
 class RayExecutor(Executor):
@@ -345,6 +478,7 @@ class RayExecutor(Executor):
             raise RuntimeError("--ray needs Ray: pip install 'bt-grasp[ray]'") from None
         self._ray = ray
         self._started = False
+        previous = {s: signal.getsignal(s) for s in INTERRUPTS} if threading.current_thread() is threading.main_thread() else {}
         if not ray.is_initialized():
             options: dict[str, Any] = {"address": None if address == "auto" else address, "include_dashboard": False, "log_to_driver": False,
                                        "configure_logging": False}
@@ -353,6 +487,7 @@ class RayExecutor(Executor):
             except ValueError:  # 'auto' joined a running cluster, which refuses num_cpus: it has its own CPUs
                 ray.init(**options)
             self._started = True
+            _reinstall_interrupts(previous)  # ray.init makes SIGTERM a sys.exit
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self._workers = max(min(workers or cpus, cpus), 1)
 
@@ -399,13 +534,15 @@ class RayExecutor(Executor):
                             failure = self._retry_or_fail(i, tries, "time_limit", f"the task ran past its time limit ({self.time_limit:g} s)", queue)
                             if failure is not None:
                                 yield i, failure
-        finally:
-            for ref in running:
-                ray.cancel(ref, force=True)
+        finally:  # done, or interrupted: what is still in flight is cancelled (force: its worker process is killed)
+            with interrupts_deferred():
+                for ref in running:
+                    ray.cancel(ref, force=True)
 
     def close(self) -> None:
         if self._started:
-            self._ray.shutdown()
+            with interrupts_deferred():
+                self._ray.shutdown()
 
 
 def make_executor(workers: int | None = None, ray: str | None = None, **kwargs: Any) -> Executor:
@@ -448,20 +585,24 @@ class Journal:
         with self.path.open("a", encoding="utf-8") as sink:
             if torn:
                 sink.write("\n")  # end the line a killed run was writing, so the next record starts cleanly
-            for i, result in executor.map(fn, todo, bundle):
-                if isinstance(result, TaskFailure):
-                    key = task_key(todo[i])
-                    failures.append({"key": list(key) if isinstance(key, tuple) else key, **dataclasses.asdict(result)})
-                    continue
-                row = record(todo[i], result)
-                sink.write(json.dumps(row) + "\n")
-                sink.flush()
-                self.records.append(row)
-                self.done.add(self.key(row))
-                if on_record is not None:
-                    on_record(row)
+            with closing(executor.map(fn, todo, bundle)) as finished:  # closed at once when interrupted: its workers stop
+                for i, result in finished:
+                    if isinstance(result, TaskFailure):
+                        key = task_key(todo[i])
+                        failures.append({"key": list(key) if isinstance(key, tuple) else key, **dataclasses.asdict(result)})
+                        continue
+                    with interrupts_deferred():  # the record's files and its line, whole or not at all
+                        row = record(todo[i], result)
+                        sink.write(json.dumps(row) + "\n")
+                        sink.flush()
+                        self.records.append(row)
+                        self.done.add(self.key(row))
+                    if on_record is not None:
+                        on_record(row)
         if failures or self.failures_path.is_file():
-            self.failures_path.write_text("".join(json.dumps(f) + "\n" for f in failures), encoding="utf-8")
+            from bt_grasp.files import write_text
+
+            write_text(self.failures_path, "".join(json.dumps(f) + "\n" for f in failures))
         return failures
 
 

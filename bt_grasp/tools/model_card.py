@@ -15,6 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from bt_grasp.files import write_text
+
 
 def card_path(weights: str | Path) -> Path:
     """Where the card of a weights file lies: beside it, its name with ``.md`` added."""
@@ -66,5 +68,5 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Seq
     if notes:
         lines += ["", "## Notes", "", notes]
     card = card_path(weights)
-    card.write_text("\n".join(lines) + "\n")
+    write_text(card, "\n".join(lines) + "\n")
     return card

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+from bt_grasp.files import write_text
 from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
 from bt_grasp.tools.bench.report import build_report, sweep_markdown, to_markdown, write_plots, write_sweep_plots
 from bt_grasp.tools.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
@@ -132,7 +133,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
         if previous != settings.to_dict():
             raise ValueError(f"'{out}' holds a bench with other settings ({meta}); use another --out")
     else:
-        meta.write_text(json.dumps(settings.to_dict(), indent=2))
+        write_text(meta, json.dumps(settings.to_dict(), indent=2))
     journal = Journal(out / "results.jsonl", _record_key)
     todo = [s for s in settings.specs() if _spec_key(s) not in journal.done]
     if limit is not None:
@@ -166,8 +167,8 @@ def write_report(records: Sequence[dict[str, Any]], settings: BenchSettings, out
                      key=lambda r: (r["tree"], r["object"], r["index"]))
     report = build_report(records, settings.to_dict())
     report["lost_attempts"] = lost
-    (out / "report.json").write_text(json.dumps(report, indent=2))
-    (out / "report.md").write_text(to_markdown(report))
+    write_text(out / "report.json", json.dumps(report, indent=2))
+    write_text(out / "report.md", to_markdown(report))
     write_plots(records, report, out)
     return report
 
@@ -203,8 +204,8 @@ def run_sweep(settings: BenchSettings, name: str, values: Sequence[Any], out: st
                 "median_generate_s": r["stages"].get("generate", {}).get("median_s", 0.0),
             })
     sweep = {"parameter": name, "values": list(values), "settings": settings.to_dict(), "trees": rows}
-    (out / "sweep.json").write_text(json.dumps(sweep, indent=2))
-    (out / "sweep.md").write_text(sweep_markdown(sweep))
+    write_text(out / "sweep.json", json.dumps(sweep, indent=2))
+    write_text(out / "sweep.md", sweep_markdown(sweep))
     write_sweep_plots(sweep, out)
     return sweep
 

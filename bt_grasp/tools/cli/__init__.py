@@ -7,7 +7,11 @@ Each command module (``run``, ``calibrate``, ``replay``, ``validate``, ``show``,
 
 Exit codes: 0 success; 1 the tree ran and failed (or hit a limit); 2 bad
 input (a malformed tree, a missing file, a bad option); 130 interrupted
-(Ctrl-C, after the running behaviours were terminated).
+(Ctrl-C, after the running behaviours were terminated), 143 on SIGTERM (the
+same, for a driver stopped by a job scheduler or ``kill``). Either way a
+command's workers (local processes or Ray tasks) are stopped first, its
+journal holds only whole records (a rerun with the same ``--out`` resumes),
+and one line on stderr says so.
 """
 
 from __future__ import annotations
@@ -19,10 +23,10 @@ from collections.abc import Sequence
 from bt_grasp.tools.cli import (
     behaviours, bench, calibrate, dataset, perf, replay, run, scenario, show, sim, train, validate,
 )
-from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, SIM_TICK_RATE, BadInput
+from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, SIM_TICK_RATE, BadInput
 from bt_grasp.tools.cli.show import to_dot
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "SIM_TICK_RATE", "BadInput", "build_parser", "main", "to_dot"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_TERMINATED", "SIM_TICK_RATE", "BadInput", "build_parser", "main", "to_dot"]
 
 #: The commands, in the order ``bt-grasp --help`` lists them.
 COMMANDS = (run, calibrate, replay, validate, show, behaviours, sim, bench, scenario, dataset, train, perf)
@@ -36,24 +40,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def interrupted(args: argparse.Namespace, signum: int) -> str:
+    """The line said on stderr when a command stops on a signal."""
+    import signal
+
+    line = f"bt-grasp: {'interrupted' if signum == signal.SIGINT else 'terminated'} ({signal.Signals(signum).name})"
+    if hasattr(args, "workers"):  # the commands that run tasks on an executor
+        line += "; workers stopped"
+        if getattr(args, "out", None):
+            line += f", finished results kept: a rerun with the same --out ({args.out}) resumes"
+    return line
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import signal
 
+    from bt_grasp.tools.executor import Terminated, handling_interrupts, interrupted_by
     from bt_grasp.tree import TreeError
 
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started as a background job of a shell: Ctrl-C must still stop the arm
-        signal.signal(signal.SIGINT, signal.default_int_handler)
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args))
-    except TreeError as exc:
-        print(str(exc), file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except BadInput as exc:
-        print(f"bt-grasp: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("bt-grasp: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    # Ctrl-C and SIGTERM raise in this thread (even when a shell started us as a background job with SIGINT ignored: Ctrl-C must
+    # still stop the arm), so that the running behaviours terminate and the workers stop before we exit.
+    with handling_interrupts():
+        try:
+            code = int(args.func(args))
+        except TreeError as exc:
+            print(str(exc), file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BadInput as exc:
+            print(f"bt-grasp: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt as exc:  # Terminated (SIGTERM) is one too
+            signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
+            print(interrupted(args, signum), file=sys.stderr)
+            return EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
+        # a command that stopped on the signal itself (``run`` terminates its behaviours and reports) exits as the signal says
+        return EXIT_TERMINATED if code == EXIT_INTERRUPTED and interrupted_by() == signal.SIGTERM else code
 

@@ -10,6 +10,8 @@ from typing import Any
 import yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: The exit code after SIGTERM (128 + 15, as a shell reports a process the signal ended).
+EXIT_TERMINATED = 143
 #: Ticks per second of the cell's clock when a tree runs in the simulated cell.
 SIM_TICK_RATE = 25.0
 

@@ -19,6 +19,8 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from bt_grasp.files import replacing, write_text
+
 
 @lru_cache(maxsize=8)
 def object_sets(objects: str, seed: int, extra: int = 0, extra_seed: int = 0) -> tuple[Any, Any]:
@@ -33,7 +35,8 @@ def save_arrays(out: Path, index: int, arrays: dict[str, np.ndarray]) -> None:
     """Write one sample's arrays to ``OUT/samples/NNNNN.npz``."""
     folder = out / "samples"
     folder.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(folder / f"{index:05d}.npz", **arrays)
+    with replacing(folder / f"{index:05d}.npz") as temporary:
+        np.savez_compressed(temporary, **arrays)
 
 
 def load_arrays(out: Path, index: int) -> dict[str, np.ndarray]:
@@ -66,7 +69,7 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
     meta = out / "settings.json"
     if meta.is_file() and json.loads(meta.read_text()) != settings:
         raise ValueError(f"'{out}' holds a data set made with other settings ({meta}); use another --out")
-    meta.write_text(json.dumps(settings, indent=2))
+    write_text(meta, json.dumps(settings, indent=2))
     journal = Journal(out / "samples.jsonl", lambda r: r["index"])
     own = executor is None
     executor = executor or LocalExecutor(1)

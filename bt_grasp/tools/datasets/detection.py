@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.files import replacing, write_text
+
 #: Most objects (labelled and clutter) in one scene: what the tabletop's placement region holds.
 MAX_OBJECTS = 5
 
@@ -108,9 +110,11 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
 
     def record(job: DetectionJob, sample: dict[str, Any]) -> dict[str, Any]:
         stem = f"{job.index:05d}"
-        Image.fromarray(sample["rgb"]).save(out / "images" / f"{stem}.png")
-        np.save(out / "depth" / f"{stem}.npy", sample["depth"])
-        Image.fromarray(sample["labels"]).save(out / "labels" / f"{stem}.png")
+        with replacing(out / "images" / f"{stem}.png") as rgb, replacing(out / "depth" / f"{stem}.npy") as depth, \
+                replacing(out / "labels" / f"{stem}.png") as labels:
+            Image.fromarray(sample["rgb"]).save(rgb)
+            np.save(depth, sample["depth"])
+            Image.fromarray(sample["labels"]).save(labels)
         return {"index": job.index, "file_name": f"images/{stem}.png", "depth_file": f"depth/{stem}.npy", "label_file": f"labels/{stem}.png",
                 "width": int(sample["rgb"].shape[1]), "height": int(sample["rgb"].shape[0]), "annotations": sample["annotations"]}
 
@@ -127,7 +131,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
         records.append({"id": row["index"], **{k: row[k] for k in ("file_name", "depth_file", "label_file", "width", "height")}})
         annotations += [{"id": len(annotations) + k + 1, "image_id": row["index"], **a} for k, a in enumerate(row["annotations"])]
     categories = [{"id": i + 1, "name": c} for i, c in enumerate(classes)]
-    (out / "annotations.json").write_text(json.dumps({"images": records, "annotations": annotations, "categories": categories}))
+    write_text(out / "annotations.json", json.dumps({"images": records, "annotations": annotations, "categories": categories}))
     summary = {**settings, "annotations": len(annotations), "seconds": round(seconds, 1)}
-    (out / "meta.json").write_text(json.dumps(summary, indent=2))
+    write_text(out / "meta.json", json.dumps(summary, indent=2))
     return summary

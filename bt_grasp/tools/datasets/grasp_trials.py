@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.files import replacing, write_text
 from bt_grasp.grasping.evaluator import POINTS
 
 #: The test: lift off the bed, then back out along the approach, metres; the least distance the object must have moved.
@@ -169,8 +170,9 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
               "scores": np.array([r["score"] for r in kept]), "objects": np.array([r["object"] for r in kept]),
               "poses": np.array([s["pose"] for s in samples]).reshape(-1, 4, 4),
               "object_poses": np.array([s["object_pose"] for s in samples]).reshape(-1, 4, 4)}
-    np.savez_compressed(out / "trials.npz", **arrays)
+    with replacing(out / "trials.npz") as temporary:
+        np.savez_compressed(temporary, **arrays)
     summary = {**settings, "kept": len(kept), "skipped": len(rows) - len(kept), "successes": int(arrays["labels"].sum()),
                "seconds": round(seconds, 1)}
-    (out / "meta.json").write_text(json.dumps(summary, indent=2))
+    write_text(out / "meta.json", json.dumps(summary, indent=2))
     return summary

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.collision import clear_at_opening
+from bt_grasp.files import replacing, write_text
 from bt_grasp.geometry import pose
 from bt_grasp.grasping.antipodal import PlanarGraspLabels, antipodal_grasps
 from bt_grasp.grasping.planar import MIN_TCP_HEIGHT, WINDOW, crop_window
@@ -222,10 +223,11 @@ def generate(out: str | Path, objects: str = "default", images: int = 200, seed:
                                 input_files("tabletop", objects), executor, stream,
                                 counts=lambda rows: f", {sum(r['grasps'] for r in rows)} labelled grasps")
     samples = [load_arrays(out, r["index"]) for r in rows]
-    np.savez_compressed(out / "grasps.npz", **{k: np.stack([s[k] for s in samples]) for k in maps})
+    with replacing(out / "grasps.npz") as temporary:
+        np.savez_compressed(temporary, **{k: np.stack([s[k] for s in samples]) for k in maps})
     meta = {**settings, "window": WINDOW, "labelled_grasps": sum(r["grasps"] for r in rows), "seconds": round(seconds, 1),
             "label_radius_px": LABEL_RADIUS}
-    (out / "meta.json").write_text(json.dumps(meta, indent=2))
+    write_text(out / "meta.json", json.dumps(meta, indent=2))
     return meta
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable, Sequence
+from contextlib import closing
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -224,10 +225,11 @@ def soak(base: Scenario, runs: int, seed: int = 0, workers: int = 1, on_run: Cal
                                             expect=Expectation(status=None, properties=PROPERTIES))))
     out = []
     executor = LocalExecutor(workers, initializer=warm_up, initargs=(worker_threads(workers),))
-    for i, run in executor.map(_soak_run, jobs):
-        if isinstance(run, TaskFailure):
-            raise RuntimeError(f"soak run {i} did not finish ({run.reason}: {run.message}, {run.tries} tries)")
-        out.append(run)
-        if on_run is not None:
-            on_run(run)
+    with closing(executor.map(_soak_run, jobs)) as finished:  # interrupted: closed at once, so the workers stop
+        for i, run in finished:
+            if isinstance(run, TaskFailure):
+                raise RuntimeError(f"soak run {i} did not finish ({run.reason}: {run.message}, {run.tries} tries)")
+            out.append(run)
+            if on_run is not None:
+                on_run(run)
     return sorted(out, key=lambda r: r.index)
