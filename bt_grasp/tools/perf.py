@@ -405,3 +405,34 @@ def tick_durations(quick: bool) -> dict[str, Any]:
         out[f"{label}_p99_ms"] = round(float(np.percentile(ms, 99)), 2)
         out[f"{label}_max_ms"] = round(float(ms.max()), 2)
     return out
+
+
+@section("decompose")
+def decomposition(quick: bool) -> dict[str, Any]:
+    """The convex decomposition of a user's mesh (V-HACD, :mod:`hal.sim.decompose`) on the generated concave parts: seconds
+    per mesh into an empty cache, and again from the cache (what every later attempt, worker and run pays)."""
+    import os
+
+    from hal.sim.decompose import physical_mesh
+    from hal.sim.parts import FAMILIES, write_concave_parts
+
+    families = FAMILIES[:2] if quick else FAMILIES
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        old = os.environ.get("BT_GRASP_CACHE")
+        os.environ["BT_GRASP_CACHE"] = str(Path(tmp) / "cache")
+        try:
+            for path in write_concave_parts(Path(tmp) / "parts", seed=0, families=families):
+                first = physical_mesh(path)
+                start = time.perf_counter()
+                again = physical_mesh(path)
+                out[f"{path.stem}_parts"] = first.parts
+                out[f"{path.stem}_first_s"] = round(first.seconds, 3)
+                out[f"{path.stem}_cached_s"] = round(time.perf_counter() - start, 4)
+                assert again.seconds == 0.0
+        finally:
+            if old is None:
+                os.environ.pop("BT_GRASP_CACHE", None)
+            else:
+                os.environ["BT_GRASP_CACHE"] = old
+    return out
