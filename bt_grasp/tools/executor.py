@@ -110,7 +110,7 @@ def _interrupt(signum: int) -> KeyboardInterrupt:
 
 
 def _on_interrupt(signum: int, frame: Any) -> None:
-    _deferred["received"] = _deferred["received"] or signum
+    _deferred["received"] = signum
     if _deferred["depth"]:
         _deferred["pending"] = _deferred["pending"] or signum  # the first one decides the exit code
         return
@@ -134,7 +134,7 @@ def handling_interrupts() -> Iterator[None]:
 
 
 def interrupted_by() -> int | None:
-    """The first signal :func:`handling_interrupts` has caught in its current (or last) block, if any."""
+    """The last signal :func:`handling_interrupts` has caught in its current (or last) block, if any."""
     return _deferred["received"]
 
 
@@ -511,7 +511,12 @@ class RayExecutor(Executor):
                 wait_s = None
                 if self.time_limit:
                     wait_s = max(min(start + self.time_limit for _, start in running.values()) - time.monotonic(), 0.0)
-                ready, _ = ray.wait(list(running), num_returns=1, timeout=wait_s)
+                try:
+                    ready, _ = ray.wait(list(running), num_returns=1, timeout=wait_s)
+                except KeyboardInterrupt as exc:  # Ray raises its own for any signal that interrupts the wait: say which it was
+                    if interrupted_by() == signal.SIGTERM and not isinstance(exc, Terminated):
+                        raise Terminated() from None
+                    raise
                 for ref in ready:
                     i, _ = running.pop(ref)
                     try:

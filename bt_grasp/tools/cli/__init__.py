@@ -72,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"bt-grasp: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt as exc:  # Terminated (SIGTERM) is one too
-            signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
+            signum = exc.signum if isinstance(exc, Terminated) else interrupted_by() or signal.SIGINT
             print(interrupted(args, signum), file=sys.stderr)
             return EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
         # a command that stopped on the signal itself (``run`` terminates its behaviours and reports) exits as the signal says
