@@ -8,12 +8,23 @@ each value, so that a loader can report ``FILE:LINE:COL`` for any
 problem.  Only YAML's standard tags are accepted (no Python objects), duplicate
 keys are reported rather than silently overwritten, and aliases are bounded so
 that an "alias bomb" cannot exhaust memory.
+
+Files are read through :func:`read_source`, the one place that turns a path
+into text: a missing path, a folder, a device or pipe (``/dev/zero``), a file
+larger than :data:`MAX_FILE_BYTES` (refused before it is read), one that is not
+UTF-8, or one holding control characters (NUL, BEL ...) is a located
+:class:`Diagnostic`, never an exception of the operating system or the YAML
+reader.
 """
 
 from __future__ import annotations
 
+import math
+import re
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -129,6 +140,105 @@ _LocatingLoader.add_constructor("tag:yaml.org,2002:seq", _construct_seq)
 
 #: Upper bound on YAML nodes in one document (aliases counted every time they are used).
 MAX_NODES = 100_000
+#: Upper bound on the nesting of one document (mappings and lists inside each other).
+MAX_DEPTH = 200
+#: Upper bound on the size of a data file (a tree, a scene, a cell file, a manifest), bytes: refused before it is parsed.
+MAX_FILE_BYTES = 1 << 20
+
+#: Characters a data file may not hold: C0 controls but tab, newline and carriage return; DEL; C1 controls but NEL; surrogates;
+#: U+FFFE and U+FFFF (what YAML's reader refuses, found here first to name them).
+_CONTROL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x84\x86-\x9f\ud800-\udfff\ufffe\uffff]")
+_CONTROL_NAMES = {0: "NUL", 7: "BEL", 8: "BS", 0x0B: "VT", 0x0C: "FF", 0x1B: "ESC", 0x7F: "DEL"}
+
+
+class _TooDeep(Exception):
+    def __init__(self, node: yaml.Node):
+        self.node = node
+
+
+def _position(text: str, offset: int) -> tuple[int, int]:
+    """1-based line and column of a character offset in ``text``."""
+    line = text.count("\n", 0, offset) + 1
+    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
+
+
+def control_character(text: str, file: str) -> Diagnostic | None:
+    """The first character of ``text`` a data file may not hold, located; None when there is none."""
+    m = _CONTROL.search(text)
+    if m is None:
+        return None
+    code = ord(m.group())
+    name = _CONTROL_NAMES.get(code, "a control character" if code < 0xD800 else "not a character")
+    line, col = _position(text, m.start())
+    return Diagnostic(file, line, col, "", f"the file holds U+{code:04X} ({name}), which a text file may not hold: is it a binary file?")
+
+
+def read_source(path: str | Path, what: str, file: str | None = None, max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The text of a data file, checked before it is parsed.
+
+    Args:
+        path: the file.
+        what: what it should be, in words (``tree file``, ``scene file``), for the messages.
+        file: the name to report (default: ``path`` as given).
+        max_bytes: the largest file accepted.
+
+    Raises:
+        FileErrors: no such file; a folder, a device or a pipe instead of a file; a file larger than ``max_bytes``;
+            one that cannot be read; bytes that are not UTF-8 (located); control characters (located).
+    """
+    path = Path(path)
+    name = str(path) if file is None else file
+
+    def fail(message: str, line: int = 0, col: int = 0) -> FileErrors:
+        return FileErrors([Diagnostic(name, line, col, "", message)])
+
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        folder = "" if path.parent.is_dir() else f" (nor the folder '{path.parent}')"
+        raise fail(f"cannot read {what} '{name}': no such file{folder}") from None
+    except NotADirectoryError:
+        raise fail(f"cannot read {what} '{name}': a part of the path is a file, not a folder") from None
+    except OSError as exc:
+        raise fail(f"cannot read {what} '{name}': {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise fail(f"cannot read {what} '{name}': it is a folder, not a file")
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else "a pipe" if stat.S_ISFIFO(info.st_mode) \
+            else "a socket" if stat.S_ISSOCK(info.st_mode) else "not a regular file"
+        raise fail(f"cannot read {what} '{name}': it is {kind}, not a regular file")
+    if info.st_size > max_bytes:
+        raise fail(f"{what} '{name}' is {info.st_size:,} bytes, more than the {max_bytes:,} a {what} may have: refused before parsing")
+    try:
+        with open(path, "rb") as f:
+            data = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise fail(f"cannot read {what} '{name}': {exc.strerror or exc}") from None
+    if len(data) > max_bytes:  # grew while we looked
+        raise fail(f"{what} '{name}' is more than the {max_bytes:,} bytes a {what} may have: refused before parsing")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        good = data[: exc.start].decode("utf-8", errors="replace")
+        line, col = _position(good, len(good))
+        raise fail(f"the file is not UTF-8 text (byte 0x{data[exc.start]:02x} at byte offset {exc.start}): is it a binary file?",
+                   line, col) from None
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    bad = control_character(text, name)
+    if bad is not None:
+        raise FileErrors([bad])
+    return text
+
+
+def load_file(path: str | Path, what: str, file: str | None = None, max_bytes: int = MAX_FILE_BYTES) -> Any:
+    """:func:`read_source` and :func:`load_yaml`: the located data of a YAML file.
+
+    Raises:
+        FileErrors: the file cannot be read (see :func:`read_source`) or is not valid YAML.
+    """
+    name = str(path) if file is None else file
+    return load_yaml(read_source(path, what, name, max_bytes), name)
 
 
 def _count_nodes(root: yaml.Node) -> int:
@@ -138,8 +248,8 @@ def _count_nodes(root: yaml.Node) -> int:
     def walk(node: yaml.Node, depth: int) -> int:
         if id(node) in memo:
             return memo[id(node)]
-        if depth > 200:
-            return MAX_NODES + 1
+        if depth > MAX_DEPTH:
+            raise _TooDeep(node)
         total = 1
         if isinstance(node, yaml.MappingNode):
             for k, v in node.value:
@@ -172,6 +282,9 @@ def load_yaml(text: str, file: str) -> Any:
         FileErrors: on a syntax error, a non-standard tag, several documents,
             duplicate keys, or a document too large.
     """
+    bad = control_character(text, file)
+    if bad is not None:
+        raise FileErrors([bad])
     loader = _LocatingLoader(text)
     loader.file = file
     loader.duplicates = []
@@ -179,7 +292,12 @@ def load_yaml(text: str, file: str) -> Any:
         node = loader.get_single_node()
         if node is None:
             return None
-        if _count_nodes(node) > MAX_NODES:
+        try:
+            count = _count_nodes(node)
+        except _TooDeep as deep:
+            m = deep.node.start_mark
+            raise FileErrors([Diagnostic(file, m.line + 1, m.column + 1, "", f"document nested more than {MAX_DEPTH} levels deep")]) from None
+        if count > MAX_NODES:
             m = node.start_mark
             raise FileErrors(
                 [Diagnostic(file, m.line + 1, m.column + 1, "", f"document too large (more than {MAX_NODES} nodes once aliases are expanded)")]
@@ -197,10 +315,13 @@ def load_yaml(text: str, file: str) -> Any:
         line, col = (mark.line + 1, mark.column + 1) if mark is not None else (0, 0)
         problem = " ".join(p for p in (exc.context, exc.problem) if p) or "invalid YAML"
         raise FileErrors([Diagnostic(file, line, col, "", f"YAML syntax: {problem}")]) from None
+    except yaml.reader.ReaderError as exc:
+        line, col = _position(text, exc.position) if isinstance(exc.position, int) else (0, 0)
+        raise FileErrors([Diagnostic(file, line, col, "", f"YAML: {exc.reason}: U+{ord(exc.character) if isinstance(exc.character, str) else exc.character or 0:04X}")]) from None
     except yaml.YAMLError as exc:
         raise FileErrors([Diagnostic(file, 0, 0, "", f"YAML: {exc}")]) from None
     except RecursionError:
-        raise FileErrors([Diagnostic(file, 1, 1, "", "YAML: document nested too deeply")]) from None
+        raise FileErrors([Diagnostic(file, 1, 1, "", f"YAML: document nested more than {MAX_DEPTH} levels deep")]) from None
     finally:
         loader.dispose()
     if loader.duplicates:
@@ -228,16 +349,22 @@ class Reader:
         value, mark = m[key], m.value_marks.get(key, m.mark)
         if kind == "vector":
             if not isinstance(value, list) or len(value) != length or not all(is_number(v) for v in value):
-                self.error(mark, path, f"must be a list of {length} numbers, got {value!r}")
+                self.error(mark, path, f"must be a list of {length} numbers, got {value!r:.80}")
+                return None
+            if not all(math.isfinite(v) for v in value):
+                self.error(mark, path, f"must be a list of {length} finite numbers, got {list(value)!r}")
                 return None
             return tuple(float(v) for v in value)
+        if kind in ("float", "int") and is_number(value) and not math.isfinite(value):
+            self.error(mark, path, f"must be a finite number, got {value!r}")
+            return None
         if kind == "float" and is_number(value):
             return float(value)
         if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
             return value
         if kind == "str" and isinstance(value, str):
             return value
-        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r}")
+        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r:.80}")
         return None
 
     def mappings(self, data: YMap, key: str, allowed: tuple[str, ...]) -> Iterator[tuple[str, YMap]]:

@@ -162,6 +162,30 @@ class NodeReader:
             d.children.append(c)
         if d.kind == "guard" and "key" in d.attrs:
             d.attrs["key"] = scope.resolve(d.attrs["key"])
+        if d.kind == "guard" and "op" in d.attrs:
+            self.guard_value(d, data)
+
+    def guard_value(self, d: Def, data: YMap) -> None:
+        """The reference value fits the operator: a list for ``in``/``not_in``, a finite number or a string to order
+        against, none for ``is_set``/``is_unset``, one for the others."""
+        import math
+
+        op, value = d.attrs["op"], d.attrs.get("value")
+        mark = value_mark(data, "value") if "value" in data else value_mark(data, "op") if "op" in data else data.mark
+        if op in ("is_set", "is_unset"):
+            if "value" in data:
+                self.ctx.error(mark, d.path, f"op '{op}' takes no 'value' (it would be ignored); remove it")
+        elif "value" not in data:
+            self.ctx.error(mark, d.path, f"op '{op}' needs 'value:', the reference value the key is compared with")
+        elif op in ("in", "not_in") and not isinstance(value, list):
+            self.ctx.error(mark, d.path, f"op '{op}' needs 'value:' to be a list of the values the key may {'not ' if op == 'not_in' else ''}equal, "
+                                         f"got {type_name(value)} {value!r:.40}")
+        elif op in ("<", "<=", ">", ">="):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number or isinstance(value, str)):
+                self.ctx.error(mark, d.path, f"op '{op}' needs 'value:' to be a number (or a string) to order against, got {type_name(value)} {value!r:.40}")
+            elif number and not math.isfinite(value):
+                self.ctx.error(mark, d.path, f"op '{op}' needs a finite 'value:', got {value!r}")
 
     def behaviour(self, d: Def, data: YMap, type_name: str, mark: Mark, scope: Scope) -> None:
         try:
@@ -214,7 +238,10 @@ class NodeReader:
             chain = " -> ".join(p.name for p in (*scope.stack, path))
             self.ctx.error(mark, d.path, f"subtree include cycle: {chain}")
             return
-        if not path.is_file():
+        if path.is_dir():
+            self.ctx.error(mark, d.path, f"subtree '{file}' is a folder, not a tree file (looked at {path})")
+            return
+        if not path.exists():
             self.ctx.error(mark, d.path, f"subtree file '{file}' not found (looked for {path})")
             return
         sub = read_file(self.ctx, path, display, mark, d.path)
@@ -256,3 +283,20 @@ class NodeReader:
             if child is not None:
                 d.children.append(child)
                 check_outputs(self.ctx, ports, inner_scope, child, display)
+                if ports is None and isinstance(remap_data, YMap):
+                    used = used_keys(child) | {inner_scope.resolve(str(k)) for k in (sub.get("blackboard") or {}) if isinstance(k, str)}
+                    for inner in remap_data:
+                        if isinstance(inner, str) and inner in remap and remap[inner] not in used:
+                            self.ctx.error(key_mark(remap_data, inner), d.path,
+                                           f"remap of '{inner}': no behaviour, guard or blackboard value of '{display}' uses the key '{inner}', "
+                                           "so the remap does nothing (a misspelt key?)")
+
+
+def used_keys(d: Def) -> set[str]:
+    """Every blackboard key the nodes under ``d`` read, write or compare (absolute)."""
+    keys = {k for k, _, _ in d.reads} | set(d.writes) | {k for k, _ in d.inputs}
+    if d.kind == "guard" and isinstance(d.attrs.get("key"), str):
+        keys.add(d.attrs["key"])
+    for c in d.children:
+        keys |= used_keys(c)
+    return keys

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from bt_grasp.tree.loading.model import Context, key_mark, mark_of, type_name, value_mark
 from bt_grasp.tree.registry import suggest
-from bt_grasp.yamlsrc import FileErrors, Mark, YMap, load_yaml
+from bt_grasp.yamlsrc import FileErrors, Mark, YMap, load_yaml, read_source
 
 FILE_KEYS = ("name", "description", "scene", "blackboard", "params", "ports", "root")
 
@@ -14,11 +14,12 @@ FILE_KEYS = ("name", "description", "scene", "blackboard", "params", "ports", "r
 def read_file(ctx: Context, path: Path, display: str, at: Mark | None, node: str) -> YMap | None:
     """The file's top-level mapping, its top-level keys checked; None (with a diagnostic) when it cannot be used."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_source(path, "tree file", display)
         ctx.files.append(str(path.resolve()))
-    except (OSError, UnicodeDecodeError) as exc:
-        where = at or Mark(display, 0, 0)
-        ctx.error(where, node, f"cannot read tree file '{display}': {exc.__class__.__name__}: {exc}")
+    except FileErrors as exc:
+        for d in exc.diagnostics:  # a file that cannot be read at all is reported where it is included
+            where = at if at is not None and d.line == 0 else Mark(d.file, d.line, d.column)
+            ctx.error(where, node if d.line == 0 else "", d.message)
         return None
     try:
         data = load_yaml(text, display)
@@ -48,8 +49,8 @@ def parse_quietly(ctx: Context, path: Path) -> YMap | None:
     path = path.resolve()
     if path not in ctx.parsed:
         try:
-            data = load_yaml(path.read_text(encoding="utf-8"), str(path))
-        except (OSError, UnicodeDecodeError, FileErrors):
+            data = load_yaml(read_source(path, "tree file"), str(path))
+        except FileErrors:
             data = None
         ctx.parsed[path] = data if isinstance(data, YMap) else None
     return ctx.parsed[path]
