@@ -4,6 +4,8 @@
 ships; a user adds their own with ``registry.register(MyLeaf)``.
 """
 
+from pathlib import Path
+
 from bt_grasp.tree.registry import Registry
 
 
@@ -20,7 +22,28 @@ def default_registry() -> Registry:
     from behaviours.scripted import SCRIPTED
     from behaviours.sixdof import SIXDOF_BEHAVIOURS
 
-    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS))
+    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS), scene_check=check_scene)
+
+
+def check_scene(value: str, folder: Path) -> tuple[str, list[str]]:
+    """A tree file's ``scene:``: a packaged scene, or a scene file relative to the tree file's folder, loaded and checked
+    (:func:`hal.sim.scene.load_scene`); the scene to run and the problems found."""
+    from hal.sim.scene import PACKAGED, SceneError, load_scene
+
+    if value in PACKAGED:
+        return value, []
+    path = (folder / value).resolve()
+    looks_like_file = "/" in value or value.endswith((".yaml", ".yml"))
+    if not looks_like_file and not path.exists():
+        from bt_grasp.tree.registry import suggest
+
+        return value, [f"unknown scene '{value}'{suggest(value, PACKAGED)}: a packaged scene ({', '.join(PACKAGED)}) or a scene file "
+                       "(its path relative to this tree file)"]
+    try:
+        load_scene(path)
+    except SceneError as exc:
+        return str(path), [f"scene file '{value}': {d}" for d in exc.diagnostics]
+    return str(path), []
 
 
 __all__ = ["default_registry"]

@@ -83,6 +83,12 @@ def load_tree(
     blackboard_values(ctx, data, scope)
     for key, value in (blackboard or {}).items():
         ctx.initial[scope.resolve(key)] = value
+    scene = data.get("scene")
+    check = getattr(registry, "scene_check", None)
+    if isinstance(scene, str) and check is not None:  # the scene it is written for: known, or a file that loads
+        scene, problems = check(scene, path.resolve().parent)
+        for problem in problems:
+            ctx.error(value_mark(data, "scene"), "", problem)
     root = NodeReader(ctx).node(data["root"], value_mark(data, "root"), "", 0, scope)
     check_outputs(ctx, ports, scope, root, display)
     if root is not None and not ctx.diags:
@@ -95,5 +101,5 @@ def load_tree(
     if built is None or ctx.diags:
         raise TreeError(ctx.diags)
     name = data.get("name", path.stem)
-    return LoadedTree(name, data.get("description", ""), display, built, nodes, objects, ctx.initial, data.get("scene"),
+    return LoadedTree(name, data.get("description", ""), display, built, nodes, objects, ctx.initial, scene,
                       tuple(dict.fromkeys(ctx.files)))

@@ -12,7 +12,8 @@ from __future__ import annotations
 import difflib
 import inspect
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 
 from bt_grasp.tree.leaf import Leaf
 from bt_grasp.tree.spec import BehaviourSpec
@@ -26,10 +27,22 @@ def suggest(word: str, candidates: Iterable[str]) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-class Registry:
-    """Behaviour classes by the name tree files use for them."""
+#: Checks a tree file's ``scene:``: its value and the tree file's folder in, the scene (a packaged name, or the absolute
+#: path of a scene file) and the problems of its file out.
+SceneCheck = Callable[[str, Path], "tuple[str, list[str]]"]
 
-    def __init__(self, classes: Iterable[type[Leaf]] = ()):
+
+class Registry:
+    """Behaviour classes by the name tree files use for them.
+
+    Args:
+        classes: the behaviours.
+        scene_check: how a tree file's ``scene:`` is checked (the devices know their scenes, the engine does not); None:
+            the value is taken as it is.
+    """
+
+    def __init__(self, classes: Iterable[type[Leaf]] = (), scene_check: SceneCheck | None = None):
+        self.scene_check = scene_check
         self._specs: dict[str, BehaviourSpec] = {}
         for cls in classes:
             self.register(cls)

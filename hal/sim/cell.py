@@ -117,7 +117,11 @@ def make_sim_cell(
     kinematics = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
     envelope = SafetyEnvelope(kinematics=kinematics)
     arm = SimArm(world, envelope)
-    observe = observation_joints(kinematics, spec, SIM_HOME, camera)
+    try:
+        observe = observation_joints(kinematics, spec, SIM_HOME, camera)
+    except ValueError as exc:
+        world.close()
+        raise spec.error("observe", str(exc)) from None
     arm.set_joints(observe)
     gripper = SimGripper(world)
     ground_truth = GroundTruth(world)

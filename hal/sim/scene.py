@@ -28,6 +28,11 @@ Format::
     success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`, or in a bin
     interior: {lo: [0.55, -0.22, 0.06], hi: [0.97, 0.22, 0.54]}   # for `removed`: the box it must leave
 
+Besides each value's type, a scene is checked as geometry (:func:`check_geometry`), every problem located: the bins
+have a positive size, stand apart, clear of the placement region and of the furniture, within the arm's reach, and no
+class has two; the placement region lies in reach and holds its ``count`` objects ``min_separation`` apart; the camera's
+eye is away from its target, above it, and a pose the arm reaches; furniture sizes and mesh scales are positive.
+
 Every class of the object set gets a bin (:func:`hal.sim.bins.assign_bins`): the one that names it; else
 a bin named for a class the set does not have, in the file's order (a set of the user's own classes
 takes over the packaged scenes' bins); else the ``any`` bins, spread over the classes in turn; else a
@@ -39,14 +44,23 @@ camera's view at ``observe`` and clear of the placement region and of the way fr
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
+from bt_grasp.yamlsrc import Diagnostic, FileErrors, Mark, Reader, YMap, load_yaml, read_source
 from hal.interfaces import ANY_CLASS, bin_names
 
 PACKAGED = ("tabletop", "printer")
+#: A bin's inner extents (x, y) and its wall height, metres: what a dropped object fits in and the arm reaches over.
+BIN_EXTENTS = (0.05, 1.0)
+BIN_HEIGHT = (0.01, 0.5)
+#: Horizontal distance from the robot's base axis, metres, at which the arm works: a placement corner, a bin's centre,
+#: the camera's eye (the UR5 reaches 0.85 m; it cannot work over its own base).
+REACH = (0.15, 0.85)
+#: Most objects a scene may place.
+MAX_COUNT = 50
 
 
 class SceneError(FileErrors):
@@ -104,14 +118,25 @@ class SceneSpec:
     file: str
     success: str = "bin"
     interior: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    marks: dict[str, Mark] = field(default_factory=dict, compare=False, repr=False)
+    """Where the file gives ``placement``, ``observe``, ``bins`` (and ``bins[i]``): for the errors found when the cell is built."""
+
+    def error(self, key: str, message: str) -> "SceneError":
+        """A :class:`SceneError` at the file's ``key`` (its top when the file does not give it)."""
+        mark = self.marks.get(key) or self.marks.get(key.split("[")[0].split(".")[0]) or Mark(self.file, 1, 1)
+        return SceneError([Diagnostic(self.file, mark.line, mark.column, key, message)])
 
 
-def _read_bins(r: Reader, data: YMap) -> list[BinSpec]:
+def _read_bins(r: Reader, data: YMap, marks: dict[str, Mark]) -> list[BinSpec]:
     """The ``bins`` list (``class`` or ``classes``, ``at``, optional ``name``), or none for ``auto``."""
     if data.get("bins") == "auto":
         return []
+    if isinstance(data.get("bins"), str):
+        r.error(data.value_marks["bins"], "bins", f"must be a list of bins or 'auto', got {data['bins']!r:.40}")
+        return []
     entries: list[tuple[str | None, tuple[str, ...], tuple[float, float]]] = []
     for where, item in r.mappings(data, "bins", ("name", "class", "classes", "at")):
+        marks[where] = item.mark
         if "class" in item and "classes" in item:
             r.error(item.mark, where, "give 'class' or 'classes', not both")
         if "classes" in item:
@@ -142,47 +167,60 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     """Load and validate a scene by packaged name (``tabletop``, ``printer``) or path.
 
     Raises:
-        SceneError: the file is missing or malformed (every problem, located).
+        SceneError: the file is missing or malformed, or its geometry impossible (every problem, located).
     """
     path = scene_path(name_or_path)
     file = str(name_or_path) if str(name_or_path) in PACKAGED else str(path)
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         known = ", ".join(PACKAGED)
         raise SceneError([Diagnostic(file, 0, 0, "", f"no scene file '{path}' (packaged scenes: {known})")])
     try:
-        data = load_yaml(path.read_text(encoding="utf-8"), file)
+        data = load_yaml(read_source(path, "scene file", file), file)
     except FileErrors as exc:
         raise SceneError(exc.diagnostics) from None
     r = Reader(file)
     if not isinstance(data, YMap):
-        raise SceneError([Diagnostic(file, 1, 1, "", "a scene file is a mapping")])
+        raise SceneError([Diagnostic(file, 1, 1, "", "a scene file is a mapping (see hal/sim/scenes/tabletop.yaml)")])
+    marks: dict[str, Mark] = {key: data.value_marks.get(key, data.mark) for key in data if isinstance(key, str)}
     r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light", "success", "interior"))
     name = r.get(data, "name", "", "str")
     description = r.get(data, "description", "", "str", "")
     furniture = []
     for where, item in r.mappings(data, "furniture", ("name", "box", "mesh", "scale", "at", "rgba")):
+        marks[where] = item.mark
         mesh = None
         if "mesh" in item:
             mesh_name = r.get(item, "mesh", where, "str")
             if mesh_name is not None:
                 mesh = str((path.parent / mesh_name).resolve())
-                if not Path(mesh).is_file():
+                if Path(mesh).is_dir():
+                    r.error(item.value_marks["mesh"], f"{where}.mesh", f"mesh '{mesh_name}' is a folder, not a mesh file (looked at {mesh})")
+                elif not Path(mesh).is_file():
                     r.error(item.value_marks["mesh"], f"{where}.mesh", f"mesh file '{mesh_name}' not found (looked for {mesh})")
+                elif Path(mesh).suffix.lower() not in (".obj", ".stl"):
+                    r.error(item.value_marks["mesh"], f"{where}.mesh", f"mesh file '{mesh_name}' is not an OBJ or STL file")
             box = (1.0, 1.0, 1.0)
         else:
             box = r.get(item, "box", where, "vector", length=3)
             if box is not None and min(box) <= 0:
                 r.error(item.value_marks["box"], f"{where}.box", f"extents must be positive, got {list(box)}")
+        scale = r.get(item, "scale", where, "float", 1.0)
+        if scale is not None and not scale > 0:
+            r.error(item.value_marks["scale"], f"{where}.scale", f"must be positive, got {scale}")
+        rgba = r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4)
+        if rgba is not None and not all(0.0 <= c <= 1.0 for c in rgba):
+            r.error(item.value_marks["rgba"], f"{where}.rgba", f"each of red, green, blue, alpha must be between 0 and 1, got {list(rgba)}")
         furniture.append(FurnitureBox(r.get(item, "name", where, "str") or where, box or (1, 1, 1), r.get(item, "at", where, "vector", length=3) or (0, 0, 0),
-                                      r.get(item, "rgba", where, "vector", (0.7, 0.7, 0.7, 1.0), length=4) or (0.7, 0.7, 0.7, 1.0),
-                                      mesh, r.get(item, "scale", where, "float", 1.0) or 1.0))
-    bins = _read_bins(r, data)
+                                      rgba or (0.7, 0.7, 0.7, 1.0), mesh, scale or 1.0))
+    bins = _read_bins(r, data, marks)
     bin_size = r.get(data, "bin_size", "", "vector", (0.17, 0.17, 0.06), length=3)
     placement = None
     pm = data.get("placement")
     if not isinstance(pm, YMap):
         r.error(data.value_marks.get("placement", data.mark), "placement", "missing or not a mapping {lo, hi, z, min_separation, count}")
     else:
+        marks["placement"] = pm.mark
+        marks.update({f"placement.{k}": v for k, v in pm.value_marks.items() if isinstance(k, str)})
         r.check_keys(pm, "placement", ("lo", "hi", "z", "min_separation", "count"))
         lo, hi = r.get(pm, "lo", "placement", "vector", length=2), r.get(pm, "hi", "placement", "vector", length=2)
         if lo is not None and hi is not None and not (lo[0] < hi[0] and lo[1] < hi[1]):
@@ -190,13 +228,21 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         count = r.get(pm, "count", "placement", "int", 1)
         if count is not None and count < 1:
             r.error(pm.value_marks["count"], "placement.count", f"must be at least 1, got {count}")
-        placement = Placement(lo or (0, 0), hi or (1, 1), r.get(pm, "z", "placement", "float", 0.0) or 0.0,
-                              r.get(pm, "min_separation", "placement", "float", 0.1) or 0.1, count or 1)
+        elif count is not None and count > MAX_COUNT:
+            r.error(pm.value_marks["count"], "placement.count", f"must be at most {MAX_COUNT}, got {count}")
+        separation = r.get(pm, "min_separation", "placement", "float", 0.1)
+        if separation is not None and not separation > 0:
+            r.error(pm.value_marks["min_separation"], "placement.min_separation", f"must be positive (metres between object centres), got {separation}")
+        z = r.get(pm, "z", "placement", "float", 0.0)
+        if z is not None and not -0.2 <= z <= 1.0:
+            r.error(pm.value_marks["z"], "placement.z", f"must be a surface height from -0.2 to 1.0 m, got {z}")
+        placement = Placement(lo or (0, 0), hi or (1, 1), z if z is not None else 0.0, separation or 0.1, count or 1)
     ob = data.get("observe")
     eye = target = None
     if not isinstance(ob, YMap):
         r.error(data.value_marks.get("observe", data.mark), "observe", "missing or not a mapping {eye, target}")
     else:
+        marks["observe"] = ob.mark
         r.check_keys(ob, "observe", ("eye", "target"))
         eye, target = r.get(ob, "eye", "observe", "vector", length=3), r.get(ob, "target", "observe", "vector", length=3)
     light = r.get(data, "light", "", "float", 1.0)
@@ -210,6 +256,8 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     if isinstance(im, YMap):
         r.check_keys(im, "interior", ("lo", "hi"))
         lo3, hi3 = r.get(im, "lo", "interior", "vector", length=3), r.get(im, "hi", "interior", "vector", length=3)
+        if lo3 and hi3 and not all(a < b for a, b in zip(lo3, hi3)):
+            r.error(im.mark, "interior", f"lo {list(lo3)} must be below hi {list(hi3)} on every axis")
         interior = (lo3, hi3) if lo3 and hi3 else None
     elif im is not None:
         r.error(data.value_marks["interior"], "interior", "must be a mapping {lo, hi}")
@@ -218,5 +266,85 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     if r.diags:
         raise SceneError(r.diags)
     assert placement is not None and eye is not None and target is not None
-    return SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file,
-                     success or "bin", interior)
+    spec = SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file,
+                     success or "bin", interior, marks)
+    problems = check_geometry(spec)
+    if problems:
+        raise SceneError(problems)
+    return spec
+
+
+def check_geometry(scene: SceneSpec) -> list[Diagnostic]:
+    """What makes a scene impossible to build or to pick in, each located at its key (see the module's description)."""
+    out: list[Diagnostic] = []
+
+    def error(key: str, message: str) -> None:
+        out.extend(scene.error(key, message).diagnostics)
+
+    sx, sy, h = scene.bin_size
+    if not (BIN_EXTENTS[0] <= sx <= BIN_EXTENTS[1] and BIN_EXTENTS[0] <= sy <= BIN_EXTENTS[1]) or not BIN_HEIGHT[0] <= h <= BIN_HEIGHT[1]:
+        error("bin_size", f"a bin's inner extents must be {BIN_EXTENTS[0]:g} to {BIN_EXTENTS[1]:g} m and its wall {BIN_HEIGHT[0]:g} to "
+                          f"{BIN_HEIGHT[1]:g} m high, got {list(scene.bin_size)}")
+        sx = sy = 0.0
+    named: dict[str, int] = {}
+    for i, b in enumerate(scene.bins):
+        where = f"bins[{i}]"
+        for c in b.classes:
+            if c in named:
+                error(where, f"class '{c}' has two bins (bins[{named[c]}] and bins[{i}]): a class goes to one bin")
+            named.setdefault(c, i)
+        distance = math.hypot(*b.at)
+        if not REACH[0] <= distance <= REACH[1]:
+            error(where, f"bin '{b.name}' at {list(b.at)} is {distance:.2f} m from the robot's base axis: the arm drops from "
+                         f"{REACH[0]:g} to {REACH[1]:g} m")
+        for j, other in enumerate(scene.bins[:i]):
+            if abs(b.at[0] - other.at[0]) < sx and abs(b.at[1] - other.at[1]) < sy:
+                error(where, f"bin '{b.name}' at {list(b.at)} overlaps bin '{other.name}' at {list(other.at)} (bins are {sx:g} x {sy:g} m)")
+        pl = scene.placement
+        if sx and b.at[0] + sx / 2 > pl.lo[0] and b.at[0] - sx / 2 < pl.hi[0] and b.at[1] + sy / 2 > pl.lo[1] and b.at[1] - sy / 2 < pl.hi[1]:
+            error(where, f"bin '{b.name}' at {list(b.at)} stands in the placement region {list(pl.lo)} to {list(pl.hi)}")
+        for f in scene.furniture:
+            if f.mesh is None and f.at[2] + f.size[2] / 2 > 0.002 and f.at[2] - f.size[2] / 2 < h \
+                    and abs(b.at[0] - f.at[0]) < (sx + f.size[0]) / 2 and abs(b.at[1] - f.at[1]) < (sy + f.size[1]) / 2:
+                error(where, f"bin '{b.name}' at {list(b.at)} stands inside the furniture '{f.name}'")
+    pl = scene.placement
+    corners = [(x, y) for x in (pl.lo[0], pl.hi[0]) for y in (pl.lo[1], pl.hi[1])]
+    far = max(corners, key=lambda c: math.hypot(*c))
+    if math.hypot(*far) > REACH[1]:
+        error("placement", f"the placement region reaches {list(far)}, {math.hypot(*far):.2f} m from the robot's base axis: out of the "
+                           f"arm's {REACH[1]:g} m reach")
+    if all(abs(x) < REACH[0] and abs(y) < REACH[0] for x, y in corners):
+        error("placement", f"the placement region {list(pl.lo)} to {list(pl.hi)} lies over the robot's base")
+    fits = (math.floor((pl.hi[0] - pl.lo[0]) / pl.min_separation) + 1) * (math.floor((pl.hi[1] - pl.lo[1]) / pl.min_separation) + 1)
+    if pl.count > fits:
+        error("placement", f"{pl.count} objects {pl.min_separation:g} m apart do not fit in the placement region "
+                           f"({pl.hi[0] - pl.lo[0]:.3g} x {pl.hi[1] - pl.lo[1]:.3g} m holds {fits}): widen it, or lower count or min_separation")
+    eye, target = scene.observe_eye, scene.observe_target
+    gap = math.dist(eye, target)
+    if gap < 0.1:
+        error("observe", f"the eye {list(eye)} is {gap:.3f} m from its target {list(target)}: the camera must look from at least 0.1 m "
+                         "(the D435 sees nothing nearer than about 0.2 m)")
+    elif eye[2] <= target[2]:
+        error("observe", f"the eye {list(eye)} must be above its target {list(target)}: the wrist camera looks down at the table")
+    elif not REACH[0] <= math.hypot(eye[0], eye[1]) <= REACH[1] or not -0.1 <= eye[2] <= 1.0:
+        error("observe", f"the eye {list(eye)} is out of the arm's reach")
+    else:
+        problem = observation_problem(scene)
+        if problem:
+            error("observe", problem)
+    return out
+
+
+def observation_problem(scene: SceneSpec) -> str:
+    """Why the arm cannot put the default wrist camera at the scene's ``observe`` pose ("" when it can)."""
+    import numpy as np
+
+    from bt_grasp.collision import camera_pose_in_grasp_frame, tcp_in_flange_frame
+    from bt_grasp.geometry import invert, look_at
+    from bt_grasp.kinematics import UR5Kinematics
+
+    T_base_cam = look_at(np.array(scene.observe_eye), np.array(scene.observe_target))
+    T_base_tcp = T_base_cam @ invert(camera_pose_in_grasp_frame())
+    if not UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame()).ik(T_base_tcp).reachable[0]:
+        return f"the arm cannot put the wrist camera at the eye {list(scene.observe_eye)} looking at {list(scene.observe_target)}: out of reach"
+    return ""

@@ -225,7 +225,10 @@ class SimWorld:
                 if all(np.linalg.norm(xy - c) >= pl.min_separation for c in centres):
                     break
             else:
-                raise RuntimeError(f"scene '{self.scene.name}': no room for {len(classes)} objects {pl.min_separation} m apart in its placement region")
+                self.close()
+                raise self.scene.error("placement", f"no room for {len(classes)} objects {pl.min_separation:g} m apart in the placement region "
+                                                    f"{list(pl.lo)} to {list(pl.hi)} (found room for {len(centres)}): widen it, or lower "
+                                                    "count or min_separation")
             centres.append(xy)
             counts[cls] = counts.get(cls, 0) + 1
             name = cls if counts[cls] == 1 else f"{cls}_{counts[cls]}"
