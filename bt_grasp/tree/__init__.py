@@ -15,7 +15,7 @@ from bt_grasp.tree.errors import Diagnostic, ErrorCode, NodeFailure, TreeError
 from bt_grasp.tree.leaf import Leaf
 from bt_grasp.tree.loader import LoadedTree, NodeInfo, load_tree
 from bt_grasp.tree.registry import Registry
-from bt_grasp.tree.runlog import RunLog, read_events, summarise
+from bt_grasp.tree.runlog import RunLog, RunLogError, RunReader, read_events, summarise
 from bt_grasp.tree.runner import NodeStats, Runner, RunResult
 from bt_grasp.tree.spec import REQUIRED, Param, Port
 from bt_grasp.tree.text import TickPrinter, render_tree
@@ -23,5 +23,5 @@ from bt_grasp.tree.text import TickPrinter, render_tree
 __all__ = [
     "Blackboard", "Clock", "Diagnostic", "ErrorCode", "Leaf", "LoadedTree", "NodeFailure", "NodeInfo",
     "NodeStats", "Param", "Port", "REQUIRED", "Registry", "RunLog", "RunResult", "Runner", "SimulatedClock",
-    "TickPrinter", "TreeError", "WallClock", "load_tree", "read_events", "render_tree", "summarise",
+    "TickPrinter", "TreeError", "WallClock", "load_tree", "read_events", "RunLogError", "RunReader", "render_tree", "summarise",
 ]

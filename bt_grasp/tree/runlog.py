@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import json
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -103,20 +104,280 @@ class RunLog:
         self.close()
 
 
-def read_events(path: str | Path) -> Iterator[dict[str, Any]]:
-    """The events of a run log, in order.
+#: A run log larger than this is refused before it is read (a day's run at 25 Hz is about 200 MB).
+MAX_LOG_BYTES = 512 * 1024 * 1024
+#: A single line (event) longer than this is refused (the start event of a 100,000-node tree is about 10 MB).
+MAX_LINE_BYTES = 64 * 1024 * 1024
+#: The statuses a tick may report, and those a run may end with.
+STATUSES = ("SUCCESS", "FAILURE", "RUNNING", "INVALID")
+END_STATUSES = ("SUCCESS", "FAILURE", "INVALID")
+#: The event kinds a run log holds (``device``: a scenario's device calls).
+EVENT_KINDS = ("start", "tick", "fault", "device", "end")
 
-    Raises:
-        ValueError: a line is not a JSON object, naming the file and line.
-    """
-    with Path(path).open(encoding="utf-8") as fh:
-        for number, line in enumerate(fh, start=1):
+
+class RunLogError(ValueError):
+    """A run log that cannot be read as one, as ``FILE:LINE: message`` (or ``FILE: message`` for the whole file)."""
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON (a run log holds finite numbers only)")
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def _open_log(path: str | Path, max_bytes: int) -> IO[bytes]:
+    """The log, opened for reading once it is known to be a regular file of at most ``max_bytes``."""
+    p = Path(path)
+    try:
+        info = p.stat()
+    except FileNotFoundError:
+        raise RunLogError(f"{path}: run log not found") from None
+    except OSError as exc:
+        raise RunLogError(f"{path}: cannot read the run log ({exc.strerror or type(exc).__name__})") from None
+    import stat
+
+    if stat.S_ISDIR(info.st_mode):
+        raise RunLogError(f"{path}: a folder, not a run log")
+    if not stat.S_ISREG(info.st_mode):
+        raise RunLogError(f"{path}: not a regular file (a device or a pipe), not a run log")
+    if info.st_size > max_bytes:
+        raise RunLogError(f"{path}: {info.st_size / 2**20:.0f} MiB, more than the {max_bytes / 2**20:.0f} MiB a run log may be")
+    try:
+        return p.open("rb")
+    except OSError as exc:
+        raise RunLogError(f"{path}: cannot read the run log ({exc.strerror or type(exc).__name__})") from None
+
+
+def _records(path: str | Path, max_bytes: int) -> Iterator[tuple[int, dict[str, Any] | None, str]]:
+    """``(line number, event, "")`` for each non-blank line; ``(number, None, why)`` for a last line cut off mid-way
+    (no newline at its end, and not JSON).  Raises :class:`RunLogError` for anything else that is not an event."""
+    read = 0
+    with _open_log(path, max_bytes) as fh:
+        number = 0
+        while True:
+            raw = fh.readline(MAX_LINE_BYTES + 1)
+            if not raw:
+                return
+            number += 1
+            read += len(raw)
+            if len(raw) > MAX_LINE_BYTES:
+                raise RunLogError(f"{path}:{number}: a line longer than {MAX_LINE_BYTES / 2**20:.0f} MiB")
+            if read > max_bytes:
+                raise RunLogError(f"{path}: more than the {max_bytes / 2**20:.0f} MiB a run log may be (it grew while read)")
+            complete = raw.endswith(b"\n")
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                if not complete:
+                    yield number, None, "its last line is cut off"
+                    return
+                raise RunLogError(f"{path}:{number}: not UTF-8 text (byte {exc.start + 1} of the line)") from None
             if not line.strip():
                 continue
             try:
-                event = json.loads(line)
+                event = json.loads(line, parse_constant=_no_constant, object_pairs_hook=_no_duplicates)
             except json.JSONDecodeError as exc:
-                raise ValueError(f"{path}:{number}: not a JSON line: {exc.msg}") from None
+                if not complete:
+                    yield number, None, "its last line is cut off"
+                    return
+                raise RunLogError(f"{path}:{number}: not a JSON line: {exc.msg} (column {exc.colno})") from None
+            except RecursionError:
+                raise RunLogError(f"{path}:{number}: not a run-log event (JSON nested too deeply)") from None
+            except ValueError as exc:  # NaN, a duplicate key, an integer of thousands of digits
+                raise RunLogError(f"{path}:{number}: not a JSON line: {exc}") from None
             if not isinstance(event, dict) or "event" not in event:
-                raise ValueError(f"{path}:{number}: not a run-log event (no 'event' field)")
+                raise RunLogError(f"{path}:{number}: not a run-log event (no 'event' field)")
+            yield number, event, ""
+
+
+def read_events(path: str | Path, *, max_bytes: int = MAX_LOG_BYTES) -> Iterator[dict[str, Any]]:
+    """The events of a run log, in order, each a JSON object with an ``event`` field (see :class:`RunReader` for a log
+    checked as a run).
+
+    Raises:
+        RunLogError: (a ValueError) the file is not a regular file, is too large, or a line is not a JSON object, naming
+            the file and line.
+    """
+    for number, event, why in _records(path, max_bytes):
+        if event is None:
+            raise RunLogError(f"{path}:{number}: not a JSON line: {why}")
+        yield event
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+class RunReader:
+    """A run log read as a run: every event checked against what a run writes, with its line number.
+
+    Iterate it for the events, in order.  A run starts with one ``start`` event (a log without one is not a run), its
+    ``tick`` events count up from 1 on a clock that does not go back, and name nodes of the start event's tree with a
+    status of :data:`STATUSES`; nothing follows its ``end`` event, whose tick count is that of the last tick.  A log
+    that stops before its end event, or in the middle of its last line, was cut short: the events up to there are
+    given, and :attr:`cut_short` says where it stops.
+
+    Attributes (once iterated):
+        events: how many events were read.
+        result: the ``end`` event's result (``None`` when the log was cut short).
+        cut_short: why the log is incomplete (``None`` when it is complete).
+
+    Raises:
+        RunLogError: while iterating, at the first event that is not what a run writes (``FILE:LINE: message``), or
+            when the log is empty.
+    """
+
+    def __init__(self, path: str | Path, *, max_bytes: int = MAX_LOG_BYTES):
+        self.path = path
+        self.max_bytes = max_bytes
+        self.events = 0
+        self.result: dict[str, Any] | None = None
+        self.cut_short: str | None = None
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        self.events, self.result, self.cut_short = 0, None, None
+        paths: set[str] = set()
+        started, last_tick, last_time, last_line = False, 0, 0.0, 0
+        for number, event, why in _records(self.path, self.max_bytes):
+            where = f"{self.path}:{number}"
+            if event is None:
+                if not started:
+                    raise RunLogError(f"{where}: not a JSON line ({why}), and no start event before it: not a run log")
+                self.cut_short = f"cut short: {why} (line {number})"
+                return
+            kind = event["event"]
+            if kind not in EVENT_KINDS:
+                raise RunLogError(f"{where}: unknown event {_show(kind)} (a run log holds {', '.join(EVENT_KINDS)})")
+            if self.result is not None:
+                raise RunLogError(f"{where}: a {kind} event after the end event (line {last_line})")
+            if not started and kind != "start":
+                raise RunLogError(f"{where}: a {kind} event before any start event: not a run log (a run starts with its start event)")
+            if kind == "start":
+                if started:
+                    raise RunLogError(f"{where}: a second start event (one run per log)")
+                paths = self._start(event, where)
+                started = True
+            elif kind == "tick":
+                last_tick, last_time = self._tick(event, where, paths, last_tick, last_time)
+            elif kind == "fault":
+                _field(event, "time", _is_number, "a finite number of seconds", where)
+                _field(event, "device", _is_text, "text", where)
+                _field(event, "kind", _is_text, "text", where)
+                if "detail" in event:
+                    _field(event, "detail", _is_text, "text", where)
+            elif kind == "device":
+                _field(event, "device", _is_text, "text", where)
+                _field(event, "call", _is_text, "text", where)
+            else:
+                self.result = self._end(event, where, last_tick, last_time)
+            last_line = number
+            self.events += 1
             yield event
+        if not started:
+            raise RunLogError(f"{self.path}: empty: no events (not a run log)")
+        if self.result is None:
+            self.cut_short = f"cut short: no end event after line {last_line}"
+
+    @staticmethod
+    def _start(event: dict[str, Any], where: str) -> set[str]:
+        for name in ("tree", "file"):
+            _field(event, name, _is_text, "text", where)
+        _field(event, "seed", _is_int, "a whole number", where)
+        _field(event, "tick_rate", lambda v: _is_number(v) and v > 0, "a finite number above 0", where)
+        _field(event, "blackboard", lambda v: isinstance(v, dict), "a mapping of keys to values", where)
+        nodes = _field(event, "nodes", lambda v: isinstance(v, list) and len(v) > 0, "a list of the tree's nodes", where)
+        paths: set[str] = set()
+        depth = -1
+        for i, node in enumerate(nodes):
+            at = f"{where}: nodes[{i}]"
+            if not isinstance(node, dict):
+                raise RunLogError(f"{at}: a node is a mapping (path, name, kind, type, depth), got {_show(node)}")
+            for name in ("path", "name", "kind", "type"):
+                _field(node, name, _is_text, "text", at)
+            d = _field(node, "depth", lambda v: _is_int(v) and v >= 0, "a whole number of at least 0", at)
+            if (i == 0 and d != 0) or d > depth + 1:
+                raise RunLogError(f"{at}: depth {d} after a node of depth {depth} (the nodes are the tree, depth-first from its root)")
+            if i > 0 and d == 0:
+                raise RunLogError(f"{at}: a second root (depth 0)")
+            if not node["path"] or node["path"] in paths:
+                raise RunLogError(f"{at}: path {_show(node['path'])} {'is empty' if not node['path'] else 'twice'}")
+            paths.add(node["path"])
+            depth = d
+        return paths
+
+    @staticmethod
+    def _tick(event: dict[str, Any], where: str, paths: set[str], last_tick: int, last_time: float) -> tuple[int, float]:
+        tick = _field(event, "tick", lambda v: _is_int(v) and v >= 1, "a whole number of at least 1", where)
+        if tick <= last_tick:
+            raise RunLogError(f"{where}: tick {tick} after tick {last_tick} (ticks count up)")
+        time = _field(event, "time", lambda v: _is_number(v) and v >= 0, "a finite number of seconds of at least 0", where)
+        if time < last_time - 1e-9:
+            raise RunLogError(f"{where}: time {time:g} s before the previous tick's {last_time:g} s (the clock does not go back)")
+        changes = _field(event, "status", lambda v: isinstance(v, list), "a list of [path, STATUS, feedback]", where)
+        for i, change in enumerate(changes):
+            if not (isinstance(change, list) and len(change) == 3 and all(isinstance(x, str) for x in change)):
+                raise RunLogError(f"{where}: status[{i}] must be [path, STATUS, feedback] (three texts), got {_show(change)}")
+            path, status, _ = change
+            if path not in paths:
+                raise RunLogError(f"{where}: status[{i}]: node {_show(path)} is not in the start event's tree")
+            if status not in STATUSES:
+                raise RunLogError(f"{where}: status[{i}]: {_show(status)} is not a status ({', '.join(STATUSES)})")
+        writes = _field(event, "writes", lambda v: isinstance(v, list), "a list of [key, value]", where)
+        for i, write in enumerate(writes):
+            if not (isinstance(write, list) and len(write) == 2 and _is_text(write[0])):
+                raise RunLogError(f"{where}: writes[{i}] must be [key, value], got {_show(write)}")
+        return tick, time
+
+    @staticmethod
+    def _end(event: dict[str, Any], where: str, last_tick: int, last_time: float) -> dict[str, Any]:
+        from bt_grasp.tree.errors import ErrorCode
+
+        result = _field(event, "result", lambda v: isinstance(v, dict), "a mapping (status, error, node, message, ticks, time)", where)
+        at = f"{where}: result"
+        status = _field(result, "status", lambda v: v in END_STATUSES, f"one of {', '.join(END_STATUSES)}", at)
+        codes = [c.value for c in ErrorCode]
+        error = _field(result, "error", lambda v: v in codes, "an error code", at)
+        for name in ("node", "message"):
+            if name in result:
+                _field(result, name, _is_text, "text", at)
+        ticks = _field(result, "ticks", lambda v: _is_int(v) and v >= 0, "a whole number of at least 0", at)
+        time = _field(result, "time", lambda v: _is_number(v) and v >= 0, "a finite number of seconds of at least 0", at)
+        if "exceptions" in result:
+            _field(result, "exceptions", lambda v: isinstance(v, list), "a list", at)
+        if (status == "SUCCESS") != (error == "none"):
+            raise RunLogError(f"{at}: status {status} with error {error!r} (a run succeeds with no error, and fails or stops with one)")
+        if ticks != last_tick:
+            raise RunLogError(f"{at}: {ticks} ticks, but the last tick event is tick {last_tick}")
+        if time < last_time - 1e-9:
+            raise RunLogError(f"{at}: time {time:g} s before the last tick's {last_time:g} s")
+        return result
+
+
+def _is_text(value: Any) -> bool:
+    return isinstance(value, str)
+
+
+def _show(value: Any) -> str:
+    text = json.dumps(value, ensure_ascii=True)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _field(event: dict[str, Any], name: str, ok: Any, wanted: str, where: str) -> Any:
+    if name not in event:
+        raise RunLogError(f"{where}: {event.get('event', 'the')} event has no {name!r} ({wanted})" if "event" in event
+                          else f"{where}: no {name!r} ({wanted})")
+    value = event[name]
+    if not ok(value):
+        raise RunLogError(f"{where}: {name!r} must be {wanted}, got {_show(value)}")
+    return value

@@ -12,6 +12,7 @@ before the process exits.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -134,8 +135,12 @@ class Runner:
         work: Work | None = None,
         on_tick: Callable[[float], None] | None = None,
     ):
-        if tick_rate <= 0:
-            raise ValueError(f"tick_rate must be positive, got {tick_rate}")
+        if not (isinstance(tick_rate, (int, float)) and math.isfinite(tick_rate) and tick_rate > 0):
+            raise ValueError(f"tick_rate must be a finite number above 0, got {tick_rate}")
+        if max_ticks is not None and not (isinstance(max_ticks, int) and max_ticks >= 1):
+            raise ValueError(f"max_ticks must be a whole number of at least 1, got {max_ticks}")
+        if max_time is not None and not (isinstance(max_time, (int, float)) and math.isfinite(max_time) and max_time > 0):
+            raise ValueError(f"max_time must be a finite number of seconds above 0, got {max_time}")
         self.tree = tree
         self.clock: Clock = clock if clock is not None else SimulatedClock()
         self.tick_rate = float(tick_rate)
@@ -148,6 +153,7 @@ class Runner:
         self.on_tick = on_tick
         self.blackboard = Blackboard(tree.blackboard)
         self._writes: list[list[Any]] = []
+        self._listener_error: Exception | None = None
         self._depth = [n.depth for n in tree.nodes]
         self._paths = [n.path for n in tree.nodes]
         last_at_depth: dict[int, int] = {}
@@ -157,8 +163,33 @@ class Runner:
             last_at_depth[depth] = i
 
     def _emit(self, event: dict[str, Any]) -> None:
-        for listener in self.listeners:
-            listener(event)
+        """Give ``event`` to every listener; one that raises (the text's stream closed, a full disk) is dropped and the run
+        stops at the end of the tick, its running behaviours terminated, the others still given the end event; the first
+        listener error is raised by :meth:`run` once the run has ended."""
+        for listener in list(self.listeners):
+            try:
+                listener(event)
+            except Exception as exc:
+                self.listeners.remove(listener)
+                if self._listener_error is None:
+                    self._listener_error = exc
+
+    def _start_event(self) -> dict[str, Any]:
+        tree = self.tree
+        return {
+            "event": "start", "tree": tree.name, "file": tree.file, "seed": self.seed, "tick_rate": self.tick_rate,
+            "nodes": [node.to_dict() for node in tree.nodes],
+            "blackboard": {k: summarise(v) for k, v in sorted(tree.blackboard.items())},
+        }
+
+    def abandon(self, message: str = "interrupted before the first tick") -> RunResult:
+        """The run stopped before it began (Ctrl-C while the cell was made): its start and end events, nothing set up or ticked."""
+        n = len(self.tree.objects)
+        self._emit(self._start_event())
+        result = RunResult("INVALID", ErrorCode.INTERRUPTED, self._paths[0], message)
+        self.work.close()
+        self._finish(result, [0] * n, [0] * n, [0] * n)
+        return result
 
     def _on_write(self, key: str, value: Any) -> None:
         self._writes.append([key, summarise(value)])
@@ -194,25 +225,33 @@ class Runner:
         exceptions: list[NodeFailure] = []
         seen_exc: set[int] = set()
         success, failure_status = Status.SUCCESS, Status.FAILURE
-        self._emit({
-            "event": "start", "tree": tree.name, "file": tree.file, "seed": self.seed, "tick_rate": self.tick_rate,
-            "nodes": [node.to_dict() for node in tree.nodes],
-            "blackboard": {k: summarise(v) for k, v in sorted(tree.blackboard.items())},
-        })
+        self._emit(self._start_event())
         self.blackboard.add_listener(self._on_write)
         t0 = self.clock.now()
         tick = 0
-        failed_setup = self._setup()
+        try:
+            failed_setup = self._setup()
+        except KeyboardInterrupt:  # Ctrl-C in a slow setup (networks loading): nothing ticked, the end event still written
+            self.work.close()
+            result = RunResult("INVALID", ErrorCode.INTERRUPTED, paths[0], "interrupted in setup(), before the first tick")
+            self._finish(result, ticks, successes, failures)
+            return result
         if failed_setup is not None:
             result = RunResult("FAILURE", failed_setup.code, failed_setup.path, failed_setup.message, exceptions=[failed_setup])
             self.work.close()
             self._finish(result, ticks, successes, failures)
+            self._raise_listener_error()
             return result
         root = tree.root
         period = 1.0 / self.tick_rate
         try:
             while True:
                 now = self.clock.now()
+                if self._listener_error is not None:
+                    error = self._listener_error
+                    result = self._stop(ErrorCode.EXCEPTION, f"{type(error).__name__} in an event listener: {error} (the run was stopped)",
+                                        tick, now - t0)
+                    break
                 if self.max_ticks is not None and tick >= self.max_ticks:
                     result = self._stop(ErrorCode.LIMIT, f"tick limit of {self.max_ticks} reached", tick, now - t0)
                     break
@@ -273,7 +312,13 @@ class Runner:
             self.work.close()
         result.exceptions = exceptions
         self._finish(result, ticks, successes, failures)
+        self._raise_listener_error()
         return result
+
+    def _raise_listener_error(self) -> None:
+        if self._listener_error is not None:
+            error, self._listener_error = self._listener_error, None
+            raise error
 
     def _stop(self, code: ErrorCode, message: str, tick: int, elapsed: float) -> RunResult:
         """Stop the tree (every running behaviour terminates) and describe why."""

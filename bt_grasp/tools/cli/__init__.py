@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from bt_grasp.tools.cli import (
     behaviours, bench, calibrate, dataset, perf, replay, run, scenario, show, sim, train, validate,
 )
-from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, SIM_TICK_RATE, BadInput
+from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, SIM_TICK_RATE, BadInput, closed_output, internal_error
 from bt_grasp.tools.cli.show import to_dot
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_TERMINATED", "SIM_TICK_RATE", "BadInput", "build_parser", "main", "to_dot"]
@@ -59,12 +59,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from bt_grasp.tree import TreeError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: a bad option, said on stderr with the usage (2), or --help (0)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     # Ctrl-C and SIGTERM raise in this thread (even when a shell started us as a background job with SIGINT ignored: Ctrl-C must
     # still stop the arm), so that the running behaviours terminate and the workers stop before we exit.
     with handling_interrupts():
         try:
             code = int(args.func(args))
+            sys.stdout.flush()  # a closed pipe says so here, not in the interpreter's exit
         except TreeError as exc:
             print(str(exc), file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -75,6 +79,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             signum = exc.signum if isinstance(exc, Terminated) else interrupted_by() or signal.SIGINT
             print(interrupted(args, signum), file=sys.stderr)
             return EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
+        except BrokenPipeError as exc:  # the output's reader went away (``| head -1``)
+            return closed_output(exc)
+        except Exception as exc:  # the last resort: every bad input is BadInput or TreeError above (exit 2); this is a bug
+            return internal_error(exc)
         # a command that stopped on the signal itself (``run`` terminates its behaviours and reports) exits as the signal says
         return EXIT_TERMINATED if code == EXIT_INTERRUPTED and interrupted_by() == signal.SIGTERM else code
 

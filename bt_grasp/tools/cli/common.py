@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -20,6 +24,200 @@ class BadInput(Exception):
     """A problem with the command line or its files; printed, exit code 2."""
 
 
+#: The exit code when the output's reader went away (128 + 13, as a shell reports a process that SIGPIPE ended).
+EXIT_CLOSED_OUTPUT = 141
+
+
+def internal_error(exc: BaseException) -> int:
+    """The last resort of ``main``: an exception that is not bad input is a bug; one line on stderr (the traceback with
+    ``BT_GRASP_DEBUG=1``), exit 1."""
+    if os.environ.get("BT_GRASP_DEBUG", "") not in ("", "0"):
+        import traceback
+
+        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    message = " ".join(str(exc).split())
+    if len(message) > 500:
+        message = message[:497] + "..."
+    try:
+        print(f"bt-grasp: internal error: {type(exc).__name__}: {message} (this is a bug; set BT_GRASP_DEBUG=1 for the traceback)",
+              file=sys.stderr)
+    except (OSError, ValueError):  # stderr closed too: the exit code says it
+        pass
+    return EXIT_FAILED
+
+
+def closed_output(exc: BrokenPipeError) -> int:
+    """Standard output was closed by its reader (``bt-grasp behaviours | head -1``): stop quietly, exit 141.  A broken
+    pipe elsewhere (a device's socket) is not this: it goes to :func:`internal_error`."""
+    try:
+        sys.stdout.flush()
+    except (BrokenPipeError, ValueError):
+        pass
+    else:
+        return internal_error(exc)
+    try:  # what is left in the buffer must not be written again at exit (Python would say so on stderr)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # (io.UnsupportedOperation is both of the first two)
+        pass
+    return EXIT_CLOSED_OUTPUT
+
+
+# ------------------------------------------------------------------ numbers
+
+def number(kind: type = float, *, min: float | None = None, max: float | None = None, above: float | None = None) -> Callable[[str], Any]:
+    """An argparse ``type=`` for a number that must be finite (a float) or whole (an int) and within a range.
+
+    ``min`` and ``max`` are inclusive bounds, ``above`` an exclusive lower one.  argparse puts the option's name in front
+    of the message (``argument --tick-rate: must be a finite number above 0, got 'nan'``), and exits 2.
+    """
+    noun = "a whole number" if kind is int else "a finite number"
+    parts = []
+    if above is not None:
+        parts.append(f"above {above:g}")
+    if min is not None and max is not None:
+        parts.append(f"from {min:g} to {max:g}")
+    elif min is not None:
+        parts.append(f"of at least {min:g}")
+    elif max is not None:
+        parts.append(f"of at most {max:g}")
+    wanted = " ".join([noun, *parts])
+
+    def parse(text: str) -> Any:
+        try:
+            value = int(text, 10) if kind is int else float(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}")
+        if (above is not None and not value > above) or (min is not None and value < min) or (max is not None and value > max):
+            raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}")
+        return value
+
+    parse.__name__ = wanted  # what argparse would name it in its own messages
+    return parse
+
+
+#: A seed: whole, from 0 to 2**32 - 1 (what numpy, torch and pybullet all take).
+SEED = number(int, min=0, max=2**32 - 1)
+#: Seconds, or a rate: finite and above 0.
+POSITIVE = number(float, above=0)
+#: A count of at least one.
+COUNT = number(int, min=1)
+#: A count that may be 0.
+COUNT0 = number(int, min=0)
+#: A fraction: 0 to 1.
+FRACTION = number(float, min=0, max=1)
+#: Ticks per second: above 0 and at most 1000 (a tree is not ticked faster than a real cell's 125 Hz servo loop by much).
+TICK_RATE = number(float, above=0, max=1000)
+
+
+def require(condition: bool, message: str) -> None:
+    """Raise :class:`BadInput` with ``message`` unless ``condition``."""
+    if not condition:
+        raise BadInput(message)
+
+
+# ------------------------------------------------------------------ paths
+
+def _nearest_existing(path: Path) -> Path:
+    for candidate in (path, *path.parents):
+        if os.path.lexists(candidate):
+            return candidate
+    return Path(".")
+
+
+def _can_create_in(folder: Path) -> str | None:
+    """Why a file cannot be created in ``folder`` (an existing folder), or None: tried, not guessed (root may write anywhere but /proc)."""
+    try:
+        fd, name = tempfile.mkstemp(dir=folder, prefix=".bt-grasp-probe-")
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    os.close(fd)
+    os.unlink(name)
+    return None
+
+
+def _creatable(path: Path, option: str, what: str) -> None:
+    """``path`` does not exist: its nearest existing ancestor must be a folder that we can write in."""
+    ancestor = _nearest_existing(path.parent if str(path.parent) else Path("."))
+    if not ancestor.is_dir():
+        raise BadInput(f"{option} '{path}': '{ancestor}' is {'a file' if ancestor.is_file() else 'not a folder'}, so no {what} can be made under it")
+    why = _can_create_in(ancestor)
+    if why is not None:
+        raise BadInput(f"{option} '{path}': cannot write in '{ancestor}' ({why})")
+
+
+def output_file(path: str, option: str, inputs: Sequence[str | Path] = ()) -> Path:
+    """Check, before any work, that ``path`` can be written as a file (``--log``, a weights file): not a folder, not
+    under a file, in a place we can write, and none of the command's ``inputs``.  Nothing is created or truncated."""
+    if not path or not path.strip():
+        raise BadInput(f"{option}: an empty path")
+    p = Path(path)
+    if p.is_dir():
+        raise BadInput(f"{option} '{path}' is a folder, not a file")
+    for source in inputs:
+        try:
+            if p.exists() and Path(source).exists() and os.path.samefile(p, source):
+                raise BadInput(f"{option} '{path}' is one of the command's input files: it would be overwritten")
+        except OSError:
+            pass
+    if os.path.lexists(p):
+        if not p.is_file():
+            raise BadInput(f"{option} '{path}' is not a regular file")
+        try:
+            with p.open("ab"):
+                pass
+        except OSError as exc:
+            raise BadInput(f"{option} '{path}': cannot write it ({exc.strerror or type(exc).__name__})") from None
+        return p
+    _creatable(p, option, "file")
+    return p
+
+
+def output_folder(path: str, option: str = "--out") -> Path:
+    """Check, before any work, that ``path`` is (or can be made) a folder we can write in.  Nothing is created."""
+    if not path or not path.strip():
+        raise BadInput(f"{option}: an empty path")
+    p = Path(path)
+    if os.path.lexists(p):
+        if not p.is_dir():
+            raise BadInput(f"{option} '{path}' is {'a file' if p.is_file() else 'not a folder'}, not a folder")
+        why = _can_create_in(p)
+        if why is not None:
+            raise BadInput(f"{option} '{path}': cannot write in it ({why})")
+        return p
+    _creatable(p, option, "folder")
+    return p
+
+
+def input_folder(path: str, option: str) -> Path:
+    """A folder the command reads: it must exist and be a folder."""
+    p = Path(path)
+    if not path:
+        raise BadInput(f"{option}: an empty path")
+    if not os.path.lexists(p) or not p.exists():
+        raise BadInput(f"{option} '{path}' not found")
+    if not p.is_dir():
+        raise BadInput(f"{option} '{path}' is a file, not a folder")
+    return p
+
+
+def input_file(path: str, option: str) -> Path:
+    """A file the command reads: it must exist and be a regular file."""
+    p = Path(path)
+    if not path:
+        raise BadInput(f"{option}: an empty path")
+    if not p.exists():
+        raise BadInput(f"{option} '{path}' not found")
+    if p.is_dir():
+        raise BadInput(f"{option} '{path}' is a folder, not a file")
+    if not p.is_file():
+        raise BadInput(f"{option} '{path}' is not a regular file")
+    return p
+
+
 def registry() -> Any:
     from behaviours import default_registry
 
@@ -31,13 +229,58 @@ def assignments(items: Sequence[str], option: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for item in items:
         key, sep, raw = item.partition("=")
-        if not sep or not key:
+        if not sep or not key.strip():
             raise BadInput(f"{option} takes KEY=VALUE, got {item!r}")
+        if key in out:
+            raise BadInput(f"{option} {key}: given twice")
         try:
             out[key] = yaml.safe_load(raw) if raw else ""
         except yaml.YAMLError as exc:
+            raise BadInput(f"{option} {item!r}: value is not valid YAML: {' '.join(str(exc).split())}") from None
+        except (RecursionError, ValueError, TypeError) as exc:
             raise BadInput(f"{option} {item!r}: value is not valid YAML: {exc}") from None
+        if _has_nan(out[key]):
+            raise BadInput(f"{option} {item!r}: a value may not hold NaN or infinity")
     return out
+
+
+def _has_nan(value: Any, depth: int = 0) -> bool:
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    if depth > 50:
+        return False
+    if isinstance(value, dict):
+        return any(_has_nan(v, depth + 1) for v in value.values())
+    if isinstance(value, list):
+        return any(_has_nan(v, depth + 1) for v in value)
+    return False
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "bool"
+    if isinstance(value, (int, float)):
+        return "number"
+    if isinstance(value, str):
+        return "text"
+    if isinstance(value, (list, tuple)):
+        return "list"
+    if isinstance(value, dict):
+        return "mapping"
+    return type(value).__name__
+
+
+def check_kinds(given: dict[str, Any], initial: dict[str, Any], option: str = "--set") -> None:
+    """Values given for blackboard keys whose kind the file states (its initial value) must be of that kind."""
+    for key, value in given.items():
+        absolute = key if key.startswith("/") else f"/{key}"
+        if absolute not in initial or initial[absolute] is None:
+            continue
+        want, got = _kind(initial[absolute]), _kind(value)
+        if want != got:
+            raise BadInput(f"{option} {key}={value!r}: the tree's {absolute} is {want} ({initial[absolute]!r}), got {got}")
 
 
 def colour(choice: str, stream: Any) -> bool:
@@ -47,24 +290,42 @@ def colour(choice: str, stream: Any) -> bool:
 
 
 def load(path: str, args: argparse.Namespace | None = None) -> Any:
-    """The tree of a file, with the ``--param`` and ``--set`` values of ``args`` (if given)."""
+    """The tree of a file, with the ``--param`` and ``--set`` values of ``args`` (if given); a ``--set`` value must be
+    of the kind of the file's own initial value for that key."""
     from bt_grasp.tree import load_tree
 
-    kwargs: dict[str, Any] = {}
-    if args is not None:
-        kwargs["params"] = assignments(args.param, "--param")
-        kwargs["blackboard"] = assignments(args.set, "--set")
-    return load_tree(path, registry(), **kwargs)
+    if args is None:
+        return load_tree(path, registry())
+    params, values = assignments(args.param, "--param"), assignments(args.set, "--set")
+    if values:
+        check_kinds(values, load_tree(path, registry(), params=params).blackboard)
+    return load_tree(path, registry(), params=params, blackboard=values)
 
 
 def object_set(spec: str, seed: int = 0) -> Any:
     """``default`` (the six classes), ``random:N`` (pybullet_data's random objects) or a directory of meshes."""
     from hal.sim.objects import resolve_object_set as resolve
 
+    if not spec:
+        raise BadInput("--objects: an empty value (give 'default', 'random:N' or a folder of OBJ/STL meshes)")
+    if spec.startswith("random:"):
+        count = spec.split(":", 1)[1]
+        if not count.isascii() or not count.isdigit() or int(count) < 1:
+            raise BadInput(f"--objects {spec}: random:N takes N, a whole number of objects of at least 1, got {count!r}")
     try:
         return resolve(spec, seed)
-    except (FileNotFoundError, ValueError) as exc:
+    except (OSError, ValueError) as exc:
         raise BadInput(f"--objects {spec}: {exc}") from None
+
+
+def sim_target(target: Any, objects: Any, option: str = "--target") -> None:
+    """The class to pick in a simulated cell: a class name of the object set."""
+    if target is None:
+        return
+    if not isinstance(target, str):
+        raise BadInput(f"{option}: the target is a class name (text), got {type(target).__name__} {target!r}")
+    if target not in objects:
+        raise BadInput(f"{option} {target!r}: not a class of the object set (known: {', '.join(objects)})")
 
 
 def open_real_cell(path: str, speed: float | None = None) -> Any:
@@ -99,8 +360,12 @@ def executor(args: argparse.Namespace, warm: bool = False) -> Any:
     from bt_grasp.tools.bench.attempt import warm_up, worker_threads
     from bt_grasp.tools.executor import make_executor
 
-    if args.workers is not None and args.workers < 1 or args.retries < 0 or args.time_limit <= 0:
-        raise BadInput("--workers must be at least 1, --retries at least 0 and --time-limit positive")
+    if args.workers is not None and args.workers < 1:
+        raise BadInput(f"--workers must be at least 1, got {args.workers}")
+    if args.retries < 0:
+        raise BadInput(f"--retries must be at least 0, got {args.retries}")
+    if not args.time_limit > 0 or not math.isfinite(args.time_limit):
+        raise BadInput(f"--time-limit must be a finite number of seconds above 0, got {args.time_limit}")
     try:
         made = make_executor(args.workers, args.ray, time_limit=args.time_limit, retries=args.retries)
     except Exception as exc:  # noqa: BLE001  (Ray missing, or no cluster at the address: the user's to fix)
@@ -114,13 +379,13 @@ def executor_arguments(p: argparse.ArgumentParser, task: str) -> None:
     """The options of where a command's tasks run (see :mod:`bt_grasp.tools.executor`)."""
     from bt_grasp.tools.executor import RETRIES, TIME_LIMIT
 
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=number(int, min=1, max=1024), default=None,
                    help="local worker processes (default 1); with --ray, tasks at once (default: the cluster's CPUs)")
     p.add_argument("--ray", default=None, metavar="auto|ADDRESS",
                    help="run on a Ray cluster: 'auto' joins the one started on this machine (or starts one), or a cluster's address "
                         "(needs bt-grasp[ray])")
-    p.add_argument("--time-limit", type=float, default=TIME_LIMIT, help=f"wall-clock seconds one {task} may run before it is tried again")
-    p.add_argument("--retries", type=int, default=RETRIES, help=f"tries again of a {task} whose worker died or that timed out")
+    p.add_argument("--time-limit", type=POSITIVE, default=TIME_LIMIT, help=f"wall-clock seconds one {task} may run before it is tried again")
+    p.add_argument("--retries", type=number(int, min=0, max=100), default=RETRIES, help=f"tries again of a {task} whose worker died or that timed out")
 
 
 def text_options(p: argparse.ArgumentParser) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, colour, text_options
@@ -18,20 +17,20 @@ def add_parser(sub: Any) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from bt_grasp.tree import TickPrinter, read_events
+    """Check the whole log first (nothing is printed of a log that is not a run), then print it as the run did."""
+    from bt_grasp.tree import RunLogError, RunReader, TickPrinter
 
+    if args.every_tick and args.quiet:
+        raise BadInput("--every-tick and --quiet exclude each other")
     printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=colour(args.colour, sys.stdout))
-    if not Path(args.log).is_file():
-        raise BadInput(f"run log '{args.log}' not found")
-    status = "INVALID"
-    ended = False
     try:
-        for event in read_events(args.log):
+        for _ in (checked := RunReader(args.log)):
+            pass
+        for event in (reader := RunReader(args.log)):
             printer(event)
-            if event["event"] == "end":
-                status, ended = event["result"]["status"], True
-    except (ValueError, KeyError, TypeError) as exc:
-        raise BadInput(f"cannot replay '{args.log}': {exc}") from None
-    if not ended:
-        print(f"replay: '{args.log}' has no end event (the run was cut short)", file=sys.stderr)
-    return EXIT_OK if status == "SUCCESS" else EXIT_FAILED
+    except RunLogError as exc:
+        raise BadInput(f"cannot replay: {exc}") from None
+    if reader.cut_short is not None or reader.result is None:
+        print(f"replay: '{args.log}' was {reader.cut_short or checked.cut_short or 'cut short'}: the run's result is unknown", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK if reader.result["status"] == "SUCCESS" else EXIT_FAILED

@@ -7,28 +7,31 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from bt_grasp.tools.cli.common import SIM_TICK_RATE, BadInput, colour, load, object_set, open_real_cell, registry, text_options
+from bt_grasp.tools.cli.common import (
+    FRACTION, POSITIVE, SEED, SIM_TICK_RATE, TICK_RATE, BadInput, colour, input_file, load, number, object_set, open_real_cell, output_file,
+    registry, sim_target, text_options,
+)
 
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("run", help="run a tree, printing it tick by tick")
     p.add_argument("tree", help="the YAML tree file")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
-    p.add_argument("--tick-rate", type=float, default=None, help=f"ticks per second of the clock (default 10; {SIM_TICK_RATE:g} in a simulated cell)")
-    p.add_argument("--max-ticks", type=int, default=None, help="stop after this many ticks")
-    p.add_argument("--max-time", type=float, default=None, help="stop after this many seconds of the clock")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the run (default 0)")
+    p.add_argument("--tick-rate", type=TICK_RATE, default=None, help=f"ticks per second of the clock (default 10; {SIM_TICK_RATE:g} in a simulated cell)")
+    p.add_argument("--max-ticks", type=number(int, min=1), default=None, help="stop after this many ticks")
+    p.add_argument("--max-time", type=POSITIVE, default=None, help="stop after this many seconds of the clock")
     p.add_argument("--realtime", action="store_true", help="tick against the wall clock instead of simulated time (a simulated cell is "
                    "held to it, and the behaviours' computations run on a worker thread while the tree ticks)")
     p.add_argument("--log", help="write the run log (JSONL) to this file")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value (YAML), overriding the file's")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the tree file declares")
     p.add_argument("--scene", default=None, help="run in the simulated cell: tabletop, printer, or a scene file")
-    p.add_argument("--objects", default="default", help="with --scene: 'default' or a directory of OBJ/STL meshes")
+    p.add_argument("--objects", default=None, help="with --scene: 'default' or a directory of OBJ/STL meshes")
     p.add_argument("--target", default=None, help="the class to pick (sets the blackboard's target)")
-    p.add_argument("--light", type=float, default=None, help="with --scene: light level 0 to 1")
+    p.add_argument("--light", type=FRACTION, default=None, help="with --scene: light level 0 to 1")
     p.add_argument("--cell", default=None, metavar="FILE", help="run on the real cell of this cell file (hal/real/example_cell.yaml)")
     p.add_argument("--yes", action="store_true", help="with --cell: start without asking for confirmation")
-    p.add_argument("--speed", type=float, default=None, help="with --cell: fraction of the UR5's joint speeds (default: the cell file's, 0.25)")
+    p.add_argument("--speed", type=number(float, above=0, max=1), default=None, help="with --cell: fraction of the UR5's joint speeds (default: the cell file's, 0.25)")
     text_options(p)
     p.set_defaults(func=cmd_run)
 
@@ -41,49 +44,104 @@ def needs_cell(tree: Any) -> bool:
     return any(n.kind == "behaviour" and issubclass(known.get(n.type).cls, CellLeaf) for n in tree.nodes)
 
 
+def check_options(args: argparse.Namespace) -> None:
+    """What can be told from the command line alone, before the tree is read: options that need another one, the log's path."""
+    if args.cell is not None and args.scene is not None:
+        raise BadInput("--cell (a real cell) and --scene (a simulated one) exclude each other")
+    if args.cell is None and (args.yes or args.speed is not None):
+        raise BadInput(f"{'--yes' if args.yes else '--speed'} is for a real cell (--cell FILE)")
+    if args.cell is not None:
+        input_file(args.cell, "--cell")
+        for option, value in (("--light", args.light), ("--objects", args.objects)):
+            if value is not None:
+                raise BadInput(f"{option} is for the simulated cell (--scene), not a real one (--cell)")
+    if args.every_tick and args.quiet:
+        raise BadInput("--every-tick and --quiet exclude each other")
+    if args.target is not None and any(item.partition("=")[0].strip().lstrip("/") == "target" for item in args.set):
+        raise BadInput("--target and --set target=... both set the target: give one")
+    if args.log is not None:
+        output_file(args.log, "--log", inputs=[args.tree, *([args.cell] if args.cell else []), *([args.scene] if args.scene else [])])
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from bt_grasp.clock import PacedClock
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
 
+    check_options(args)
     if args.target is not None:
         args.set = [*args.set, f"target={args.target}"]
     tree = load(args.tree, args)
-    if args.cell is not None and args.scene is not None:
-        raise BadInput("--cell (a real cell) and --scene (a simulated one) exclude each other")
-    if args.cell is None and (args.yes or args.speed is not None):
-        raise BadInput("--yes and --speed are for a real cell (--cell FILE)")
+    if args.log is not None:
+        output_file(args.log, "--log", inputs=tree.files)
     if args.scene is None and args.cell is None and needs_cell(tree):
         args.scene = tree.scene or "tabletop"
         print(f"(the tree needs a cell and no --scene was given: running it in the simulated {args.scene} cell)", file=sys.stderr)
+    if args.scene is None:
+        for option, value in (("--light", args.light), ("--objects", args.objects)):
+            if value is not None:
+                raise BadInput(f"{option} is for the simulated cell: give --scene (this tree drives no cell)")
     tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene and not args.cell else 10.0)
-    if tick_rate <= 0:
-        raise BadInput(f"--tick-rate must be positive, got {tick_rate}")
     printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=colour(args.colour, sys.stdout))
     listeners: list[Callable[[dict[str, Any]], None]] = [printer]
-    log = RunLog(args.log) if args.log else None
-    if log is not None:
-        listeners.insert(0, log.event)
-    cell = None
-    if args.scene:
-        from hal.sim.cell import make_sim_cell
-        from hal.sim.scene import SceneError
+    log: Any = None
 
-        target = tree.blackboard.get("/target")
-        try:
-            cell = make_sim_cell(args.scene, object_set(args.objects, args.seed), target=target, seed=args.seed, light=args.light)
-        except (SceneError, KeyError) as exc:
-            raise BadInput(str(exc).strip('"')) from None
-        cell.events.extend(listeners)
-        clock: Any = PacedClock(cell.clock) if args.realtime else cell.clock  # held to the wall clock: computations on a worker
-    elif args.cell:
-        cell = real_cell(args)
-        cell.events.extend(listeners)
-        clock = cell.clock
-    else:
-        clock = WallClock() if args.realtime else SimulatedClock()
+    def runner(clock: Any, cell: Any = None) -> Any:
+        return Runner(tree, clock, tick_rate=tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
+                      seed=args.seed, listeners=listeners, setup_kwargs={"cell": cell} if cell else None)
+
+    def start_log() -> None:
+        nonlocal log
+        if args.log and log is None:
+            try:
+                log = RunLog(args.log)
+            except OSError as exc:
+                raise BadInput(f"--log '{args.log}': cannot write it ({exc.strerror or exc})") from None
+            listeners.insert(0, log.event)
+
+    cell = None
     try:
-        result = Runner(tree, clock, tick_rate=tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
-                        seed=args.seed, listeners=listeners, setup_kwargs={"cell": cell} if cell else None).run()
+        if args.scene:
+            from hal.sim.cell import make_sim_cell
+            from hal.sim.scene import SceneError
+
+            objects = object_set(args.objects or "default", args.seed)
+            sim_target(tree.blackboard.get("/target"), objects, "--target" if args.target is not None else "the target (/target)")
+            start_log()
+            try:
+                cell = make_sim_cell(args.scene, objects, target=tree.blackboard.get("/target"), seed=args.seed, light=args.light)
+            except (SceneError, KeyError) as exc:
+                raise BadInput(str(exc).strip('"')) from None
+            cell.events.extend(listeners)
+            clock: Any = PacedClock(cell.clock) if args.realtime else cell.clock  # held to the wall clock: computations on a worker
+        elif args.cell:
+            cell = real_cell(args)
+            start_log()
+            cell.events.extend(listeners)
+            clock = cell.clock
+        else:
+            start_log()
+            clock = WallClock() if args.realtime else SimulatedClock()
+    except KeyboardInterrupt:  # before the first tick: the log still holds a whole run (its start, and its end: interrupted)
+        try:
+            start_log()
+        except BadInput:
+            pass
+        if log is not None:
+            try:
+                runner(SimulatedClock()).abandon()
+            finally:
+                log.close()
+        if cell is not None:
+            cell.close()
+        raise
+    except BaseException:
+        if log is not None:
+            log.close()
+        if cell is not None:
+            cell.close()
+        raise
+    try:
+        result = runner(clock, cell).run()
     finally:
         if log is not None:
             log.close()
