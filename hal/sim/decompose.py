@@ -12,6 +12,13 @@ workers, and later runs, reuse it.
 Mass and inertia come from the closed mesh: small holes are filled (with a
 warning in :attr:`PhysicalMesh.repairs`), a mesh that stays open is refused
 with the reason, since its volume, and so its mass and inertia, are undefined.
+
+:func:`check_mesh` is what an object set's meshes pass when the set is loaded
+(:func:`hal.sim.objects.mesh_objects`), before anything is built: a file (not a
+folder or a device) of at most :data:`MAX_MESH_BYTES`, readable, finite, closed
+(or closed by filling holes), with a volume, and of a size the 2F-140 can pick:
+at least :data:`MIN_SIZE` along its longest side, at most :data:`MAX_SIZE`, and
+no wider than :data:`GRIPPER_STROKE` across its narrowest side.
 """
 
 from __future__ import annotations
@@ -29,6 +36,14 @@ import numpy as np
 VHACD_SETTINGS = {"resolution": 200_000, "concavity": 0.0015, "depth": 20, "maxNumVerticesPerCH": 64, "minVolumePerCH": 0.0001}
 #: Bump when the cached result's format or meaning changes.
 CACHE_VERSION = 1
+#: The largest mesh file read, bytes.
+MAX_MESH_BYTES = 64 << 20
+#: An object's longest side, metres, at least (smaller, the camera and the fingers cannot tell it from the table) ...
+MIN_SIZE = 0.01
+#: ... and at most (larger, it is no object for a one-arm cell: a mesh in millimetres read as metres?).
+MAX_SIZE = 0.5
+#: The 2F-140's stroke, metres: an object must be narrower than this across some side to be grasped.
+GRIPPER_STROKE = 0.14
 
 
 class MeshError(ValueError):
@@ -89,14 +104,28 @@ def closed_mesh(path: Path):  # type: ignore[no-untyped-def]
 
     from hal.sim.objects import recentred
 
+    path = Path(path)
+    if path.is_dir():
+        raise MeshError(f"mesh '{path}': is a folder, not a mesh file")
+    if not path.exists():
+        raise MeshError(f"mesh '{path}': no such file")
+    if not path.is_file():
+        raise MeshError(f"mesh '{path}': is not a regular file (a device or a pipe?)")
+    if path.stat().st_size > MAX_MESH_BYTES:
+        raise MeshError(f"mesh '{path}': is {path.stat().st_size:,} bytes, more than the {MAX_MESH_BYTES:,} a mesh may have")
+    if path.suffix.lower() not in (".obj", ".stl"):
+        raise MeshError(f"mesh '{path}': is neither an OBJ nor an STL file")
     try:
-        mesh = trimesh.load(path, force="mesh")
+        mesh = trimesh.load(path, force="mesh", process=False)  # as the file has it: processing would drop NaN vertices unseen
     except Exception as exc:  # noqa: BLE001  (trimesh raises many kinds for a bad file)
-        raise MeshError(f"mesh '{path}': cannot be read ({type(exc).__name__}: {exc})") from None
+        raise MeshError(f"mesh '{path}': cannot be read as {path.suffix.lstrip('.').upper()} ({type(exc).__name__}: {exc})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise MeshError(f"mesh '{path}': holds no triangles")
     if not np.isfinite(mesh.vertices).all():
         raise MeshError(f"mesh '{path}': has vertices that are not finite numbers")
+    if len(mesh.faces) and (mesh.faces.min() < 0 or mesh.faces.max() >= len(mesh.vertices)):
+        raise MeshError(f"mesh '{path}': has faces naming vertices it does not have")
+    mesh.process()
     repairs = []
     mesh.merge_vertices()
     if not mesh.is_watertight:
@@ -114,6 +143,47 @@ def closed_mesh(path: Path):  # type: ignore[no-untyped-def]
     if mesh.volume <= 1e-12:
         raise MeshError(f"mesh '{path}': encloses no volume (flat or degenerate)")
     return recentred(mesh), ", ".join(repairs)
+
+
+_CHECKED: dict[tuple[str, int, int, float], str] = {}
+
+
+def check_mesh(path: str | Path, scale: float = 1.0) -> str:
+    """A user mesh checked as an object to pick (see the module's description); what was repaired to close it ("" if nothing).
+
+    Raises:
+        MeshError: the reason it cannot be one, naming the file.
+    """
+    path = Path(path)
+    try:
+        info = path.stat()
+        key = (str(path.resolve()), info.st_mtime_ns, info.st_size, float(scale))
+    except OSError:
+        key = None
+    if key is not None and key in _CHECKED:
+        return _CHECKED[key]
+    if not (np.isfinite(scale) and scale > 0):
+        raise MeshError(f"mesh '{path}': scale must be positive, got {scale}")
+    mesh, repairs = closed_mesh(path)
+    extents = np.sort(np.asarray(mesh.extents, dtype=np.float64)) * scale
+    if extents[-1] < MIN_SIZE:
+        raise MeshError(f"mesh '{path}': is {extents[-1] * 1000:.2g} mm at its longest, smaller than the {MIN_SIZE * 1000:g} mm an object "
+                        "must have (a mesh in metres read as millimetres? a mesh is read in metres)")
+    if extents[-1] > MAX_SIZE:
+        raise MeshError(f"mesh '{path}': is {extents[-1]:.3g} m at its longest, more than the {MAX_SIZE:g} m an object may have "
+                        "(a mesh in millimetres? a mesh is read in metres: scale it by 0.001)")
+    narrowest = extents[0]
+    if narrowest > GRIPPER_STROKE:
+        try:
+            narrowest = min(narrowest, float(np.min(mesh.bounding_box_oriented.extents)) * scale)
+        except Exception:  # noqa: BLE001  (an oriented box that cannot be computed: keep the axis-aligned one)
+            pass
+    if narrowest > GRIPPER_STROKE:
+        raise MeshError(f"mesh '{path}': is {narrowest * 100:.3g} cm across its narrowest side, wider than the 2F-140's "
+                        f"{GRIPPER_STROKE * 100:g} cm stroke: no grasp can hold it")
+    if key is not None:
+        _CHECKED[key] = repairs
+    return repairs
 
 
 def physical_mesh(path: str | Path, scale: float = 1.0) -> PhysicalMesh:

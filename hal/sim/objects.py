@@ -176,16 +176,41 @@ def mesh_objects(directory: str | Path, scale: float = 1.0) -> dict[str, ObjectS
     volume times its density, from the folder's manifest (:data:`MANIFEST`, ``{CLASS: {density: KG_M3}, default:
     {density: KG_M3}}``) or :data:`DEFAULT_DENSITY`.
 
+    Every mesh is checked as an object to pick (:func:`hal.sim.decompose.check_mesh`: readable, closed, finite, of a size
+    the gripper can hold) before the set is returned, and two files of one class (``x.obj`` beside ``x.stl``) are refused.
+
     Raises:
         FileNotFoundError: the directory does not exist or holds no mesh.
-        ValueError: the manifest is malformed (its file and line named), or names a class that has no mesh.
+        ValueError: a file instead of a folder; two meshes of one class; a mesh that cannot be an object
+            (:class:`~hal.sim.decompose.MeshError`, naming the file and why); the manifest is malformed (its file and
+            line named), or names a class that has no mesh.
     """
+    from hal.interfaces import ANY_CLASS
+    from hal.sim.decompose import MeshError, check_mesh
+
     directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise ValueError(f"'{directory}' is a file, not a folder of meshes (give the folder that holds it)")
     if not directory.is_dir():
         raise FileNotFoundError(f"object directory '{directory}' does not exist")
-    files = sorted(p for p in directory.iterdir() if p.suffix.lower() in (".obj", ".stl"))
+    files = sorted(p for p in directory.iterdir() if p.suffix.lower() in (".obj", ".stl") and not p.name.startswith("."))
     if not files:
         raise FileNotFoundError(f"object directory '{directory}' has no .obj or .stl mesh")
+    by_class: dict[str, list[Path]] = {}
+    for p in files:
+        by_class.setdefault(p.stem, []).append(p)
+    twice = {c: ps for c, ps in by_class.items() if len(ps) > 1}
+    if twice:
+        c, ps = next(iter(sorted(twice.items())))
+        raise ValueError(f"class '{c}' has {len(ps)} meshes ({', '.join(p.name for p in ps)}) in {directory}: one file a class; remove or rename one")
+    for p in files:
+        if p.stem == ANY_CLASS or not p.stem.strip() or any(c.isspace() or c in "/\\:" for c in p.stem):
+            raise MeshError(f"mesh '{p}': its class name '{p.stem}' is {'reserved (bins of class any take every class)' if p.stem == ANY_CLASS else 'not a name'}: rename the file")
+        repairs = check_mesh(p, scale)
+        if repairs:
+            import sys
+
+            print(f"warning: mesh '{p}': {repairs} (check the mesh)", file=sys.stderr)
     densities = _manifest_densities(directory, [p.stem for p in files])
     return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=None, density=densities.get(p.stem, densities.get("default", DEFAULT_DENSITY)))
             for p in files}
@@ -193,12 +218,12 @@ def mesh_objects(directory: str | Path, scale: float = 1.0) -> dict[str, ObjectS
 
 def _manifest_densities(directory: Path, classes: list[str]) -> dict[str, float]:
     """The densities of a mesh folder's manifest by class (and ``default``), checked, kg/m^3."""
-    from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
+    from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_file
 
     path = directory / MANIFEST
-    if not path.is_file():
+    if not path.exists():
         return {}
-    data = load_yaml(path.read_text(encoding="utf-8"), str(path))
+    data = load_file(path, "manifest")
     r = Reader(str(path))
     out: dict[str, float] = {}
     if not isinstance(data, YMap):
@@ -250,5 +275,8 @@ def resolve_object_set(spec: str, seed: int) -> dict[str, ObjectSpec]:
     if spec == "default":
         return default_objects()
     if spec.startswith("random:"):
-        return random_objects(int(spec.split(":", 1)[1]), seed)
+        count = spec.split(":", 1)[1]
+        if not count.strip().isdigit():
+            raise ValueError(f"random:N takes a whole number of objects, got {count!r}")
+        return random_objects(int(count), seed)
     return mesh_objects(spec)
