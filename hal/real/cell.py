@@ -26,7 +26,10 @@ names, and several may be given (``MoveToBin`` drops in the first).  Bins are na
 (``any``, ``any_2``) unless ``name`` says otherwise.  The cell knows only their drop points
 (:class:`hal.interfaces.Bins`); it lays out none of its own.
 
-Every problem of a file is reported with its line (:class:`CellFileError`).
+Every problem of a file is reported with its line (:class:`CellFileError`): besides each value's type, the ranges the
+devices document (servoJ's ``lookahead_time`` 0.03 to 0.2 s and ``gain`` 100 to 2000, a reply timeout above 0, a port,
+an address), a camera mount on the wrist, and bins whose drop points lie in the workspace and the arm's reach, a class
+in one bin only.
 ``examples/cell.yaml`` is a complete file; ``docs/hardware.md`` the procedure.
 """
 
@@ -46,7 +49,7 @@ from bt_grasp.motion import MotionLimits, SafetyEnvelope
 from bt_grasp.clock import WallClock
 from bt_grasp.planning.reach import view_from_joints
 from bt_grasp.specs import ROBOTIQ_2F140, UR5
-from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml
+from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml, read_source
 from hal.interfaces import ANY_CLASS, Bin, Bins, Cell, DeviceFault, ObservationView, bin_names
 from hal.real.realsense import RealSenseD435, RealSenseSettings
 from hal.real.robotiq import URCAP_PORT, Robotiq2F140, RobotiqCalibration, URCapConnection
@@ -56,6 +59,15 @@ from hal.real.ur5 import URArm
 BACKENDS = {"arm": ("ur_rtde",), "gripper": ("robotiq_urcap",), "camera": ("realsense",)}
 #: Speed scaling a real cell starts at unless told otherwise.
 DEFAULT_SPEED_SCALING = 0.25
+#: The documented ranges of servoJ's tuning (ur_rtde): lookahead time, seconds, and gain.
+LOOKAHEAD_TIME = (0.03, 0.2)
+GAIN = (100.0, 2000.0)
+#: A device's reply timeout, seconds.
+TIMEOUT = (0.01, 30.0)
+#: The camera mount's offset from the flange, metres, at most (a wrist camera).
+MAX_MOUNT_OFFSET = 0.3
+#: Horizontal distance of a bin's drop point from the base axis, metres (the UR5 reaches 0.85 m).
+BIN_REACH = (0.15, 0.85)
 
 
 class CellFileError(FileErrors):
@@ -138,6 +150,28 @@ def _mapping(r: Reader, data: YMap, key: str, allowed: tuple[str, ...], required
     return m
 
 
+def _host(r: Reader, m: YMap, where: str, required: bool) -> str | None:
+    """An address (a host name, an IPv4 or IPv6 address), checked; None when absent and not required."""
+    import re
+
+    host = r.get(m, "host", where, "str", ... if required else None)
+    if host is None:
+        return None
+    if not host or len(host) > 253 or not re.fullmatch(r"[A-Za-z0-9]([A-Za-z0-9.\-:]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]", host):
+        r.error(m.value_marks["host"], f"{where}.host", f"must be a host name or an IP address, got {host!r:.60}")
+        return None
+    return host
+
+
+def _ranged(r: Reader, m: YMap, key: str, where: str, kind: str, default: Any, lo: float, hi: float, unit: str = "") -> Any:
+    """A number of ``m`` in ``[lo, hi]`` (its default when absent); None (reported) when not."""
+    value = r.get(m, key, where, kind, default)
+    if value is not None and not lo <= value <= hi:
+        r.error(m.value_marks.get(key, m.mark), f"{where}.{key}" if where else key, f"must be from {lo:g} to {hi:g}{unit}, got {value!r}")
+        return None
+    return value
+
+
 def _backend(r: Reader, m: YMap, device: str) -> None:
     backend = r.get(m, "backend", device, "str")
     if backend is not None and backend not in BACKENDS[device]:
@@ -160,10 +194,10 @@ def load_cell_config(path: str | Path) -> CellConfig:
         CellFileError: the file is missing or malformed; every problem, with its line.
     """
     file = str(path)
-    if not Path(path).is_file():
+    if not Path(path).exists():
         raise CellFileError([Diagnostic(file, 0, 0, "", f"no cell file '{file}'")])
     try:
-        data = load_yaml(Path(path).read_text(encoding="utf-8"), file)
+        data = load_yaml(read_source(path, "cell file", file), file)
     except FileErrors as exc:
         raise CellFileError(exc.diagnostics) from None
     if not isinstance(data, YMap):
@@ -176,15 +210,17 @@ def load_cell_config(path: str | Path) -> CellConfig:
     am = _mapping(r, data, "arm", ("backend", "host", "payload", "lookahead_time", "gain"))
     if am is not None:
         _backend(r, am, "arm")
-        kwargs: dict[str, Any] = {"host": r.get(am, "host", "arm", "str") or ""}
+        kwargs: dict[str, Any] = {"host": _host(r, am, "arm", required=True) or ""}
         pm = _mapping(r, am, "payload", ("mass", "cog"), required=False)
         if pm is not None:
             kwargs["payload_mass"] = r.get(pm, "mass", "arm.payload", "float", arm.payload_mass)
             kwargs["payload_cog"] = r.get(pm, "cog", "arm.payload", "vector", arm.payload_cog, length=3)
             if kwargs["payload_mass"] is not None and not 0.0 <= kwargs["payload_mass"] <= UR5.payload:
                 r.error(pm.value_marks["mass"], "arm.payload.mass", f"must be between 0 and the UR5's {UR5.payload} kg, got {kwargs['payload_mass']}")
-        for key in ("lookahead_time", "gain"):
-            kwargs[key] = r.get(am, key, "arm", "float", getattr(arm, key))
+            if kwargs["payload_cog"] is not None and max(abs(v) for v in kwargs["payload_cog"]) > 0.5:
+                r.error(pm.value_marks["cog"], "arm.payload.cog", f"must be within 0.5 m of the flange, got {list(kwargs['payload_cog'])}")
+        kwargs["lookahead_time"] = _ranged(r, am, "lookahead_time", "arm", "float", arm.lookahead_time, *LOOKAHEAD_TIME, " s")
+        kwargs["gain"] = _ranged(r, am, "gain", "arm", "float", arm.gain, *GAIN)
         arm = ArmConfig(**{k: v for k, v in kwargs.items() if v is not None})
 
     gripper = GripperConfig()
@@ -198,8 +234,9 @@ def load_cell_config(path: str | Path) -> CellConfig:
                 calibration = RobotiqCalibration(*ends)
             except ValueError as exc:
                 r.error(gm.mark, "gripper", str(exc))
-        gripper = GripperConfig(r.get(gm, "host", "gripper", "str", None), r.get(gm, "port", "gripper", "int", URCAP_PORT) or URCAP_PORT,
-                                r.get(gm, "timeout", "gripper", "float", 1.0) or 1.0, calibration)
+        port = _ranged(r, gm, "port", "gripper", "int", URCAP_PORT, 1, 65535)
+        timeout = _ranged(r, gm, "timeout", "gripper", "float", 1.0, *TIMEOUT, " s")
+        gripper = GripperConfig(_host(r, gm, "gripper", required=False), port or URCAP_PORT, timeout or 1.0, calibration)
 
     camera = CameraConfig(RealSenseSettings(), nominal_mount())
     cm = _mapping(r, data, "camera", ("backend", "serial", "width", "height", "fps", "filters", "timeout", "mount"))
@@ -213,17 +250,24 @@ def load_cell_config(path: str | Path) -> CellConfig:
             r.error(cm.value_marks.get("filters", cm.mark), "camera.filters", "must map filter names to their options, e.g. {hole_filling: {mode: 1}}")
             filters = {}
         settings = RealSenseSettings()
-        try:
-            settings = RealSenseSettings(None if serial is None else str(serial), r.get(cm, "width", "camera", "int", 640) or 640,
-                                         r.get(cm, "height", "camera", "int", 480) or 480, r.get(cm, "fps", "camera", "int", 30) or 30,
-                                         {k: dict(v or {}) for k, v in filters.items()}, r.get(cm, "timeout", "camera", "float", 1.0) or 1.0)
-        except ValueError as exc:
-            r.error(cm.mark, "camera", str(exc))
+        if isinstance(serial, str) and not serial.strip().isalnum():
+            r.error(cm.value_marks["serial"], "camera.serial", f"must be the camera's serial number (rs-enumerate-devices -s), got {serial!r:.40}")
+        sizes = (_ranged(r, cm, "width", "camera", "int", 640, 1, 1920), _ranged(r, cm, "height", "camera", "int", 480, 1, 1080),
+                 _ranged(r, cm, "fps", "camera", "int", 30, 1, 90), _ranged(r, cm, "timeout", "camera", "float", 1.0, *TIMEOUT, " s"))
+        if None not in sizes:
+            try:
+                settings = RealSenseSettings(None if serial is None else str(serial), sizes[0], sizes[1], sizes[2],
+                                             {k: dict(v or {}) for k, v in filters.items()}, sizes[3])
+            except ValueError as exc:
+                r.error(cm.mark, "camera", str(exc))
         mount = _mapping(r, cm, "mount", ("xyz", "rpy"))
         T_tool0_cam = nominal_mount()
         if mount is not None:
             xyz, rpy = r.get(mount, "xyz", "camera.mount", "vector", length=3), r.get(mount, "rpy", "camera.mount", "vector", length=3)
-            if xyz is not None and rpy is not None:
+            if xyz is not None and float(np.linalg.norm(xyz)) > MAX_MOUNT_OFFSET:
+                r.error(mount.value_marks["xyz"], "camera.mount.xyz", f"the camera must sit within {MAX_MOUNT_OFFSET:g} m of the flange "
+                                                                      f"(a wrist camera), got {list(xyz)} ({float(np.linalg.norm(xyz)):.3g} m)")
+            elif xyz is not None and rpy is not None:
                 T_tool0_cam = mount_from_xyz_rpy(xyz, rpy)
         camera = CameraConfig(settings, T_tool0_cam)
 
@@ -236,6 +280,8 @@ def load_cell_config(path: str | Path) -> CellConfig:
         lo, hi = r.get(wm, "lo", "workspace", "vector", length=3) or lo, r.get(wm, "hi", "workspace", "vector", length=3) or hi
         if not all(a < b for a, b in zip(lo, hi)):
             r.error(wm.mark, "workspace", f"lo {list(lo)} must be below hi {list(hi)} on every axis")
+        elif max(abs(v) for v in (*lo, *hi)) > 2.0:
+            r.error(wm.mark, "workspace", f"must lie within 2 m of the base (the UR5 reaches 0.85 m), got lo {list(lo)}, hi {list(hi)}")
     home, observe = _joints(r, data, "home"), _joints(r, data, "observe")
     if "observe" in data.value_marks and not r.diags:
         kinematics = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
@@ -245,6 +291,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
             r.error(data.value_marks["observe"], "observe", str(exc))
 
     entries: list[tuple[str | None, tuple[str, ...], tuple[float, float, float]]] = []
+    named: dict[str, str] = {}
     for where, item in r.mappings(data, "bins", ("name", "class", "classes", "at")):
         at = r.get(item, "at", where, "vector", length=3)
         if "class" in item and "classes" in item:
@@ -259,7 +306,19 @@ def load_cell_config(path: str | Path) -> CellConfig:
             cls = r.get(item, "class", where, "str", ANY_CLASS) or ANY_CLASS
             classes = () if cls == ANY_CLASS else (cls,)
         if at is not None:
+            distance = float(np.hypot(at[0], at[1]))
+            if not BIN_REACH[0] <= distance <= BIN_REACH[1]:
+                r.error(item.value_marks["at"], f"{where}.at", f"the drop point {list(at)} is {distance:.2f} m from the base axis: the arm "
+                                                               f"drops from {BIN_REACH[0]:g} to {BIN_REACH[1]:g} m")
+            elif wm is not None and not all(a <= v <= b for a, v, b in zip(lo, at, hi)):
+                r.error(item.value_marks["at"], f"{where}.at", f"the drop point {list(at)} is outside the workspace {list(lo)} to {list(hi)}")
+            for c in classes:
+                if c in named:
+                    r.error(item.mark, where, f"class '{c}' has two bins ({named[c]} and {where}): a class goes to one bin")
+                named.setdefault(c, where)
             entries.append((r.get(item, "name", where, "str", None), classes, at))
+    if "bins" not in data or (isinstance(data.get("bins"), list) and not data["bins"]):
+        r.error(data.value_marks.get("bins", data.mark), "bins", "a cell needs at least one bin: bins: [{class: any, at: [x, y, z]}]")
     names = bin_names([(n, c) for n, c, _ in entries])
     for n in sorted({n for n in names if names.count(n) > 1}):
         r.error(data.value_marks.get("bins", data.mark), "bins", f"bin name {n!r} is given more than once")
