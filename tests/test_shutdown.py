@@ -239,19 +239,25 @@ def _ray_workers_running_a_task() -> list[int]:
     return found
 
 
-def test_an_interrupted_map_on_ray_cancels_its_tasks():
-    pytest.importorskip("ray")
+@pytest.mark.parametrize("connected", [True, False], ids=["its own connection", "the caller's connection"])
+def test_an_interrupted_map_on_ray_ends_its_tasks(connected):
+    """An executor that connected to Ray disconnects (the job's tasks end with it); on the caller's connection it cancels its tasks."""
+    ray = pytest.importorskip("ray")
     from bt_grasp.tools.executor import RayExecutor
 
+    if not connected:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     with handling_interrupts():
         executor = RayExecutor("auto", workers=2)
         try:
             _signal_soon(signal.SIGTERM, lambda: len(_ray_workers_running_a_task()) == 2)
             with pytest.raises(Terminated):  # not ray.init's SystemExit, nor Ray's own KeyboardInterrupt
                 list(executor.map(time.sleep, [30.0] * 3))
+            assert ray.is_initialized() != connected
             deadline = time.monotonic() + 10
             while _ray_workers_running_a_task() and time.monotonic() < deadline:
                 time.sleep(0.1)
             assert _ray_workers_running_a_task() == [], "tasks still running on the cluster"
         finally:
             executor.close()
+            ray.shutdown()

@@ -540,9 +540,21 @@ class RayExecutor(Executor):
                             if failure is not None:
                                 yield i, failure
         finally:  # done, or interrupted: what is still in flight is cancelled (force: its worker process is killed)
-            with interrupts_deferred():
-                for ref in running:
-                    ray.cancel(ref, force=True)
+            if running:
+                with interrupts_deferred():
+                    self._cancel(list(running))
+
+    def _cancel(self, refs: list[Any]) -> None:
+        """End the tasks of ``refs`` that have not finished.  Where this executor connected to Ray, it disconnects (:meth:`close`),
+        which ends the job's tasks with it (and a local cluster it started); cancelling a task just as it finishes can abort the
+        driver (Ray's "it != submissible_tasks_.end()" check).  On the caller's connection, the tasks still pending are cancelled."""
+        if self._started:
+            self._ray.shutdown()
+            self._started = False
+            return
+        _, pending = self._ray.wait(refs, num_returns=len(refs), timeout=0)
+        for ref in pending:
+            self._ray.cancel(ref, force=True)
 
     def close(self) -> None:
         if self._started:
