@@ -22,6 +22,16 @@ from typing import Any, TextIO
 
 from bt_grasp.tree.loader import NodeInfo
 
+def printable(text: Any) -> str:
+    """``text`` for a terminal, one line: control characters (a newline, a carriage return, an ANSI escape) and other
+    unprintable ones written as escapes (``\\n``, ``\\x1b``), so that a name, a feedback message or a log cannot
+    forge lines of the tick text or drive the terminal."""
+    text = text if isinstance(text, str) else str(text)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 _COLOURS = {"SUCCESS": "\033[32m", "FAILURE": "\033[31m", "RUNNING": "\033[33m", "INVALID": "\033[2m"}
 _RESET = "\033[0m"
 
@@ -36,9 +46,9 @@ def render_tree(nodes: Iterable[NodeInfo], states: dict[str, tuple[str, str]] | 
     """
     lines = []
     for n in nodes:
-        label = f"{n.name} ({n.type})"
+        label = f"{printable(n.name)} ({printable(n.type)})"
         if states is None:
-            attrs = " ".join(f"{k}={v!r}" for k, v in n.attrs.items())
+            attrs = " ".join(f"{printable(k)}={printable(repr(v))}" for k, v in n.attrs.items())
             lines.append(f"{'  ' * n.depth}{label}{'  ' + attrs if attrs else ''}")
             continue
         status, feedback = states.get(n.path, ("INVALID", ""))
@@ -46,17 +56,17 @@ def render_tree(nodes: Iterable[NodeInfo], states: dict[str, tuple[str, str]] | 
         word = f"{word:<8}"
         if colour:
             word = f"{_COLOURS.get(status, '')}{word}{_RESET}"
-        tail = f" -- {feedback}" if feedback else ""
+        tail = f" -- {printable(feedback)}" if feedback else ""
         lines.append(f"  {word} {'  ' * n.depth}{label}{tail}")
     return "\n".join(lines)
 
 
 def describe_result(result: dict[str, Any]) -> str:
     """One line for the end of a run, from the ``end`` event."""
-    where = f" at {result['node']}" if result.get("node") else ""
-    code = f" [{result['error']}]" if result.get("error", "none") != "none" else ""
-    message = f": {result['message']}" if result.get("message") else ""
-    return f"result: {result['status']}{code}{where}{message} ({result['ticks']} ticks, t={result['time']:.3f} s)"
+    where = f" at {printable(result['node'])}" if result.get("node") else ""
+    code = f" [{printable(result['error'])}]" if result.get("error", "none") != "none" else ""
+    message = f": {printable(result['message'])}" if result.get("message") else ""
+    return f"result: {printable(result['status'])}{code}{where}{message} ({result['ticks']} ticks, t={result['time']:.3f} s)"
 
 
 class TickPrinter:
@@ -90,7 +100,8 @@ class TickPrinter:
                 self.stream.write(render_tree(self.nodes, self.states, self.colour) + "\n")
         elif kind == "fault":
             if not self.quiet:
-                self.stream.write(f"fault injected: {event['device']} {event['kind']} at t={event['time']:.3f} s {event.get('detail', '')}".rstrip() + "\n")
+                self.stream.write(f"fault injected: {printable(event['device'])} {printable(event['kind'])} at t={event['time']:.3f} s "
+                                  f"{printable(event.get('detail', ''))}".rstrip() + "\n")
         elif kind == "end":
             self.stream.write(describe_result(event["result"]) + "\n")
         self.stream.flush()

@@ -86,6 +86,14 @@ def build_report(records: Sequence[dict[str, Any]], settings: dict[str, Any]) ->
     return {"settings": settings, "trees": {t: _tree_report([r for r in records if r["tree"] == t]) for t in trees}}
 
 
+def _md(text: Any) -> str:
+    """A user's string (a tree's or a class' name, a scene path) in a markdown table cell or heading: one line, its
+    control characters escaped, ``|`` escaped so that it cannot add cells, ``<`` and ``>`` as entities (no HTML)."""
+    from bt_grasp.tree.text import printable
+
+    return printable(text).replace("\\", "\\\\").replace("|", "\\|").replace("<", "&lt;").replace(">", "&gt;")
+
+
 def _pct(x: float) -> str:
     return f"{100 * x:.1f}%"
 
@@ -93,7 +101,7 @@ def _pct(x: float) -> str:
 def to_markdown(report: dict[str, Any]) -> str:
     """The report as markdown tables."""
     s = report["settings"]
-    lines = [f"# bt-grasp bench: {s['scene']}, objects {s['objects']}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
+    lines = [f"# bt-grasp bench: {_md(s['scene'])}, objects {_md(s['objects'])}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
     if report.get("lost_attempts"):
         lines += [f"**{report['lost_attempts']} attempt(s) lost** (their worker died or they timed out on every try; listed in "
                   "failures.jsonl, and a rerun with the same --out tries them again): the tables count the others only.", ""]
@@ -101,7 +109,7 @@ def to_markdown(report: dict[str, Any]) -> str:
         lo, hi = r["success_ci95"]
         t = r["attempt_time_s"]
         lines += [
-            f"## {tree}", "",
+            f"## {_md(tree)}", "",
             f"Success {r['successes']}/{r['attempts']} = {_pct(r['success_rate'])} (95% CI {_pct(lo)} to {_pct(hi)}); "
             f"MPPH {r['mpph']:.0f}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms "
             f"(detection to IK: {1000 * r['median_decision_s']:.1f} ms; the rest is motion planning)", "",
@@ -109,8 +117,8 @@ def to_markdown(report: dict[str, Any]) -> str:
             "|---|---|---|---|---|---|---|",
         ]
         for obj, o in r["per_object"].items():
-            other = ", ".join(f"{k} {v}" for k, v in o["other"].items()) or "-"
-            lines.append(f"| {obj} | {o['attempts']} | {o['success']} | {o['grasp_failure']} | {o['recognition_failure']} | {o['wrong_object']} | {other} |")
+            other = ", ".join(f"{_md(k)} {v}" for k, v in o["other"].items()) or "-"
+            lines.append(f"| {_md(obj)} | {o['attempts']} | {o['success']} | {o['grasp_failure']} | {o['recognition_failure']} | {o['wrong_object']} | {other} |")
         lines += [
             "", "| time per attempt | sensing | computation | motion | total |", "|---|---|---|---|---|",
             f"| mean, s | {t['sensing']:.3f} | {t['computation']:.3f} | {t['motion']:.3f} | {t['total']:.3f} |",
@@ -118,21 +126,21 @@ def to_markdown(report: dict[str, Any]) -> str:
         ]
         for stage, v in r["stages"].items():
             kind = "sim" if stage in MOTION_STAGES else "frames" if stage == "observe" else "wall" if stage in COMPUTE_STAGES else ""
-            lines.append(f"| {stage} ({kind}) | {1000 * v['median_s']:.1f} | {1000 * v['p95_s']:.1f} |")
+            lines.append(f"| {_md(stage)} ({kind}) | {1000 * v['median_s']:.1f} | {1000 * v['p95_s']:.1f} |")
         lines.append("")
     if len(report["trees"]) > 1:
         lines += ["## Comparison", "", "| tree | success | 95% CI | MPPH | median computation, ms |", "|---|---|---|---|---|"]
         for tree, r in report["trees"].items():
             lo, hi = r["success_ci95"]
-            lines.append(f"| {tree} | {_pct(r['success_rate'])} | {_pct(lo)} to {_pct(hi)} | {r['mpph']:.0f} | {1000 * r['median_computation_s']:.1f} |")
+            lines.append(f"| {_md(tree)} | {_pct(r['success_rate'])} | {_pct(lo)} to {_pct(hi)} | {r['mpph']:.0f} | {1000 * r['median_computation_s']:.1f} |")
         objects = sorted({o for r in report["trees"].values() for o in r["per_object"]})
-        lines += ["", "| object | " + " | ".join(report["trees"]) + " |", "|---|" + "---|" * len(report["trees"])]
+        lines += ["", "| object | " + " | ".join(map(_md, report["trees"])) + " |", "|---|" + "---|" * len(report["trees"])]
         for obj in objects:
             cells = []
             for r in report["trees"].values():
                 o = r["per_object"].get(obj)
                 cells.append(f"{o['success']}/{o['attempts']}" if o else "-")
-            lines.append(f"| {obj} | " + " | ".join(cells) + " |")
+            lines.append(f"| {_md(obj)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 
@@ -183,11 +191,11 @@ def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: 
 def sweep_markdown(sweep: dict[str, Any]) -> str:
     """A sweep (:func:`~bt_grasp.tools.bench.runner.run_sweep`) as a markdown table per tree."""
     s, name = sweep["settings"], sweep["parameter"]
-    lines = [f"# bt-grasp bench sweep of {name}: {s['scene']}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
+    lines = [f"# bt-grasp bench sweep of {_md(name)}: {_md(s['scene'])}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
     for tree, rs in sweep["trees"].items():
-        lines += [f"## {tree}", "", f"| {name} | success | 95% CI | median generation, ms | median detection to IK, ms | MPPH |",
+        lines += [f"## {_md(tree)}", "", f"| {_md(name)} | success | 95% CI | median generation, ms | median detection to IK, ms | MPPH |",
                   "|---|---|---|---|---|---|"]
-        lines += [f"| {r['value']} | {r['successes']}/{r['attempts']} = {100 * r['success_rate']:.1f}% | "
+        lines += [f"| {_md(r['value'])} | {r['successes']}/{r['attempts']} = {100 * r['success_rate']:.1f}% | "
                   f"{100 * r['success_ci95'][0]:.1f}-{100 * r['success_ci95'][1]:.1f}% | {1000 * r['median_generate_s']:.1f} | "
                   f"{1000 * r['median_decision_s']:.1f} | {r['mpph']:.0f} |" for r in rs]
         lines.append("")

@@ -7,7 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, assignments, executor, executor_arguments, object_set, registry
+from bt_grasp.tools.cli.common import (
+    COUNT, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, assignments, executor, executor_arguments, input_file, number,
+    object_set, output_folder, registry,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -17,10 +20,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--scene", default="tabletop", help="tabletop, printer, or a scene file")
     p.add_argument("--objects", default="default", help="'default', 'random:N' (pybullet_data's random objects) or a directory of OBJ/STL meshes")
     p.add_argument("--classes", default=None, help="comma-separated classes to pick (default: every class of the set)")
-    p.add_argument("--trials-per-object", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials-per-object", type=number(int, min=1, max=100000), default=20)
+    p.add_argument("--seed", type=SEED, default=0)
     executor_arguments(p, "attempt")
-    p.add_argument("--max-time", type=float, default=120.0, help="simulated seconds per attempt before it is stopped")
+    p.add_argument("--max-time", type=POSITIVE, default=120.0, help="simulated seconds per attempt before it is stopped")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the trees declare (each tree)")
     p.add_argument("--sweep", default=None, metavar="NAME=V1,V2,...",
                    help="one bench per value of a parameter the trees declare, and the curve of success against generation time")
@@ -33,18 +36,29 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from bt_grasp.tree import TreeError, load_tree
     from hal.sim.scene import SceneError, load_scene
 
-    trees = list(args.compare or []) + ([args.tree] if args.tree and not args.compare else [])
+    if args.tree and args.compare:
+        raise BadInput("--tree and --compare exclude each other (--compare TREE_A TREE_B ... benches several)")
+    trees = list(args.compare or []) + ([args.tree] if args.tree else [])
     if not trees:
         raise BadInput("bench needs --tree TREE or --compare TREE_A TREE_B ...")
-    if args.trials_per_object < 1:
-        raise BadInput("--trials-per-object must be at least 1")
+    if args.compare is not None and len(args.compare) < 2:
+        raise BadInput(f"--compare takes two trees or more, got {len(args.compare)} (one tree: --tree)")
+    if len(set(trees)) != len(trees):
+        raise BadInput(f"--compare: a tree given twice ({', '.join(t for t in trees if trees.count(t) > 1)})")
+    for tree in trees:
+        input_file(tree, "--compare" if args.compare else "--tree")
+    output_folder(args.out)
     params = assignments(args.param, "--param")
     sweep_name, sweep_values = None, []
-    if args.sweep:
+    if args.sweep is not None:
         sweep_name, _, raw = args.sweep.partition("=")
+        if not sweep_name.strip() or "=" not in args.sweep:
+            raise BadInput(f"--sweep takes NAME=V1,V2,..., got {args.sweep!r}")
         sweep_values = [v for item in raw.split(",") if item for v in assignments([f"{sweep_name}={item}"], "--sweep").values()]
         if not sweep_name or not sweep_values or sweep_name in params:
             raise BadInput(f"--sweep takes NAME=V1,V2,... of a parameter not also given by --param, got {args.sweep!r}")
+        if len({repr(v) for v in sweep_values}) != len(sweep_values):
+            raise BadInput(f"--sweep {args.sweep!r}: a value given twice")
     for tree in trees:
         for value in sweep_values or [None]:
             try:
@@ -58,7 +72,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
     objects = object_set(args.objects, args.seed)
-    classes = tuple(args.classes.split(",")) if args.classes else tuple(objects)
+    classes = tuple(args.classes.split(",")) if args.classes is not None else tuple(objects)
+    if args.classes is not None and (not all(c.strip() for c in classes) or len(set(classes)) != len(classes)):
+        raise BadInput(f"--classes takes class names separated by commas, each once, got {args.classes!r}")
     unknown = [c for c in classes if c not in objects]
     if unknown:
         raise BadInput(f"--classes: unknown class(es) {', '.join(unknown)} (known: {', '.join(objects)})")

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, open_real_cell
+from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, input_file, input_folder, number, open_real_cell, output_folder
 
 
 def add_parser(sub: Any) -> None:
@@ -17,7 +17,7 @@ def add_parser(sub: Any) -> None:
     q = steps.add_parser("record", help="record flange poses and images of a fixed target, the arm moved by hand (teach mode)")
     q.add_argument("--cell", required=True, metavar="FILE", help="the cell file")
     q.add_argument("--out", required=True, help="folder for recording.json and the images")
-    q.add_argument("--poses", type=int, default=15, help="how many poses to record (default 15; at least 3)")
+    q.add_argument("--poses", type=number(int, min=3, max=1000), default=15, help="how many poses to record (default 15; at least 3)")
     q.set_defaults(func=cmd_calibrate_record)
     q = steps.add_parser("solve", help="the mount T_tool0_cam from a recording and the target's pose in each image")
     q.add_argument("recording", help="the folder of `calibrate record`")
@@ -34,9 +34,10 @@ def cmd_calibrate_record(args: argparse.Namespace) -> int:
 
     if args.poses < 3:
         raise BadInput(f"--poses must be at least 3, got {args.poses}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    input_file(args.cell, "--cell")
+    out = output_folder(args.out)
     cell = open_real_cell(args.cell)
+    out.mkdir(parents=True, exist_ok=True)
     poses: list[dict[str, Any]] = []
     intrinsics: dict[str, Any] = {}
     try:
@@ -75,10 +76,9 @@ def cmd_calibrate_solve(args: argparse.Namespace) -> int:
     from bt_grasp.calibration import solve_hand_eye
     from hal.real.cell import xyz_rpy_from_pose
 
-    recording, targets = Path(args.recording) / "recording.json", Path(args.targets)
-    for path in (recording, targets):
-        if not path.is_file():
-            raise BadInput(f"'{path}' not found")
+    recording = input_folder(args.recording, "recording") / "recording.json"
+    targets = input_file(args.targets, "--targets")
+    input_file(str(recording), "recording")
     try:
         poses = json.loads(recording.read_text())["poses"]
         by_image = json.loads(targets.read_text())

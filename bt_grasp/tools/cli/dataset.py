@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, BadInput, executor, executor_arguments, object_set
+from bt_grasp.tools.cli.common import COUNT, COUNT0, EXIT_OK, FRACTION, SEED, BadInput, executor, executor_arguments, number, object_set, output_folder
 
 
 def add_parser(sub: Any) -> None:
@@ -17,28 +17,28 @@ def add_parser(sub: Any) -> None:
     ds = p.add_subparsers(dest="dataset_command", required=True, metavar="DATASET")
     q = ds.add_parser("grasps", help="depth crops with antipodal planar grasp labels, for GG-CNN")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
-    q.add_argument("--images", type=int, default=400)
-    q.add_argument("--check", type=int, default=0, metavar="N", help="also try N labelled and rejected grasps in the simulator")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--images", type=number(int, min=1, max=10**7), default=400)
+    q.add_argument("--check", type=number(int, min=0, max=10**6), default=0, metavar="N", help="also try N labelled and rejected grasps in the simulator")
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     executor_arguments(q, "sample")
     q.set_defaults(func=cmd_dataset_grasps)
     q = ds.add_parser("detection", help="RGB-D images with instance masks, boxes and classes (COCO-style)")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
-    q.add_argument("--images", type=int, default=1000)
-    q.add_argument("--clutter", type=int, default=2, help="most pybullet_data random objects added as unlabelled clutter")
+    q.add_argument("--images", type=number(int, min=1, max=10**7), default=1000)
+    q.add_argument("--clutter", type=number(int, min=0, max=20), default=2, help="most pybullet_data random objects added as unlabelled clutter")
     q.add_argument("--scene", default="tabletop", help="the packaged scene (tabletop, printer) or a scene file to render")
-    q.add_argument("--own-colours", type=float, default=0.25, help="share of the images whose furniture keeps the scene's colours")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--own-colours", type=FRACTION, default=0.25, help="share of the images whose furniture keeps the scene's colours")
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     executor_arguments(q, "sample")
     q.set_defaults(func=cmd_dataset_detection)
     q = ds.add_parser("grasp-trials", help="simulated 6-DoF grasp trials (lift and shake), for the grasp evaluator")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
-    q.add_argument("--trials", type=int, default=500)
+    q.add_argument("--trials", type=number(int, min=1, max=10**7), default=500)
     q.add_argument("--scene", default="printer", help="the packaged scene (printer, tabletop) or a scene file")
-    q.add_argument("--random-share", type=float, default=1 / 3, help="share of the trials on pybullet_data random objects")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--random-share", type=FRACTION, default=1 / 3, help="share of the trials on pybullet_data random objects")
+    q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     executor_arguments(q, "sample")
     q.set_defaults(func=cmd_dataset_grasp_trials)
@@ -47,6 +47,7 @@ def add_parser(sub: Any) -> None:
 def cmd_dataset_grasps(args: argparse.Namespace) -> int:
     from bt_grasp.tools.datasets.grasps import generate
 
+    output_folder(args.out)
     object_set(args.objects, args.seed)  # a bad set is bad input before any work
     meta = _generate(args, generate, args.out, args.objects, args.images, args.seed)
     if args.check:
@@ -61,6 +62,8 @@ def cmd_dataset_grasps(args: argparse.Namespace) -> int:
 def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
     from bt_grasp.tools.datasets.grasp_trials import generate
 
+    output_folder(args.out)
+    scene(args.scene)
     object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.trials, args.seed, args.scene, args.random_share)))
     return EXIT_OK
@@ -69,10 +72,22 @@ def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
 def cmd_dataset_detection(args: argparse.Namespace) -> int:
     from bt_grasp.tools.datasets.detection import generate
 
+    output_folder(args.out)
+    scene(args.scene)
     object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene,
                                own_colours=args.own_colours)))
     return EXIT_OK
+
+
+def scene(name: str) -> None:
+    """The ``--scene`` read before any work (a worker's failure would come too late, and once per sample)."""
+    from hal.sim.scene import SceneError, load_scene
+
+    try:
+        load_scene(name)
+    except SceneError as exc:
+        raise BadInput(f"--scene: {exc}") from None
 
 
 def _generate(args: argparse.Namespace, generate: Callable[..., dict[str, Any]], *positional: Any, **options: Any) -> dict[str, Any]:

@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput
 
 
 def add_parser(sub: Any) -> None:
@@ -20,6 +20,11 @@ def add_parser(sub: Any) -> None:
 def cmd_perf(args: argparse.Namespace) -> int:
     from bt_grasp.tools import perf
 
+    unknown = [name for name in args.only or [] if name not in perf.SECTIONS]
+    if unknown:
+        raise BadInput(f"--only: unknown section(s) {', '.join(map(repr, unknown))} (known: {', '.join(perf.SECTIONS)})")
+    if args.only and len(set(args.only)) != len(args.only):
+        raise BadInput("--only: a section given twice")
     figures = perf.run_all(quick=args.quick, only=args.only)
     print(json.dumps(figures) if args.json else perf.format_figures(figures))
     return EXIT_OK

@@ -6,20 +6,20 @@ import argparse
 import sys
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, BadInput, load
+from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, load, number, object_set, sim_target
 
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("scenario", help="run scenario files (tree, scene, faults, expectations), or a random fault soak")
     p.add_argument("paths", nargs="*", metavar="FILE_OR_DIR", help="scenario files, or folders of them")
-    p.add_argument("--random", type=int, default=None, metavar="N", help="run the tree under N random fault schedules instead")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random schedules")
-    p.add_argument("--tree", default="trees/pick_tabletop.yaml", help="with --random: the tree (default trees/pick_tabletop.yaml)")
-    p.add_argument("--scene", default="tabletop", help="with --random: the scene")
-    p.add_argument("--objects", default="default", help="with --random: the object set")
+    p.add_argument("--random", type=number(int, min=1, max=10**6), default=None, metavar="N", help="run the tree under N random fault schedules instead")
+    p.add_argument("--seed", type=SEED, default=None, help="seed of the random schedules")
+    p.add_argument("--tree", default=None, help="with --random: the tree (default trees/pick_tabletop.yaml)")
+    p.add_argument("--scene", default=None, help="with --random: the scene")
+    p.add_argument("--objects", default=None, help="with --random: the object set")
     p.add_argument("--target", default=None, help="with --random: the class to pick (default: the tree's)")
-    p.add_argument("--max-time", type=float, default=150.0, help="with --random: simulated seconds per run")
-    p.add_argument("--workers", type=int, default=1, help="with --random: worker processes")
+    p.add_argument("--max-time", type=POSITIVE, default=None, help="with --random: simulated seconds per run")
+    p.add_argument("--workers", type=number(int, min=1, max=1024), default=None, help="with --random: worker processes")
     p.set_defaults(func=cmd_scenario)
 
 
@@ -29,15 +29,35 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     from bt_grasp.tools.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
     from bt_grasp.tree import TreeError
 
-    if args.random is not None:
-        if args.random < 1 or args.workers < 1:
-            raise BadInput("--random and --workers must be at least 1")
+    soak_options = {"--seed": args.seed, "--tree": args.tree, "--scene": args.scene, "--objects": args.objects, "--target": args.target,
+                    "--max-time": args.max_time, "--workers": args.workers}
+    if args.random is None:
+        given = [option for option, value in soak_options.items() if value is not None]
+        if given:
+            raise BadInput(f"{', '.join(given)}: for the fault soak only (--random N)")
+    else:
+        if args.paths:
+            raise BadInput("--random N runs the fault soak: give it no scenario files (or run the files without --random)")
+        args.seed = 0 if args.seed is None else args.seed
+        args.tree = args.tree or "trees/pick_tabletop.yaml"
+        args.scene = args.scene or "tabletop"
+        args.objects = args.objects or "default"
+        args.max_time = 150.0 if args.max_time is None else args.max_time
+        args.workers = 1 if args.workers is None else args.workers
         base = Scenario("soak", "<soak>", args.tree, args.scene, objects=args.objects, target=args.target, max_time=args.max_time)
         try:
-            load(args.tree)
+            tree = load(args.tree)
         except TreeError as exc:
             print(str(exc), file=sys.stderr)
             return EXIT_BAD_INPUT
+        from hal.sim.scene import SceneError, load_scene
+
+        try:
+            load_scene(args.scene)
+        except SceneError as exc:
+            raise BadInput(f"--scene: {exc}") from None
+        objects = object_set(args.objects, args.seed)
+        sim_target(args.target if args.target is not None else tree.blackboard.get("/target"), objects)
 
         def show(run: Any) -> None:
             kinds = ", ".join(f"{f.device}.{f.kind}" for f in run.faults)

@@ -24,6 +24,21 @@ def cmd_show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def dot_text(text: Any) -> str:
+    """``text`` inside a double-quoted DOT string: quotes and backslashes escaped (a name cannot close the string and add
+    attributes, nor use DOT's ``\\N``, ``\\G`` or ``\\l``), line breaks as DOT's ``\\n``, other control characters dropped."""
+    text = text if isinstance(text, str) else str(text)
+    out = []
+    for c in text:
+        if c == "\\" or c == '"':
+            out.append("\\" + c)
+        elif c in "\r\n":
+            out.append("\\n")
+        elif c.isprintable():
+            out.append(c)
+    return "".join(out)
+
+
 def to_dot(nodes: Sequence[Any]) -> str:
     """The static tree in Graphviz dot: composites as boxes, decorators as ellipses, leaves as notes."""
     shapes = {"sequence": "box", "selector": "box", "parallel": "box", "behaviour": "note", "subtree": "folder"}
@@ -32,7 +47,7 @@ def to_dot(nodes: Sequence[Any]) -> str:
     ids = {n.path: f"n{i}" for i, n in enumerate(nodes)}
     stack: list[Any] = []
     for n in nodes:
-        label = f"{symbols.get(n.kind, '')}{n.name}" + (f"\\n{n.type}" if n.type != n.kind else f"\\n[{n.kind}]")
+        label = f"{symbols.get(n.kind, '')}{dot_text(n.name)}" + (f"\\n{dot_text(n.type)}" if n.type != n.kind else f"\\n[{dot_text(n.kind)}]")
         lines.append(f'  {ids[n.path]} [label="{label}", shape={shapes.get(n.kind, "ellipse")}];')
         while stack and stack[-1].depth >= n.depth:
             stack.pop()

@@ -7,7 +7,7 @@ import argparse
 import sys
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_OK, BadInput, object_set
+from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_OK, FRACTION, SEED, BadInput, object_set, output_folder, sim_target
 
 
 def add_parser(sub: Any) -> None:
@@ -17,15 +17,15 @@ def add_parser(sub: Any) -> None:
     q.add_argument("--scene", default="tabletop", help="tabletop, printer, or a scene file (default tabletop)")
     q.add_argument("--objects", default="default", help="'default', 'random:N' or a directory of OBJ/STL meshes")
     q.add_argument("--target", default=None, help="a class that must be in the scene")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--light", type=float, default=None, help="light level 0 to 1 (default: the scene's)")
+    q.add_argument("--seed", type=SEED, default=0)
+    q.add_argument("--light", type=FRACTION, default=None, help="light level 0 to 1 (default: the scene's)")
     q.add_argument("--out", required=True, help="folder to write the images to")
     q.add_argument("--gui", action="store_true", help="also open pybullet's window (needs a display)")
     q.set_defaults(func=cmd_sim_snapshot)
     g = sim.add_parser("parts", help="write generated concave parts (U channels, C clamps, L and T brackets, E profiles, rings) "
                                      "as a folder of OBJ meshes, one class each, for --objects")
     g.add_argument("--out", required=True, help="folder to write the meshes to")
-    g.add_argument("--seed", type=int, default=0, help="seed of the parts' dimensions")
+    g.add_argument("--seed", type=SEED, default=0, help="seed of the parts' dimensions")
     g.set_defaults(func=cmd_sim_parts)
 
 
@@ -34,9 +34,7 @@ def cmd_sim_parts(args: argparse.Namespace) -> int:
 
     from hal.sim.parts import write_concave_parts
 
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"--out: '{out}' is a file, not a folder")
+    out = output_folder(args.out)
     for path in write_concave_parts(out, args.seed):
         print(f"wrote {path}")
     return EXIT_OK
@@ -51,11 +49,16 @@ def cmd_sim_snapshot(args: argparse.Namespace) -> int:
 
     if args.gui and not os.environ.get("DISPLAY"):
         raise BadInput("--gui needs a display (DISPLAY is not set)")
+    output_folder(args.out)
+    objects = object_set(args.objects, args.seed)
+    sim_target(args.target, objects)
     try:
-        cell = make_sim_cell(args.scene, object_set(args.objects, args.seed), target=args.target, seed=args.seed, light=args.light, gui=args.gui)
+        cell = make_sim_cell(args.scene, objects, target=args.target, seed=args.seed, light=args.light, gui=args.gui)
     except SceneError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyError as exc:
+        raise BadInput(str(exc).strip('"')) from None
     try:
         frame = cell.camera.capture()
         assert cell.world is not None

@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, BadInput
+from bt_grasp.tools.cli.common import EXIT_OK, SEED, BadInput, input_folder, number, output_file
 
 
 def add_parser(sub: Any) -> None:
@@ -27,12 +27,12 @@ def add_parser(sub: Any) -> None:
         q.add_argument("--data", required=True, nargs="+" if name == "detector" else None,
                        help="data set folder(s)" if name == "detector" else "data set folder")
         q.add_argument("--out", default=default_out)
-        q.add_argument("--epochs", type=int, default=epochs)
-        q.add_argument("--batch-size", type=int, default=batch_size)
-        q.add_argument("--lr", type=float, default=lr)
-        q.add_argument("--seed", type=int, default=0)
+        q.add_argument("--epochs", type=number(int, min=1, max=100000), default=epochs)
+        q.add_argument("--batch-size", type=number(int, min=1, max=65536), default=batch_size)
+        q.add_argument("--lr", type=number(float, above=0, max=1), default=lr, help="learning rate (above 0, at most 1)")
+        q.add_argument("--seed", type=SEED, default=0)
         if name == "detector":
-            q.add_argument("--width", type=int, default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
+            q.add_argument("--width", type=number(int, min=1, max=512), default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
         q.set_defaults(func=func)
 
 
@@ -40,6 +40,14 @@ def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title
     """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics."""
     from bt_grasp.tools.model_card import write_model_card
 
+    for folder in args.data if isinstance(args.data, list) else [args.data]:
+        input_folder(folder, "--data")
+    if isinstance(args.data, list) and len(set(args.data)) != len(args.data):
+        raise BadInput("--data: a folder given twice")
+    out = output_file(args.out, "--out")
+    for beside in (out.with_name(out.name + ".md"), out.with_suffix(".json")):
+        if beside.is_dir():
+            raise BadInput(f"--out '{args.out}': '{beside}' (written beside the weights) is a folder")
     try:
         metrics = train(args.data, args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, stream=sys.stderr,
                         **options)

@@ -60,12 +60,14 @@ class ScenarioResult:
 
     def report(self) -> str:
         """``PASS name`` or ``FAIL name`` with each broken check and the text around it."""
-        head = f"{'PASS' if self.passed else 'FAIL'}  {self.scenario.name}  ({self.status}, {self.error}, {self.outcome}, t={self.time:.1f} s)"
+        from bt_grasp.tree.text import printable
+
+        head = f"{'PASS' if self.passed else 'FAIL'}  {printable(self.scenario.name)}  ({self.status}, {self.error}, {self.outcome}, t={self.time:.1f} s)"
         if self.passed:
             return head
         lines = [head]
         if self.crash:
-            lines.append(f"  crash: {self.crash}")
+            lines.append(f"  crash: {printable(self.crash)}")
         for v in self.violations:
             lines.append(f"  broke: {v}")
             lines.extend("    | " + line for line in self.excerpt(v).rstrip().splitlines())
