@@ -29,8 +29,9 @@ A driver that is interrupted (:func:`handling_interrupts`: Ctrl-C raises
 :class:`KeyboardInterrupt`, SIGTERM :class:`Terminated`, in its main thread)
 stops its workers on the way out: a pool's processes are terminated and
 joined (they ignore Ctrl-C themselves, which a terminal sends to all of
-them, and leave it to the driver), Ray tasks in flight are cancelled.  A
-record is written with the signals held back (:func:`interrupts_deferred`),
+them, and leave it to the driver); on Ray the driver disconnects, which ends
+its job's tasks (and a local cluster it started), or, on a connection its
+caller made, cancels the tasks still pending.  A record is written with the signals held back (:func:`interrupts_deferred`),
 so a journal line, and the files a record writes, are complete or absent.
 
 Files a task reads (tree files, weights, scene files, user meshes) reach Ray
@@ -55,8 +56,8 @@ import tempfile
 import threading
 import time
 from collections import deque
-from contextlib import closing, contextmanager
 from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
+from contextlib import closing, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
