@@ -43,6 +43,12 @@ class GenerateGrasps(CellComputeLeaf):
     writes = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
     stage = "generate"
 
+    @classmethod
+    def nested_params(cls, params: Mapping[str, Any]) -> dict[str, tuple[Param, ...]]:
+        """The declarations of the entries of ``options``: the planner's (so that the loader resolves and checks the weights
+        files they name, at their line)."""
+        return {"options": PLANNERS.get(params["planner"]).params}
+
     def __init__(self, name: str, params: Mapping[str, Any] | None = None, keys: Mapping[str, str] | None = None):
         super().__init__(name, params, keys)
         self.spec = PLANNERS.get(self.param["planner"])  # an unknown planner or a bad option is the tree file's error, at its line

@@ -36,7 +36,7 @@ class Detect(CellComputeLeaf):
     """
 
     params = (
-        Param("weights", str, "weights/detector.pt", "detector weights file (from 'bt-grasp train detector')"),
+        Param("weights", str, "weights/detector.pt", "detector weights file (from 'bt-grasp train detector')", weights="detector"),
         Param("min_score", float, 0.5, "least score of a detection", minimum=0.0, maximum=1.0),
         Param("max_own_share", float, 0.5, "a detection more than this share of whose pixels are the robot's own gripper is dropped",
               minimum=0.0, maximum=1.0),

@@ -96,7 +96,7 @@ class EvaluateGrasps(CellComputeLeaf):
     Only the ``top_k`` best by their present score are evaluated; the rest are dropped."""
 
     params = (
-        Param("weights", str, "weights/evaluator.pt", "evaluator weights file (from 'bt-grasp train evaluator')"),
+        Param("weights", str, "weights/evaluator.pt", "evaluator weights file (from 'bt-grasp train evaluator')", weights="evaluator"),
         Param("top_k", int, 400, "grasps evaluated, the best by their present score", minimum=1),
         Param("refine_steps", int, 3, "gradient steps of refinement on the evaluator's score (0: none)", minimum=0),
         Param("refine_top", int, 30, "best grasps refined", minimum=1),

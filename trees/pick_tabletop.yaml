@@ -16,7 +16,7 @@ description: Selective planar pick with a detector and GG-CNN; realignment, retr
 scene: tabletop
 params:   # those without type and default take them from the behaviour parameter they are substituted into
   detector: {doc: "detector weights"}
-  ggcnn: {type: str, default: weights/ggcnn.pt, doc: "GG-CNN weights"}
+  ggcnn: {type: str, default: ../weights/ggcnn.pt, doc: "GG-CNN weights (relative to this file)"}
   decisions: {doc: "folder for the annotated images of each decision"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}

@@ -159,15 +159,13 @@ class SegmentationDetector:
     def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5):
         import torch
 
-        from bt_grasp.weights import read_weights
+        from bt_grasp.weights import read_detector, state_of
 
         path = Path(weights)
-        state = read_weights(path, "detector", "detector")
-        if not isinstance(state, dict) or not {"classes", "model", "width"} <= state.keys():
-            raise ValueError(f"'{path}' is not a detector file written by 'bt-grasp train detector'")
+        state = read_detector(path)
         self.classes = tuple(state["classes"])
         net = build_network(len(self.classes), int(state["width"]))
-        net.load_state_dict(state["model"])
+        net.load_state_dict(state_of(state, net, path, "detector", "detector"))
         self.net = fuse_batch_norm(net.eval()).to(memory_format=torch.channels_last)  # about a quarter faster on the CPU
         self.min_area, self.min_score = min_area, min_score
         self._torch = torch

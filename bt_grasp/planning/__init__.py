@@ -24,7 +24,7 @@ _SAMPLER_OPTIONS = (
 PLANNERS.register(PlannerSpec(
     "ggcnn", "bt_grasp.planning.generators:GGCNNPlanner", "GG-CNN's top-down grasps on a 300x300 depth window over the target's mask",
     params=(
-        Param("weights", str, "weights/ggcnn.pt", "GG-CNN weights file (from 'bt-grasp train ggcnn')"),
+        Param("weights", str, "weights/ggcnn.pt", "GG-CNN weights file (from 'bt-grasp train ggcnn')", weights="ggcnn"),
         Param("top_k", int, 10, "grasps returned, best first", minimum=1),
         Param("min_quality", float, 0.05, "least smoothed quality of a grasp", minimum=0.0),
         Param("depth_offset", float, 0.02, "how far below the grasped surface the TCP goes, metres", minimum=0.0),
@@ -44,7 +44,7 @@ PLANNERS.register(PlannerSpec(
 PLANNERS.register(PlannerSpec(
     "learned", "bt_grasp.planning.generators:LearnedSampler", "the conditional VAE's 6-DoF grasps through the geometric hand test",
     params=(
-        Param("weights", str, "weights/grasp_vae.pt", "the learned sampler's weights (from 'bt-grasp train sampler')"),
+        Param("weights", str, "weights/grasp_vae.pt", "the learned sampler's weights (from 'bt-grasp train sampler')", weights="sampler"),
         Param("samples", int, 2000, "grasps decoded from the prior", minimum=1),
         *_SAMPLER_OPTIONS,
     ),

@@ -35,7 +35,7 @@ from bt_grasp.tree.loading.kinds import (  # noqa: F401  (the node kinds and the
     ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, DEFAULT_MEMORY, LEAF_KINDS, MAX_TREE_NODES,
 )
 from bt_grasp.tree.loading.nodes import NodeReader
-from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params
+from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params, value_bases
 from bt_grasp.tree.loading.ports import check_outputs, declared_ports
 from bt_grasp.tree.loading.reading import FILE_KEYS, read_file  # noqa: F401
 from bt_grasp.tree.registry import Registry
@@ -77,7 +77,8 @@ def load_tree(
         raise TreeError(ctx.diags)
     declared = declared_params(ctx, data, display, path.resolve().parent, (path.resolve(),))
     bound = bind_params(ctx, declared, params or {}, YMap(), Mark(display, 1, 1), "", display)
-    scope = Scope(display, path.resolve().parent, bound, {}, "", (path.resolve(),))
+    bases = value_bases(declared, {name: Path.cwd() for name in params or {}}, path.resolve().parent)  # the command line's: the working folder's
+    scope = Scope(display, path.resolve().parent, bound, {}, "", (path.resolve(),), bases)
     ports = declared_ports(ctx, data)
     ctx.inputs = {scope.resolve(p.name) for p in (ports or {}).values() if p.is_input}  # loaded on its own: given from outside
     blackboard_values(ctx, data, scope)

@@ -42,6 +42,9 @@ class Param:
         doc: one line, with the unit where there is one ("seconds", "metres").
         minimum, maximum: inclusive bounds for numbers.
         choices: the allowed values, when they are a closed set.
+        weights: the parameter is the path of a weights file of this network (``ggcnn``, ``detector``,
+            ``evaluator``, ``sampler``; :data:`bt_grasp.weights.NETWORKS`): the loader resolves it (a path written in a
+            tree file against that file's folder, the default against the project's) and checks the file at its line.
     """
 
     name: str
@@ -51,6 +54,7 @@ class Param:
     minimum: float | None = None
     maximum: float | None = None
     choices: tuple[Any, ...] | None = None
+    weights: str | None = None
 
     @property
     def required(self) -> bool:

@@ -102,6 +102,15 @@ class Scope:
     remap: dict[str, str]
     prefix: str
     stack: tuple[Path, ...]
+    bases: dict[str, Path] = field(default_factory=dict)
+    """The folder each parameter's value is relative to, as a path (a weights file): that of the file that wrote the
+    value, the working folder for the command line's, the project's for a behaviour's default."""
+
+    def base_of(self, raw: Any) -> Path:
+        """The folder a path written as ``raw`` in this file is relative to (``$name``: where the parameter's value came from)."""
+        if isinstance(raw, str) and raw.startswith("$") and not raw.startswith("$$"):
+            return self.bases.get(raw[1:], self.dir)
+        return self.dir
 
     def resolve(self, key: str) -> str:
         if key.startswith("/"):

@@ -12,7 +12,7 @@ from typing import Any
 
 from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, LEAF_KINDS, MAX_TREE_NODES
 from bt_grasp.tree.loading.model import BAD, Context, Def, Scope, a, key_mark, mark_of, type_name, value_mark
-from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params, subst
+from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params, subst, value_bases
 from bt_grasp.tree.loading.ports import check_outputs, declared_ports, implicit_remap
 from bt_grasp.tree.loading.reading import read_file
 from bt_grasp.tree.registry import suggest
@@ -220,6 +220,7 @@ class NodeReader:
                     self.ctx.error(mark, d.path, f"behaviour '{spec.name}' needs parameter '{name}' ({p.doc or p.type_name})")
                 else:
                     d.params[name] = p.default
+        self.weights_files(d, spec, given, mark, scope)
         for port in (*spec.reads, *spec.writes):
             key = d.params.pop(port.name, None)
             if key is None:
@@ -230,6 +231,49 @@ class NodeReader:
             d.keys[port.name] = scope.resolve(key)
         d.reads = [(d.keys[p.name], p.name, p.optional) for p in spec.reads if p.name in d.keys]
         d.writes = [d.keys[p.name] for p in spec.writes if p.name in d.keys]
+
+    def weights_files(self, d: Def, spec: Any, given: YMap, mark: Mark, scope: Scope) -> None:
+        """Resolve and check the weights files a behaviour names (its own parameters, and those of a mapping parameter the
+        class declares with ``nested_params``, as GenerateGrasps' planner options): a path written in a tree file is
+        relative to that file's folder, a default to the project's; a file that is not the network's is an error at its line."""
+        from bt_grasp.weights import PROJECT, check_weights
+
+        def resolve(value: Any, raw: Any, given_here: bool, p: Param, at: Mark, what: str) -> Any:
+            if not isinstance(value, str) or not value:
+                return value
+            path = Path(value).expanduser()
+            if not path.is_absolute():
+                path = (scope.base_of(raw) if given_here else PROJECT) / path
+            problem = check_weights(path, p.weights or "")
+            if problem:
+                self.ctx.error(at, d.path, f"{what}: {problem}" if given_here else f"{what} (its default, {value!r}): {problem}")
+            return str(path)
+
+        for name, p in spec.all_params.items():
+            if p.weights and name in d.params:
+                d.params[name] = resolve(d.params[name], given.get(name), name in given, p, value_mark(given, name) if name in given else mark,
+                                         f"behaviour '{spec.name}' parameter '{name}'")
+        nested = getattr(spec.cls, "nested_params", None)
+        if not callable(nested):
+            return
+        try:
+            tables = nested(d.params)
+        except Exception:  # noqa: BLE001  (an unknown planner: the class reports it when it is built)
+            return
+        for name, params in tables.items():
+            value = d.params.get(name)
+            if not isinstance(value, dict):
+                continue
+            raw = given.get(name)
+            raw = raw if isinstance(raw, YMap) else YMap()
+            value = dict(value)
+            for p in params:
+                if p.weights:
+                    here = p.name in value
+                    at = value_mark(raw, p.name) if p.name in raw else value_mark(given, name) if name in given else mark
+                    value[p.name] = resolve(value.get(p.name, p.default), raw.get(p.name), here, p, at,
+                                            f"behaviour '{spec.name}' {name} '{p.name}'")
+            d.params[name] = value
 
     def subtree(self, d: Def, data: YMap, file: str, mark: Mark, depth: int, scope: Scope) -> None:
         path = (scope.dir / file).resolve()
@@ -275,7 +319,8 @@ class NodeReader:
         if ports:
             remap = implicit_remap(ports, remap, scope)
             d.inputs = [(remap[p.name], p.name) for p in ports.values() if p.is_input]
-        inner_scope = Scope(display, path.parent, params, remap, d.path, (*scope.stack, path))
+        bases = value_bases(declared, {k: scope.base_of(v) for k, v in given.items()}, path.parent)
+        inner_scope = Scope(display, path.parent, params, remap, d.path, (*scope.stack, path), bases)
         blackboard_values(self.ctx, sub, inner_scope)
         d.attrs = {"file": file, **({"params": params} if params else {}), **({"remap": dict(remap_data)} if explicit else {})}
         if "root" in sub:

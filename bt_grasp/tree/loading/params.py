@@ -150,7 +150,15 @@ def inherited(ctx: Context, name: str, spec: YMap, uses: list[tuple[Param, str]]
     given = spec.get("choices")
     return Param(name, first.type, first.default, str(spec.get("doc", first.doc)),
                  spec.get("minimum", max(minimums) if minimums else None), spec.get("maximum", min(maximums) if maximums else None),
-                 tuple(given) if isinstance(given, list) else choices)
+                 tuple(given) if isinstance(given, list) else choices, weights=first.weights)
+
+
+def value_bases(declared: dict[str, Param], given: dict[str, Path], folder: Path) -> dict[str, Path]:
+    """The folder each parameter's value is relative to as a path: ``given``'s for the values given; for a default, the
+    project's when it is a behaviour's (an inherited weights file), else the declaring file's ``folder``."""
+    from bt_grasp.weights import PROJECT
+
+    return {name: given.get(name, PROJECT if p.weights else folder) for name, p in declared.items()}
 
 
 def bind_params(ctx: Context, declared: dict[str, Param], given: dict[str, Any], marks: YMap, mark: Mark, node: str, file: str) -> dict[str, Any]:
