@@ -49,11 +49,7 @@ def internal_error(exc: BaseException) -> int:
 def closed_output(exc: BrokenPipeError) -> int:
     """Standard output was closed by its reader (``bt-grasp behaviours | head -1``): stop quietly, exit 141.  A broken
     pipe elsewhere (a device's socket) is not this: it goes to :func:`internal_error`."""
-    try:
-        sys.stdout.flush()
-    except (BrokenPipeError, ValueError):
-        pass
-    else:
+    if not _stdout_closed():
         return internal_error(exc)
     try:  # what is left in the buffer must not be written again at exit (Python would say so on stderr)
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -62,6 +58,23 @@ def closed_output(exc: BrokenPipeError) -> int:
     except (OSError, ValueError, AttributeError):  # (io.UnsupportedOperation is both of the first two)
         pass
     return EXIT_CLOSED_OUTPUT
+
+
+def _stdout_closed() -> bool:
+    """Whether standard output's reader has gone: a flush says so, or (once a failed write has dropped the buffer) the
+    pipe's write end polls as an error."""
+    try:
+        sys.stdout.flush()
+    except (BrokenPipeError, ValueError):
+        return True
+    try:
+        import select
+
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poll.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 # ------------------------------------------------------------------ numbers
@@ -73,15 +86,20 @@ def number(kind: type = float, *, min: float | None = None, max: float | None = 
     of the message (``argument --tick-rate: must be a finite number above 0, got 'nan'``), and exits 2.
     """
     noun = "a whole number" if kind is int else "a finite number"
-    parts = []
+
+    def show(x: float) -> str:
+        return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"
+
     if above is not None:
-        parts.append(f"above {above:g}")
-    if min is not None and max is not None:
-        parts.append(f"from {min:g} to {max:g}")
+        parts = [f"above {show(above)}"] + ([f"and at most {show(max)}"] if max is not None else [])
+    elif min is not None and max is not None:
+        parts = [f"from {show(min)} to {show(max)}"]
     elif min is not None:
-        parts.append(f"of at least {min:g}")
+        parts = [f"of at least {show(min)}"]
     elif max is not None:
-        parts.append(f"of at most {max:g}")
+        parts = [f"of at most {show(max)}"]
+    else:
+        parts = []
     wanted = " ".join([noun, *parts])
 
     def parse(text: str) -> Any:
@@ -164,8 +182,14 @@ def output_file(path: str, option: str, inputs: Sequence[str | Path] = ()) -> Pa
         except OSError:
             pass
     if os.path.lexists(p):
-        if not p.is_file():
-            raise BadInput(f"{option} '{path}' is not a regular file")
+        import stat
+
+        try:
+            mode = p.stat().st_mode
+        except OSError as exc:  # a link to nowhere, a loop of links
+            raise BadInput(f"{option} '{path}': cannot write it ({exc.strerror or type(exc).__name__})") from None
+        if not (stat.S_ISREG(mode) or stat.S_ISCHR(mode)):  # a pipe would block the probe; /dev/null is fine
+            raise BadInput(f"{option} '{path}' is not a regular file (a pipe or a socket)")
         try:
             with p.open("ab"):
                 pass

@@ -104,7 +104,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             from hal.sim.cell import make_sim_cell
             from hal.sim.scene import SceneError
 
-            objects = object_set(args.objects or "default", args.seed)
+            objects = object_set("default" if args.objects is None else args.objects, args.seed)
             sim_target(tree.blackboard.get("/target"), objects, "--target" if args.target is not None else "the target (/target)")
             start_log()
             try:

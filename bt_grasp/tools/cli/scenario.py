@@ -39,9 +39,9 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         if args.paths:
             raise BadInput("--random N runs the fault soak: give it no scenario files (or run the files without --random)")
         args.seed = 0 if args.seed is None else args.seed
-        args.tree = args.tree or "trees/pick_tabletop.yaml"
-        args.scene = args.scene or "tabletop"
-        args.objects = args.objects or "default"
+        args.tree = "trees/pick_tabletop.yaml" if args.tree is None else args.tree
+        args.scene = "tabletop" if args.scene is None else args.scene
+        args.objects = "default" if args.objects is None else args.objects
         args.max_time = 150.0 if args.max_time is None else args.max_time
         args.workers = 1 if args.workers is None else args.workers
         base = Scenario("soak", "<soak>", args.tree, args.scene, objects=args.objects, target=args.target, max_time=args.max_time)
