@@ -82,6 +82,8 @@ def _found(path: Path, head: bytes) -> str:
         return "a damaged pickle"
     try:
         text = head.decode("utf-8")
+        if any(ord(c) < 32 and c not in "\t\r\n" for c in text):
+            raise UnicodeDecodeError("utf-8", head, 0, 1, "a control character")
     except UnicodeDecodeError:
         return f"{len(head)}+ bytes of binary data that are neither a zip archive nor a pickle"
     first = text.strip().splitlines()[0][:40] if text.strip() else ""

@@ -364,7 +364,14 @@ class Reader:
             return value
         if kind == "str" and isinstance(value, str):
             return value
-        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r:.80}")
+        hint = ""
+        if kind in ("float", "int") and isinstance(value, str):
+            try:
+                float(value)
+                hint = f" (YAML reads {value} as text: write it with a decimal point, as {float(value)!r})"
+            except ValueError:
+                pass
+        self.error(mark, path, f"must be {'a number' if kind == 'float' else 'an integer' if kind == 'int' else 'a string'}, got {value!r:.80}{hint}")
         return None
 
     def mappings(self, data: YMap, key: str, allowed: tuple[str, ...]) -> Iterator[tuple[str, YMap]]:
