@@ -21,7 +21,12 @@ SIM_TICK_RATE = 25.0
 
 
 class BadInput(Exception):
-    """A problem with the command line or its files; printed, exit code 2."""
+    """A problem with the command line or its files; printed, exit code 2 (control characters of the user's strings
+    in it escaped, so that the message cannot drive the terminal)."""
+
+    def __str__(self) -> str:
+        text = super().__str__()
+        return text if text.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 #: The exit code when the output's reader went away (128 + 13, as a shell reports a process that SIGPIPE ended).
@@ -127,8 +132,8 @@ COUNT = number(int, min=1)
 COUNT0 = number(int, min=0)
 #: A fraction: 0 to 1.
 FRACTION = number(float, min=0, max=1)
-#: Ticks per second: above 0 and at most 1000 (a tree is not ticked faster than a real cell's 125 Hz servo loop by much).
-TICK_RATE = number(float, above=0, max=1000)
+#: Ticks per second: 0.01 (a tick every 100 s) to 1000 (a tree is not ticked faster than a real cell's 125 Hz servo loop by much).
+TICK_RATE = number(float, min=0.01, max=1000)
 
 
 def require(condition: bool, message: str) -> None:
@@ -138,6 +143,20 @@ def require(condition: bool, message: str) -> None:
 
 
 # ------------------------------------------------------------------ paths
+
+def _path_checked(check: Callable[..., Path]) -> Callable[..., Path]:
+    """``check(path, option, ...)``, an operating system's refusal (a name too long, a loop of links) said as bad input."""
+    import functools
+
+    @functools.wraps(check)
+    def checked(path: str, option: str = "--out", *args: Any, **kwargs: Any) -> Path:
+        try:
+            return check(path, option, *args, **kwargs)
+        except OSError as exc:
+            raise BadInput(f"{option} '{path}': {exc.strerror or type(exc).__name__}") from None
+
+    return checked
+
 
 def _nearest_existing(path: Path) -> Path:
     for candidate in (path, *path.parents):
@@ -167,7 +186,7 @@ def _creatable(path: Path, option: str, what: str) -> None:
         raise BadInput(f"{option} '{path}': cannot write in '{ancestor}' ({why})")
 
 
-def output_file(path: str, option: str, inputs: Sequence[str | Path] = ()) -> Path:
+def _output_file(path: str, option: str, inputs: Sequence[str | Path] = ()) -> Path:
     """Check, before any work, that ``path`` can be written as a file (``--log``, a weights file): not a folder, not
     under a file, in a place we can write, and none of the command's ``inputs``.  Nothing is created or truncated."""
     if not path or not path.strip():
@@ -200,7 +219,7 @@ def output_file(path: str, option: str, inputs: Sequence[str | Path] = ()) -> Pa
     return p
 
 
-def output_folder(path: str, option: str = "--out") -> Path:
+def _output_folder(path: str, option: str = "--out") -> Path:
     """Check, before any work, that ``path`` is (or can be made) a folder we can write in.  Nothing is created."""
     if not path or not path.strip():
         raise BadInput(f"{option}: an empty path")
@@ -216,7 +235,7 @@ def output_folder(path: str, option: str = "--out") -> Path:
     return p
 
 
-def input_folder(path: str, option: str) -> Path:
+def _input_folder(path: str, option: str) -> Path:
     """A folder the command reads: it must exist and be a folder."""
     p = Path(path)
     if not path:
@@ -228,7 +247,7 @@ def input_folder(path: str, option: str) -> Path:
     return p
 
 
-def input_file(path: str, option: str) -> Path:
+def _input_file(path: str, option: str) -> Path:
     """A file the command reads: it must exist and be a regular file."""
     p = Path(path)
     if not path:
@@ -258,6 +277,7 @@ def assignments(items: Sequence[str], option: str) -> dict[str, Any]:
         if key in out:
             raise BadInput(f"{option} {key}: given twice")
         try:
+            _plain_yaml(raw, option, item)
             out[key] = yaml.safe_load(raw) if raw else ""
         except yaml.YAMLError as exc:
             raise BadInput(f"{option} {item!r}: value is not valid YAML: {' '.join(str(exc).split())}") from None
@@ -266,6 +286,21 @@ def assignments(items: Sequence[str], option: str) -> dict[str, Any]:
         if _has_nan(out[key]):
             raise BadInput(f"{option} {item!r}: a value may not hold NaN or infinity")
     return out
+
+
+def _plain_yaml(raw: str, option: str, item: str) -> None:
+    """A value on the command line is a plain YAML value: no anchors or aliases (an alias bomb would expand when the
+    value is read), nested at most 20 deep."""
+    depth = 0
+    for token in yaml.scan(raw):
+        if isinstance(token, (yaml.AnchorToken, yaml.AliasToken)):
+            raise BadInput(f"{option} {item!r}: anchors and aliases (&, *) are not taken on the command line")
+        if isinstance(token, (yaml.FlowSequenceStartToken, yaml.FlowMappingStartToken)):
+            depth += 1
+            if depth > 20:
+                raise BadInput(f"{option} {item!r}: a value nested deeper than 20")
+        elif isinstance(token, (yaml.FlowSequenceEndToken, yaml.FlowMappingEndToken)):
+            depth -= 1
 
 
 def _has_nan(value: Any, depth: int = 0) -> bool:
@@ -417,3 +452,9 @@ def text_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--every-tick", action="store_true", help="print every tick, not only those where something changed")
     p.add_argument("--quiet", action="store_true", help="print only the result line")
     p.add_argument("--colour", "--color", choices=("auto", "always", "never"), default="auto", help="colour the status words (auto: on a terminal)")
+
+
+output_file = _path_checked(_output_file)
+output_folder = _path_checked(_output_folder)
+input_folder = _path_checked(_input_folder)
+input_file = _path_checked(_input_file)
