@@ -54,12 +54,13 @@ class CellComputeLeaf(ComputeLeaf, CellLeaf):
 
 
 class Observe(CellComputeLeaf):
-    """Take the camera's latest aligned RGB-D frame (waiting for it off the tick: a camera may take a frame period, and
-    the simulated one renders it)."""
+    """Take the camera's latest aligned RGB-D frame, between ticks (a camera may wait up to a frame period, and the
+    simulated one renders it)."""
 
     params = (Param("min_valid", float, MIN_VALID_DEPTH, "least fraction of valid depth pixels for a usable frame", minimum=0.0, maximum=1.0),)
     writes = (Port("frame", "frame", "the RGB-D frame (colour, depth in metres, intrinsics, T_base_cam)"),)
     stage = "observe"
+    on_main = True  # a device read: between ticks, on the runner's thread
 
     def request(self) -> Callable[[], Any]:
         return self._capture
@@ -105,24 +106,25 @@ class MotionLeaf(CellLeaf):
         super().setup(**kwargs)
         self._checkers = ArmCheckers(getattr(self.cell, "obstacles", []), self.cell.kinematics)
 
-    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory | tuple[JointTrajectory, str]]:
         """Read what the motion needs now (the blackboard, the cell's figures), and return the planner that makes the
-        trajectory from the joints ``q`` (6,) radians, off the tick.
+        trajectory from the joints ``q`` (6,) radians, off the tick (or the trajectory and a note for the feedback).
 
         Raises:
             PlanningError: nothing to plan (a missing bin, an empty mask).
         """
         raise NotImplementedError
 
-    def _planned(self, plan: Callable[[], JointTrajectory], opening: float, held: HeldObject | None) -> JointTrajectory:
-        trajectory = plan()
+    def _planned(self, plan: Callable[[], Any], opening: float, held: HeldObject | None) -> tuple[JointTrajectory, str]:
+        planned = plan()
+        trajectory, note = planned if isinstance(planned, tuple) else (planned, "")
         checker = self._checkers.at(opening, held)
         if checker is not None:
             hit = checker.first_collision(trajectory.positions, self.collision_stride)
             if hit is not None:
                 too_large = " (the part is too large for the cell's clearances on this path)" if hit[1] == "held object" else ""
                 raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion{too_large}")
-        return trajectory
+        return trajectory, note
 
     def initialise(self) -> None:
         self._error: str | None = None
@@ -163,13 +165,13 @@ class MotionLeaf(CellLeaf):
         if job.off_tick:
             self.busy_s += job.seconds
         try:
-            trajectory = job.result()
+            trajectory, note = job.result()
             if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:  # it stopped itself while the motion was planned
                 self._error = "the arm went into a protective stop while the motion was planned"
                 return
             self.cell.arm.execute(trajectory)
             self._moving = True
-            self.feedback_message = f"moving ({trajectory.duration:.2f} s)"
+            self.feedback_message = f"moving ({trajectory.duration:.2f} s)" + (f"; {note}" if note else "")
         except (PlanningError, PlanningFailed, EnvelopeViolation, DeviceFault) as exc:
             self._error = f"{type(exc).__name__}: {exc}"
 
@@ -272,11 +274,11 @@ class MoveToBin(MotionLeaf):
 
 
 class WatchArm(CellLeaf):
-    """RUNNING while the arm is not in a protective stop; FAILURE ``protective_stop`` the tick it is.
+    """RUNNING while the arm is not in a protective stop; FAILURE ``protective_stop`` in the first tick that sees one.
 
-    Beside a stage that computes (a ``parallel`` with the attempt), it ends the
-    attempt the tick after the arm stops itself, whatever is being planned; the
-    halted stage's computation is cancelled.
+    Beside the attempt (a ``parallel``), it ends the attempt in that tick,
+    whatever is being planned or moved; the halted leaves' computations are
+    cancelled.
     """
 
     def update(self) -> Status:
@@ -306,7 +308,7 @@ class Grip(CellLeaf):
         Param("force", float, DEFAULT_FORCE, "grip force, newtons", minimum=ROBOTIQ_2F140.force_min, maximum=ROBOTIQ_2F140.force_max),
     )
     reads = (Port("grasp", "grasp", "the chosen grasp, for 'pre_grasp'", optional=True),)
-    writes = (Port("held", "held_object", "cleared when the hand opens: it holds nothing more"),)
+    writes = (Port("held", "held_object", "cleared: until a hold is verified the hand carries nothing in the checks"),)
     stage = "gripper"
 
     def initialise(self) -> None:
@@ -317,8 +319,7 @@ class Grip(CellLeaf):
             width = float(self.read("grasp").opening)
         else:
             width = self.param["width"]
-        if action != "close":
-            self.write("held", None)  # an opening hand holds nothing
+        self.write("held", None)  # an opening hand holds nothing, and a closing one nothing verified yet
         self._error: str | None = None
         try:
             self.cell.gripper.move(width, self.param["speed"], self.param["force"])
@@ -355,7 +356,8 @@ class VerifyHold(CellLeaf):
         Param("watch", bool, False, "keep RUNNING while holding (fail when the object is lost) instead of succeeding"),
     )
     reads = (Port("grasp", "grasp", "the grasp that took the object (its points give the held object's shape)", optional=True),)
-    writes = (Port("held", "held_object", "the object in the hand (HeldObject), once the hold is verified; None without its points"),)
+    writes = (Port("held", "held_object", "the object in the hand (HeldObject), once the hold is verified; None without its "
+                                          "points, and None once it is lost"),)
     stage = "gripper"
 
     def update(self) -> Status:
@@ -371,6 +373,7 @@ class VerifyHold(CellLeaf):
             if held is not None:
                 self.feedback_message += f"; carrying a {' x '.join(f'{s * 100:.0f}' for s in held.size)} cm box"
             return Status.SUCCESS
+        self.write("held", None)  # nothing verified in the hand any more
         if status is GripperStatus.FAULT:
             return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault or does not answer")
         return self.fail(ErrorCode.SLIP, f"the object is gone ({status.value}, {width * 1000:.0f} mm)")

@@ -11,6 +11,7 @@ from py_trees.common import Status
 from behaviours.cell import CellComputeLeaf
 from bt_grasp.grasping import GraspObservation, GraspSet
 from bt_grasp.planning import PLANNERS
+from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.spec import REQUIRED, Param, Port
 
 
@@ -53,10 +54,13 @@ class GenerateGrasps(CellComputeLeaf):
         super().__init__(name, params, keys)
         self.spec = PLANNERS.get(self.param["planner"])  # an unknown planner or a bad option is the tree file's error, at its line
         options = self.spec.options(self.param["options"])
-        if self.spec.budget is not None and self.param["scale"] != 1.0:
+        if self.param["scale"] != 1.0:
+            if self.spec.budget is None:
+                raise ValueError(f"planner '{self.spec.name}' has no budget option for 'scale' to multiply")
             budget = options[self.spec.budget]
-            options[self.spec.budget] = type(budget)(max(1, round(budget * self.param["scale"])))
+            options = self.spec.options({**options, self.spec.budget: type(budget)(max(1, round(budget * self.param["scale"])))})
         self.options = options
+        self.on_main = self.spec.on_main
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
@@ -71,6 +75,10 @@ class GenerateGrasps(CellComputeLeaf):
         return partial(self.planner, observation)
 
     def finish(self, grasps: GraspSet) -> Status:
+        if not isinstance(grasps, GraspSet):
+            raise TypeError(f"planner '{self.spec.name}' returned {type(grasps).__name__}, not a GraspSet")
+        if len(grasps) == 0:
+            return self.fail(ErrorCode.NO_GRASP, f"planner '{self.spec.name}' found no grasp")
         self.write("grasps", grasps)
         self.feedback_message = f"{len(grasps)} grasps from {self.spec.name}, best score {grasps.scores[0]:.2f}"
         return Status.SUCCESS

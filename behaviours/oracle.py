@@ -11,4 +11,4 @@ from bt_grasp.tree.spec import Param
 ORACLE = PLANNERS.register(PlannerSpec(
     "oracle", "hal.sim.oracle:OraclePlanner", "grasps of the target from the simulator's ground truth: its pose and shape (benchmarks only)",
     params=(Param("style", str, "top", "top: approach from above; side: approach along the base x axis", choices=("top", "side")),),
-    needs=("target",), wants_cell=True))
+    needs=("target",), wants_cell=True, on_main=True))

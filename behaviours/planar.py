@@ -24,7 +24,6 @@ from bt_grasp.perception import fill_depth_holes
 from bt_grasp.planning import ViewPlanner
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
-from bt_grasp.tree.work import Job
 
 
 class Detect(CellComputeLeaf):
@@ -132,7 +131,7 @@ class Realign(MotionLeaf):
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         return partial(self._view, self.read("frame"), self.read("mask"), q)
 
-    def _view(self, frame: Any, mask: np.ndarray, q: np.ndarray) -> JointTrajectory:
+    def _view(self, frame: Any, mask: np.ndarray, q: np.ndarray) -> tuple[JointTrajectory, str]:
         from bt_grasp.perception import depth_to_points
 
         points = depth_to_points(frame.depth, frame.intrinsics.matrix, mask)
@@ -140,13 +139,7 @@ class Realign(MotionLeaf):
             raise PlanningError("the target's mask has no valid depth")
         target = frame.T_base_cam[:3, :3] @ np.median(points, axis=0) + frame.T_base_cam[:3, 3]
         q_view, scale = self.planner(target, q)
-        self.scale = scale
-        return plan_joint_motion(np.stack([q, q_view]), self.cell.limits)
-
-    def _start(self, job: Job) -> None:
-        super()._start(job)
-        if self._error is None:
-            self.feedback_message = f"view at {self.scale:.0%} of the observation distance"
+        return plan_joint_motion(np.stack([q, q_view]), self.cell.limits), f"view at {scale:.0%} of the observation distance"
 
 
 class FilterCollisions(CloudCollisions):

@@ -54,6 +54,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from bt_grasp.motion import JointTrajectory
+from bt_grasp.specs import ROBOTIQ_2F140
 from hal.interfaces import Arm, Camera, Cell, DeviceFault, Gripper, GripperStatus, MotionStatus, RGBDFrame
 
 KINDS: dict[str, tuple[str, ...]] = {
@@ -249,14 +250,6 @@ class FaultyArm(Arm):
             self._pending = None
             self._start(trajectory)
         status = self.inner.status()
-        for i, f in enumerate(inj.faults):  # a stop at a time, moving or not
-            if f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0 and inj.now() >= f.at and i not in inj.calls:
-                inj.calls[i] = 1
-                inj.report(i, f, f"at t={inj.now():.3f} s, the arm {status.value}")
-                if status is MotionStatus.MOVING:
-                    self.inner.stop()
-                self._stopped = True
-                return MotionStatus.PROTECTIVE_STOP
         if status is MotionStatus.MOVING:
             t = inj.now()
             for i, f in enumerate(inj.faults):
@@ -273,6 +266,18 @@ class FaultyArm(Arm):
     def stop(self) -> None:
         self._pending = None
         self.inner.stop()
+
+    def stop_itself(self, index: int, fault: FaultSpec) -> None:
+        """A protective stop at the fault's time, whatever the arm is doing (``motion: 0``; the cell's clock calls this)."""
+        if index in self.injector.calls:
+            return
+        self.injector.calls[index] = 1
+        status = self.inner.status()
+        self.injector.report(index, fault, f"at t={self.injector.now():.3f} s, the arm {status.value}")
+        if status is MotionStatus.MOVING:
+            self.inner.stop()
+        self._pending = None
+        self._stopped = True
 
     def reset(self) -> None:
         self._stopped = False
@@ -307,7 +312,7 @@ class FaultyGripper(Gripper):
             return GripperStatus.FAULT
         status = self.inner.status()
         if status is GripperStatus.MOVING and inj.firing("stall"):
-            self.inner.move(min(self.inner.width(), 0.14), 0.03, self.force_min)
+            self.inner.move(min(self.inner.width(), ROBOTIQ_2F140.stroke), ROBOTIQ_2F140.speed_min, self.force_min)
             self._faulted = True
             return GripperStatus.FAULT
         if status is GripperStatus.OBJECT_DETECTED and not self._slipped:
@@ -318,7 +323,7 @@ class FaultyGripper(Gripper):
                 if f.kind == "slip" and f.active(now) and slips < (f.count or math.inf) and now - self._holding_since >= float(f.params.get("after", 1.0)):
                     inj.calls[i] = slips + 1
                     inj.report(i, f, f"after holding {now - self._holding_since:.3f} s")
-                    self.inner.move(min(self.inner.width() + 0.02, 0.14), 0.1, self.force_min)
+                    self.inner.move(min(self.inner.width() + 0.02, ROBOTIQ_2F140.stroke), 0.1, self.force_min)
                     self._slipped = True
         return status
 
@@ -359,13 +364,14 @@ def inject_faults(cell: Cell, schedule: Sequence[FaultSpec | Mapping[str, Any]])
     if any(f.device == "detector" for f in faults):
         inner_wrap = cell.wrap_detector
         out.wrap_detector = lambda detector: FaultyDetector(inner_wrap(detector), _Injector("detector", faults, out))
-    if world_faults:
+    timed_stops = [f for f in faults if f.device == "arm" and f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0]
+    if world_faults or timed_stops:
         out.clock = _WorldFaultClock(cell.clock, _Injector("world", faults, out), out)  # type: ignore[arg-type]
     return out
 
 
 class _WorldFaultClock:
-    """The cell's clock, applying world faults once their time has come."""
+    """The cell's clock, applying world faults, and the arm's stops at a time, once their time has come."""
 
     def __init__(self, inner: Any, injector: _Injector, cell: Any):
         self.inner, self.injector, self.cell = inner, injector, cell
@@ -386,6 +392,8 @@ class _WorldFaultClock:
             if f.kind == "fence":
                 name, self.fences[i] = self.cell.fence_object(f.params.get("target"), float(f.params.get("gap", 0.02)), float(f.params.get("height", 0.08)))
                 self.injector.report(i, f, f"walls around {name}" + (f" for {f.duration:g} s" if math.isfinite(f.duration) else ""))
+            elif f.device == "arm" and f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0:
+                self.cell.arm.stop_itself(i, f)
             elif f.kind == "target_moved":
                 dx, dy = (float(v) for v in f.params.get("offset", (0.05, 0.0)))
                 name = self.cell.move_object(f.params.get("target"), dx, dy)

@@ -62,7 +62,6 @@ def test_the_simulated_cell_spawns_a_users_u_with_its_gap(tmp_path, u_mesh):
 
     cell = make_sim_cell("tabletop", mesh_objects(tmp_path), target="u_part", seed=0)
     try:
-        T = cell.ground_truth.object_pose("u_part")
         c = cell.world.client
         for _ in range(120):
             cell.world.step()

@@ -12,15 +12,16 @@ from bt_grasp.kinematics import UR5Kinematics
 from tests.conftest import REPO
 
 
-def test_the_held_box_is_the_objects_points_in_the_tcp_frame_shrunk():
-    T_base_tcp = pose(rot_x(np.pi), (0.5, 0.0, 0.3))  # pointing down
+def test_the_held_box_is_the_objects_points_in_the_tcp_frame_above_where_it_rested():
+    T_base_tcp = pose(rot_x(np.pi), (0.5, 0.0, 0.3))  # pointing down: the TCP's z is the base's -z
     rng = np.random.default_rng(0)
     local = rng.uniform([-0.02, -0.05, -0.03], [0.02, 0.05, 0.09], (500, 3))  # extends 9 cm beyond the TCP along the approach
     local[:8] = [[x, y, z] for x in (-0.02, 0.02) for y in (-0.05, 0.05) for z in (-0.03, 0.09)]
     points = local @ T_base_tcp[:3, :3].T + T_base_tcp[:3, 3]
-    held = HeldObject.from_points(points, T_base_tcp, shrink=0.005)
-    assert held.size == pytest.approx((0.03, 0.09, 0.11))
-    assert held.T_tcp_box[:3, 3] == pytest.approx([0.0, 0.0, 0.03])
+    held = HeldObject.from_points(points, T_base_tcp, support_clearance=0.005)
+    assert held.size[:2] == pytest.approx((0.04, 0.10), abs=1e-3)  # its whole extent across the approach
+    assert held.size[2] == pytest.approx(0.115, abs=2e-3)  # along it, less the 5 mm it rested on (its far end, 9 cm out)
+    assert held.T_tcp_box[2, 3] == pytest.approx((-0.03 + 0.085) / 2, abs=2e-3)
     assert HeldObject.from_points(points[:3], T_base_tcp) is None  # too few points to say
 
 

@@ -90,3 +90,15 @@ def test_the_checker_sees_function_level_and_relative_imports(tmp_path):
     (fake / "thing.py").write_text("def f():\n    from hal.sim import cell\n\nfrom ..tools import perf\n")
     names = imported(fake / "thing.py", tmp_path)
     assert (2, "hal.sim.cell") in names and (4, "bt_grasp.tools.perf") in names
+
+
+def test_importing_the_hal_loads_nothing_of_the_tree_engine():
+    """Not only the HAL's own imports: nothing they import in turn pulls in bt_grasp.tree or py_trees."""
+    import subprocess
+    import sys
+
+    code = ("import sys, hal.interfaces, hal.faults, hal.real.cell, hal.sim.cell, hal.sim.oracle, hal.sim.decompose;"
+            "bad = sorted(m for m in sys.modules if m.startswith(('bt_grasp.tree', 'py_trees', 'behaviours', 'bt_grasp.tools')));"
+            "print(bad); sys.exit(1 if bad else 0)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr

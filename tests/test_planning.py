@@ -136,17 +136,23 @@ def test_thread_work_runs_off_the_tick_and_a_cancelled_job_is_dropped():
         while not job.done() and time.monotonic() < deadline:
             time.sleep(0.005)
         assert job.result() is True and job.seconds > 0
-        blocker, started = threading.Event(), threading.Event()
+        blocker, started, ran = threading.Event(), threading.Event(), threading.Event()
         first = work.submit(lambda: (started.set(), blocker.wait(5)), "a")
-        queued = work.submit(lambda: pytest.fail("a cancelled job that had not started ran"), "b")
+        queued = work.submit(ran.set, "b")
+        after = work.submit(lambda: "after", "c")
         started.wait(5)
         queued.cancel()
         blocker.set()
-        while not first.done():
+        while not after.done():
             time.sleep(0.005)
-        time.sleep(0.05)
+        assert first.done() and after.result() == "after"
+        assert not ran.is_set()  # a cancelled job that had not started never ran
         with pytest.raises(RuntimeError, match="cancelled"):
             queued.result()
+        device = work.submit(lambda: threading.current_thread() is threading.main_thread(), "observe", on_main=True)
+        assert not device.done()
+        work.idle()  # the runner's thread, between ticks
+        assert device.result() is True
     finally:
         work.close()
 

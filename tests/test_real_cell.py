@@ -318,7 +318,7 @@ def test_every_shipped_trees_behaviours_set_up_and_update_on_the_real_cell(stand
         cell.close()
 
 
-def test_realign_runs_on_the_real_backends(stand_ins):
+def test_realign_runs_on_the_real_backends(stand_ins, tmp_path):
     """Realign on the real cell: the view over the target from the cell's observation view and calibrated mount, planned
     off the tick and streamed to the UR5 backend."""
     from behaviours import default_registry
@@ -328,8 +328,7 @@ def test_realign_runs_on_the_real_backends(stand_ins):
     cell, made = _real_cell_on_stand_ins(stand_ins)
     try:
         frame = cell.camera.capture()
-        tree_file = REPO / "out" / "realign_test.yaml"
-        tree_file.parent.mkdir(exist_ok=True)
+        tree_file = tmp_path / "realign.yaml"
         tree_file.write_text("name: realign\nroot:\n  behaviour: Realign\n")
         tree = load_tree(tree_file, default_registry(), blackboard={"frame": frame, "target_mask": _box_mask(frame)})
         result = Runner(tree, cell.clock, tick_rate=25.0, max_time=30.0, setup_kwargs={"cell": cell}).run()

@@ -26,6 +26,7 @@ from numba import njit, prange
 
 from bt_grasp.collision.gripper import GripperModel
 from bt_grasp.geometry import check_points, check_poses
+from bt_grasp.specs import ROBOTIQ_2F140
 
 #: Points within this distance outside a box count as inside (float rounding).
 RESOLUTION = 1e-9
@@ -164,7 +165,7 @@ def crop_to_grasps(points_base: np.ndarray, T_base_grasp: np.ndarray, model: Gri
 
 
 def clear_at_opening(T_base_grasp: np.ndarray, widths: np.ndarray, points_base: np.ndarray, margin: float = 0.04,
-                     stroke: float = 0.14, camera: bool = True) -> np.ndarray:
+                     stroke: float = ROBOTIQ_2F140.stroke, camera: bool = True) -> np.ndarray:
     """(N,) whether each grasp, with its fingers opened to its width plus ``margin``, touches no point of the cloud.
 
     The opening is the one the gripper approaches with, so the pads clear the

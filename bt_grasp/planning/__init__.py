@@ -7,7 +7,7 @@
 * The reach selector, the view planner and the pose above a bin
   (:mod:`bt_grasp.planning.reach`).
 
-A planner that has no answer raises :class:`~bt_grasp.tree.errors.PlanningFailed`
+A planner that has no answer raises :class:`~bt_grasp.errors.PlanningFailed`
 with a typed error code; the leaf that ran it fails with that code.
 """
 

@@ -1,7 +1,7 @@
 """Choosing what the arm can do: the reachable grasp, the view over a target, the pose above a bin.
 
 Each is a planner of the one shape: what the tree knows in (grasps, the arm's
-joints, a target point), its answer out, :class:`~bt_grasp.tree.errors.PlanningFailed`
+joints, a target point), its answer out, :class:`~bt_grasp.errors.PlanningFailed`
 with a typed code when there is none.  They run off the tick like the grasp
 generators.
 """
@@ -111,17 +111,3 @@ def above_bin(kinematics: UR5Kinematics, q_current: np.ndarray, T_base_bin: np.n
     T[:3, 3] = np.asarray(T_base_bin)[:3, 3] + [0.0, 0.0, height]
     return T
 
-
-def view_from_joints(kinematics: UR5Kinematics, q: np.ndarray, T_tcp_cam: np.ndarray, plane_z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Where the camera looks from and at with the arm at ``q`` (6,): its eye, and where its optical axis meets the
-    horizontal plane ``z = plane_z`` (base frame, metres).
-
-    Raises:
-        ValueError: the optical axis does not point down towards the plane.
-    """
-    T_base_cam = kinematics.fk(np.asarray(q, dtype=np.float64)) @ T_tcp_cam
-    eye, axis = T_base_cam[:3, 3], T_base_cam[:3, 2]
-    if axis[2] > -1e-3 or eye[2] <= plane_z:
-        raise ValueError(f"with the arm at the observation joints the camera (at {np.round(eye, 3).tolist()} m, looking along "
-                         f"{np.round(axis, 3).tolist()}) does not look down at the plane z = {plane_z} m")
-    return eye, eye + axis * (plane_z - eye[2]) / axis[2]

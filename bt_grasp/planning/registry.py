@@ -50,6 +50,8 @@ class PlannerSpec:
         budget: the option that "more effort" scales (``GenerateGrasps``' ``scale``), if any.
         wants_cell: the factory also takes ``cell=`` (the cell the tree runs
             on): a planner that needs the simulated cell refuses any other.
+        on_main: it reads the simulator (the oracle's ground truth): it runs on
+            the runner's thread between ticks, never on a worker.
     """
 
     name: str
@@ -59,6 +61,7 @@ class PlannerSpec:
     needs: tuple[str, ...] = ()
     budget: str | None = None
     wants_cell: bool = False
+    on_main: bool = False
 
     def options(self, given: Mapping[str, Any]) -> dict[str, Any]:
         """The options with defaults filled in, each checked.

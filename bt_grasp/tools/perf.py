@@ -317,6 +317,7 @@ def ruckig_planning(quick: bool) -> dict[str, Any]:
 @section("sim")
 def simulator(quick: bool) -> dict[str, Any]:
     """Simulated seconds per wall second over scripted pick cycles with camera frames, and the time of one RGB-D frame."""
+    from bt_grasp.specs import ROBOTIQ_2F140
     from hal.sim.cell import make_sim_cell
     from hal.sim.objects import DEFAULT_CLASSES
     from hal.sim.scripted import grip, move_joints, pick, reference_grasp
@@ -341,7 +342,7 @@ def simulator(quick: bool) -> dict[str, Any]:
         pick(cell, T, width)
         frame()  # verify the hold
         move_joints(cell, cell.kinematics.ik(_over(cell.bins.bin_for(cls).T_base_drop, T), q_ref=cell.arm.joint_positions()).best()[0])
-        grip(cell, 0.14)
+        grip(cell, ROBOTIQ_2F140.stroke)
         frame()  # check the bin
         move_joints(cell, cell.observe_joints)
         sim_seconds += cell.clock.now() - t0

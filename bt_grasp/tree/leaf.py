@@ -183,7 +183,8 @@ class ComputeLeaf(Leaf):
 
     * ``request()``: read the blackboard (and the devices' state) now, and return a
       callable with no arguments that does the computation with what was read,
-      by value, touching neither the blackboard nor a device.  Raise
+      by value, touching neither the blackboard nor a device (a leaf whose job
+      must read a device sets ``on_main``).  Raise
       :class:`PlanningFailed` when there is nothing to compute (a missing mask).
     * ``finish(result)``: write the result back and return SUCCESS (or fail).
 
@@ -192,6 +193,9 @@ class ComputeLeaf(Leaf):
     becomes a typed failure; any other exception is contained as ``exception``
     as in every leaf.  Halting the leaf cancels its job.
     """
+
+    #: The job reads a device or the simulator: it runs on the runner's thread, between ticks (see :mod:`bt_grasp.tree.work`).
+    on_main: ClassVar[bool] = False
 
     def request(self) -> Callable[[], Any]:
         raise NotImplementedError
@@ -202,7 +206,7 @@ class ComputeLeaf(Leaf):
     def initialise(self) -> None:
         self._refused: PlanningFailed | None = None
         try:
-            self.job = self.work.submit(self.request(), self.stage)
+            self.job = self.work.submit(self.request(), self.stage, self.on_main)
         except PlanningFailed as exc:
             self._refused = exc
 

@@ -305,6 +305,7 @@ class Runner:
                     f = self._pick_failure(candidates or [0])
                     result = RunResult("FAILURE", f.code, f.path, f.message, tick, now - t0)
                     break
+                self.work.idle()  # the device jobs the tick asked for (a camera frame), between ticks, on this thread
                 self.clock.advance_to(t0 + tick * period)
         except KeyboardInterrupt:
             result = self._stop(ErrorCode.INTERRUPTED, "interrupted: running behaviours terminated", tick, self.clock.now() - t0)

@@ -17,9 +17,11 @@ The runner chooses the kind of work for its clock:
   the run's clock after it was submitted (the scenarios use it to put a fault
   in the middle of planning).
 
-A job's callable must not touch the blackboard or a device: it gets, by value,
-what the leaf read on the tick.  Cancelling a job (the leaf was halted) drops
-its result; a job that has not started yet never runs.
+A job's callable must not touch the blackboard: it gets, by value, what the
+leaf read on the tick.  One that reads a device (a camera frame) or the
+simulator is submitted ``on_main``: it runs on the runner's thread between
+ticks.  Cancelling a job (the leaf was halted) drops its result; a job that
+has not started yet never runs.
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Mapping
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Protocol
 
 from bt_grasp.clock import Clock
@@ -94,8 +95,13 @@ class Job:
 class Work(Protocol):
     """Runs the jobs of one run's behaviours."""
 
-    def submit(self, fn: Callable[[], Any], stage: str = "") -> Job:
-        """Start ``fn`` (no arguments); poll the returned job."""
+    def submit(self, fn: Callable[[], Any], stage: str = "", on_main: bool = False) -> Job:
+        """Start ``fn`` (no arguments); poll the returned job.  ``on_main``: ``fn`` reads a device or the simulator, so it
+        runs on the runner's thread, between ticks, never on a worker."""
+        ...
+
+    def idle(self) -> None:
+        """Run the jobs that must run on the runner's thread (the runner calls this between ticks)."""
         ...
 
     def close(self) -> None:
@@ -121,7 +127,7 @@ class InlineWork:
             raise ValueError("InlineWork with a latency needs the run's clock")
         self.clock = clock
 
-    def submit(self, fn: Callable[[], Any], stage: str = "") -> Job:
+    def submit(self, fn: Callable[[], Any], stage: str = "", on_main: bool = False) -> Job:
         delay = self.latency.get(stage, self.latency.get("*", 0.0))
         if delay > 0.0:
             assert self.clock is not None
@@ -129,6 +135,9 @@ class InlineWork:
         job = Job(stage)
         job._run(fn)
         return job
+
+    def idle(self) -> None:
+        pass
 
     def close(self) -> None:
         pass
@@ -152,37 +161,61 @@ class _DelayedJob(Job):
 
 
 class ThreadWork:
-    """Jobs run on worker threads while the tree ticks (the wall clock's default).
+    """Jobs run on a worker thread while the tree ticks (the wall clock's default); a device's jobs run on the runner's
+    thread between ticks (:meth:`idle`), since neither a driver nor pybullet may be called from two threads.
 
     numpy, numba's compiled kernels and torch release the interpreter lock in
     their heavy loops, so the tick thread gets it back within the
-    interpreter's switch interval (set to 1 ms while the work runs).
-
-    Args:
-        workers: threads (one keeps the behaviours' own order of computation).
+    interpreter's switch interval (set to 1 ms while jobs run).  The worker is
+    a daemon thread: a job still running when the run ends (it was cancelled,
+    or the process was interrupted) never holds the process up.
     """
 
     #: The interpreter's thread switch interval while jobs run, seconds.
     SWITCH_INTERVAL = 0.001
 
-    def __init__(self, workers: int = 1):
-        if workers < 1:
-            raise ValueError(f"workers must be at least 1, got {workers}")
-        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="bt-grasp-work")
-        self._futures: list[Future[None]] = []
-        self._switch = _SwitchInterval(self.SWITCH_INTERVAL)
+    def __init__(self) -> None:
+        import queue
 
-    def submit(self, fn: Callable[[], Any], stage: str = "") -> Job:
+        self._queue: queue.SimpleQueue[tuple[Job, Callable[[], Any]] | None] = queue.SimpleQueue()
+        self._main: list[tuple[Job, Callable[[], Any]]] = []
+        self._thread: threading.Thread | None = None
+        self._switch: _SwitchInterval | None = None
+
+    def submit(self, fn: Callable[[], Any], stage: str = "", on_main: bool = False) -> Job:
         job = Job(stage, off_tick=True)
-        self._futures = [f for f in self._futures if not f.done()]
-        self._futures.append(self._pool.submit(job._run, fn))
+        if on_main:
+            self._main.append((job, fn))
+            return job
+        if self._thread is None:
+            self._switch = _SwitchInterval(self.SWITCH_INTERVAL)
+            self._thread = threading.Thread(target=self._serve, name="bt-grasp-work", daemon=True)
+            self._thread.start()
+        self._queue.put((job, fn))
         return job
 
+    def _serve(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            job, fn = item
+            job._run(fn)  # a cancelled job that had not started returns at once
+
+    def idle(self) -> None:
+        pending, self._main = self._main, []
+        for job, fn in pending:
+            job._run(fn)
+
     def close(self) -> None:
-        for future in self._futures:
-            future.cancel()
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        self._switch.restore()
+        for job, _ in self._main:
+            job.cancel()
+        self._main = []
+        if self._thread is not None:
+            self._queue.put(None)
+        if self._switch is not None:
+            self._switch.restore()
+            self._switch = None
 
 
 class _SwitchInterval:

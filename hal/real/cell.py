@@ -44,10 +44,9 @@ from scipy.spatial.transform import Rotation
 
 from bt_grasp.collision import Obstacle, camera_pose_in_grasp_frame, tcp_in_flange_frame
 from bt_grasp.geometry import invert, pose
-from bt_grasp.kinematics import UR5Kinematics
+from bt_grasp.kinematics import UR5Kinematics, view_from_joints
 from bt_grasp.motion import MotionLimits, SafetyEnvelope
 from bt_grasp.clock import WallClock
-from bt_grasp.planning.reach import view_from_joints
 from bt_grasp.specs import ROBOTIQ_2F140, UR5
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml, read_source
 from hal.interfaces import ANY_CLASS, Bin, Bins, Cell, DeviceFault, ObservationView, bin_names

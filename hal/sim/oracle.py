@@ -13,6 +13,7 @@ import numpy as np
 from bt_grasp.geometry import pose
 from bt_grasp.errors import ErrorCode, PlanningFailed
 from bt_grasp.grasping import GraspObservation, GraspSet
+from bt_grasp.grasping.grasp_set import DEFAULT_OPENING_MARGIN
 from bt_grasp.grasping.planar import MIN_TCP_HEIGHT
 from bt_grasp.specs import ROBOTIQ_2F140
 from hal.sim.world import GroundTruth
@@ -91,9 +92,11 @@ SECTION_HEIGHTS = (0.5, 0.7, 0.35, 0.85, 0.2)
 CLOSING_YAWS = tuple(range(0, 180, 15))
 
 
-def clear_top_grasps(mesh, margin: float = 0.02, samples: int = 4000) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
-    """Top-down grasps of a mesh (base frame) whose open gripper, all the way down its approach, meets none of the
-    mesh's own surface outside the pads' grip: sections at several heights, closed across each of several directions on
+def clear_top_grasps(mesh, margin: float = DEFAULT_OPENING_MARGIN, samples: int = 4000,  # type: ignore[no-untyped-def]
+                     pregrasp_distance: float = 0.12) -> tuple[np.ndarray, np.ndarray]:
+    """Top-down grasps of a mesh (base frame) whose open gripper (``margin`` wider than each grasp, the opening the
+    grasp set then carries and the motion takes), all the way down its approach (``pregrasp_distance`` metres), meets
+    none of the mesh's own surface outside the pads' grip: sections at several heights, closed across each of several directions on
     the material under the pads' strip; best first (the stroke's middle widths, then the height order of
     :data:`SECTION_HEIGHTS`).  A concave part's overhangs and walls rule out the grasps a single section would choose.
 
@@ -135,7 +138,7 @@ def clear_top_grasps(mesh, margin: float = 0.02, samples: int = 4000) -> tuple[n
     if not poses:
         return np.zeros((0, 4, 4)), np.zeros(0)
     T, w = np.stack(poses), np.array(widths)
-    clear = clear_along_approach(T, w, surface, margin, 0.12, 4)
+    clear = clear_along_approach(T, w, surface, margin, pregrasp_distance, 4)
     order = [i for i in sorted(range(len(T)), key=lambda i: keys[i]) if clear[i]]
     return T[order], w[order]
 
@@ -163,7 +166,7 @@ class OraclePlanner:
         if not names:
             raise PlanningFailed(ErrorCode.DETECTION_MISS, f"no '{observation.target}' in the scene")
         poses, widths = oracle_grasps(self.truth, names[0], self.style)
-        grasps = GraspSet.of(poses, widths, source="oracle")
+        grasps = GraspSet.of(poses, widths, source="oracle").with_openings(DEFAULT_OPENING_MARGIN)  # as clear_top_grasps checked
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, f"no {self.style} grasp of '{names[0]}'")
         return grasps.of_object(_world_mesh(self.truth, names[0]).vertices)  # the object as the oracle knows it

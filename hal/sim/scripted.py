@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_grasp.grasping.grasp_set import DEFAULT_OPENING_MARGIN, approach_openings
 from bt_grasp.motion import plan_cartesian_path, plan_joint_motion
 from hal.interfaces import Cell, GripperStatus, MotionStatus
 
@@ -55,7 +56,7 @@ def pick(cell: Any, T_base_grasp: np.ndarray, width: float, approach: np.ndarray
     lift = np.array([0.0, 0.0, 0.2]) if lift is None else lift
     T_pre = T_base_grasp.copy()
     T_pre[:3, 3] += approach
-    grip(cell, min(width + 0.04, 0.14))
+    grip(cell, float(approach_openings(width, DEFAULT_OPENING_MARGIN)))
     q_pre = cell.kinematics.ik(T_pre, q_ref=cell.arm.joint_positions()).best()[0]
     for status in (move_joints(cell, q_pre), move_line(cell, T_base_grasp)):
         if status is not MotionStatus.SUCCEEDED:

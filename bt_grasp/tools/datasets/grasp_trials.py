@@ -35,6 +35,7 @@ import numpy as np
 
 from bt_grasp.files import replacing, write_text
 from bt_grasp.grasping.evaluator import POINTS
+from bt_grasp.grasping.grasp_set import DEFAULT_OPENING_MARGIN, approach_openings
 
 #: The test: lift off the bed, then back out along the approach, metres; the least distance the object must have moved.
 LIFT, BACK_OUT, MIN_MOVE = 0.04, 0.20, 0.10
@@ -72,7 +73,7 @@ def _trial(cell: Any, name: str, T_base_grasp: np.ndarray, width: float, q_pre: 
     truth = cell.ground_truth
     start = truth.object_pose(name)[:3, 3]
     cell.arm.set_joints(q_pre)
-    grip(cell, min(width + 0.04, 0.14))
+    grip(cell, float(approach_openings(width, DEFAULT_OPENING_MARGIN)))
     if move_line(cell, T_base_grasp) is not MotionStatus.SUCCEEDED:
         return False
     grip(cell, 0.0)
@@ -127,7 +128,7 @@ def run_trial(job: TrialJob) -> dict[str, Any]:
         usable = np.flatnonzero(clear & ik.reachable[:n] & ik.reachable[n:])
         order = usable if rng.random() < 0.5 else rng.permutation(usable)  # the best first, or any
         checkers = ArmCheckers(cell.obstacles, cell.kinematics)
-        k = next((int(j) for j in order[:MOST_TRIED] if checkers.approach_blocked(grasps.poses[j], float(grasps.widths[j]) + 0.04,
+        k = next((int(j) for j in order[:MOST_TRIED] if checkers.approach_blocked(grasps.poses[j], float(grasps.openings[j]),
                                                                                  ik.best()[j], 0.12) is None), None)
         if k is None:
             return {"skipped": "no usable grasp"}
