@@ -375,7 +375,9 @@ def tick_durations(quick: bool) -> dict[str, Any]:
     """Tick durations on the wall clock at 25 Hz while the 6-DoF tree picks in the printer (the simulated cell held to the
     wall clock): the computations in the tick (as every leaf ran before it handed its work to a worker) against the
     computations on a worker thread (the default on the wall clock).  p50, p99 and max of the time one tick of the tree
-    takes, milliseconds; the target is p99 at most 10 ms."""
+    takes, milliseconds (the target: p99 at most 10 ms), and of the interval from one tick's start to the next (40 ms
+    at 25 Hz when nothing is late: what runs between ticks, the physics and the simulated camera's rendering on this
+    thread, shows there)."""
     import numpy as np
 
     from behaviours import default_registry
@@ -390,21 +392,33 @@ def tick_durations(quick: bool) -> dict[str, Any]:
     out: dict[str, Any] = {"tree": TICK_TREE.name, "tick_rate_hz": 25.0}
     for label, make_work in (("in_tick", lambda clock: InlineWork()), ("worker_thread", lambda clock: ThreadWork())):
         durations: list[float] = []
+        intervals: list[float] = []
         for seed in ((3,) if quick else (3, 4)):
+            starts: list[float] = []
+
+            def on_tick(duration: float, starts: list[float] = starts) -> None:
+                durations.append(duration)
+                starts.append(time.perf_counter() - duration)
+
             tree = load_tree(TICK_TREE, registry, blackboard={"target": "vase"})
             cell = make_sim_cell("printer", target="vase", seed=seed)
             clock = PacedClock(cell.clock)
             try:
                 result = Runner(tree, clock, tick_rate=25.0, max_time=30.0 if quick else 60.0, seed=seed, setup_kwargs={"cell": cell},
-                                work=make_work(clock), on_tick=durations.append).run()
+                                work=make_work(clock), on_tick=on_tick).run()
             finally:
                 cell.close()
+            intervals.extend(np.diff(starts))
             out[f"{label}_result_seed{seed}"] = result.status if result.succeeded else f"{result.status} {result.error.value}"
         ms = np.array(durations) * 1000.0
         out[f"{label}_ticks"] = len(ms)
         out[f"{label}_p50_ms"] = round(float(np.percentile(ms, 50)), 2)
         out[f"{label}_p99_ms"] = round(float(np.percentile(ms, 99)), 2)
         out[f"{label}_max_ms"] = round(float(ms.max()), 2)
+        gaps = np.array(intervals) * 1000.0
+        out[f"{label}_interval_p50_ms"] = round(float(np.percentile(gaps, 50)), 2)
+        out[f"{label}_interval_p99_ms"] = round(float(np.percentile(gaps, 99)), 2)
+        out[f"{label}_interval_max_ms"] = round(float(gaps.max()), 2)
     return out
 
 
