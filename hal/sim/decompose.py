@@ -90,7 +90,11 @@ def cache_dir() -> Path:
 
 def _key(data: bytes, suffix: str) -> str:
     h = hashlib.sha256(data)
-    h.update(json.dumps({"v": CACHE_VERSION, "vhacd": VHACD_SETTINGS, "suffix": suffix.lower()}, sort_keys=True).encode())
+    import pybullet
+    import trimesh
+
+    versions = {"pybullet": getattr(pybullet, "__version__", "") or str(pybullet.getAPIVersion()), "trimesh": trimesh.__version__}
+    h.update(json.dumps({"v": CACHE_VERSION, "vhacd": VHACD_SETTINGS, "suffix": suffix.lower(), **versions}, sort_keys=True).encode())
     return h.hexdigest()[:32]
 
 
@@ -200,25 +204,31 @@ def physical_mesh(path: str | Path, scale: float = 1.0) -> PhysicalMesh:
     meta_file = folder / "mesh.json"
     seconds = 0.0
     if not meta_file.is_file():
+        import shutil
+
         start = time.perf_counter()
         mesh, repairs = closed_mesh(path)
         folder.parent.mkdir(parents=True, exist_ok=True)
+        if folder.exists():  # a folder without its mesh.json: left by a copy cut short, never by this code
+            shutil.rmtree(folder, ignore_errors=True)
         work = Path(tempfile.mkdtemp(dir=folder.parent, prefix=".part-"))
-        mesh.export(work / "visual.obj")
-        _vhacd(work / "visual.obj", work / "collision.obj", work / "vhacd.log")
-        parts = sum(1 for line in (work / "collision.obj").read_text().splitlines() if line.startswith("o "))
-        if parts == 0:
-            raise MeshError(f"mesh '{path}': the convex decomposition found no part")
-        # uniform density, per kilogram: the inertia of unit mass
-        inertia = np.asarray(mesh.moment_inertia) / mesh.mass if mesh.mass > 0 else np.eye(3)
-        (work / "mesh.json").write_text(json.dumps({
-            "source": str(path), "parts": parts, "volume": float(mesh.volume), "centre_of_mass": np.asarray(mesh.center_mass).tolist(),
-            "inertia_per_kg": inertia.tolist(), "repairs": repairs}))
         try:
-            work.rename(folder)  # atomic: another worker may have finished the same mesh first
-        except OSError:
-            import shutil
-
+            mesh.export(work / "visual.obj")
+            _vhacd(work / "visual.obj", work / "collision.obj", work / "vhacd.log")
+            parts = sum(1 for line in (work / "collision.obj").read_text().splitlines() if line.startswith("o "))
+            if parts == 0:
+                raise MeshError(f"mesh '{path}': the convex decomposition found no part")
+            # uniform density, per kilogram: the inertia of unit mass
+            inertia = np.asarray(mesh.moment_inertia) / mesh.mass if mesh.mass > 0 else np.eye(3)
+            (work / "mesh.json").write_text(json.dumps({
+                "source": str(path), "parts": parts, "volume": float(mesh.volume), "centre_of_mass": np.asarray(mesh.center_mass).tolist(),
+                "inertia_per_kg": inertia.tolist(), "repairs": repairs}))
+            try:
+                work.rename(folder)  # atomic: another worker may have finished the same mesh first, and its result stands
+            except OSError:
+                if not meta_file.is_file():
+                    raise
+        finally:
             shutil.rmtree(work, ignore_errors=True)
         seconds = time.perf_counter() - start
     meta = json.loads(meta_file.read_text())

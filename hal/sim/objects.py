@@ -248,7 +248,8 @@ def _manifest_densities(directory: Path, classes: list[str]) -> dict[str, float]
 
 
 def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
-    """``count`` of pybullet_data's random objects (``random_urdfs/NNN``), chosen by ``seed``, at the scale and mass of their URDFs."""
+    """``count`` of pybullet_data's random objects (``random_urdfs/NNN``), chosen by ``seed`` among those whose mesh is a closed
+    object the cell can pick, at the scale and mass of their URDFs."""
     import re
 
     import pybullet_data
@@ -257,17 +258,24 @@ def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
     folders = sorted(p for p in root.iterdir() if p.is_dir() and (p / f"{p.name}.obj").is_file())
     if not 1 <= count <= len(folders):
         raise ValueError(f"random object count must be 1 to {len(folders)}, got {count}")
-    picks = np.random.default_rng([seed, 5]).choice(len(folders), size=count, replace=False)
+    from hal.sim.decompose import MeshError, check_mesh
+
     out = {}
-    for i in sorted(picks):
+    for i in np.random.default_rng([seed, 5]).permutation(len(folders)):  # in a seeded order, skipping the few that are not closed
         folder = folders[i]
         urdf = (folder / f"{folder.name}.urdf").read_text()
         scale = re.search(r'scale="([0-9.eE+-]+)', urdf)
+        mesh = folder / f"{folder.name}.obj"
+        try:
+            check_mesh(mesh, float(scale.group(1)) if scale else 1.0)
+        except MeshError:
+            continue
         mass = re.search(r'<mass value="([0-9.eE+-]+)', urdf)
         name = f"random_{folder.name}"
-        out[name] = ObjectSpec(name, mesh_path=folder / f"{folder.name}.obj", scale=float(scale.group(1)) if scale else 1.0,
-                               mass=float(mass.group(1)) if mass else 0.1)
-    return out
+        out[name] = ObjectSpec(name, mesh_path=mesh, scale=float(scale.group(1)) if scale else 1.0, mass=float(mass.group(1)) if mass else 0.1)
+        if len(out) == count:
+            break
+    return dict(sorted(out.items()))
 
 
 def resolve_object_set(spec: str, seed: int) -> dict[str, ObjectSpec]:

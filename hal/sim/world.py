@@ -83,6 +83,14 @@ class SimWorld:
         self.rng = np.random.default_rng([self.seed, 1])
         self.client: int | None = p.connect(p.GUI if gui else p.DIRECT)
         self._tmp = tempfile.TemporaryDirectory(prefix="bt_grasp_sim_")
+        try:  # a world that cannot be built (a scene error, a mesh refused) leaves no client or temporary folder behind
+            self._build(scene, objects, classes, random_colours, camera)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self, scene: SceneSpec, objects: Mapping[str, ObjectSpec], classes: Sequence[str] | None, random_colours: bool,
+               camera: D435Spec) -> None:
         self.steps = 0
         self.light = scene.light
         """Light level, 0 (dark) to 1: the camera darkens its colour image with it."""
