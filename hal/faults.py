@@ -364,17 +364,19 @@ def inject_faults(cell: Cell, schedule: Sequence[FaultSpec | Mapping[str, Any]])
     if any(f.device == "detector" for f in faults):
         inner_wrap = cell.wrap_detector
         out.wrap_detector = lambda detector: FaultyDetector(inner_wrap(detector), _Injector("detector", faults, out))
-    timed_stops = [f for f in faults if f.device == "arm" and f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0]
+    arm: FaultyArm = out.arm  # type: ignore[assignment]
+    timed_stops = [i for i, f in enumerate(arm.injector.faults) if f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0]
     if world_faults or timed_stops:
-        out.clock = _WorldFaultClock(cell.clock, _Injector("world", faults, out), out)  # type: ignore[arg-type]
+        out.clock = _WorldFaultClock(cell.clock, _Injector("world", faults, out), out, timed_stops)  # type: ignore[arg-type]
     return out
 
 
 class _WorldFaultClock:
     """The cell's clock, applying world faults, and the arm's stops at a time, once their time has come."""
 
-    def __init__(self, inner: Any, injector: _Injector, cell: Any):
+    def __init__(self, inner: Any, injector: _Injector, cell: Any, timed_stops: Sequence[int] = ()):
         self.inner, self.injector, self.cell = inner, injector, cell
+        self.timed_stops = list(timed_stops)  # indices of the arm's faults that stop it at a time (motion: 0)
         self.done: set[int] = set()
         self.fences: dict[int, list[int]] = {}  # fault index -> walls standing
 
@@ -383,6 +385,10 @@ class _WorldFaultClock:
 
     def advance_to(self, t: float) -> None:
         self.inner.advance_to(t)
+        arm = self.cell.arm
+        for i in self.timed_stops:
+            if self.now() >= arm.injector.faults[i].at:
+                arm.stop_itself(i, arm.injector.faults[i])
         for i in [i for i in self.fences if not self.injector.faults[i].active(self.now())]:
             self.cell.remove_fence(self.fences.pop(i))
         for i, f in enumerate(self.injector.faults):
@@ -392,8 +398,6 @@ class _WorldFaultClock:
             if f.kind == "fence":
                 name, self.fences[i] = self.cell.fence_object(f.params.get("target"), float(f.params.get("gap", 0.02)), float(f.params.get("height", 0.08)))
                 self.injector.report(i, f, f"walls around {name}" + (f" for {f.duration:g} s" if math.isfinite(f.duration) else ""))
-            elif f.device == "arm" and f.kind == "protective_stop" and int(f.params.get("motion", 1)) == 0:
-                self.cell.arm.stop_itself(i, f)
             elif f.kind == "target_moved":
                 dx, dy = (float(v) for v in f.params.get("offset", (0.05, 0.0)))
                 name = self.cell.move_object(f.params.get("target"), dx, dy)
