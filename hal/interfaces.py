@@ -203,6 +203,21 @@ class ObservationView:
 ANY_CLASS = "any"
 
 
+def read_bin_classes(r: Any, item: Any, where: str) -> tuple[str, ...]:
+    """The classes a bin entry of a scene or cell file takes (``class: NAME``, ``classes: [...]``, or ``any``: ()), its
+    problems reported to the file's reader ``r`` (a :class:`bt_grasp.yamlsrc.Reader`) at their lines."""
+    if "class" in item and "classes" in item:
+        r.error(item.mark, where, "give 'class' or 'classes', not both")
+    if "classes" in item:
+        value = item["classes"]
+        if not isinstance(value, list) or not value or not all(isinstance(c, str) and c and c != ANY_CLASS for c in value):
+            r.error(item.value_marks["classes"], f"{where}.classes", f"must be a non-empty list of class names, got {value!r}")
+            value = []
+        return tuple(str(c) for c in value)
+    cls = r.get(item, "class", where, "str", ANY_CLASS) or ANY_CLASS
+    return () if cls == ANY_CLASS else (cls,)
+
+
 @dataclass(frozen=True)
 class Footprint:
     """The inside of a bin seen from above: a rectangle centred at ``centre`` (x, y), ``extents`` (x, y) wide, base frame, metres."""

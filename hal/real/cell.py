@@ -49,7 +49,7 @@ from bt_grasp.motion import MotionLimits, SafetyEnvelope
 from bt_grasp.clock import WallClock
 from bt_grasp.specs import ROBOTIQ_2F140, UR5
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_yaml, read_source
-from hal.interfaces import ANY_CLASS, Bin, Bins, Cell, DeviceFault, ObservationView, bin_names
+from hal.interfaces import Bin, Bins, Cell, DeviceFault, ObservationView, bin_names, read_bin_classes
 from hal.real.realsense import RealSenseD435, RealSenseSettings
 from hal.real.robotiq import URCAP_PORT, Robotiq2F140, RobotiqCalibration, URCapConnection
 from hal.real.ur5 import URArm
@@ -293,17 +293,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
     named: dict[str, str] = {}
     for where, item in r.mappings(data, "bins", ("name", "class", "classes", "at")):
         at = r.get(item, "at", where, "vector", length=3)
-        if "class" in item and "classes" in item:
-            r.error(item.mark, where, "give 'class' or 'classes', not both")
-        if "classes" in item:
-            value = item["classes"]
-            if not isinstance(value, list) or not value or not all(isinstance(c, str) and c and c != ANY_CLASS for c in value):
-                r.error(item.value_marks["classes"], f"{where}.classes", f"must be a non-empty list of class names, got {value!r}")
-                value = []
-            classes = tuple(str(c) for c in value)
-        else:
-            cls = r.get(item, "class", where, "str", ANY_CLASS) or ANY_CLASS
-            classes = () if cls == ANY_CLASS else (cls,)
+        classes = read_bin_classes(r, item, where)
         if at is not None:
             distance = float(np.hypot(at[0], at[1]))
             if not BIN_REACH[0] <= distance <= BIN_REACH[1]:

@@ -50,7 +50,7 @@ from importlib import resources
 from pathlib import Path
 
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Mark, Reader, YMap, load_yaml, read_source
-from hal.interfaces import ANY_CLASS, bin_names
+from hal.interfaces import bin_names, read_bin_classes
 
 PACKAGED = ("tabletop", "printer")
 #: A bin's inner extents (x, y) and its wall height, metres: what a dropped object fits in and the arm reaches over.
@@ -137,17 +137,7 @@ def _read_bins(r: Reader, data: YMap, marks: dict[str, Mark]) -> list[BinSpec]:
     entries: list[tuple[str | None, tuple[str, ...], tuple[float, float]]] = []
     for where, item in r.mappings(data, "bins", ("name", "class", "classes", "at")):
         marks[where] = item.mark
-        if "class" in item and "classes" in item:
-            r.error(item.mark, where, "give 'class' or 'classes', not both")
-        if "classes" in item:
-            value = item["classes"]
-            if not isinstance(value, list) or not value or not all(isinstance(c, str) and c and c != ANY_CLASS for c in value):
-                r.error(item.value_marks["classes"], f"{where}.classes", f"must be a non-empty list of class names, got {value!r}")
-                value = []
-            classes = tuple(str(c) for c in value)
-        else:
-            cls = r.get(item, "class", where, "str", ANY_CLASS) or ANY_CLASS
-            classes = () if cls == ANY_CLASS else (cls,)
+        classes = read_bin_classes(r, item, where)
         name = r.get(item, "name", where, "str", None)
         entries.append((name, classes, r.get(item, "at", where, "vector", length=2) or (0, 0)))
     names = bin_names([(n, c) for n, c, _ in entries])
