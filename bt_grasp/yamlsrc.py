@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import re
-import stat
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -192,21 +192,12 @@ def read_source(path: str | Path, what: str, file: str | None = None, max_bytes:
     def fail(message: str, line: int = 0, col: int = 0) -> FileErrors:
         return FileErrors([Diagnostic(name, line, col, "", message)])
 
-    try:
-        info = path.stat()
-    except FileNotFoundError:
-        folder = "" if path.parent.is_dir() else f" (nor the folder '{path.parent}')"
-        raise fail(f"cannot read {what} '{name}': no such file{folder}") from None
-    except NotADirectoryError:
-        raise fail(f"cannot read {what} '{name}': a part of the path is a file, not a folder") from None
-    except OSError as exc:
-        raise fail(f"cannot read {what} '{name}': {exc.strerror or exc}") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise fail(f"cannot read {what} '{name}': it is a folder, not a file")
-    if not stat.S_ISREG(info.st_mode):
-        kind = "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else "a pipe" if stat.S_ISFIFO(info.st_mode) \
-            else "a socket" if stat.S_ISSOCK(info.st_mode) else "not a regular file"
-        raise fail(f"cannot read {what} '{name}': it is {kind}, not a regular file")
+    from bt_grasp.files import unreadable
+
+    problem = unreadable(path, sys.maxsize)
+    if problem is not None:
+        raise fail(f"cannot read {what} '{name}': {problem}")
+    info = path.stat()
     if info.st_size > max_bytes:
         raise fail(f"{what} '{name}' is {info.st_size:,} bytes, more than the {max_bytes:,} a {what} may have: refused before parsing")
     try:

@@ -78,12 +78,12 @@ LOGS = [
     # what the file is
     log("empty", "", r"run\.jsonl: empty: no events"),
     log("blank-lines-only", "\n\n  \n", r"run\.jsonl: empty: no events"),
-    Bad("log", "missing", ("replay", "{tmp}/none.jsonl"), r"cannot replay: {tmp}/none\.jsonl: run log not found"),
-    Bad("log", "a-folder", ("replay", "{tmp}"), r"cannot replay: {tmp}: a folder, not a run log"),
-    Bad("log", "dev-null", ("replay", "/dev/null"), r"/dev/null: not a regular file"),
-    Bad("log", "dev-zero", ("replay", "/dev/zero"), r"/dev/zero: not a regular file"),
-    Bad("log", "a-pipe", ("replay", "{tmp}/fifo"), r"{tmp}/fifo: not a regular file", {"fifo": lambda p: os.mkfifo(p)}),
-    Bad("log", "too-large", ("replay", "{tmp}/big.jsonl"), r"big\.jsonl: \d+ MiB, more than the 512 MiB a run log may be",
+    Bad("log", "missing", ("replay", "{tmp}/none.jsonl"), r"cannot replay: {tmp}/none\.jsonl: no such file"),
+    Bad("log", "a-folder", ("replay", "{tmp}"), r"cannot replay: {tmp}: it is a folder, not a run log"),
+    Bad("log", "dev-null", ("replay", "/dev/null"), r"/dev/null: it is a device, not a regular file"),
+    Bad("log", "dev-zero", ("replay", "/dev/zero"), r"/dev/zero: it is a device, not a regular file"),
+    Bad("log", "a-pipe", ("replay", "{tmp}/fifo"), r"{tmp}/fifo: it is a pipe, not a regular file", {"fifo": lambda p: os.mkfifo(p)}),
+    Bad("log", "too-large", ("replay", "{tmp}/big.jsonl"), r"big\.jsonl: it is [\d,]+ bytes, more than the [\d,]+ a run log may have",
         {"big.jsonl": lambda p: sparse(p, 600 * 2**20)}),
     log("line-too-long", b"", r"run\.jsonl:1: a line longer than 64 MiB"),
     # not events

@@ -134,23 +134,13 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 def _open_log(path: str | Path, max_bytes: int) -> IO[bytes]:
     """The log, opened for reading once it is known to be a regular file of at most ``max_bytes``."""
-    p = Path(path)
-    try:
-        info = p.stat()
-    except FileNotFoundError:
-        raise RunLogError(f"{path}: run log not found") from None
-    except OSError as exc:
-        raise RunLogError(f"{path}: cannot read the run log ({exc.strerror or type(exc).__name__})") from None
-    import stat
+    from bt_grasp.files import unreadable
 
-    if stat.S_ISDIR(info.st_mode):
-        raise RunLogError(f"{path}: a folder, not a run log")
-    if not stat.S_ISREG(info.st_mode):
-        raise RunLogError(f"{path}: not a regular file (a device or a pipe), not a run log")
-    if info.st_size > max_bytes:
-        raise RunLogError(f"{path}: {info.st_size / 2**20:.0f} MiB, more than the {max_bytes / 2**20:.0f} MiB a run log may be")
+    problem = unreadable(path, max_bytes, "run log")
+    if problem is not None:
+        raise RunLogError(f"{path}: {problem}")
     try:
-        return p.open("rb")
+        return Path(path).open("rb")
     except OSError as exc:
         raise RunLogError(f"{path}: cannot read the run log ({exc.strerror or type(exc).__name__})") from None
 

@@ -228,7 +228,7 @@ class Runner:
         self._emit(self._start_event())
         self.blackboard.add_listener(self._on_write)
         t0 = self.clock.now()
-        tick = 0
+        tick = logged = 0
         try:
             failed_setup = self._setup()
         except KeyboardInterrupt:  # Ctrl-C in a slow setup (networks loading): nothing ticked, the end event still written
@@ -293,6 +293,7 @@ class Runner:
                         exceptions.append(NodeFailure(failure.code, failure.message, paths[i]))
                 writes, self._writes = self._writes, []
                 self._emit({"event": "tick", "tick": tick, "time": round(now - t0, 9), "status": changes, "writes": writes})
+                logged = tick
                 if escaped is not None:
                     message = f"{type(escaped).__name__} escaped the tree: {escaped}"
                     exceptions.append(NodeFailure(ErrorCode.EXCEPTION, message, paths[0]))
@@ -307,8 +308,8 @@ class Runner:
                     break
                 self.work.idle()  # the device jobs the tick asked for (a camera frame), between ticks, on this thread
                 self.clock.advance_to(t0 + tick * period)
-        except KeyboardInterrupt:
-            result = self._stop(ErrorCode.INTERRUPTED, "interrupted: running behaviours terminated", tick, self.clock.now() - t0)
+        except KeyboardInterrupt:  # in the middle of a tick, its event not written: the result counts the ticks the log holds
+            result = self._stop(ErrorCode.INTERRUPTED, "interrupted: running behaviours terminated", logged, self.clock.now() - t0)
         finally:
             self.work.close()
         result.exceptions = exceptions
