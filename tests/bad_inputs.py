@@ -45,8 +45,8 @@ class Bad:
     code: int = 2
 
 
-class Hang(Exception):
-    pass
+class Hang(BaseException):
+    """A bad input that ran past the time limit (a BaseException, so that no handler of the command can swallow it)."""
 
 
 def run_cli(argv: list[str], seconds: float = TIME_LIMIT) -> tuple[int, str, str]:

@@ -334,3 +334,14 @@ def test_an_internal_error_is_one_line_and_exit_1(monkeypatch, capsys):
     assert main(["show", EX]) == 1
     err = capsys.readouterr().err
     assert "Traceback" in err and err.endswith("for the traceback)\n")
+
+
+def test_a_run_refused_for_its_scene_leaves_an_older_log_as_it_was(tmp_path):
+    from tests.bad_inputs import run_cli
+
+    old = tmp_path / "old.jsonl"
+    old.write_text('{"event":"start"}\n')
+    (tmp_path / "bad.yaml").write_text("name: bad\n")
+    code, _, err = run_cli(["run", str(REPO / "trees" / "oracle_tabletop.yaml"), "--scene", str(tmp_path / "bad.yaml"), "--log", str(old)])
+    assert code == 2 and "bad.yaml" in err and "Traceback" not in err
+    assert old.read_text() == '{"event":"start"}\n'

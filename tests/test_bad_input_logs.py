@@ -248,8 +248,9 @@ def test_ctrl_c_in_setup_leaves_a_whole_log(tmp_path, registry):
     assert [e["event"] for e in reader] == ["start", "end"] and reader.result["error"] == "interrupted"
 
 
-def test_sigint_before_the_first_tick_of_a_real_process(tmp_path):
-    """A real SIGINT while the simulated cell is built (pybullet loading), in a child process."""
+def test_sigint_to_a_real_process_as_its_run_starts_leaves_a_whole_log(tmp_path):
+    """A real SIGINT the moment the run log appears (the run's start event: the cell is built, the tree about to tick):
+    exit 130, and the log replays as a whole run that was interrupted."""
     import subprocess
     import sys
     import time
@@ -257,21 +258,22 @@ def test_sigint_before_the_first_tick_of_a_real_process(tmp_path):
     path = tmp_path / "run.jsonl"
     proc = subprocess.Popen([sys.executable, "-m", "bt_grasp.tools.cli", "run", str(REPO / "trees" / "oracle_tabletop.yaml"), "--quiet",
                              "--log", str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None:  # the tree loaded: the cell is being made
-        time.sleep(0.05)
-        if path.exists() or proc.stderr is None:
-            break
-    time.sleep(0.3)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None and not path.exists():
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
     assert "Traceback" not in err
-    if proc.returncode == 130:
-        from bt_grasp.tree import RunReader
+    assert proc.returncode == 130, err
+    from bt_grasp.tree import RunReader
 
-        reader = RunReader(path)
-        kinds = [e["event"] for e in reader]
-        assert kinds[0] == "start" and kinds[-1] == "end" and reader.result["error"] == "interrupted"
+    reader = RunReader(path)
+    kinds = [e["event"] for e in reader]
+    assert kinds[0] == "start" and kinds[-1] == "end" and reader.result["error"] == "interrupted"
 
 
 # ------------------------------------------------------------------ fuzzing

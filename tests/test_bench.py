@@ -109,3 +109,11 @@ def test_a_sweep_benches_each_value_and_plots_success_against_generation_time(tm
     assert "| 3 | 6/8 = 75.0% |" in (tmp_path / "sweep.md").read_text()
     with pytest.raises(ValueError, match="both swept and set"):
         run_sweep(BenchSettings(("trees/s.yaml",), "tabletop", "default", ("vase",), 1, 0, params=(("samples", 2),)), "samples", [1], tmp_path)
+
+
+def test_the_files_a_bench_ships_to_its_workers_include_weights_named_in_planner_options():
+    """pick_tabletop names GG-CNN's weights inside GenerateGrasps' options: a Ray worker needs that file too."""
+    from bt_grasp.tools.bench.runner import BenchSettings, bench_files
+
+    names = {p.name for p in bench_files(BenchSettings(("trees/pick_tabletop.yaml",), "tabletop", "default", (), 1, 0))}
+    assert {"detector.pt", "ggcnn.pt", "pick_tabletop.yaml", "grasp_and_bin.yaml"} <= names

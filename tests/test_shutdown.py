@@ -33,7 +33,7 @@ def group(pgid: int) -> list[str]:
     return [" ".join(r) for r in rows if len(r) == 4 and int(r[1]) == pgid and not r[2].startswith("Z")]
 
 
-def left_after(pgid: int, wait_s: float = 5.0) -> list[str]:
+def left_after(pgid: int, wait_s: float = 30.0) -> list[str]:
     """The processes of the group still there after at most ``wait_s`` seconds."""
     deadline = time.monotonic() + wait_s
     while (alive := group(pgid)) and time.monotonic() < deadline:

@@ -77,22 +77,28 @@ class RunLog:
 
     Every event that carries a change (a status, a blackboard write, a fault,
     the start and the end) is flushed at once, so a crash loses nothing but
-    the times of idle ticks; idle ticks are buffered.
+    the times of idle ticks; idle ticks are buffered.  The file is created at
+    the first event: a run refused before it starts (a bad scene) leaves an
+    older log where it was.
     """
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh: IO[str] | None = self.path.open("w", encoding="utf-8")
+        self._fh: IO[str] | None = None
+        self._closed = False
 
     def event(self, event: dict[str, Any]) -> None:
-        if self._fh is None:
+        if self._closed:
             raise ValueError(f"run log {self.path} is closed")
+        if self._fh is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = self.path.open("w", encoding="utf-8")
         self._fh.write(json.dumps(event, separators=(",", ":"), allow_nan=False) + "\n")
         if event["event"] != "tick" or event["status"] or event["writes"]:
             self._fh.flush()
 
     def close(self) -> None:
+        self._closed = True
         if self._fh is not None:
             self._fh.close()
             self._fh = None

@@ -209,8 +209,8 @@ def physical_mesh(path: str | Path, scale: float = 1.0) -> PhysicalMesh:
         start = time.perf_counter()
         mesh, repairs = closed_mesh(path)
         folder.parent.mkdir(parents=True, exist_ok=True)
-        if folder.exists():  # a folder without its mesh.json: left by a copy cut short, never by this code
-            shutil.rmtree(folder, ignore_errors=True)
+        if folder.exists() and not meta_file.is_file():  # without its mesh.json: left by a copy cut short, never by this code
+            shutil.rmtree(folder, ignore_errors=True)  # (checked again: another worker's finished result stands)
         work = Path(tempfile.mkdtemp(dir=folder.parent, prefix=".part-"))
         try:
             mesh.export(work / "visual.obj")

@@ -275,6 +275,9 @@ def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
         out[name] = ObjectSpec(name, mesh_path=mesh, scale=float(scale.group(1)) if scale else 1.0, mass=float(mass.group(1)) if mass else 0.1)
         if len(out) == count:
             break
+    if len(out) < count:
+        raise ValueError(f"random object count {count} is more than the {len(out)} of pybullet_data's random objects whose meshes the "
+                         f"cell can pick")
     return dict(sorted(out.items()))
 
 

@@ -80,8 +80,19 @@ def bench_files(settings: BenchSettings) -> list[Path]:
     for tree in settings.trees:
         loaded = load_tree(tree, default_registry(), params=dict(settings.params))
         files += [Path(f) for f in loaded.files]
-        files += [Path(v) for n in loaded.nodes for v in n.attrs.values() if isinstance(v, str) and Path(v).is_file()]
+        files += [path for n in loaded.nodes for path in _named_files(n.attrs)]
     return files
+
+
+def _named_files(value: object) -> list[Path]:
+    """The files a node's attributes name, nested ones included (a planner's ``options: {weights: ...}``)."""
+    if isinstance(value, str):
+        return [Path(value)] if value and Path(value).is_file() else []
+    if isinstance(value, dict):
+        return [path for v in value.values() for path in _named_files(v)]
+    if isinstance(value, (list, tuple)):
+        return [path for v in value for path in _named_files(v)]
+    return []
 
 
 class Progress:

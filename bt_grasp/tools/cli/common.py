@@ -25,8 +25,8 @@ class BadInput(Exception):
     in it escaped, so that the message cannot drive the terminal)."""
 
     def __str__(self) -> str:
-        text = super().__str__()
-        return text if text.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+        lines = super().__str__().split("\n")  # a message of several located problems keeps one per line
+        return "\n".join(line if line.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in line) for line in lines)
 
 
 #: The exit code when the output's reader went away (128 + 13, as a shell reports a process that SIGPIPE ended).
