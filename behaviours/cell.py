@@ -80,6 +80,10 @@ class Observe(CellComputeLeaf):
         return Status.SUCCESS
 
 
+#: Every motion checks the object in the hand, when a verified hold put one there.
+HELD = Port("held", "held_object", "the object in the hand (HeldObject), carried in the collision checks", optional=True)
+
+
 class MotionLeaf(CellLeaf):
     """Base of behaviours that move the arm: the trajectory is planned off the tick, then executed, then the arm is polled.
 
@@ -94,13 +98,7 @@ class MotionLeaf(CellLeaf):
     stage = "motion"
     #: Samples between collision checks of a trajectory (at 125 Hz: 40 ms).
     collision_stride = 5
-    #: Every motion checks the object in the hand, when a verified hold put one there.
-    held_port = Port("held", "held_object", "the object in the hand (HeldObject), carried in the collision checks", optional=True)
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if MotionLeaf.held_port not in cls.reads:
-            cls.reads = (*cls.reads, MotionLeaf.held_port)
+    reads: tuple[Port, ...] = (HELD,)
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
@@ -161,11 +159,8 @@ class MotionLeaf(CellLeaf):
 
     def _start(self, job: Job) -> None:
         """Send the planned trajectory to the arm (or record why not)."""
-        self.job = None
-        if job.off_tick:
-            self.busy_s += job.seconds
         try:
-            trajectory, note = job.result()
+            trajectory, note = self.collect(job)
             if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:  # it stopped itself while the motion was planned
                 self._error = "the arm went into a protective stop while the motion was planned"
                 return
@@ -203,7 +198,7 @@ class MoveToJoints(MotionLeaf):
 class MoveToPregrasp(MotionLeaf):
     """Move in joint space to the chosen grasp's pre-grasp joints."""
 
-    reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"),)
+    reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"), HELD)
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         return self.joints_to(q, self.read("grasp").q_pregrasp)
@@ -212,7 +207,7 @@ class MoveToPregrasp(MotionLeaf):
 class ApproachGrasp(MotionLeaf):
     """Move the TCP on a straight line from the pre-grasp to the chosen grasp."""
 
-    reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"),)
+    reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"), HELD)
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         return self.line_to(q, self.read("grasp").T_base_grasp)
@@ -253,7 +248,7 @@ class MoveToBin(MotionLeaf):
         Param("height", float, 0.05, "height above the bin's drop pose, metres", minimum=0.0),
         Param("path", str, "joint", "joint: the quickest joint motion; line: the TCP on a straight line", choices=("joint", "line")),
     )
-    reads = (Port("target", "target", "the requested class"),)
+    reads = (Port("target", "target", "the requested class"), HELD)
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         bins = self.cell.bins

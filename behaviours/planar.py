@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.cell import CellComputeLeaf, CellLeaf, CloudCollisions, MotionLeaf, approach_check_params
+from behaviours.cell import HELD, CellComputeLeaf, CellLeaf, CloudCollisions, MotionLeaf, approach_check_params
 from bt_grasp.collision import own_gripper_depth
 from bt_grasp.detection.detector import not_own_gripper
 from bt_grasp.geometry import project_points
@@ -119,7 +119,8 @@ class Realign(MotionLeaf):
     line of sight are tried (the planner's scales of the observation distance).
     """
 
-    reads = (Port("frame", "frame", "the frame the mask is from"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"))
+    reads = (Port("frame", "frame", "the frame the mask is from"), Port("mask", "target_mask", "(H, W) bool pixels of the requested object"),
+             HELD)
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)

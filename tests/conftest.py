@@ -85,3 +85,18 @@ class ScenarioItem(pytest.Item):
 
     def reportinfo(self):  # type: ignore[no-untyped-def]
         return self.path, 0, f"scenario {self.name}"
+
+
+def ray_workers_running_a_task() -> list[int]:
+    """The pids of this machine's Ray workers running one of the executor's tasks (by their process title)."""
+    from bt_grasp.tools.executor import RAY_TASK
+
+    found = []
+    for proc in Path("/proc").iterdir():
+        try:
+            title = (proc / "cmdline").read_bytes().split(b"\0")[0]
+        except OSError:
+            continue
+        if title.startswith(f"ray::{RAY_TASK}".encode()):
+            found.append(int(proc.name))
+    return found

@@ -16,8 +16,8 @@ import pytest
 
 from bt_grasp.tools.bench import AttemptSpec, BenchSettings, read_results, run_bench
 from bt_grasp.tools.bench.attempt import warm_up
-from bt_grasp.tools.executor import RAY_TASK, Bundle, Journal, LocalExecutor, TaskFailure
-from conftest import REPO
+from bt_grasp.tools.executor import Bundle, Journal, LocalExecutor, TaskFailure
+from conftest import REPO, ray_workers_running_a_task
 
 ORACLE = str(REPO / "trees" / "oracle_tabletop.yaml")
 DETERMINISTIC = ("tree", "object", "index", "seed", "outcome", "error", "node", "message", "ticks", "sim_time", "frames", "sensing_s", "motion_s")
@@ -120,14 +120,8 @@ def test_a_pool_that_loses_a_worker_gets_the_same_results(tmp_path, reference):
 
 
 def _ray_worker_running_a_task() -> int | None:
-    for proc in Path("/proc").iterdir():
-        try:
-            title = (proc / "cmdline").read_bytes().split(b"\0")[0]
-        except OSError:
-            continue
-        if title.startswith(f"ray::{RAY_TASK}".encode()):
-            return int(proc.name)
-    return None
+    found = ray_workers_running_a_task()
+    return found[0] if found else None
 
 
 def test_a_bench_on_a_local_ray_cluster_that_loses_a_worker_gets_the_same_report(tmp_path, reference):

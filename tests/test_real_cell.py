@@ -21,7 +21,7 @@ import yaml
 from bt_grasp.calibration import solve_hand_eye
 from bt_grasp.tools.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from bt_grasp.motion import MotionLimits
-from bt_grasp.tree.clock import WallClock
+from bt_grasp.clock import WallClock
 from bt_grasp.geometry import axis_angle, invert, pose, random_rotations, rot_x, rot_z, rotation_angle
 from hal.real.cell import CellFileError, assemble_cell, envelope_for, load_cell_config, mount_from_xyz_rpy
 from hal.interfaces import DeviceFault

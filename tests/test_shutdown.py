@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from bt_grasp.tools.executor import (
-    RAY_TASK, Journal, LocalExecutor, Terminated, handling_interrupts, interrupted_by, interrupts_deferred,
+    Journal, LocalExecutor, Terminated, handling_interrupts, interrupted_by, interrupts_deferred,
 )
-from conftest import REPO
+from conftest import REPO, ray_workers_running_a_task
 
 ORACLE = str(REPO / "trees" / "oracle_tabletop.yaml")
 
@@ -227,18 +227,6 @@ def test_an_interrupted_journal_holds_whole_records_and_a_pool_stops_at_once(tmp
     assert multiprocessing.active_children() == []
 
 
-def _ray_workers_running_a_task() -> list[int]:
-    found = []
-    for proc in Path("/proc").iterdir():
-        try:
-            title = (proc / "cmdline").read_bytes().split(b"\0")[0]
-        except OSError:
-            continue
-        if title.startswith(f"ray::{RAY_TASK}".encode()):
-            found.append(int(proc.name))
-    return found
-
-
 @pytest.mark.parametrize("connected", [True, False], ids=["its own connection", "the caller's connection"])
 def test_an_interrupted_map_on_ray_ends_its_tasks(connected):
     """An executor that connected to Ray disconnects (the job's tasks end with it); on the caller's connection it cancels its tasks."""
@@ -250,14 +238,14 @@ def test_an_interrupted_map_on_ray_ends_its_tasks(connected):
     with handling_interrupts():
         executor = RayExecutor("auto", workers=2)
         try:
-            _signal_soon(signal.SIGTERM, lambda: len(_ray_workers_running_a_task()) == 2)
+            _signal_soon(signal.SIGTERM, lambda: len(ray_workers_running_a_task()) == 2)
             with pytest.raises(Terminated):  # not ray.init's SystemExit, nor Ray's own KeyboardInterrupt
                 list(executor.map(time.sleep, [30.0] * 3))
             assert ray.is_initialized() != connected
             deadline = time.monotonic() + 10
-            while _ray_workers_running_a_task() and time.monotonic() < deadline:
+            while ray_workers_running_a_task() and time.monotonic() < deadline:
                 time.sleep(0.1)
-            assert _ray_workers_running_a_task() == [], "tasks still running on the cluster"
+            assert ray_workers_running_a_task() == [], "tasks still running on the cluster"
         finally:
             executor.close()
             ray.shutdown()

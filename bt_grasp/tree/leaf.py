@@ -161,6 +161,13 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.busy_s += time.perf_counter() - start
         yield self
 
+    def collect(self, job: Job) -> Any:
+        """A finished job's result (re-raising what it raised); its wall time counts as this node's when it ran off the tick."""
+        self.job = None
+        if job.off_tick:
+            self.busy_s += job.seconds
+        return job.result()
+
     def stop(self, new_status: Status) -> None:
         """py_trees' stop, with an exception in ``terminate`` recorded, not raised; a job still running is cancelled."""
         if self.job is not None:
@@ -219,11 +226,8 @@ class ComputeLeaf(Leaf):
         if not job.done():
             self.feedback_message = "computing"
             return Status.RUNNING
-        self.job = None
-        if job.off_tick:
-            self.busy_s += job.seconds
         try:
-            result = job.result()
+            result = self.collect(job)
         except PlanningFailed as exc:
             return self.fail(exc.code, exc.message)
         return self.finish(result)

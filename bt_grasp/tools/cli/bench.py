@@ -8,7 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from bt_grasp.tools.cli.common import (
-    COUNT, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, assignments, executor, executor_arguments, input_file, number,
+    check_scene,
+    EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, assignments, executor, executor_arguments, input_file, number,
     object_set, output_folder, registry,
 )
 
@@ -34,7 +35,6 @@ def add_parser(sub: Any) -> None:
 def cmd_bench(args: argparse.Namespace) -> int:
     from bt_grasp.tools.bench import BenchSettings, run_bench, to_markdown
     from bt_grasp.tree import TreeError, load_tree
-    from hal.sim.scene import SceneError, load_scene
 
     if args.tree and args.compare:
         raise BadInput("--tree and --compare exclude each other (--compare TREE_A TREE_B ... benches several)")
@@ -66,11 +66,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             except TreeError as exc:
                 print(str(exc), file=sys.stderr)
                 return EXIT_BAD_INPUT
-    try:
-        load_scene(args.scene)
-    except SceneError as exc:
-        print(str(exc), file=sys.stderr)
-        return EXIT_BAD_INPUT
+    check_scene(args.scene)
     objects = object_set(args.objects, args.seed)
     classes = tuple(args.classes.split(",")) if args.classes is not None else tuple(objects)
     if args.classes is not None and (not all(c.strip() for c in classes) or len(set(classes)) != len(classes)):

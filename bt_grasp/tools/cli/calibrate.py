@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 from typing import Any
 
 from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, input_file, input_folder, number, open_real_cell, output_folder

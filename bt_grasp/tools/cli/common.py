@@ -458,3 +458,13 @@ output_file = _path_checked(_output_file)
 output_folder = _path_checked(_output_folder)
 input_folder = _path_checked(_input_folder)
 input_file = _path_checked(_input_file)
+
+
+def check_scene(name: str) -> None:
+    """The ``--scene`` read before any work (a worker's failure would come too late, and once per sample)."""
+    from hal.sim.scene import SceneError, load_scene
+
+    try:
+        load_scene(name)
+    except SceneError as exc:
+        raise BadInput(f"--scene: {exc}") from None

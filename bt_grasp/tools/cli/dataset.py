@@ -9,7 +9,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import COUNT, COUNT0, EXIT_OK, FRACTION, SEED, BadInput, executor, executor_arguments, number, object_set, output_folder
+from bt_grasp.tools.cli.common import (
+    EXIT_OK, FRACTION, SEED, BadInput, check_scene, executor, executor_arguments, number, object_set, output_folder,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -63,7 +65,7 @@ def cmd_dataset_grasp_trials(args: argparse.Namespace) -> int:
     from bt_grasp.tools.datasets.grasp_trials import generate
 
     output_folder(args.out)
-    scene(args.scene)
+    check_scene(args.scene)
     object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.trials, args.seed, args.scene, args.random_share)))
     return EXIT_OK
@@ -73,21 +75,11 @@ def cmd_dataset_detection(args: argparse.Namespace) -> int:
     from bt_grasp.tools.datasets.detection import generate
 
     output_folder(args.out)
-    scene(args.scene)
+    check_scene(args.scene)
     object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene,
                                own_colours=args.own_colours)))
     return EXIT_OK
-
-
-def scene(name: str) -> None:
-    """The ``--scene`` read before any work (a worker's failure would come too late, and once per sample)."""
-    from hal.sim.scene import SceneError, load_scene
-
-    try:
-        load_scene(name)
-    except SceneError as exc:
-        raise BadInput(f"--scene: {exc}") from None
 
 
 def _generate(args: argparse.Namespace, generate: Callable[..., dict[str, Any]], *positional: Any, **options: Any) -> dict[str, Any]:

@@ -6,7 +6,9 @@ import argparse
 import sys
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, load, number, object_set, sim_target
+from bt_grasp.tools.cli.common import (
+    EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, check_scene, load, number, object_set, sim_target,
+)
 
 
 def add_parser(sub: Any) -> None:
@@ -50,12 +52,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         except TreeError as exc:
             print(str(exc), file=sys.stderr)
             return EXIT_BAD_INPUT
-        from hal.sim.scene import SceneError, load_scene
-
-        try:
-            load_scene(args.scene)
-        except SceneError as exc:
-            raise BadInput(f"--scene: {exc}") from None
+        check_scene(args.scene)
         objects = object_set(args.objects, args.seed)
         sim_target(args.target if args.target is not None else tree.blackboard.get("/target"), objects)
 

@@ -30,8 +30,6 @@ def add_parser(sub: Any) -> None:
 
 
 def cmd_sim_parts(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from hal.sim.parts import write_concave_parts
 
     out = output_folder(args.out)
