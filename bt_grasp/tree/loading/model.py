@@ -40,11 +40,23 @@ class NodeInfo:
     writes: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {"path": self.path, "name": self.name, "kind": self.kind, "type": self.type, "depth": self.depth}
+        """The node as a run log's start event holds it (attributes summarised, as :func:`~bt_grasp.tree.runlog.summarise` does)."""
+        from bt_grasp.tree.runlog import summarise
+
+        return {"path": self.path, "name": self.name, "kind": self.kind, "type": self.type, "depth": self.depth,
+                "attrs": summarise(self.attrs), "reads": list(self.reads), "writes": list(self.writes)}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "NodeInfo":
-        return cls(d["path"], d["name"], d["kind"], d["type"], int(d["depth"]), "", 0)
+        """A node of a run log's start event (a log written before attributes and ports were logged has none)."""
+        attrs = d.get("attrs")
+
+        def keys(name: str) -> tuple[str, ...]:
+            listed = d.get(name)
+            return tuple(k for k in listed if isinstance(k, str)) if isinstance(listed, list) else ()
+
+        return cls(d["path"], d["name"], d["kind"], d["type"], int(d["depth"]), "", 0, attrs if isinstance(attrs, dict) else {},
+                   keys("reads"), keys("writes"))
 
 
 @dataclass
