@@ -1,27 +1,64 @@
-"""``bt-grasp show``: a tree's structure, as text or Graphviz dot."""
+"""``bt-grasp show``: a tree's structure, as text, Graphviz dot, or a picture (SVG, PNG) drawn without system tools."""
 
 from __future__ import annotations
 
 import argparse
+import os
+import stat
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, load
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput, load, output_file
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("show", help="print a tree's structure")
+    p = sub.add_parser("show", help="print a tree's structure, or draw it")
     p.add_argument("tree")
     p.add_argument("--dot", action="store_true", help="Graphviz dot instead of text")
+    p.add_argument("--svg", metavar="FILE", default=None, help="draw the tree as SVG into FILE (parameters and ports show on hover)")
+    p.add_argument("--png", metavar="FILE", default=None, help="draw the tree as PNG into FILE")
     p.set_defaults(func=cmd_show)
 
 
 def cmd_show(args: argparse.Namespace) -> int:
     from bt_grasp.tree.text import render_tree
 
+    pictures = [(option, path) for option, path in (("--svg", args.svg), ("--png", args.png)) if path is not None]
+    for option, path in pictures:
+        output_file(path, option, inputs=[args.tree])
+    if args.dot and pictures:
+        raise BadInput(f"--dot prints the tree; {pictures[0][0]} draws it into a file: give one")
     tree = load(args.tree)
-    print(to_dot(tree.nodes) if args.dot else render_tree(tree.nodes))
+    for option, path in pictures:
+        output_file(path, option, inputs=tree.files)
+    if not pictures:
+        print(to_dot(tree.nodes) if args.dot else render_tree(tree.nodes))
+        return EXIT_OK
+    from bt_grasp.tree.picture import layout_tree, to_png, to_svg
+
+    layout = layout_tree(tree.nodes)
+    for option, path in pictures:
+        data = to_svg(layout, title=f"{tree.name} ({args.tree})").encode("utf-8") if option == "--svg" else to_png(layout)
+        write_output(path, data, option)
     return EXIT_OK
+
+
+def write_output(path: str | Path, data: bytes, option: str) -> None:
+    """Write a command's output file whole or not at all (through a temporary name; a character device such as
+    ``/dev/null`` is written directly), its folder made if missing; an operating system's refusal is bad input."""
+    from bt_grasp import files
+
+    p = Path(path)
+    try:
+        if os.path.exists(p) and stat.S_ISCHR(p.stat().st_mode):
+            with p.open("wb") as fh:
+                fh.write(data)
+            return
+        p.parent.mkdir(parents=True, exist_ok=True)
+        files.write_bytes(p, data)
+    except OSError as exc:
+        raise BadInput(f"{option} '{path}': cannot write it ({exc.strerror or type(exc).__name__})") from None
 
 
 def dot_text(text: Any) -> str:
