@@ -6,14 +6,18 @@ ships; a user adds their own with ``registry.register(MyLeaf)``.
 
 from pathlib import Path
 
-from bt_grasp.tree.registry import Registry
+from bt_grasp.tree.registry import Registry, load_plugins
 
 
 def default_registry() -> Registry:
-    """A new registry holding every behaviour that ships with bt-grasp.
+    """A new registry holding every behaviour that ships with bt-grasp, and those of the plugins: the installed entry points
+    of the ``bt_grasp.behaviours`` group and the modules ``BT_GRASP_PLUGINS`` names (:mod:`bt_grasp.tree.registry`).
 
     The modules of cell behaviours import the HAL's interfaces (not pybullet);
     they are imported here, when a registry is made.
+
+    Raises:
+        bt_grasp.tree.registry.PluginError: a plugin that cannot be loaded.
     """
     import behaviours.oracle  # noqa: F401  (registers the simulator's oracle planner by name)
     from behaviours.cell import CELL_BEHAVIOURS
@@ -22,7 +26,7 @@ def default_registry() -> Registry:
     from behaviours.scripted import SCRIPTED
     from behaviours.sixdof import SIXDOF_BEHAVIOURS
 
-    return Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS), scene_check=check_scene)
+    return load_plugins(Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS), scene_check=check_scene))
 
 
 def check_scene(value: str, folder: Path) -> tuple[str, list[str]]:

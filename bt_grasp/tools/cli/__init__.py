@@ -24,6 +24,7 @@ from bt_grasp.tools.cli import (
     behaviours, bench, calibrate, dataset, perf, replay, run, scenario, show, sim, train, validate,
 )
 from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, SIM_TICK_RATE, BadInput, closed_output, internal_error
+from bt_grasp.tools.cli.common import plugin_options, plugins_named, registry
 from bt_grasp.tools.cli.show import to_dot
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_TERMINATED", "SIM_TICK_RATE", "BadInput", "build_parser", "main", "to_dot"]
@@ -37,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for command in COMMANDS:
         command.add_parser(sub)
+    plugin_options(sub)
     return parser
 
 
@@ -67,7 +69,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     # still stop the arm), so that the running behaviours terminate and the workers stop before we exit.
     with handling_interrupts():
         try:
-            code = int(args.func(args))
+            with plugins_named(getattr(args, "plugin", ())):
+                if hasattr(args, "plugin"):
+                    registry()  # a plugin that cannot be loaded is said before any work
+                code = int(args.func(args))
             sys.stdout.flush()  # a closed pipe says so here, not in the interpreter's exit
         except TreeError as exc:
             print(str(exc), file=sys.stderr)

@@ -7,7 +7,8 @@ import math
 import os
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -262,9 +263,80 @@ def _input_file(path: str, option: str) -> Path:
 
 
 def registry() -> Any:
+    """The registry trees are loaded with: bt-grasp's behaviours and those of the plugins (installed entry points, ``--plugin``,
+    ``BT_GRASP_PLUGINS``); a plugin that cannot be loaded is bad input."""
     from behaviours import default_registry
+    from bt_grasp.tree.registry import PluginError
 
-    return default_registry()
+    try:
+        return default_registry()
+    except PluginError as exc:
+        raise BadInput(str(exc)) from None
+
+
+#: The commands that load trees or list behaviours: each takes ``--plugin`` (those not in this version are skipped).
+PLUGIN_COMMANDS = ("run", "validate", "show", "behaviours", "bench", "scenario", "export", "import", "view")
+
+
+def plugin_options(sub: Any) -> None:
+    """Add ``--plugin MODULE`` (repeatable) to each of :data:`PLUGIN_COMMANDS` among the subparsers ``sub`` holds."""
+    for name in PLUGIN_COMMANDS:
+        if name in sub.choices:
+            sub.choices[name].add_argument(
+                "--plugin", action="append", default=[], metavar="MODULE[:FUNCTION]",
+                help="load a plugin: a module whose register(registry) adds behaviours and grasp planners (repeatable; installed "
+                     "plugins of the 'bt_grasp.behaviours' entry-point group and the modules of BT_GRASP_PLUGINS are always loaded)")
+
+
+@contextmanager
+def plugins_named(modules: Sequence[str]) -> Iterator[None]:
+    """While the block runs, ``modules`` are plugins of every default registry, this process' and its workers' (through
+    ``BT_GRASP_PLUGINS``, which spawned workers inherit; Ray workers get it from :func:`executor`'s initializer)."""
+    from bt_grasp.tree.registry import PLUGINS_ENV
+
+    previous = os.environ.get(PLUGINS_ENV)
+    for module in modules:
+        if not module.strip() or "," in module:
+            raise BadInput(f"--plugin {module!r}: give one MODULE or MODULE:FUNCTION (a dotted Python name) per --plugin")
+    if modules:
+        os.environ[PLUGINS_ENV] = ",".join([*([previous] if previous else []), *modules])
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop(PLUGINS_ENV, None)
+        else:
+            os.environ[PLUGINS_ENV] = previous
+
+
+def _plugin_roots() -> tuple[str, ...]:
+    """The folders the named plugins' modules were imported from (their ``sys.path`` entries), for workers to import them too."""
+    from bt_grasp.tree.registry import named_plugins
+
+    roots: list[str] = []
+    for plugin in named_plugins():
+        module_name = plugin.reference.partition(":")[0]
+        module = sys.modules.get(module_name)
+        file = getattr(module, "__file__", None)
+        if not file:
+            continue
+        root = Path(file).resolve().parent
+        for _ in range(module_name.count(".") + (Path(file).name == "__init__.py")):
+            root = root.parent
+        if str(root) not in roots:
+            roots.append(str(root))
+    return tuple(roots)
+
+
+def start_worker(plugins: str, roots: tuple[str, ...], initializer: Callable[..., None] | None, initargs: tuple[Any, ...]) -> None:
+    """A worker's start (a local process, or a Ray worker on any node): the driver's plugins (``BT_GRASP_PLUGINS``), importable
+    from the folders the driver imported them from where those exist here, then ``initializer(*initargs)``."""
+    from bt_grasp.tree.registry import PLUGINS_ENV
+
+    os.environ[PLUGINS_ENV] = plugins
+    sys.path.extend(root for root in roots if root not in sys.path and os.path.isdir(root))
+    if initializer is not None:
+        initializer(*initargs)
 
 
 def assignments(items: Sequence[str], option: str) -> dict[str, Any]:
@@ -418,6 +490,7 @@ def executor(args: argparse.Namespace, warm: bool = False) -> Any:
     networks first, as bench attempts want)."""
     from bt_grasp.tools.bench.attempt import warm_up, worker_threads
     from bt_grasp.tools.executor import make_executor
+    from bt_grasp.tree.registry import PLUGINS_ENV
 
     if args.workers is not None and args.workers < 1:
         raise BadInput(f"--workers must be at least 1, got {args.workers}")
@@ -431,6 +504,8 @@ def executor(args: argparse.Namespace, warm: bool = False) -> Any:
         raise BadInput(f"--ray {args.ray}: {exc}") from None
     if warm:
         made.initializer, made.initargs = warm_up, (worker_threads(made.workers),)
+    if os.environ.get(PLUGINS_ENV):  # the plugins reach every worker, a Ray task's on another machine too
+        made.initializer, made.initargs = start_worker, (os.environ[PLUGINS_ENV], _plugin_roots(), made.initializer, made.initargs)
     return made
 
 
