@@ -18,7 +18,7 @@ EXAMPLE = str(REPO / "trees" / "example.yaml")
 def test_run_succeeds_with_exit_code_0(capsys):
     assert main(["run", EXAMPLE, "--colour", "never"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("tick 1  t=0.000 s\n") and "\033[" not in out
+    assert out.startswith("   0.000 s  INVALID -> RUNNING  /demo\n") and "\033[" not in out
 
 
 def test_run_failure_is_exit_code_1(capsys, write_tree):

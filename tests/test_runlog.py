@@ -26,13 +26,13 @@ def live_and_replayed(tree, tmp_path, **printer):
 def test_replay_gives_identical_text(tmp_path, registry):
     tree = load_tree(REPO / "trees" / "example.yaml", registry)
     live, replayed = live_and_replayed(tree, tmp_path)
-    assert live == replayed and "tick 7" in live
+    assert live == replayed and "   0.600 s  RUNNING -> SUCCESS  /demo\n" in live
 
 
 def test_replay_gives_identical_text_every_tick(tmp_path, load):
     text = "root:\n  behaviour: StatusScript\n  params: {statuses: [RUNNING, RUNNING, RUNNING, SUCCESS]}\n"
     for every_tick, printed in ((True, 4), (False, 2)):
-        live, replayed = live_and_replayed(load(text), tmp_path, every_tick=every_tick)
+        live, replayed = live_and_replayed(load(text), tmp_path, view="tree", every_tick=every_tick)
         assert live == replayed
         assert sum(line.startswith("tick ") for line in live.splitlines()) == printed
 

@@ -125,7 +125,7 @@ def test_exception_in_a_behaviour_fails_that_node_and_the_fallback_recovers(load
     result, text = run_tree(tree)
     assert result.succeeded
     assert [(e.path, e.message) for e in result.exceptions] == [("/try/broken", "RuntimeError in update(): sensor exploded")]
-    assert "  FAILURE    broken (Raise) -- RuntimeError in update(): sensor exploded\n" in text
+    assert "   0.000 s  INVALID -> FAILURE  /try/broken -- RuntimeError in update(): sensor exploded\n" in text
 
 
 def test_exception_without_fallback_is_reported_with_its_path(load):
@@ -267,12 +267,12 @@ def test_the_text_is_deterministic(registry):
 def test_example_tree_text(registry):
     result, text = run_tree(load_tree(REPO / "trees" / "example.yaml", registry))
     assert result.succeeded and result.ticks == 7
-    first = text.split("tick 2")[0]
-    assert first.splitlines()[:5] == [
-        "tick 1  t=0.000 s",
-        "  RUNNING  demo (sequence)",
-        "  SUCCESS    choose_target (CopyBlackboard) -- /target -> /chosen",
-        "  RUNNING    retry_flaky (retry) -- attempt failed [status: 1 failure from 3]",
-        "  FAILURE      flaky (FailThenSucceed) -- failure 1 of 2",
+    assert text.splitlines()[:6] == [
+        "   0.000 s  INVALID -> RUNNING  /demo",
+        "   0.000 s  INVALID -> SUCCESS  /demo/choose_target -- /target -> /chosen",
+        "   0.000 s  INVALID -> RUNNING  /demo/retry_flaky -- attempt failed [status: 1 failure from 3]",
+        "   0.000 s  INVALID -> FAILURE  /demo/retry_flaky/flaky -- failure 1 of 2",
+        "   0.100 s  FAILURE -> FAILURE  /demo/retry_flaky/flaky -- failure 2 of 2",
+        "   0.200 s  RUNNING -> SUCCESS  /demo/retry_flaky -- succeeded [status: 2 failure from 3]",
     ]
     assert text.rstrip().endswith("result: SUCCESS (7 ticks, t=0.600 s)")

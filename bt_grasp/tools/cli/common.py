@@ -523,10 +523,36 @@ def executor_arguments(p: argparse.ArgumentParser, task: str) -> None:
 
 
 def text_options(p: argparse.ArgumentParser) -> None:
-    """The options of the tick-by-tick text (``run``, ``replay``)."""
-    p.add_argument("--every-tick", action="store_true", help="print every tick, not only those where something changed")
+    """The options of a run's text (``run``, ``replay``); :func:`text_printer` checks them and makes the printer."""
+    from bt_grasp.tree.text import DEFAULT_VIEW, VIEWS
+
+    p.add_argument("--view", choices=VIEWS, default=None,
+                   help=f"transitions: one line per status change, with the time and the node's path; tree: the whole tree at each tick "
+                        f"where a status changed (default {DEFAULT_VIEW}; tree with --every-tick)")
+    p.add_argument("--every-tick", action="store_true", help="print the tree at every tick, not only where a status changed (the tree view)")
     p.add_argument("--quiet", action="store_true", help="print only the result line")
     p.add_argument("--colour", "--color", choices=("auto", "always", "never"), default="auto", help="colour the status words (auto: on a terminal)")
+
+
+def text_view(args: argparse.Namespace) -> str:
+    """The view the text options of ``args`` ask for, once they are known to agree (``--every-tick`` is the tree view's,
+    ``--quiet`` prints no view)."""
+    from bt_grasp.tree.text import DEFAULT_VIEW
+
+    if args.every_tick and args.quiet:
+        raise BadInput("--every-tick and --quiet exclude each other")
+    if args.quiet and args.view is not None:
+        raise BadInput(f"--quiet prints only the result line: give it or --view {args.view}, not both")
+    if args.every_tick and args.view not in (None, "tree"):
+        raise BadInput(f"--every-tick prints the tree at every tick: it is for --view tree, not --view {args.view}")
+    return args.view or ("tree" if args.every_tick else DEFAULT_VIEW)
+
+
+def text_printer(args: argparse.Namespace, stream: Any) -> Any:
+    """The :class:`~bt_grasp.tree.text.TickPrinter` of the text options of ``args``, writing to ``stream``."""
+    from bt_grasp.tree.text import TickPrinter
+
+    return TickPrinter(stream, view=text_view(args), every_tick=args.every_tick, quiet=args.quiet, colour=colour(args.colour, stream))
 
 
 output_file = _path_checked(_output_file)

@@ -1,4 +1,4 @@
-"""``bt-grasp replay``: a run log's tick-by-tick text, as the live run printed it."""
+"""``bt-grasp replay``: a run log's text, as the live run printed it."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import argparse
 import sys
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, colour, text_options
+from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, text_options, text_printer
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("replay", help="print a run log's tick-by-tick text, as the live run printed it")
+    p = sub.add_parser("replay", help="print a run log's text (its transitions, or the tree), as the live run printed it")
     p.add_argument("log", help="the JSONL run log")
     text_options(p)
     p.set_defaults(func=cmd_replay)
@@ -18,11 +18,9 @@ def add_parser(sub: Any) -> None:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Check the whole log first (nothing is printed of a log that is not a run), then print it as the run did."""
-    from bt_grasp.tree import RunLogError, RunReader, TickPrinter
+    from bt_grasp.tree import RunLogError, RunReader
 
-    if args.every_tick and args.quiet:
-        raise BadInput("--every-tick and --quiet exclude each other")
-    printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=colour(args.colour, sys.stdout))
+    printer = text_printer(args, sys.stdout)
     try:
         for _ in (checked := RunReader(args.log)):
             pass

@@ -8,8 +8,8 @@ from collections.abc import Callable
 from typing import Any
 
 from bt_grasp.tools.cli.common import (
-    FRACTION, POSITIVE, SEED, SIM_TICK_RATE, TICK_RATE, BadInput, colour, input_file, load, number, object_set, open_real_cell, output_file,
-    registry, sim_target, text_options,
+    FRACTION, POSITIVE, SEED, SIM_TICK_RATE, TICK_RATE, BadInput, input_file, load, number, object_set, open_real_cell, output_file,
+    registry, sim_target, text_options, text_printer, text_view,
 )
 
 
@@ -55,8 +55,7 @@ def check_options(args: argparse.Namespace) -> None:
         for option, value in (("--light", args.light), ("--objects", args.objects)):
             if value is not None:
                 raise BadInput(f"{option} is for the simulated cell (--scene), not a real one (--cell)")
-    if args.every_tick and args.quiet:
-        raise BadInput("--every-tick and --quiet exclude each other")
+    text_view(args)
     if args.target is not None and any(item.partition("=")[0].strip().lstrip("/") == "target" for item in args.set):
         raise BadInput("--target and --set target=... both set the target: give one")
     if args.log is not None:
@@ -65,7 +64,7 @@ def check_options(args: argparse.Namespace) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from bt_grasp.clock import PacedClock
-    from bt_grasp.tree import RunLog, Runner, SimulatedClock, TickPrinter, WallClock
+    from bt_grasp.tree import RunLog, Runner, SimulatedClock, WallClock
 
     check_options(args)
     if args.target is not None:
@@ -81,7 +80,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             if value is not None:
                 raise BadInput(f"{option} is for the simulated cell: give --scene (this tree drives no cell)")
     tick_rate = args.tick_rate if args.tick_rate is not None else (SIM_TICK_RATE if args.scene and not args.cell else 10.0)
-    printer = TickPrinter(sys.stdout, every_tick=args.every_tick, quiet=args.quiet, colour=colour(args.colour, sys.stdout))
+    printer = text_printer(args, sys.stdout)
     listeners: list[Callable[[dict[str, Any]], None]] = [printer]
     log: Any = None
 
