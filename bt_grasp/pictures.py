@@ -3,6 +3,10 @@
 Colours: the workspace cloud grey, the object's cloud blue; grasps kept green
 (the chosen one thick and bright), rejected by the filter orange, by the
 collision check red, passed over by IK or the arm's approach check magenta.
+
+Drawn with OpenCV on an RGB array: the clouds' points set at once, lines
+antialiased at sub-pixel positions, text in its Hershey font; written
+atomically (:mod:`bt_grasp.files`).
 """
 
 from __future__ import annotations
@@ -20,6 +24,10 @@ from bt_grasp.specs import ROBOTIQ_2F140
 COLOURS = {"kept": (60, 200, 60), "chosen": (0, 255, 0), "filter": (255, 160, 0), "collision": (230, 40, 40), "ik": (220, 0, 220)}
 #: Most grasps drawn of each kind (the best ranked ones).
 MOST_DRAWN = 40
+#: Sub-pixel bits of the lines' coordinates (OpenCV's ``shift``).
+SHIFT = 4
+#: Text: font, scale and thickness.
+FONT, TEXT_SCALE, TEXT_THICKNESS = 0, 0.38, 1  # cv2.FONT_HERSHEY_SIMPLEX
 
 
 def gripper_outline(T_base_grasp: np.ndarray, width: float) -> np.ndarray:
@@ -46,6 +54,52 @@ def grasp_fates(grasps: GraspSet, chosen: Any | None) -> list[tuple[str, np.ndar
     return items
 
 
+def _points(image: np.ndarray, uv: np.ndarray, colours: np.ndarray | tuple[int, int, int]) -> None:
+    """Set the pixels nearest (M, 2) points (u right, v down) to their colours ((M, 3) or one); points off the image are skipped."""
+    h, w = image.shape[:2]
+    with np.errstate(invalid="ignore"):
+        inside = np.isfinite(uv).all(axis=1) & (uv[:, 0] > -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] > -0.5) & (uv[:, 1] < h - 0.5)
+    u, v = np.rint(uv[inside]).astype(int).T
+    image[v, u] = colours if isinstance(colours, tuple) else np.asarray(colours)[inside]
+
+
+def _polyline(image: np.ndarray, points: np.ndarray, colour: tuple[int, int, int], thickness: int = 1) -> None:
+    """An antialiased polyline through (K, 2) pixel points (sub-pixel positions kept); nothing where a point is not finite or
+    far off the image."""
+    import cv2
+
+    if np.isfinite(points).all() and np.abs(points).max() < 1e5:
+        fixed = np.rint(np.asarray(points) * (1 << SHIFT)).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(image, [fixed], False, colour, thickness, cv2.LINE_AA, SHIFT)
+
+
+def _text(image: np.ndarray, text: str, left: int, top: int, colour: tuple[int, int, int],
+          background: tuple[int, int, int] | None = None) -> int:
+    """Text with its top-left corner at (left, top), pixels, on a filled box of ``background`` if given (to read over a
+    photograph); the x just after it."""
+    import cv2
+
+    (width, height), below = cv2.getTextSize(text, FONT, TEXT_SCALE, TEXT_THICKNESS)
+    if background is not None:
+        cv2.rectangle(image, (left - 2, top - 2), (left + width + 1, top + height + below), background, cv2.FILLED)
+    cv2.putText(image, text, (left, top + height), FONT, TEXT_SCALE, colour, TEXT_THICKNESS, cv2.LINE_AA)
+    return left + width
+
+
+def _write(path: str | Path, image: np.ndarray) -> Path:
+    """Write an RGB image as PNG, atomically (folders made); the path."""
+    import cv2
+
+    from bt_grasp.files import replacing
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with replacing(out) as temporary:
+        if not cv2.imwrite(str(temporary), np.ascontiguousarray(image[..., ::-1])):
+            raise OSError(f"cannot write the picture '{out}'")
+    return out
+
+
 def grasp_picture(path: str | Path, frame: Any, object_cloud: np.ndarray, workspace_cloud: np.ndarray, grasps: GraspSet,
                   chosen: Any | None = None) -> Path:
     """Write a PNG: left, the clouds and grasps in the camera's view; right, the same seen from above (base x up, y left).
@@ -56,7 +110,7 @@ def grasp_picture(path: str | Path, frame: Any, object_cloud: np.ndarray, worksp
         grasps: the grasp set as it reached the grasp choice (with its rejections).
         chosen: the chosen grasp (a PlannedGrasp), if any.
     """
-    from PIL import Image, ImageDraw
+    import cv2
 
     h, w = frame.depth.shape
     K, T = frame.intrinsics.matrix, frame.T_base_cam
@@ -69,58 +123,45 @@ def grasp_picture(path: str | Path, frame: Any, object_cloud: np.ndarray, worksp
         p = np.asarray(points).reshape(-1, 3)
         return np.column_stack([w + h / 2 - (p[:, 1] - centre[1]) * scale, h / 2 - (p[:, 0] - centre[0]) * scale])
 
-    image = Image.new("RGB", (w + h, h), (255, 255, 255))
-    draw = ImageDraw.Draw(image)
+    image = np.full((h, w + h, 3), 255, dtype=np.uint8)
+    heights = workspace_cloud[:, 2]
+    shade = (180 - 120 * (heights - heights.min()) / max(np.ptp(heights), 1e-6)).astype(np.uint8)  # higher is darker
     for view in (lambda p: project_points(p, K, T), top):
-        heights = workspace_cloud[:, 2]
-        shade = (180 - 120 * (heights - heights.min()) / max(np.ptp(heights), 1e-6)).astype(int)  # higher is darker
-        for (u, v), g in zip(view(workspace_cloud), shade):
-            if np.isfinite(u):
-                draw.point((u, v), fill=(g, g, g))
-        for u, v in view(object_cloud):
-            if np.isfinite(u):
-                draw.point((u, v), fill=(40, 90, 255))
+        _points(image, view(workspace_cloud), np.repeat(shade[:, None], 3, axis=1))
+        _points(image, view(object_cloud), (40, 90, 255))
         for kind, pose_, width in items:
-            line = view(gripper_outline(pose_, width))
-            if np.isfinite(line).all():
-                draw.line([tuple(p) for p in line], fill=COLOURS[kind], width=3 if kind == "chosen" else 1)
-    draw.line([(w, 0), (w, h)], fill=(0, 0, 0))
-    draw.text((4, 4), f"{len(object_cloud)} object points, {len(workspace_cloud)} workspace points", fill=(0, 0, 0))
-    draw.text((w + 4, 4), "from above (base x up)", fill=(0, 0, 0))
+            _polyline(image, view(gripper_outline(pose_, width)), COLOURS[kind], 3 if kind == "chosen" else 1)
+    cv2.line(image, (w, 0), (w, h), (0, 0, 0), 1)
+    _text(image, f"{len(object_cloud)} object points, {len(workspace_cloud)} workspace points", 4, 4, (0, 0, 0))
+    _text(image, "from above (base x up)", w + 4, 4, (0, 0, 0))
     x = 4
     for kind, colour in (("object", (40, 90, 255)), *COLOURS.items()):
-        draw.text((x, h - 14), kind, fill=colour)
-        x += 8 * len(kind) + 12
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    image.save(out)
-    return out
+        x = _text(image, kind, x, h - 16, colour) + 14
+    return _write(path, image)
 
 
 def decision_picture(path: str | Path, frame: Any, detections: list[Any], mask: np.ndarray | None, grasps: GraspSet | None,
                      chosen: Any | None) -> Path:
     """Write the planar decision over the frame's colour image: detections (yellow, with class and score), the GG-CNN
     window over the mask (blue), the candidate grasps (red) and the chosen one (green, thick); the path written."""
-    from PIL import Image, ImageDraw
+    import cv2
 
     from bt_grasp.grasping.planar import window_on_mask
 
-    image = Image.fromarray(frame.rgb)
-    draw = ImageDraw.Draw(image)
-    for d in detections:
-        draw.rectangle(d.box, outline=(255, 255, 0), width=2)
-        draw.text((d.box[0] + 2, max(d.box[1] - 12, 0)), f"{d.cls} {d.score:.2f}", fill=(255, 255, 0))
+    image = np.array(frame.rgb, dtype=np.uint8)
+    boxes = [tuple(int(v) for v in d.box) for d in detections]
+    for x0, y0, x1, y1 in boxes:
+        cv2.rectangle(image, (x0, y0), (x1, y1), (255, 255, 0), 2)
     if mask is not None and mask.any():
-        w = window_on_mask(mask)
-        draw.rectangle((w.left, w.top, w.left + w.size, w.top + w.size), outline=(0, 160, 255), width=1)
-    items = [] if grasps is None else [(T, w, (255, 80, 80)) for T, w in zip(grasps.poses, grasps.widths)]
+        win = window_on_mask(mask)
+        cv2.rectangle(image, (win.left, win.top), (win.left + win.size, win.top + win.size), (0, 160, 255), 1)
+    items = [] if grasps is None else [(T, width, (255, 80, 80)) for T, width in zip(grasps.poses, grasps.widths)]
     if chosen is not None:
         items.append((chosen.T_base_grasp, chosen.width, (0, 255, 0)))
     for T, width, colour in items:
         ends = project_points(np.stack([T[:3, 3] - T[:3, 0] * width / 2, T[:3, 3] + T[:3, 0] * width / 2]), frame.intrinsics.matrix,
                               frame.T_base_cam)
-        draw.line([tuple(e) for e in ends], fill=colour, width=3 if colour == (0, 255, 0) else 1)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    image.save(path)
-    return path
+        _polyline(image, ends, colour, 3 if colour == (0, 255, 0) else 1)
+    for d, (x0, y0, _, _) in zip(detections, boxes):  # the labels over everything
+        _text(image, f"{d.cls} {d.score:.2f}", x0 + 2, max(y0 - 14, 0), (255, 255, 0), background=(0, 0, 0))
+    return _write(path, image)
