@@ -6,4 +6,10 @@ Subpackages follow the stages of a pick: ``tree`` (the executive),
 import neither the behaviours nor the hardware layer.
 """
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    #: The installed distribution's version (one source: ``pyproject.toml``'s ``version``).
+    __version__ = version("bt-grasp")
+except PackageNotFoundError:  # imported from a source tree that was never installed (``pip install -e .`` installs it)
+    __version__ = "0+unknown"

@@ -14,8 +14,9 @@ anything is set up.
 
 Paths: a relative weights path written in a tree file is relative to that
 file's folder (as its subtrees are); a behaviour's default (``weights/ggcnn.pt``)
-is relative to the project (:data:`PROJECT`, the folder that holds
-``weights/``); one given on the command line (``--param``) to the working folder.
+is relative to the folder of the shipped data (:data:`bt_grasp.shipped.ROOT`,
+which holds ``weights/``, in a checkout and in an installed wheel alike); one
+given on the command line (``--param``) to the working folder.
 """
 
 from __future__ import annotations
@@ -25,8 +26,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-#: The project's folder: the behaviours' default weights (``weights/...``) are relative to it.
-PROJECT = Path(__file__).resolve().parents[1]
 #: The largest weights file read, bytes.
 MAX_WEIGHTS_BYTES = 512 << 20
 

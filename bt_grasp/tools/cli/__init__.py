@@ -20,6 +20,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+import bt_grasp
 from bt_grasp.tools.cli import (
     behaviours, bench, calibrate, dataset, perf, replay, run, scenario, show, sim, train, validate,
 )
@@ -35,6 +36,7 @@ COMMANDS = (run, calibrate, replay, validate, show, behaviours, sim, bench, scen
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bt-grasp", description="Behaviour-tree task executive for selective robotic grasping.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {bt_grasp.__version__}", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for command in COMMANDS:
         command.add_parser(sub)

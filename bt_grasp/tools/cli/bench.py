@@ -10,7 +10,7 @@ from typing import Any
 from bt_grasp.tools.cli.common import (
     check_scene,
     EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, assignments, executor, executor_arguments, input_file, number,
-    object_set, output_folder, registry,
+    object_set, output_folder, registry, tree_file,
 )
 
 
@@ -45,6 +45,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise BadInput(f"--compare takes two trees or more, got {len(args.compare)} (one tree: --tree)")
     if len(set(trees)) != len(trees):
         raise BadInput(f"--compare: a tree given twice ({', '.join(t for t in trees if trees.count(t) > 1)})")
+    trees = [tree_file(tree) for tree in trees]  # a shipped tree by its name
     for tree in trees:
         input_file(tree, "--compare" if args.compare else "--tree")
     output_folder(args.out)

@@ -420,11 +420,39 @@ def colour(choice: str, stream: Any) -> bool:
     return choice == "always"
 
 
+def tree_file(given: str) -> str:
+    """The tree file a command's argument names: the file at that path when there is one (a file path wins), else the
+    shipped tree of that name (``pick_tabletop``, ``subtrees/release``, see :mod:`bt_grasp.shipped`), else the path as
+    given, for the loader to say what is wrong with it.
+
+    Raises:
+        TreeError: a bare name (no folder, no ``.yaml``) that neither a file nor a shipped tree has, with the closest
+            shipped name.
+    """
+    from bt_grasp.shipped import shipped_tree, tree_names
+    from bt_grasp.tree import TreeError
+    from bt_grasp.tree.registry import suggest
+    from bt_grasp.yamlsrc import Diagnostic
+
+    if not given or os.path.lexists(given):
+        return given
+    shipped = shipped_tree(given)
+    if shipped is not None:
+        return str(shipped)
+    if Path(given).suffix or Path(given).parent != Path("."):
+        return given
+    names = tree_names()
+    shown = [n for n in names if "/" not in n] + sorted({n.split("/")[0] + "/..." for n in names if "/" in n})
+    raise TreeError([Diagnostic(given, 0, 0, "", f"cannot read tree file '{given}': no such file, and no shipped tree of that name"
+                                                 f"{suggest(given, names)} (shipped trees: {', '.join(shown)})")])
+
+
 def load(path: str, args: argparse.Namespace | None = None) -> Any:
-    """The tree of a file, with the ``--param`` and ``--set`` values of ``args`` (if given); a ``--set`` value must be
-    of the kind of the file's own initial value for that key."""
+    """The tree of a file (or of a shipped tree's name, :func:`tree_file`), with the ``--param`` and ``--set`` values of
+    ``args`` (if given); a ``--set`` value must be of the kind of the file's own initial value for that key."""
     from bt_grasp.tree import load_tree
 
+    path = tree_file(path)
     if args is None:
         return load_tree(path, registry())
     params, values = assignments(args.param, "--param"), assignments(args.set, "--set")

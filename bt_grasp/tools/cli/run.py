@@ -15,7 +15,7 @@ from bt_grasp.tools.cli.common import (
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("run", help="run a tree, printing it tick by tick")
-    p.add_argument("tree", help="the YAML tree file")
+    p.add_argument("tree", help="the YAML tree file, or a shipped tree's name (pick_tabletop)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the run (default 0)")
     p.add_argument("--tick-rate", type=TICK_RATE, default=None, help=f"ticks per second of the clock (default 10; {SIM_TICK_RATE:g} in a simulated cell)")
     p.add_argument("--max-ticks", type=number(int, min=1), default=None, help="stop after this many ticks")

@@ -7,7 +7,7 @@ import sys
 from typing import Any
 
 from bt_grasp.tools.cli.common import (
-    EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, check_scene, load, number, object_set, sim_target,
+    EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, check_scene, load, number, object_set, sim_target, tree_file,
 )
 
 
@@ -16,7 +16,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("paths", nargs="*", metavar="FILE_OR_DIR", help="scenario files, or folders of them")
     p.add_argument("--random", type=number(int, min=1, max=10**6), default=None, metavar="N", help="run the tree under N random fault schedules instead")
     p.add_argument("--seed", type=SEED, default=None, help="seed of the random schedules")
-    p.add_argument("--tree", default=None, help="with --random: the tree (default trees/pick_tabletop.yaml)")
+    p.add_argument("--tree", default=None, help="with --random: the tree file, or a shipped tree's name (default pick_tabletop)")
     p.add_argument("--scene", default=None, help="with --random: the scene")
     p.add_argument("--objects", default=None, help="with --random: the object set")
     p.add_argument("--target", default=None, help="with --random: the class to pick (default: the tree's)")
@@ -41,7 +41,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         if args.paths:
             raise BadInput("--random N runs the fault soak: give it no scenario files (or run the files without --random)")
         args.seed = 0 if args.seed is None else args.seed
-        args.tree = "trees/pick_tabletop.yaml" if args.tree is None else args.tree
+        args.tree = tree_file("pick_tabletop" if args.tree is None else args.tree)  # a file, or a shipped tree by its name
         args.scene = "tabletop" if args.scene is None else args.scene
         args.objects = "default" if args.objects is None else args.objects
         args.max_time = 150.0 if args.max_time is None else args.max_time

@@ -14,7 +14,7 @@ from bt_grasp.tools.cli.common import EXIT_OK, BadInput, load, output_file
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("show", help="print a tree's structure, or draw it")
-    p.add_argument("tree")
+    p.add_argument("tree", help="the YAML tree file, or a shipped tree's name (pick_tabletop)")
     p.add_argument("--dot", action="store_true", help="Graphviz dot instead of text")
     p.add_argument("--svg", metavar="FILE", default=None, help="draw the tree as SVG into FILE (parameters and ports show on hover)")
     p.add_argument("--png", metavar="FILE", default=None, help="draw the tree as PNG into FILE")

@@ -11,7 +11,7 @@ from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_OK, load
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("validate", help="check tree files; errors on stderr as FILE:LINE:COL: node: message")
-    p.add_argument("files", nargs="+")
+    p.add_argument("files", nargs="+", help="tree files, or shipped trees' names (pick_tabletop)")
     p.set_defaults(func=cmd_validate)
 
 

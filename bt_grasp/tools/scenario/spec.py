@@ -126,8 +126,13 @@ def load_scenario(path: str | Path) -> Scenario:
     tree = r.get(data, "tree", "", "str")
     if tree is not None:
         tree = _resolve(tree, path.parent)
+        if not Path(tree).exists():  # a shipped tree by its name (pick_tabletop)
+            from bt_grasp.shipped import shipped_tree
+
+            tree = str(shipped_tree(tree) or tree)
         if not Path(tree).is_file():
-            r.error(data.value_marks["tree"], "tree", f"no tree file '{data['tree']}' (from {path.parent} or the working directory)")
+            r.error(data.value_marks["tree"], "tree", f"no tree file '{data['tree']}' (from {path.parent} or the working directory), "
+                                                      "and no shipped tree of that name")
     scene = r.get(data, "scene", "", "str", default="tabletop")
     seed = r.get(data, "seed", "", "int", default=0)
     objects = r.get(data, "objects", "", "str", default="default")

@@ -116,7 +116,7 @@ class Scope:
     stack: tuple[Path, ...]
     bases: dict[str, Path] = field(default_factory=dict)
     """The folder each parameter's value is relative to, as a path (a weights file): that of the file that wrote the
-    value, the working folder for the command line's, the project's for a behaviour's default."""
+    value, the working folder for the command line's, the shipped data's (:data:`bt_grasp.shipped.ROOT`) for a behaviour's default."""
 
     def base_of(self, raw: Any) -> Path:
         """The folder a path written as ``raw`` in this file is relative to (``$name``: where the parameter's value came from)."""

@@ -235,15 +235,16 @@ class NodeReader:
     def weights_files(self, d: Def, spec: Any, given: YMap, mark: Mark, scope: Scope) -> None:
         """Resolve and check the weights files a behaviour names (its own parameters, and those of a mapping parameter the
         class declares with ``nested_params``, as GenerateGrasps' planner options): a path written in a tree file is
-        relative to that file's folder, a default to the project's; a file that is not the network's is an error at its line."""
-        from bt_grasp.weights import PROJECT, check_weights
+        relative to that file's folder, a default to the shipped data's (:data:`bt_grasp.shipped.ROOT`); a file that is not the network's is an error at its line."""
+        from bt_grasp.shipped import ROOT as SHIPPED
+        from bt_grasp.weights import check_weights
 
         def resolve(value: Any, raw: Any, given_here: bool, p: Param, at: Mark, what: str) -> Any:
             if not isinstance(value, str) or not value:
                 return value
             path = Path(value).expanduser()
             if not path.is_absolute():
-                path = (scope.base_of(raw) if given_here else PROJECT) / path
+                path = (scope.base_of(raw) if given_here else SHIPPED) / path
             problem = check_weights(path, p.weights or "")
             if problem:
                 self.ctx.error(at, d.path, f"{what}: {problem}" if given_here else f"{what} (its default, {value!r}): {problem}")

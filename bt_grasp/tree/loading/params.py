@@ -155,10 +155,10 @@ def inherited(ctx: Context, name: str, spec: YMap, uses: list[tuple[Param, str]]
 
 def value_bases(declared: dict[str, Param], given: dict[str, Path], folder: Path) -> dict[str, Path]:
     """The folder each parameter's value is relative to as a path: ``given``'s for the values given; for a default, the
-    project's when it is a behaviour's (an inherited weights file), else the declaring file's ``folder``."""
-    from bt_grasp.weights import PROJECT
+    shipped data's (:data:`bt_grasp.shipped.ROOT`) when it is a behaviour's (an inherited weights file), else the declaring file's ``folder``."""
+    from bt_grasp.shipped import ROOT as SHIPPED
 
-    return {name: given.get(name, PROJECT if p.weights else folder) for name, p in declared.items()}
+    return {name: given.get(name, SHIPPED if p.weights else folder) for name, p in declared.items()}
 
 
 def bind_params(ctx: Context, declared: dict[str, Param], given: dict[str, Any], marks: YMap, mark: Mark, node: str, file: str) -> dict[str, Any]:
