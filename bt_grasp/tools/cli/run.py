@@ -14,6 +14,8 @@ from bt_grasp.tools.cli.common import (
 
 
 def add_parser(sub: Any) -> None:
+    from bt_grasp.tools.cli.view import serve_option
+
     p = sub.add_parser("run", help="run a tree, printing it tick by tick")
     p.add_argument("tree", help="the YAML tree file, or a shipped tree's name (pick_tabletop)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the run (default 0)")
@@ -33,6 +35,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--yes", action="store_true", help="with --cell: start without asking for confirmation")
     p.add_argument("--speed", type=number(float, above=0, max=1), default=None, help="with --cell: fraction of the UR5's joint speeds (default: the cell file's, 0.25)")
     text_options(p)
+    serve_option(p)
     p.set_defaults(func=cmd_run)
 
 
@@ -64,6 +67,7 @@ def check_options(args: argparse.Namespace) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from bt_grasp.clock import PacedClock
+    from bt_grasp.tools.cli.view import after_run, live_view
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, WallClock
 
     check_options(args)
@@ -83,6 +87,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     printer = text_printer(args, sys.stdout)
     listeners: list[Callable[[dict[str, Any]], None]] = [printer]
     log: Any = None
+    view = live_view(args, tree, listeners)  # --serve
 
     def runner(clock: Any, cell: Any = None) -> Any:
         return Runner(tree, clock, tick_rate=tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
@@ -138,6 +143,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             log.close()
         if cell is not None:
             cell.close()
+        if view is not None:
+            view.close()
         raise
     try:
         result = runner(clock, cell).run()
@@ -151,6 +158,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 cell.close()
             except DeviceFault as exc:  # the run's result stands; say what could not be closed
                 print(f"bt-grasp: {exc}", file=sys.stderr)
+    if view is not None:
+        after_run(view, result)
     return result.exit_code
 
 
