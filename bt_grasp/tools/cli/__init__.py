@@ -92,3 +92,4 @@ def main(argv: Sequence[str] | None = None) -> int:
             return internal_error(exc)
         # a command that stopped on the signal itself (``run`` terminates its behaviours and reports) exits as the signal says
         return EXIT_TERMINATED if code == EXIT_INTERRUPTED and interrupted_by() == signal.SIGTERM else code
+
