@@ -14,9 +14,14 @@ events where they happen; the result at the end::
 
        0.000 s  INVALID -> RUNNING  /demo
        0.000 s  INVALID -> SUCCESS  /demo/choose_target -- /target -> /chosen
+       0.000 s  INVALID -> RUNNING  /demo/retry_flaky -- attempt failed [status: 1 failure from 3]
        0.000 s  INVALID -> FAILURE  /demo/retry_flaky/flaky -- failure 1 of 2
-       0.200 s  FAILURE -> SUCCESS  /demo/retry_flaky/flaky -- succeeded after 2 failures
+       0.100 s  FAILURE -> FAILURE  /demo/retry_flaky/flaky -- failure 2 of 2
+       0.200 s  RUNNING -> SUCCESS  /demo/retry_flaky -- succeeded [status: 2 failure from 3]
+       ...
     result: SUCCESS (7 ticks, t=0.600 s)
+
+A fault or a device event is a line at its time: ``   0.450 s  fault injected: arm protective_stop motion=1``.
 
 ``tree``, the whole tree with each node's status and feedback, at every tick
 where a status changed (or every tick)::
@@ -30,7 +35,9 @@ where a status changed (or every tick)::
 
 A change of feedback alone (a timeout's countdown, a progress figure) is not
 a change of the tree: it prints no line and no tree, and the tree view shows
-the new feedback the next time it prints.  The run log still records every
+the new feedback the next time it prints.  (A finished node reported again
+with new feedback was ticked again and finished again, as a retried child
+that fails once more: that is a change, ``FAILURE -> FAILURE``.)  The run log still records every
 change of feedback (nothing of it is lost to a replay or the web view).
 """
 
@@ -106,8 +113,9 @@ def describe_fault(event: dict[str, Any]) -> str:
 
 
 def describe_device(event: dict[str, Any]) -> str:
-    """``gripper move width=0.085 force=40`` for a ``device`` event: the device, the call and what else it records."""
-    detail = " ".join(f"{printable(key)}={printable(json.dumps(value, ensure_ascii=False, separators=(',', ':')))}"
+    """``gripper move width=0.085 force=40.0`` for a ``device`` event: the device, the call and what else it records (as
+    JSON)."""
+    detail = " ".join(f"{printable(key)}={printable(json.dumps(value, ensure_ascii=False, separators=(',', ':'), default=str))}"
                       for key, value in event.items() if key not in ("event", "device", "call", "tick", "time"))
     return f"{printable(event['device'])} {printable(event['call'])} {detail}".rstrip()
 
