@@ -10,8 +10,9 @@ right and y down from its top-left corner.
 :func:`to_svg` draws the layout as SVG: composites as boxes with their symbol
 (sequence ``→``, selector ``?``, parallel ``⇉``), decorators as pills, leaves
 as white boxes, subtrees as boxes with a folder tab.  Every node is a ``<g
-class="node ...">`` whose ``id`` comes from its path (:func:`node_id`), with a
-``data-path`` attribute and a ``<title>`` (its path, type, parameters and
+class="node ...">`` whose ``id`` comes from its path (:func:`node_id`), with
+``data-index`` (its place in the node list), ``data-path`` (its path made
+:func:`~bt_grasp.tree.text.printable`) and a ``<title>`` (its path, type, parameters and
 ports) that a browser shows on hover; the web view (``bt-grasp view``) colours
 the same elements by status.  :func:`to_png` draws the same layout with
 Pillow.  Text is measured with the DejaVu Sans font that matplotlib ships, so
@@ -261,16 +262,17 @@ def to_svg(layout: Layout, *, title: str = "") -> str:
            f'viewBox="0 0 {_f(layout.width)} {_f(layout.height)}" font-family="DejaVu Sans, Verdana, Arial, sans-serif" '
            f'font-size="{FONT_PX}">']
     if title:
-        out.append(f"<title>{escape(title)}</title>")
+        out.append(f"<title>{escape(printable(title))}</title>")
     out.append(f'<g class="edges" fill="none" stroke="{EDGE_COLOUR}" stroke-width="1.2">')
     for i, k in layout.edges:
         x0, y0, ym, x1, y1 = _edge_path(layout.boxes[i], layout.boxes[k])
         out.append(f'<path d="M{_f(x0)},{_f(y0)} V{_f(ym)} H{_f(x1)} V{_f(y1)}"/>')
     out.append("</g>")
-    for box in layout.boxes:
+    for index, box in enumerate(layout.boxes):
         node, kind = box.node, category(box.node)
         fill, stroke = COLOURS[kind]
-        out.append(f'<g class="node {kind} kind-{escape(node.kind)}" id={quoteattr(node_id(node.path))} data-path={quoteattr(node.path)}>')
+        out.append(f'<g class="node {kind} kind-{node_id(node.kind)[1:]}" id="{node_id(node.path)}" data-index="{index}" '
+                   f'data-path={quoteattr(printable(node.path))}>')
         out.append(f"<title>{escape(describe(node))}</title>")
         x, y, w, h = _f(box.x), _f(box.y), _f(box.width), _f(box.height)
         if kind == "subtree":

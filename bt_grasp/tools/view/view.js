@@ -107,8 +107,8 @@
   function bindTree() {
     groups = run.nodes.map(function () { return null; });
     document.querySelectorAll("#tree g.node").forEach(function (g) {
-      var i = run.index.get(g.getAttribute("data-path"));
-      if (i === undefined) return;
+      var i = Number(g.getAttribute("data-index"));
+      if (!(i >= 0 && i < run.nodes.length)) return;
       groups[i] = g;
       g.addEventListener("click", function () { select(i); });
     });
