@@ -185,6 +185,18 @@ def _kind_schemas(registry: Registry) -> dict[str, dict[str, Any]]:
     return kinds
 
 
+def _node(kinds: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """A node: a mapping with a kind key; the kind it has picks its schema (each closed, so a second kind key is refused),
+    so that an editor says what is wrong where it is, and completes the kind keys."""
+    return {
+        "description": "one node: a composite, a decorator, a behaviour or a subtree",
+        "type": "object",
+        "properties": {kind: {"description": f"a {kind} node"} for kind in kinds},
+        "anyOf": [{"required": [kind]} for kind in kinds],
+        "allOf": [{"if": {"required": [kind]}, "then": {"$ref": f"#/definitions/{kind}"}} for kind in kinds],
+    }
+
+
 def _declaration() -> dict[str, Any]:
     """A parameter's declaration under ``params:``: a mapping of its keys, or a bare default value."""
     declared = {
@@ -230,8 +242,7 @@ def tree_schema(registry: Registry, scenes: Sequence[str] = ()) -> dict[str, Any
             "declaration": _declaration(),
             "port": {"type": "object", "required": ["direction"], "additionalProperties": False,
                      "properties": {"direction": {"enum": list(DIRECTIONS)}, "type": {"type": "string"}, "doc": {"type": "string"}}},
-            "node": {"description": "one node: a composite, a decorator, a behaviour or a subtree",
-                     "anyOf": [{"$ref": f"#/definitions/{kind}"} for kind in kinds]},
+            "node": _node(kinds),
             **kinds,
         },
     }
