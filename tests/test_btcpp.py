@@ -19,7 +19,8 @@ from bt_grasp.tree.btcpp import decode, encode, export_xml, import_xml
 
 TREES = Path(__file__).resolve().parent.parent / "trees"
 SHIPPED = ["example", "pick_tabletop", "pick_printer", "pick_tabletop_6dof", "oracle_tabletop", "oracle_printer"]
-#: BT.CPP 4's built-in node IDs that the export uses (every other ID must be declared in the TreeNodesModel).
+#: BT.CPP 4's built-in node IDs (every other ID of an export must be declared in its TreeNodesModel), written out here
+#: rather than taken from the module under test.
 BTCPP_BUILTINS = {"Sequence", "ReactiveSequence", "Fallback", "ReactiveFallback", "Parallel", "RetryUntilSuccessful", "Timeout",
                   "Repeat", "Inverter", "ForceSuccess", "ForceFailure", "SubTree"}
 

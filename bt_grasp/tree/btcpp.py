@@ -9,7 +9,7 @@ of BT.CPP's built-ins, with its ports, their defaults and descriptions from the
 registry, and each exported tree's ports (as Groot2 declares subtree ports).
 
 * Composites and decorators become BT.CPP's built-ins where the semantics are
-  ours (:data:`BUILTIN_OF`); where ours carry more (a retry's ``give_up_on``, a
+  ours (:data:`KIND_OF_BUILTIN`); where ours carry more (a retry's ``give_up_on``, a
   parallel's ``selected`` policy, a guard, a oneshot, a timeout that is not a
   whole number of milliseconds) they become ``BtGrasp<Kind>`` nodes, declared in
   the model with the kind's attributes as ports.
@@ -50,27 +50,19 @@ from typing import Any
 import yaml
 
 from bt_grasp.tree.errors import Diagnostic, TreeError
-from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, DEFAULT_MEMORY
+from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS
 from bt_grasp.tree.loading.model import Context, Scope
 from bt_grasp.tree.loading.ports import declared_ports
 from bt_grasp.tree.registry import Registry, suggest
 from bt_grasp.tree.spec import BehaviourSpec, Param
 from bt_grasp.yamlsrc import FileErrors, YMap, load_file, load_yaml, read_source
 
-__all__ = ["BUILTIN_OF", "CUSTOM_PREFIX", "Imported", "decode", "encode", "export_xml", "import_xml"]
+__all__ = ["KIND_OF_BUILTIN", "CUSTOM_PREFIX", "Imported", "decode", "encode", "export_xml", "import_xml"]
 
-#: Our composites and decorators as BT.CPP's built-in IDs, when their attributes allow (see :func:`_builtin`).
-BUILTIN_OF = {
-    "sequence": "Sequence (memory: true) or ReactiveSequence (memory: false)",
-    "selector": "Fallback (memory: true) or ReactiveFallback (memory: false)",
-    "parallel": "Parallel: policy all with synchronise (success_count=-1) or policy one (success_count=1), failure_count=1",
-    "retry": "RetryUntilSuccessful num_attempts, when give_up_on is []",
-    "timeout": "Timeout msec, when seconds is a whole number of milliseconds",
-    "repeat": "Repeat num_cycles",
-    "inverter": "Inverter",
-    "force_success": "ForceSuccess",
-    "force_failure": "ForceFailure",
-}
+#: BT.CPP's built-in IDs that an import maps to our kinds (an export chooses among them by the attributes, :func:`_builtin`).
+KIND_OF_BUILTIN = {"Sequence": "sequence", "ReactiveSequence": "sequence", "Fallback": "selector", "ReactiveFallback": "selector",
+                   "Parallel": "parallel", "RetryUntilSuccessful": "retry", "Timeout": "timeout", "Repeat": "repeat",
+                   "Inverter": "inverter", "ForceSuccess": "force_success", "ForceFailure": "force_failure", "SubTree": "subtree"}
 #: The ID of our own node for a kind that BT.CPP has no built-in for: ``BtGraspRetry``, ``BtGraspGuard`` ...
 CUSTOM_PREFIX = "BtGrasp"
 #: Attributes of our kinds that name a blackboard key: a port (``{key}``) in BT.CPP.
@@ -199,7 +191,7 @@ def decode(text: str, param: Param) -> Any:
 
 # ------------------------------------------------------------------ export
 
-def _builtin(kind: str, attrs: dict[str, Any], children: int) -> tuple[str, dict[str, str]] | None:
+def _builtin(kind: str, attrs: dict[str, Any]) -> tuple[str, dict[str, str]] | None:
     """BT.CPP's built-in ID and attributes for one of our composites or decorators; None when the built-in would lose some of it."""
     if kind == "sequence":
         return ("Sequence" if attrs["memory"] else "ReactiveSequence"), {}
@@ -303,7 +295,7 @@ class _Export:
             return self.subtree(data, head, name, path, scope, folder)
         items = data["children"] if kind in COMPOSITE_ATTRS else [data["child"]]
         children = [self.node(c, path, scope, folder) for c in items]
-        builtin = _builtin(kind, info.attrs, len(children))
+        builtin = _builtin(kind, info.attrs)
         if builtin is not None:
             tag, attrs = builtin
         else:
@@ -504,9 +496,6 @@ def _literal(value: Any) -> Any:
 class _Import:
     """The state of one import: the file, the registry, the problems so far, the trees by ID, the trees made."""
 
-    BUILTINS = ("Sequence", "ReactiveSequence", "Fallback", "ReactiveFallback", "Parallel", "RetryUntilSuccessful", "Timeout",
-                "Repeat", "Inverter", "ForceSuccess", "ForceFailure", "SubTree")
-
     def __init__(self, file: str, registry: Registry, folder: str):
         self.file, self.registry, self.folder = file, registry, folder
         self.diags: list[Diagnostic] = []
@@ -589,7 +578,7 @@ class _Import:
         if node_id == "SubTree":
             return self.include(x, path, name, tree_id)
         if kind is None:
-            known = [*self.BUILTINS, *_KIND_OF_CUSTOM, *self.registry.names()]
+            known = [*KIND_OF_BUILTIN, *_KIND_OF_CUSTOM, *self.registry.names()]
             if node_id in OTHER_BUILTINS:
                 self.error(x, path, f"BehaviorTree.CPP's '{node_id}' has no bt-grasp equivalent")
             else:
@@ -615,11 +604,8 @@ class _Import:
 
     def kind_of(self, node_id: str) -> str | None:
         """Our kind of a node ID: a composite or decorator, ``behaviour``, or None when unknown."""
-        builtin = {"Sequence": "sequence", "ReactiveSequence": "sequence", "Fallback": "selector", "ReactiveFallback": "selector",
-                   "Parallel": "parallel", "RetryUntilSuccessful": "retry", "Timeout": "timeout", "Repeat": "repeat",
-                   "Inverter": "inverter", "ForceSuccess": "force_success", "ForceFailure": "force_failure", "SubTree": "subtree"}
-        if node_id in builtin:
-            return builtin[node_id]
+        if node_id in KIND_OF_BUILTIN:
+            return KIND_OF_BUILTIN[node_id]
         if node_id in _KIND_OF_CUSTOM:
             return _KIND_OF_CUSTOM[node_id]
         return "behaviour" if node_id in self.registry else None
