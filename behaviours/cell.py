@@ -17,7 +17,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import partial
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 from py_trees.common import Status
@@ -51,6 +52,37 @@ class CellLeaf(Leaf):
 
 class CellComputeLeaf(ComputeLeaf, CellLeaf):
     """A behaviour that needs the cell and computes off the tick (see :class:`~bt_grasp.tree.leaf.ComputeLeaf`)."""
+
+
+class PictureLeaf(CellComputeLeaf):
+    """A leaf that draws a picture of the decision, for people, into the run's own folder (``run_folder``), and links it
+    from the run log (a ``picture`` event); a run without a folder draws nothing, and the leaf succeeds all the same.
+
+    Subclasses name the file (:attr:`picture`, formatted with the frame's index) and return the drawing job of a path
+    (:meth:`drawing`).
+    """
+
+    params = (Param("out", str, "", "sub-folder of the run's folder for the pictures (default: the run's folder itself; an absolute "
+                                    "path: that folder)"),)
+    #: The picture's file name, with ``{frame}`` for the frame's index.
+    picture: ClassVar[str] = "picture_{frame:05d}.png"
+
+    def drawing(self, path: Path) -> Callable[[], Path]:
+        """The job that draws this tick's picture into ``path`` (reading the blackboard now, by value) and returns it."""
+        raise NotImplementedError
+
+    def request(self) -> Callable[[], Path | None]:
+        if self.run_folder is None:
+            return lambda: None
+        return self.drawing(self.run_folder.file(self.picture.format(frame=self.read("frame").index), self.param["out"]))
+
+    def finish(self, path: Path | None) -> Status:
+        if path is None or self.run_folder is None:
+            self.feedback_message = "not drawn: the run has no folder for its files"
+            return Status.SUCCESS
+        self.run_folder.saved(self.path, path)
+        self.feedback_message = f"wrote {path}"
+        return Status.SUCCESS
 
 
 class Observe(CellComputeLeaf):

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.cell import HELD, CellComputeLeaf, CellLeaf, CloudCollisions, MotionLeaf, approach_check_params
+from behaviours.cell import HELD, CellComputeLeaf, CellLeaf, CloudCollisions, MotionLeaf, PictureLeaf, approach_check_params
 from bt_grasp.collision import own_gripper_depth
 from bt_grasp.detection.detector import not_own_gripper
 from bt_grasp.geometry import project_points
@@ -178,10 +178,10 @@ class FilterCollisions(CloudCollisions):
         return without_own_gripper(cloud[cloud[:, 2] > self.param["table_z"] + self.param["table_tolerance"]], frame.T_base_cam)
 
 
-class SaveDecision(CellComputeLeaf):
-    """Write an annotated image of the decision: detections, the GG-CNN window, kept and chosen grasps (for people)."""
+class SaveDecision(PictureLeaf):
+    """Draw an annotated image of the decision: detections, the GG-CNN window, kept and chosen grasps (for people), as
+    ``decision_FRAME.png`` in the run's folder."""
 
-    params = (Param("out", str, "out/decisions", "folder for the images"),)
     reads = (
         Port("frame", "frame", "the RGB-D frame"),
         Port("detections", "detections", "the detections of the frame", optional=True),
@@ -189,17 +189,13 @@ class SaveDecision(CellComputeLeaf):
         Port("grasps", "grasps", "candidate grasps", optional=True),
         Port("grasp", "grasp", "the chosen grasp", optional=True),
     )
+    picture = "decision_{frame:05d}.png"
 
-    def request(self) -> Callable[[], Path]:
+    def drawing(self, path: Path) -> Callable[[], Path]:
         from bt_grasp.pictures import decision_picture
 
-        frame = self.read("frame")
-        return partial(decision_picture, Path(self.param["out"]) / f"decision_{frame.index:05d}.png", frame, self.read("detections", None) or [],
-                       self.read("mask", None), self.read("grasps", None), self.read("grasp", None))
-
-    def finish(self, path: Path) -> Status:
-        self.feedback_message = f"wrote {path}"
-        return Status.SUCCESS
+        return partial(decision_picture, path, self.read("frame"), self.read("detections", None) or [], self.read("mask", None),
+                       self.read("grasps", None), self.read("grasp", None))
 
 
 PLANAR_BEHAVIOURS = (Detect, InWindow, Realign, FilterCollisions, SaveDecision)

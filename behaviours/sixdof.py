@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.cell import CellComputeLeaf
+from behaviours.cell import CellComputeLeaf, PictureLeaf
 from bt_grasp.grasping import GraspSet
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
@@ -156,11 +156,11 @@ class FilterGrasps(CellComputeLeaf):
         return Status.SUCCESS
 
 
-class SaveGraspPicture(CellComputeLeaf):
-    """Write a picture of the decision: the object's and the workspace's clouds, and the grasps coloured by their fate
-    (kept, rejected by the filter, by the collision check, passed over by IK), in the camera's view and from above."""
+class SaveGraspPicture(PictureLeaf):
+    """Draw a picture of the decision: the object's and the workspace's clouds, and the grasps coloured by their fate
+    (kept, rejected by the filter, by the collision check, passed over by IK), in the camera's view and from above, as
+    ``grasps_FRAME.png`` in the run's folder."""
 
-    params = (Param("out", str, "out/decisions", "folder for the images"),)
     reads = (
         Port("frame", "frame", "the RGB-D frame"),
         Port("cloud", "object_cloud", "the object's points"),
@@ -168,17 +168,13 @@ class SaveGraspPicture(CellComputeLeaf):
         Port("grasps", "grasps", "the grasps that reached the choice"),
         Port("grasp", "grasp", "the chosen grasp", optional=True),
     )
+    picture = "grasps_{frame:05d}.png"
 
-    def request(self) -> Callable[[], Path]:
+    def drawing(self, path: Path) -> Callable[[], Path]:
         from bt_grasp.pictures import grasp_picture
 
-        frame = self.read("frame")
-        return partial(grasp_picture, Path(self.param["out"]) / f"grasps_{frame.index:05d}.png", frame, self.read("cloud"),
-                       self.read("workspace"), self.read("grasps"), self.read("grasp", None))
-
-    def finish(self, path: Path) -> Status:
-        self.feedback_message = f"wrote {path}"
-        return Status.SUCCESS
+        return partial(grasp_picture, path, self.read("frame"), self.read("cloud"), self.read("workspace"), self.read("grasps"),
+                       self.read("grasp", None))
 
 
 SIXDOF_BEHAVIOURS = (ObjectCloud, WorkspaceCloud, EvaluateGrasps, FilterGrasps, SaveGraspPicture)

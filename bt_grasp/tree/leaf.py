@@ -8,8 +8,10 @@ Lifecycle, as in py_trees:
   absolute blackboard key.  A subclass that checks combinations of parameters
   raises ``ValueError``; the loader reports it at the node's line.
 * ``setup(**kwargs)`` connects to the infrastructure: the runner passes
-  ``blackboard``, ``clock``, ``seed`` and ``work`` (where computations run,
-  see :mod:`bt_grasp.tree.work`), and a cell passes its devices.
+  ``blackboard``, ``clock``, ``seed``, ``work`` (where computations run,
+  see :mod:`bt_grasp.tree.work`) and ``run_folder`` (where the run's own
+  files go, :class:`~bt_grasp.tree.runlog.RunFolder`, or None), and a cell
+  passes its devices.
 * ``initialise()`` starts work; ``update()`` polls it, is almost instantaneous
   and never blocks; ``terminate(new_status)`` cancels what was started.
 
@@ -39,6 +41,7 @@ from py_trees.common import Status
 from bt_grasp.tree.blackboard import Blackboard
 from bt_grasp.clock import Clock
 from bt_grasp.tree.errors import ErrorCode, NodeFailure, PlanningFailed
+from bt_grasp.tree.runlog import RunFolder
 from bt_grasp.tree.spec import Param, Port
 from bt_grasp.tree.work import InlineWork, Job, Work
 
@@ -61,6 +64,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         busy_s: wall time spent in this node's own ``initialise``/``update``/``terminate``,
             and in the jobs it handed to worker threads.
         work: where the node's computations run (the runner's, from ``setup``).
+        run_folder: where the run's own files (pictures) go, from ``setup``; None when the run has no folder.
     """
 
     params: ClassVar[tuple[Param, ...]] = ()
@@ -79,6 +83,7 @@ class Leaf(py_trees.behaviour.Behaviour):
         self.clock: Clock | None = None
         self.work: Work = InlineWork()
         self.job: Job | None = None
+        self.run_folder: RunFolder | None = None
         self.rng = np.random.default_rng(0)
 
     # ------------------------------------------------------------------ setup
@@ -95,6 +100,8 @@ class Leaf(py_trees.behaviour.Behaviour):
             self.clock = kwargs["clock"]
         if "work" in kwargs:
             self.work = kwargs["work"]
+        if "run_folder" in kwargs:
+            self.run_folder = kwargs["run_folder"]
         self.rng = np.random.default_rng([int(kwargs.get("seed", 0)), zlib.crc32(self.path.encode())])
 
     def now(self) -> float:

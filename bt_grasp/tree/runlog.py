@@ -1,6 +1,6 @@
 """The run's event stream: one JSON object per line, written live and read back for replay.
 
-A run emits three kinds of event, each a JSON-ready dict:
+A run emits four kinds of event, each a JSON-ready dict:
 
 ``start``
     ``tree``, ``file``, ``seed``, ``tick_rate`` (Hz), ``nodes`` (the static
@@ -9,6 +9,11 @@ A run emits three kinds of event, each a JSON-ready dict:
     ``tick`` (1-based), ``time`` (seconds of the run's clock), ``status``: the
     nodes whose status or feedback changed, as ``[path, STATUS, feedback]``,
     and ``writes``: the blackboard writes of the tick, as ``[key, summary]``.
+``picture``
+    a file a leaf drew into the run's folder (:class:`RunFolder`): ``tick``
+    and ``time`` (of the tick it was drawn in; the event follows that tick's),
+    ``node`` (the leaf's path) and ``file``, relative to the run log's
+    folder (absolute when the file lies elsewhere, or the run has no log).
 ``end``
     the :class:`~bt_grasp.tree.runner.RunResult` as a dict.
 
@@ -72,6 +77,77 @@ def summarise(value: Any, depth: int = 0) -> Any:
     return {"type": type(value).__name__}
 
 
+class RunFolder:
+    """The folder of one run's own files (the decision pictures its leaves draw), and how its run log names them.
+
+    The runner hands it to every node's ``setup`` (``run_folder``); a leaf asks it for a file's path (:meth:`file`), has
+    the file written, and says so (:meth:`saved`); the runner then adds a ``picture`` event after the tick's.  Nothing is
+    made until the first file: a run that draws nothing leaves no folder.
+
+    Args:
+        path: the folder; with ``numbered``, the stem of one: the first of ``PATH-1``, ``PATH-2``, ... that does not
+            exist yet is claimed (made) at the first file, so that runs never share one.
+        log_dir: the run log's folder, which a ``picture`` event's ``file`` is relative to (None: the run has no log,
+            and the files are named by absolute paths).
+        numbered: claim a fresh numbered folder (see ``path``).
+    """
+
+    def __init__(self, path: str | Path, log_dir: str | Path | None = None, *, numbered: bool = False):
+        self.wanted = Path(path)
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self.numbered = numbered
+        self._made: Path | None = None
+        self._saved: list[tuple[str, str]] = []
+
+    @classmethod
+    def beside(cls, log: str | Path) -> "RunFolder":
+        """The folder of the run whose log is ``log``: beside it, named after it (``run.jsonl`` -> ``run_files/``)."""
+        log = Path(log)
+        return cls(log.with_name(f"{log.stem}_files"), log.parent)
+
+    @property
+    def path(self) -> Path:
+        """The run's folder, made (claimed, when numbered) on first use."""
+        if self._made is None:
+            if not self.numbered:
+                self.wanted.mkdir(parents=True, exist_ok=True)
+                self._made = self.wanted
+            else:
+                self.wanted.parent.mkdir(parents=True, exist_ok=True)
+                number = 1
+                while True:
+                    candidate = self.wanted.with_name(f"{self.wanted.name}-{number}")
+                    try:
+                        candidate.mkdir()
+                    except FileExistsError:
+                        number += 1
+                        continue
+                    self._made = candidate
+                    break
+        return self._made
+
+    def file(self, name: str, folder: str = "") -> Path:
+        """Where a file of the run goes: ``name`` in the run's folder, or in its sub-folder ``folder`` (an absolute
+        ``folder`` is used as it is)."""
+        return (self.path / folder if folder else self.path) / name
+
+    def reference(self, file: str | Path) -> str:
+        """How the run log names ``file``: relative to the log's folder when it lies under it, else its absolute path."""
+        file = Path(file).absolute()
+        if self.log_dir is not None and file.is_relative_to(self.log_dir.absolute()):
+            return file.relative_to(self.log_dir.absolute()).as_posix()
+        return str(file)
+
+    def saved(self, node: str, file: str | Path) -> None:
+        """The leaf at path ``node`` wrote ``file`` (in this tick): the runner announces it after the tick's event."""
+        self._saved.append((node, self.reference(file)))
+
+    def take_saved(self) -> list[tuple[str, str]]:
+        """The files said saved since the last call, as (node, file as the log names it)."""
+        saved, self._saved = self._saved, []
+        return saved
+
+
 class RunLog:
     """Writes a run's events to a JSONL file.
 
@@ -118,7 +194,7 @@ MAX_LINE_BYTES = 64 * 1024 * 1024
 STATUSES = ("SUCCESS", "FAILURE", "RUNNING", "INVALID")
 END_STATUSES = ("SUCCESS", "FAILURE", "INVALID")
 #: The event kinds a run log holds (``device``: a scenario's device calls).
-EVENT_KINDS = ("start", "tick", "fault", "device", "end")
+EVENT_KINDS = ("start", "tick", "fault", "device", "picture", "end")
 
 
 class RunLogError(ValueError):
@@ -275,6 +351,11 @@ class RunReader:
             elif kind == "device":
                 _field(event, "device", _is_text, "text", where)
                 _field(event, "call", _is_text, "text", where)
+            elif kind == "picture":
+                _field(event, "tick", lambda v: _is_int(v) and 1 <= v <= last_tick, f"the number of a tick logged before it (1 to {last_tick})", where)
+                _field(event, "time", _is_number, "a finite number of seconds", where)
+                _field(event, "node", lambda v: isinstance(v, str) and v in paths, "the path of a node of the start event", where)
+                _field(event, "file", lambda v: _is_text(v) and v != "", "the picture's file (text)", where)
             else:
                 self.result = self._end(event, where, last_tick, last_time)
             last_line = number

@@ -24,7 +24,7 @@ from bt_grasp.tree.blackboard import Blackboard
 from bt_grasp.clock import Clock, SimulatedClock
 from bt_grasp.tree.errors import ErrorCode, NodeFailure
 from bt_grasp.tree.loader import LoadedTree
-from bt_grasp.tree.runlog import summarise
+from bt_grasp.tree.runlog import RunFolder, summarise
 from bt_grasp.tree.work import Work, work_for
 
 Listener = Callable[[dict[str, Any]], None]
@@ -112,6 +112,10 @@ class Runner:
         seed: seed handed to every behaviour's ``setup`` (their random streams).
         setup_kwargs: more keyword arguments for every node's ``setup``
             (a cell passes its devices this way).
+        folder: the run's own folder, where its leaves draw their pictures
+            (given to every node's ``setup`` as ``run_folder``; each picture
+            becomes a ``picture`` event after its tick's); None: the run has
+            none, and such leaves draw nothing.
         listeners: callables given every event (a run log, a text printer).
         work: where the behaviours' computations run (default: worker threads on
             a real-time clock, such as the wall clock; inline, within the tick,
@@ -134,6 +138,7 @@ class Runner:
         listeners: list[Listener] | None = None,
         work: Work | None = None,
         on_tick: Callable[[float], None] | None = None,
+        folder: RunFolder | None = None,
     ):
         if not (isinstance(tick_rate, (int, float)) and math.isfinite(tick_rate) and tick_rate > 0):
             raise ValueError(f"tick_rate must be a finite number above 0, got {tick_rate}")
@@ -151,6 +156,7 @@ class Runner:
         self.listeners = list(listeners or [])
         self.work: Work = work if work is not None else work_for(self.clock)
         self.on_tick = on_tick
+        self.folder = folder
         self.blackboard = Blackboard(tree.blackboard)
         self._writes: list[list[Any]] = []
         self._listener_error: Exception | None = None
@@ -195,7 +201,8 @@ class Runner:
         self._writes.append([key, summarise(value)])
 
     def _setup(self) -> NodeFailure | None:
-        kwargs = {"blackboard": self.blackboard, "clock": self.clock, "seed": self.seed, "work": self.work, **self.setup_kwargs}
+        kwargs = {"blackboard": self.blackboard, "clock": self.clock, "seed": self.seed, "work": self.work, "run_folder": self.folder,
+                  **self.setup_kwargs}
         for path, node in zip(self._paths, self.tree.objects):
             try:
                 node.setup(**kwargs)
@@ -293,6 +300,8 @@ class Runner:
                         exceptions.append(NodeFailure(failure.code, failure.message, paths[i]))
                 writes, self._writes = self._writes, []
                 self._emit({"event": "tick", "tick": tick, "time": round(now - t0, 9), "status": changes, "writes": writes})
+                for node, file in self.folder.take_saved() if self.folder is not None else ():
+                    self._emit({"event": "picture", "tick": tick, "time": round(now - t0, 9), "node": node, "file": file})
                 logged = tick
                 if escaped is not None:
                     message = f"{type(escaped).__name__} escaped the tree: {escaped}"

@@ -58,6 +58,7 @@ class AttemptSpec:
         max_time: simulated seconds before the attempt is stopped.
         tick_rate: ticks per simulated second.
         params: (name, value) of parameters the tree declares.
+        folder: the attempt's own folder, where its leaves draw their decision pictures (``""``: none are drawn).
     """
 
     tree: str
@@ -69,6 +70,7 @@ class AttemptSpec:
     max_time: float = 120.0
     tick_rate: float = 25.0
     params: tuple[tuple[str, Any], ...] = ()
+    folder: str = ""
 
     @property
     def attempt_seed(self) -> int:
@@ -219,6 +221,7 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     """Run one attempt in this process and judge it (the function the bench's workers call)."""
     from behaviours import default_registry
     from bt_grasp.tree import Runner, load_tree
+    from bt_grasp.tree.runlog import RunFolder
     from hal.sim.cell import make_sim_cell
 
     start = time.perf_counter()
@@ -229,7 +232,7 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     clock = _StageClock(stage_of)
     try:
         result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=spec.attempt_seed,
-                        listeners=[clock], setup_kwargs={"cell": cell}).run()
+                        listeners=[clock], setup_kwargs={"cell": cell}, folder=RunFolder(spec.folder) if spec.folder else None).run()
         outcome = judge(cell, spec.target, result.error.value)
     finally:
         cell.close()

@@ -64,6 +64,12 @@ def _spec_key(spec: AttemptSpec) -> tuple[str, str, int]:
     return _key(spec.tree, spec.target, spec.index)
 
 
+def attempt_folder(out: Path, spec: AttemptSpec) -> Path:
+    """An attempt's own folder under the bench's ``out``, for its decision pictures: ``attempts/TREE/OBJECT-INDEX``."""
+    tree, obj, index = _spec_key(spec)
+    return out / "attempts" / tree / f"{obj}-{index:03d}"
+
+
 def read_results(path: Path) -> list[dict[str, Any]]:
     """The records of ``results.jsonl`` (a torn last line from a killed run is ignored)."""
     return read_jsonl(Path(path))
@@ -126,7 +132,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     Args:
         settings: what to run.
         out: the output folder (``results.jsonl``, ``bench.json``, ``report.md``, ``report.json``, plots; ``failures.jsonl``
-            when attempts were lost).
+            when attempts were lost; ``attempts/TREE/OBJECT-INDEX/``, each local attempt's decision pictures).
         workers: local worker processes (when no ``executor`` is given).
         stream: where the progress line goes.
         limit: stop after this many new attempts (the rest stay to do: for tests of resuming).
@@ -152,6 +158,8 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     progress = Progress(len(settings.specs()), len(journal.done), sum(r["outcome"] == "success" for r in journal.records), stream)
     own = executor is None
     executor = executor or LocalExecutor(workers, initializer=warm_up, initargs=(worker_threads(workers),))
+    if not executor.remote:  # a Ray worker, perhaps on another machine, draws none (it could not write under out)
+        todo = [dataclasses.replace(spec, folder=str(attempt_folder(out, spec))) for spec in todo]
     start = time.perf_counter()
     try:
         bundle = Bundle.of(bench_files(settings)) if executor.remote else None

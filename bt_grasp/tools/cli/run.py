@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from bt_grasp.tools.cli.common import (
     FRACTION, POSITIVE, SEED, SIM_TICK_RATE, TICK_RATE, BadInput, input_file, load, number, object_set, open_real_cell, output_file,
-    registry, sim_target, text_options, text_printer, text_view,
+    output_folder, registry, sim_target, text_options, text_printer, text_view,
 )
 
 
@@ -25,6 +26,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--realtime", action="store_true", help="tick against the wall clock instead of simulated time (a simulated cell is "
                    "held to it, and the behaviours' computations run on a worker thread while the tree ticks)")
     p.add_argument("--log", help="write the run log (JSONL) to this file")
+    p.add_argument("--run-folder", default=None, metavar="DIR",
+                   help="the run's own folder, where its decision pictures go (default: beside --log, LOG_files/ for LOG.jsonl; "
+                        "without --log, a new out/runs/TREE-N/)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="initial blackboard value (YAML), overriding the file's")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the tree file declares")
     p.add_argument("--scene", default=None, help="run in the simulated cell: tabletop, printer, or a scene file")
@@ -47,6 +51,30 @@ def needs_cell(tree: Any) -> bool:
     return any(n.kind == "behaviour" and issubclass(known.get(n.type).cls, CellLeaf) for n in tree.nodes)
 
 
+#: Where a run without --log or --run-folder keeps its files: a new numbered folder per run, named after the tree's file.
+RUNS_FOLDER = "out/runs"
+
+
+def run_folder(args: argparse.Namespace, tree: Any) -> Any:
+    """The run's own folder (:class:`~bt_grasp.tree.runlog.RunFolder`): ``--run-folder``, else beside ``--log``, else a new
+    ``out/runs/TREE-N``; None when no leaf of the tree draws (nothing to keep), checked before the run starts."""
+    from behaviours.cell import PictureLeaf
+    from bt_grasp.tree.runlog import RunFolder
+
+    known = registry()
+    if not any(n.kind == "behaviour" and issubclass(known.get(n.type).cls, PictureLeaf) for n in tree.nodes):
+        return None
+    log_dir = Path(args.log).parent if args.log is not None else None
+    if args.run_folder is not None:
+        return RunFolder(args.run_folder, log_dir)
+    if args.log is not None:
+        folder = RunFolder.beside(args.log)
+        output_folder(str(folder.wanted), "the run's folder beside --log (or give --run-folder)")
+        return folder
+    output_folder(RUNS_FOLDER, "the runs' folder (give --log or --run-folder)")
+    return RunFolder(Path(RUNS_FOLDER) / Path(tree.file).stem, numbered=True)
+
+
 def check_options(args: argparse.Namespace) -> None:
     """What can be told from the command line alone, before the tree is read: options that need another one, the log's path."""
     if args.cell is not None and args.scene is not None:
@@ -63,6 +91,8 @@ def check_options(args: argparse.Namespace) -> None:
         raise BadInput("--target and --set target=... both set the target: give one")
     if args.log is not None:
         output_file(args.log, "--log", inputs=[args.tree, *([args.cell] if args.cell else []), *([args.scene] if args.scene else [])])
+    if args.run_folder is not None:
+        output_folder(args.run_folder, "--run-folder")
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -76,6 +106,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     tree = load(args.tree, args)
     if args.log is not None:
         output_file(args.log, "--log", inputs=tree.files)
+    folder = run_folder(args, tree)
     if args.scene is None and args.cell is None and needs_cell(tree):
         args.scene = tree.scene or "tabletop"
         print(f"(the tree needs a cell and no --scene was given: running it in the simulated {args.scene} cell)", file=sys.stderr)
@@ -91,7 +122,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     def runner(clock: Any, cell: Any = None) -> Any:
         return Runner(tree, clock, tick_rate=tick_rate, max_ticks=args.max_ticks, max_time=args.max_time,
-                      seed=args.seed, listeners=listeners, setup_kwargs={"cell": cell} if cell else None)
+                      seed=args.seed, listeners=listeners, setup_kwargs={"cell": cell} if cell else None, folder=folder)
 
     def start_log() -> None:
         nonlocal log
