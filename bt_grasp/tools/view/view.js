@@ -46,7 +46,11 @@
         run.ticks.push(tick);
         var waiting = run.pending;
         run.pending = [];
-        waiting.forEach(place);
+        waiting.forEach(function (p) {
+          if (typeof p.tick === "number" && p.tick > tick.tick) { run.pending.push(p); return; }
+          var k = typeof p.tick === "number" ? findTick(p.tick) : -1;
+          attach(k > 0 ? k : run.ticks.length - 1, p);
+        });
       } else if (e.event === "end") {
         run.end = e.result;
         var left = run.pending;
