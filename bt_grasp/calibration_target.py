@@ -192,9 +192,19 @@ def board_image(board: BoardSpec, pixels_per_square: int = 100, margin_squares: 
     if pixels_per_square < 8:
         raise ValueError(f"a board picture needs at least 8 pixels a square, got {pixels_per_square}")
     margin = int(round(margin_squares * pixels_per_square))
+    size = (board.columns * pixels_per_square, board.rows * pixels_per_square)
     if board.kind == "charuco":
-        pattern = _charuco_board(board).generateImage((board.columns * pixels_per_square, board.rows * pixels_per_square), marginSize=0,
-                                                      borderBits=1)
+        charuco = _charuco_board(board)
+        for times in (1, 2, 3):  # OpenCV 5.1 refuses some sizes (a 9 x 6 board at 48, 98, 148 ... pixels a square): draw finer, then shrink
+            try:
+                pattern = charuco.generateImage((size[0] * times, size[1] * times), marginSize=0, borderBits=1)
+                break
+            except cv2.error:
+                continue
+        else:
+            raise ValueError(f"OpenCV cannot draw the {board.describe()} at {pixels_per_square} pixels a square")
+        if pattern.shape[::-1] != size:
+            pattern = cv2.resize(pattern, size, interpolation=cv2.INTER_AREA)
     else:
         j, i = np.indices((board.rows, board.columns))
         squares = np.where((i + j) % 2 == 0, 0, 255).astype(np.uint8)  # the top-left square black

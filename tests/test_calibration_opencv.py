@@ -160,3 +160,21 @@ def test_board_options_that_make_no_board_are_refused_before_the_cell_opens(opti
     code = main(["calibrate", "record", "--cell", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "calib"), *options])
     assert code == EXIT_BAD_INPUT
     assert message in capsys.readouterr().err
+
+
+def test_calibrate_board_writes_a_printable_board_that_the_detector_finds(tmp_path, capsys):
+    from PIL import Image
+
+    out = tmp_path / "board.png"
+    assert main(["calibrate", "board", "--board", "charuco", "--squares", "9x6", "--square", "0.025", "--marker", "0.018", "--out", str(out),
+                 "--dpi", "150"]) == EXIT_OK
+    assert "print it at 150 dpi without scaling (squares of 25.06 mm)" in capsys.readouterr().out
+    with Image.open(out) as picture:
+        assert picture.size == (9 * 148 + 2 * 74, 6 * 148 + 2 * 74)  # 148 dots a square (OpenCV draws it at twice that), a margin of half a square
+        assert round(picture.info["dpi"][0]) == 150
+        grey = np.array(picture)
+    f = 1000.0
+    found = detect_board(grey, np.array([[f, 0, grey.shape[1] / 2], [0, f, grey.shape[0] / 2], [0, 0, 1]]), CHARUCO)
+    assert found.corners == 40 and found.reprojection_px < 0.1 and abs(found.T_cam_target[2, 2] - 1.0) < 1e-6  # seen face on
+    assert main(["calibrate", "board", "--board", "chessboard", "--squares", "9x6", "--square", "0.025", "--out", str(tmp_path / "b.jpg")]) == 2
+    assert "the picture is a PNG" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""``bt-grasp calibrate``: hand-eye calibration of the wrist camera on the real cell (``record``, then ``solve``)."""
+"""``bt-grasp calibrate``: hand-eye calibration of the wrist camera on the real cell (``board`` to print, ``record``, then ``solve``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import re
 import sys
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, input_file, input_folder, number, open_real_cell, output_folder
+from bt_grasp.tools.cli.common import (EXIT_FAILED, EXIT_OK, BadInput, input_file, input_folder, number, open_real_cell, output_file,
+                                       output_folder)
 
 #: Fewest poses that determine the mount (more, spread wider, give a better one: 10 to 20).
 MIN_POSES = 3
@@ -22,24 +23,34 @@ def squares(text: str) -> tuple[int, int]:
     return int(found[1]), int(found[2])
 
 
-def add_parser(sub: Any) -> None:
+def board_arguments(g: Any) -> None:
+    """The options that describe a board (``--board`` and its size)."""
     from bt_grasp.calibration_target import BOARD_KINDS
 
-    p = sub.add_parser("calibrate", help="hand-eye calibration of the wrist camera on the real cell (docs/hardware.md)")
-    steps = p.add_subparsers(dest="step", required=True, metavar="STEP")
-    q = steps.add_parser("record", help="record flange poses and images of a fixed board, the arm moved by hand (teach mode), and find "
-                                        "the board in each image")
-    q.add_argument("--cell", required=True, metavar="FILE", help="the cell file")
-    q.add_argument("--out", required=True, help="folder for recording.json and the images")
-    q.add_argument("--poses", type=number(int, min=MIN_POSES, max=1000), default=15,
-                   help=f"how many poses to record (default 15; at least {MIN_POSES}); with --board, poses where the board is found")
-    g = q.add_argument_group("the board, found in each image with OpenCV (leave --board out to find it yourself and solve with --targets)")
     g.add_argument("--board", choices=BOARD_KINDS, help="the kind of board")
     g.add_argument("--squares", type=squares, metavar="COLSxROWS", help="its squares along its x and y, e.g. 9x6 (a chessboard: one "
                                                                           "odd, one even)")
     g.add_argument("--square", type=number(float, above=0), metavar="METRES", help="the side of a square as printed, metres (measure it)")
     g.add_argument("--marker", type=number(float, above=0), metavar="METRES", help="ChArUco: the side of a marker, metres")
     g.add_argument("--dictionary", metavar="NAME", help="ChArUco: the markers' ArUco dictionary (default DICT_4X4_50)")
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("calibrate", help="hand-eye calibration of the wrist camera on the real cell (docs/hardware.md)")
+    steps = p.add_subparsers(dest="step", required=True, metavar="STEP")
+    q = steps.add_parser("board", help="write a picture of a board to print (the board that record's options describe)")
+    board_arguments(q)
+    q.add_argument("--out", required=True, metavar="FILE", help="the PNG to write")
+    q.add_argument("--dpi", type=number(int, min=72, max=2400), default=300, help="the printer's dots per inch (default 300)")
+    q.set_defaults(func=cmd_calibrate_board)
+    q = steps.add_parser("record", help="record flange poses and images of a fixed board, the arm moved by hand (teach mode), and find "
+                                        "the board in each image")
+    q.add_argument("--cell", required=True, metavar="FILE", help="the cell file")
+    q.add_argument("--out", required=True, help="folder for recording.json and the images")
+    q.add_argument("--poses", type=number(int, min=MIN_POSES, max=1000), default=15,
+                   help=f"how many poses to record (default 15; at least {MIN_POSES}); with --board, poses where the board is found")
+    board_arguments(q.add_argument_group("the board, found in each image with OpenCV (leave --board out to find it yourself and "
+                                         "solve with --targets)"))
     q.set_defaults(func=cmd_calibrate_record)
     q = steps.add_parser("solve", help="the mount T_tool0_cam from a recording")
     q.add_argument("recording", help="the folder of `calibrate record`")
@@ -73,6 +84,32 @@ def board_option(args: argparse.Namespace) -> Any:
         return BoardSpec(args.board, *args.squares, args.square, **extra)
     except ValueError as exc:
         raise BadInput(f"--board {args.board}: {exc}") from None
+
+
+def cmd_calibrate_board(args: argparse.Namespace) -> int:
+    """Write a board's picture at the printer's resolution, with the margin a detector needs, and say how to print it."""
+    from PIL import Image
+
+    from bt_grasp.calibration_target import board_image
+    from bt_grasp.files import replacing
+
+    board = board_option(args)
+    if board is None:
+        raise BadInput("--board chessboard or --board charuco: which board to draw")
+    out = output_file(args.out, "--out")
+    if out.suffix.lower() != ".png":
+        raise BadInput(f"--out '{args.out}': the picture is a PNG: name it .png")
+    dots = round(board.square / 0.0254 * args.dpi)
+    if dots < 8:
+        raise BadInput(f"--square {board.square:g} m is {dots} dots at {args.dpi} dpi: too small to print (at least 8 dots a square)")
+    picture = board_image(board, dots)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with replacing(out) as temporary:
+        Image.fromarray(picture).save(temporary, dpi=(args.dpi, args.dpi))
+    height, width = (n / args.dpi * 25.4 for n in picture.shape)
+    print(f"{out}: a {board.describe()}, {width:.0f} x {height:.0f} mm with its margin; print it at {args.dpi} dpi without scaling "
+          f"(squares of {dots / args.dpi * 25.4:.2f} mm), then measure a square and give that to record's --square")
+    return EXIT_OK
 
 
 def cmd_calibrate_record(args: argparse.Namespace) -> int:
