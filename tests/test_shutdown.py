@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -168,7 +169,7 @@ def test_interrupted_training_leaves_the_previous_weights(tmp_path, driver):
     weights = tmp_path / "evaluator.pt"
     weights.write_bytes(b"the previous weights")
     run = driver("train", "evaluator", "--data", str(tmp_path), "--out", str(weights), "--epochs", "40")
-    run.wait_for(lambda: any(line.startswith("epoch ") for line in run.lines), "epoch reported")
+    run.wait_for(lambda: any(re.match(r"train evaluator: [1-9]\d*/40 epochs", line) for line in run.lines), "epoch reported")
     code, err = run.stop(signal.SIGINT)
     assert_stopped_cleanly(run, code, err, signal.SIGINT)
     assert weights.read_bytes() == b"the previous weights" and not no_temporary_files(tmp_path)

@@ -4,7 +4,9 @@ Per-pixel cross-entropy at quarter resolution (background weighted down),
 Adam, flips for augmentation; the last 10% of the images are held out.
 Metrics on the held-out images: box AP at IoU 0.5 and averaged over IoU
 0.5:0.95 (COCO's 101-point interpolated precision), per class and mean, and
-the CPU inference time per frame.
+the CPU inference time per frame.  Each epoch's training and held-out loss
+go in the metrics' ``history`` (the curves beside the model card) and on the
+progress.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 
 from bt_grasp.detection.detector import DEFAULT_WIDTH, DOWNSCALE, Detection, instances, network_input
 from bt_grasp.files import write_text
+from bt_grasp.tools.progress import Progress
 from bt_grasp.weights import save_weights
 
 
@@ -115,12 +118,26 @@ def _mean_ap(per_class: dict[str, dict[str, float | None]]) -> dict[str, float]:
             for key, k in (("map50", "ap50"), ("map50_95", "ap50_95"))}
 
 
+def held_out_loss(net: Any, x: np.ndarray, y: np.ndarray, weight: Any, batch_size: int) -> float:
+    """The training's weighted cross-entropy (nats per unit of weight) of the network on held-out inputs and block labels."""
+    import torch
+
+    net.eval()
+    total, weights = 0.0, 0.0
+    with torch.inference_mode():
+        for i in range(0, len(x), batch_size):
+            yb = torch.from_numpy(y[i:i + batch_size])
+            total += float(torch.nn.functional.cross_entropy(net(torch.from_numpy(x[i:i + batch_size])), yb, weight=weight, reduction="sum"))
+            weights += float(weight[yb].sum())
+    return total / weights if weights else 0.0
+
+
 def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: int = 12, batch_size: int = 8, lr: float = 2e-3, seed: int = 0,
           stream: Any = None, width: int = DEFAULT_WIDTH) -> dict[str, Any]:
     """Train the detector on one or more data set folders (the same classes in each, for example a tabletop and a printer set);
     write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics.
 
-    The last 10% of each folder's images are held out.
+    The last 10% of each folder's images are held out.  ``stream``: where the progress goes (None: nowhere).
 
     Raises:
         FileNotFoundError: a folder holds no data set.
@@ -159,29 +176,30 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     weight = torch.ones(len(classes) + 1)
     weight[0] = 0.2
+    x_val = np.stack([s[0] for s in val_set]).astype(np.float32)
+    y_val = np.stack([s[1] for s in val_set]).astype(np.int64)
     start = time.perf_counter()
     history = []
-    for epoch in range(epochs):
-        net.train()
-        order = rng.permutation(len(x))
-        losses = []
-        for i in range(0, len(order), batch_size):
-            b = order[i:i + batch_size]
-            xb, yb = x[b], y[b]
-            if rng.integers(2):
-                xb, yb = xb[..., ::-1], yb[..., ::-1]
-            if rng.integers(2):
-                xb, yb = xb[..., ::-1, :], yb[..., ::-1, :]
-            logits = net(torch.from_numpy(np.ascontiguousarray(xb)))
-            loss = torch.nn.functional.cross_entropy(logits, torch.from_numpy(np.ascontiguousarray(yb)), weight=weight)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            losses.append(float(loss.detach()))
-        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses))})
-        if stream is not None:
-            stream.write(f"epoch {epoch + 1}/{epochs}: loss {np.mean(losses):.4f}\n")
-            stream.flush()
+    with Progress(epochs, "train detector", "epoch", stream) as progress:
+        for epoch in range(epochs):
+            net.train()
+            order = rng.permutation(len(x))
+            losses = []
+            for i in range(0, len(order), batch_size):
+                b = order[i:i + batch_size]
+                xb, yb = x[b], y[b]
+                if rng.integers(2):
+                    xb, yb = xb[..., ::-1], yb[..., ::-1]
+                if rng.integers(2):
+                    xb, yb = xb[..., ::-1, :], yb[..., ::-1, :]
+                logits = net(torch.from_numpy(np.ascontiguousarray(xb)))
+                loss = torch.nn.functional.cross_entropy(logits, torch.from_numpy(np.ascontiguousarray(yb)), weight=weight)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                losses.append(float(loss.detach()))
+            history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "val_loss": held_out_loss(net, x_val, y_val, weight, batch_size)})
+            progress.update(figures=f"loss {history[-1]['loss']:.4f}, held-out {history[-1]['val_loss']:.4f}")
     seconds = time.perf_counter() - start
     net.eval()
     detections, infer = [], []

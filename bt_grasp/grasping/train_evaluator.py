@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.files import write_text
+from bt_grasp.tools.progress import Progress
 from bt_grasp.weights import save_weights
 
 
@@ -37,7 +38,11 @@ def load_trials(path: str | Path) -> dict[str, np.ndarray]:
 
 def train(data_dir: str | Path, out: str | Path, epochs: int = 60, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
           stream: Any = None) -> dict[str, Any]:
-    """Train the evaluator; write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics."""
+    """Train the evaluator; write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics.
+
+    Each epoch's training loss, held-out loss and held-out accuracy (a logit of 0 or more says success) go in the
+    metrics' ``history``; ``stream``: where the progress goes (None: nowhere).
+    """
     import torch
 
     from bt_grasp.grasping.evaluator import build_evaluator
@@ -55,25 +60,29 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 60, batch_size: i
     pos_weight = torch.tensor((len(y) - y.sum()) / max(y.sum(), 1.0))
     start = time.perf_counter()
     history = []
-    for epoch in range(epochs):
-        net.train()
-        order = rng.permutation(len(y))
-        losses = []
-        for i in range(0, len(order), batch_size):
-            b = order[i:i + batch_size]
-            turn = np.where(rng.random(len(b)) < 0.5, 1.0, -1.0)  # a half turn about the approach: the same grasp
-            xb = x[b] * np.stack([turn, turn, np.ones(len(b))], axis=1)[:, None, :]
-            xb = (xb + rng.normal(0.0, 0.002, xb.shape)).astype(np.float32)
-            logits = net(torch.from_numpy(xb), torch.from_numpy(w[b]))
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, torch.from_numpy(y[b]), pos_weight=pos_weight)
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            losses.append(float(loss.detach()))
-        history.append({"epoch": epoch + 1, "loss": float(np.mean(losses))})
-        if stream is not None and (epoch + 1) % max(epochs // 10, 1) == 0:
-            stream.write(f"epoch {epoch + 1}/{epochs}: loss {np.mean(losses):.4f}\n")
-            stream.flush()
+    with Progress(epochs, "train evaluator", "epoch", stream) as progress:
+        for epoch in range(epochs):
+            net.train()
+            order = rng.permutation(len(y))
+            losses = []
+            for i in range(0, len(order), batch_size):
+                b = order[i:i + batch_size]
+                turn = np.where(rng.random(len(b)) < 0.5, 1.0, -1.0)  # a half turn about the approach: the same grasp
+                xb = x[b] * np.stack([turn, turn, np.ones(len(b))], axis=1)[:, None, :]
+                xb = (xb + rng.normal(0.0, 0.002, xb.shape)).astype(np.float32)
+                logits = net(torch.from_numpy(xb), torch.from_numpy(w[b]))
+                loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, torch.from_numpy(y[b]), pos_weight=pos_weight)
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                losses.append(float(loss.detach()))
+            net.eval()
+            with torch.inference_mode():
+                logits = net(torch.from_numpy(points[-n_val:]), torch.from_numpy(widths[-n_val:]))
+                held_loss = float(torch.nn.functional.binary_cross_entropy_with_logits(logits, torch.from_numpy(labels[-n_val:]), pos_weight=pos_weight))
+                held_accuracy = float(((logits.numpy() >= 0.0) == (labels[-n_val:] > 0.5)).mean())
+            history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "val_loss": held_loss, "val_accuracy": held_accuracy})
+            progress.update(figures=f"loss {history[-1]['loss']:.4f}, held-out {held_loss:.4f}, accuracy {held_accuracy:.3f}")
     seconds = time.perf_counter() - start
     net.eval()
     with torch.inference_mode():

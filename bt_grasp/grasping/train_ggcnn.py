@@ -31,6 +31,7 @@ from bt_grasp.grasping.planar import (
     local_maxima,
     network_input,
 )
+from bt_grasp.tools.progress import Progress
 from bt_grasp.weights import save_weights
 
 
@@ -162,7 +163,8 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 250, batch_size: 
 
     An epoch is one ``crop``-pixel crop (network pixels, a multiple of 12)
     of every training sample (see :func:`training_crops`), each turned and
-    flipped at random.
+    flipped at random.  The held-out loss is measured every 10 epochs and at the last;
+    ``stream``: where the progress goes (None: nowhere).
     """
     import torch
 
@@ -182,27 +184,26 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 250, batch_size: 
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, T_max=max(epochs, 1))
     start = time.perf_counter()
     history = []
-    for epoch in range(epochs):
-        model.train()
-        xs, ys = training_crops(x, y, rng.permutation(train_idx), crop, rng)
-        losses = []
-        for i in range(0, len(xs), batch_size):
-            xb, yb = augment(xs[i:i + batch_size], ys[i:i + batch_size], int(rng.integers(4)), bool(rng.integers(2)))
-            outputs = model(torch.from_numpy(xb).contiguous(memory_format=torch.channels_last))
-            loss = grasp_loss(tuple(o[..., :crop, :crop] for o in outputs), torch.from_numpy(yb))
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            losses.append(float(loss.detach()))
-        schedule.step()
-        entry: dict[str, float] = {"epoch": epoch + 1, "train_loss": float(np.mean(losses))}
-        if (epoch + 1) % 10 == 0 or epoch + 1 == epochs:
-            entry["val_loss"] = evaluate_loss(model, x[val_idx], y[val_idx])
-        history.append(entry)
-        if stream is not None:
-            held_out = f", held-out loss {entry['val_loss']:.4f}" if "val_loss" in entry else ""
-            stream.write(f"epoch {epoch + 1}/{epochs}: train loss {entry['train_loss']:.4f}{held_out}\n")
-            stream.flush()
+    with Progress(epochs, "train ggcnn", "epoch", stream) as progress:
+        for epoch in range(epochs):
+            model.train()
+            xs, ys = training_crops(x, y, rng.permutation(train_idx), crop, rng)
+            losses = []
+            for i in range(0, len(xs), batch_size):
+                xb, yb = augment(xs[i:i + batch_size], ys[i:i + batch_size], int(rng.integers(4)), bool(rng.integers(2)))
+                outputs = model(torch.from_numpy(xb).contiguous(memory_format=torch.channels_last))
+                loss = grasp_loss(tuple(o[..., :crop, :crop] for o in outputs), torch.from_numpy(yb))
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                losses.append(float(loss.detach()))
+            schedule.step()
+            entry: dict[str, float] = {"epoch": epoch + 1, "train_loss": float(np.mean(losses))}
+            if (epoch + 1) % 10 == 0 or epoch + 1 == epochs:
+                entry["val_loss"] = evaluate_loss(model, x[val_idx], y[val_idx])
+            history.append(entry)
+            held_out = [h["val_loss"] for h in history if "val_loss" in h]
+            progress.update(figures=f"train loss {entry['train_loss']:.4f}" + (f", held-out {held_out[-1]:.4f}" if held_out else ""))
     seconds = time.perf_counter() - start
     outputs = predict(model, x[val_idx])
     accuracy = rectangle_accuracy(outputs, data["quality"][val_idx], data["angle"][val_idx].astype(np.float32), data["width"][val_idx].astype(np.float32))

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.files import write_text
+from bt_grasp.tools.progress import Progress
 from bt_grasp.weights import save_weights
 
 from bt_grasp.geometry import rot_z
@@ -69,7 +70,10 @@ def _reconstruction(torch: Any, out: Any, code: Any) -> Any:
 
 def train(data_dir: str | Path, out: str | Path, epochs: int = 300, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
           stream: Any = None, beta: float = 0.05) -> dict[str, Any]:
-    """Train the sampler; write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics."""
+    """Train the sampler; write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics.
+
+    ``stream``: where the progress goes (None: nowhere).
+    """
     import torch
 
     from bt_grasp.grasping.train_evaluator import load_trials
@@ -86,26 +90,25 @@ def train(data_dir: str | Path, out: str | Path, epochs: int = 300, batch_size: 
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     start = time.perf_counter()
     history = []
-    for epoch in range(epochs):
-        net.train()
-        order = rng.permutation(train_index)
-        losses = []
-        for i in range(0, len(order), batch_size):
-            x, code = (torch.from_numpy(a) for a in _batch(clouds, poses, widths, order[i:i + batch_size], rng, augment=True))
-            mu, logvar = net.encode(x, code)
-            z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-            recon = _reconstruction(torch, net.decode(x, z), code).mean()
-            kl = (-0.5 * (1 + logvar - mu**2 - logvar.exp()).sum(1)).mean()
-            loss = recon + beta * kl
-            optimiser.zero_grad()
-            loss.backward()
-            optimiser.step()
-            losses.append((float(recon.detach()), float(kl.detach())))
-        recon_mean, kl_mean = np.mean(losses, axis=0)
-        history.append({"epoch": epoch + 1, "reconstruction": float(recon_mean), "kl": float(kl_mean)})
-        if stream is not None and (epoch + 1) % max(epochs // 10, 1) == 0:
-            stream.write(f"epoch {epoch + 1}/{epochs}: reconstruction {recon_mean:.4f}, KL {kl_mean:.3f}\n")
-            stream.flush()
+    with Progress(epochs, "train sampler", "epoch", stream) as progress:
+        for epoch in range(epochs):
+            net.train()
+            order = rng.permutation(train_index)
+            losses = []
+            for i in range(0, len(order), batch_size):
+                x, code = (torch.from_numpy(a) for a in _batch(clouds, poses, widths, order[i:i + batch_size], rng, augment=True))
+                mu, logvar = net.encode(x, code)
+                z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+                recon = _reconstruction(torch, net.decode(x, z), code).mean()
+                kl = (-0.5 * (1 + logvar - mu**2 - logvar.exp()).sum(1)).mean()
+                loss = recon + beta * kl
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                losses.append((float(recon.detach()), float(kl.detach())))
+            recon_mean, kl_mean = np.mean(losses, axis=0)
+            history.append({"epoch": epoch + 1, "reconstruction": float(recon_mean), "kl": float(kl_mean)})
+            progress.update(figures=f"reconstruction {recon_mean:.4f}, KL {kl_mean:.3f}")
     seconds = time.perf_counter() - start
     net.eval()
     held = np.arange(len(clouds) - n_val, len(clouds))

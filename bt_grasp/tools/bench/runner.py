@@ -26,6 +26,7 @@ from bt_grasp.files import write_text
 from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
 from bt_grasp.tools.bench.report import build_report, sweep_markdown, to_markdown, write_plots, write_sweep_plots
 from bt_grasp.tools.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
+from bt_grasp.tools.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -101,30 +102,6 @@ def _named_files(value: object) -> list[Path]:
     return []
 
 
-class Progress:
-    """One line of progress: attempts done, successes so far, time left."""
-
-    def __init__(self, total: int, done: int, successes: int, stream: TextIO):
-        self.total, self.done, self.successes, self.stream = total, done, successes, stream
-        self.start = time.monotonic()
-        self.started_at = done
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-
-    def update(self, success: bool) -> None:
-        self.done += 1
-        self.successes += int(success)
-        rate = (self.done - self.started_at) / max(time.monotonic() - self.start, 1e-6)
-        left = (self.total - self.done) / rate if rate > 0 else 0.0
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        line = f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} attempts, {self.successes} successes, {left:.0f} s left"
-        if self.tty:
-            self.stream.write("\r" + line + ("\n" if self.done == self.total else ""))
-        elif self.done == self.total or self.done % max(self.total // 10, 1) == 0:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-
 def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream: TextIO = sys.stderr,
               limit: int | None = None, attempt: Callable[[AttemptSpec], Any] = run_attempt, executor: Executor | None = None) -> dict[str, Any]:
     """Run (or finish) a bench into ``out`` and write its report; return the report.
@@ -134,7 +111,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
         out: the output folder (``results.jsonl``, ``bench.json``, ``report.md``, ``report.json``, plots; ``failures.jsonl``
             when attempts were lost; ``attempts/TREE/OBJECT-INDEX/``, each local attempt's decision pictures).
         workers: local worker processes (when no ``executor`` is given).
-        stream: where the progress line goes.
+        stream: where the progress goes (a :class:`~bt_grasp.tools.progress.Progress`) and the closing line of this run.
         limit: stop after this many new attempts (the rest stay to do: for tests of resuming).
         attempt: the function that runs one attempt (a test double in unit tests).
         executor: where attempts run (default: a :class:`~bt_grasp.tools.executor.LocalExecutor` of ``workers`` processes).
@@ -155,16 +132,23 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     todo = [s for s in settings.specs() if _spec_key(s) not in journal.done]
     if limit is not None:
         todo = todo[:limit]
-    progress = Progress(len(settings.specs()), len(journal.done), sum(r["outcome"] == "success" for r in journal.records), stream)
     own = executor is None
     executor = executor or LocalExecutor(workers, initializer=warm_up, initargs=(worker_threads(workers),))
     if not executor.remote:  # a Ray worker, perhaps on another machine, draws none (it could not write under out)
         todo = [dataclasses.replace(spec, folder=str(attempt_folder(out, spec))) for spec in todo]
+    successes = sum(r["outcome"] == "success" for r in journal.records)
+    progress = Progress(len(settings.specs()), "bench", "attempt", stream, initial=len(journal.done), figures=f"{successes} successes")
+
+    def count(row: dict[str, Any]) -> None:
+        nonlocal successes
+        successes += row["outcome"] == "success"
+        progress.update(figures=f"{successes} successes")
+
     start = time.perf_counter()
     try:
-        bundle = Bundle.of(bench_files(settings)) if executor.remote else None
-        failures = journal.run(todo, _spec_key, attempt, executor, lambda spec, result: result.to_dict(), bundle,
-                               on_record=lambda row: progress.update(row["outcome"] == "success"))
+        with progress:
+            bundle = Bundle.of(bench_files(settings)) if executor.remote else None
+            failures = journal.run(todo, _spec_key, attempt, executor, lambda spec, result: result.to_dict(), bundle, on_record=count)
     finally:
         if own:
             executor.close()

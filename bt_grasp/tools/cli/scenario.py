@@ -28,6 +28,7 @@ def add_parser(sub: Any) -> None:
 def cmd_scenario(args: argparse.Namespace) -> int:
     from collections import Counter
 
+    from bt_grasp.tools.progress import Progress
     from bt_grasp.tools.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
     from bt_grasp.tree import TreeError
 
@@ -56,13 +57,17 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         objects = object_set(args.objects, args.seed)
         sim_target(args.target if args.target is not None else tree.blackboard.get("/target"), objects)
 
+        counts: Counter[str] = Counter()
+
         def show(run: Any) -> None:
             kinds = ", ".join(f"{f.device}.{f.kind}" for f in run.faults)
-            print(f"{run.index:4d}  {run.verdict:12s}  {run.result.error:16s}  [{kinds}]" + (f"  {run.reason}" if run.verdict == "unsafe" else ""),
-                  flush=True)
+            progress.note(f"{run.index:4d}  {run.verdict:12s}  {run.result.error:16s}  [{kinds}]" + (f"  {run.reason}" if run.verdict == "unsafe" else ""),
+                          sys.stdout)
+            counts[run.verdict] += 1
+            progress.update(figures=f"{counts['success']} success, {counts['safe_failure']} safe failure, {counts['unsafe']} unsafe")
 
-        runs = soak(base, args.random, args.seed, workers=args.workers, on_run=show)
-        counts = Counter(r.verdict for r in runs)
+        with Progress(args.random, "soak", "run", sys.stderr) as progress:
+            runs = soak(base, args.random, args.seed, workers=args.workers, on_run=show)
         print(f"soak: {len(runs)} runs (seed {args.seed}): {counts['success']} success, {counts['safe_failure']} safe failure, "
               f"{counts['unsafe']} otherwise")
         return EXIT_OK if counts["unsafe"] == 0 else EXIT_FAILED

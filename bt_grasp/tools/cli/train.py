@@ -1,4 +1,5 @@
-"""``bt-grasp train``: a network trained on a generated data set, on the CPU, and its model card."""
+"""``bt-grasp train``: a network trained on a generated data set, on the CPU, with its model card and training curves;
+``bt-grasp train curves``: the curves drawn again from a training's metrics."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, SEED, BadInput, input_folder, number, output_file
+from bt_grasp.tools.cli.common import EXIT_OK, SEED, BadInput, input_file, input_folder, number, output_file
 
 
 def add_parser(sub: Any) -> None:
@@ -34,18 +35,22 @@ def add_parser(sub: Any) -> None:
         if name == "detector":
             q.add_argument("--width", type=number(int, min=1, max=512), default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
         q.set_defaults(func=func)
+    q = tr.add_parser("curves", help="draw a trained network's curves again from the history in its metrics JSON (no training)")
+    q.add_argument("weights", nargs="+", metavar="WEIGHTS",
+                   help="weights files: reads NAME.json beside each, writes WEIGHTS.png and shows it in the card WEIGHTS.md")
+    q.set_defaults(func=cmd_train_curves)
 
 
 def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str, **options: Any) -> int:
     """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics."""
-    from bt_grasp.tools.model_card import write_model_card
+    from bt_grasp.tools.model_card import card_path, curves_path, metrics_path, write_model_card
 
     for folder in args.data if isinstance(args.data, list) else [args.data]:
         input_folder(folder, "--data")
     if isinstance(args.data, list) and len(set(args.data)) != len(args.data):
         raise BadInput("--data: a folder given twice")
     out = output_file(args.out, "--out")
-    for beside in (out.with_name(out.name + ".md"), out.with_suffix(".json")):
+    for beside in (card_path(out), metrics_path(out), curves_path(out)):
         if beside.is_dir():
             raise BadInput(f"--out '{args.out}': '{beside}' (written beside the weights) is a folder")
     try:
@@ -55,6 +60,24 @@ def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title
         raise BadInput(str(exc)) from None
     write_model_card(args.out, title, args.data, metrics, notes)
     print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
+    return EXIT_OK
+
+
+def cmd_train_curves(args: argparse.Namespace) -> int:
+    """Draw each weights file's curves from its metrics JSON and show them in its card; print the PNGs' paths."""
+    from bt_grasp.tools.model_card import curves_path, metrics_path, redraw_curves
+
+    for weights in args.weights:
+        if weights.endswith(".json"):
+            raise BadInput(f"WEIGHTS '{weights}': give the weights file (the metrics JSON beside it is read), such as "
+                           f"'{weights[:-len('.json')]}.pt'")
+        input_file(str(metrics_path(weights)), f"WEIGHTS '{weights}': its metrics")
+        output_file(str(curves_path(weights)), f"WEIGHTS '{weights}': its curves")
+    for weights in args.weights:
+        try:
+            print(redraw_curves(weights))
+        except (FileNotFoundError, ValueError) as exc:
+            raise BadInput(str(exc)) from None
     return EXIT_OK
 
 

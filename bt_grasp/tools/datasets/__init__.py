@@ -47,7 +47,8 @@ def load_arrays(out: Path, index: int) -> dict[str, np.ndarray]:
 
 def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any], Any], jobs: Sequence[Any],
                 record: Callable[[Any, Any], dict[str, Any]], files: Sequence[Path] = (), executor: Any = None,
-                stream: TextIO | None = None, counts: Callable[[list[dict[str, Any]]], str] = lambda rows: "") -> tuple[list[dict[str, Any]], float]:
+                stream: TextIO | None = None, counts: Callable[[list[dict[str, Any]]], str] = lambda rows: "", desc: str = "dataset",
+                unit: str = "sample") -> tuple[list[dict[str, Any]], float]:
     """Make the samples ``jobs`` describe (each job has an ``index``) that ``OUT`` lacks, journaling each; all records by index, and the seconds.
 
     Args:
@@ -56,13 +57,15 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
         record: in this process, writes a sample's files and returns its JSON record (with ``index``).
         files: user files the jobs read (shipped to remote workers).
         executor: where samples are made (default: this process).
-        stream: where progress lines go.
-        counts: a few words on the records so far, for the progress lines.
+        stream: where the progress goes (a :class:`~bt_grasp.tools.progress.Progress`; None: nowhere).
+        counts: a few words on the records so far, shown after the progress (``"120 objects"``).
+        desc, unit: what the progress calls the data set and one sample (``dataset detection``, ``image``).
 
     Raises:
         ValueError: ``out`` holds a data set made with other settings, or samples failed (every try).
     """
     from bt_grasp.tools.executor import Bundle, Journal, LocalExecutor, report_failures
+    from bt_grasp.tools.progress import Progress
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -73,19 +76,19 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
     journal = Journal(out / "samples.jsonl", lambda r: r["index"])
     own = executor is None
     executor = executor or LocalExecutor(1)
-    total = len(jobs)
-    step = max(total // 10, 1)
+    wanted = {job.index for job in jobs}
+    done = [r for r in journal.records if r["index"] in wanted]
+    progress = Progress(len(jobs), desc, unit, stream, initial=len(done), figures=counts(done))
 
-    def progress(row: dict[str, Any]) -> None:
-        n = len(journal.records)
-        if stream is not None and (n % step == 0 or n == total):
-            stream.write(f"{n}/{total} samples{counts(journal.records)}\n")
-            stream.flush()
+    def count(row: dict[str, Any]) -> None:
+        done.append(row)
+        progress.update(figures=counts(done))
 
     start = time.perf_counter()
     try:
-        bundle = Bundle.of(files) if executor.remote else None
-        failures = journal.run(jobs, lambda job: job.index, make, executor, record, bundle, on_record=progress)
+        with progress:
+            bundle = Bundle.of(files) if executor.remote else None
+            failures = journal.run(jobs, lambda job: job.index, make, executor, record, bundle, on_record=count)
     finally:
         if own:
             executor.close()
@@ -93,5 +96,4 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
         if stream is not None:
             report_failures(failures, journal, stream)
         raise ValueError(f"{len(failures)} sample(s) of '{out}' failed: see {journal.failures_path}; a rerun with the same --out makes them again")
-    wanted = {job.index for job in jobs}
     return sorted((r for r in journal.records if r["index"] in wanted), key=lambda r: r["index"]), time.perf_counter() - start

@@ -124,7 +124,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
     jobs = [DetectionJob(i, objects, seed, clutter, scene, own_colours) for i in range(images)]
     rows, seconds = run_samples(out, settings, render_image, jobs, record,
                                 input_files(scene, objects), executor, stream,
-                                counts=lambda rows: f", {sum(len(r['annotations']) for r in rows)} objects")
+                                counts=lambda rows: f"{sum(len(r['annotations']) for r in rows)} objects", desc="dataset detection", unit="image")
     classes = list(object_sets(objects, seed)[0])
     records, annotations = [], []
     for row in rows:

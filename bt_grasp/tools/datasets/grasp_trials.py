@@ -163,7 +163,8 @@ def generate(out: str | Path, objects: str = "default", trials: int = 500, seed:
     settings = {"scene": scene, "objects": objects, "trials": trials, "seed": seed, "random_share": round(random_share, 3)}
     rows, seconds = run_samples(out, settings, run_trial, [TrialJob(i, objects, seed, scene, random_share) for i in range(trials)], record,
                                 input_files(scene, objects), executor, stream,
-                                counts=lambda rows: f", {sum('label' in r for r in rows)} kept, {sum(r.get('label', False) for r in rows)} successes")
+                                counts=lambda rows: f"{sum('label' in r for r in rows)} kept, {sum(r.get('label', False) for r in rows)} successes",
+                                desc="dataset grasp-trials", unit="trial")
     kept = [r for r in rows if "label" in r]
     samples = [load_arrays(out, r["index"]) for r in kept]
     arrays = {"points": np.array([s["points"] for s in samples], np.float16).reshape(-1, POINTS, 3),

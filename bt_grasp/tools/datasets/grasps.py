@@ -221,7 +221,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 200, seed:
     settings = {"objects": objects, "images": images, "seed": seed}
     rows, seconds = run_samples(out, settings, make_sample, [GraspsJob(i, objects, seed) for i in range(images)], record,
                                 input_files("tabletop", objects), executor, stream,
-                                counts=lambda rows: f", {sum(r['grasps'] for r in rows)} labelled grasps")
+                                counts=lambda rows: f"{sum(r['grasps'] for r in rows)} labelled grasps", desc="dataset grasps", unit="image")
     samples = [load_arrays(out, r["index"]) for r in rows]
     with replacing(out / "grasps.npz") as temporary:
         np.savez_compressed(temporary, **{k: np.stack([s[k] for s in samples]) for k in maps})
