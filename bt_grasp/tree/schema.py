@@ -101,15 +101,10 @@ def value_schema(p: Param) -> dict[str, Any]:
         schema["description"] = p.doc
     json_type = _JSON_TYPES.get(p.type)
     own: dict[str, Any] = {"type": json_type} if json_type else {}
-    if p.choices is not None:
-        if p.type is list:
-            own["items"] = {"anyOf": [{"enum": _plain(p.choices)}, _SUB]}
-        else:
-            own["enum"] = _plain(p.choices)
-    elif p.type is list:
-        own["items"] = {}
-    if p.type is dict:
-        own["additionalProperties"] = {}
+    if p.choices is not None and p.type is list:  # a list parameter with choices takes a list of them
+        own["items"] = {"anyOf": [{"enum": _plain(p.choices)}, _SUB]}
+    elif p.choices is not None:
+        own["enum"] = _plain(p.choices)
     for bound in ("minimum", "maximum"):
         if getattr(p, bound) is not None:
             own[bound] = getattr(p, bound)

@@ -33,7 +33,7 @@ def cmd_behaviours(args: argparse.Namespace) -> int:
     known = registry()  # (making the registry registers the oracle planner)
     if args.json or args.schema:
         data = registry_json(known, PLANNERS) if args.json else tree_schema(known, scenes=tuple(PACKAGED))
-        text = json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+        text = json.dumps(data, indent=2, ensure_ascii=False, default=str) + "\n"  # (a plugin's default that JSON has no type for: as text)
         if out is not None:
             write_text(out, text)
         else:
