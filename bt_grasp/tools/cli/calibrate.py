@@ -156,7 +156,7 @@ def cmd_calibrate_record(args: argparse.Namespace) -> int:
                     continue
                 entry |= {"T_cam_target": found.T_cam_target.tolist(), "corners": found.corners,
                           "reprojection_px": round(found.reprojection_px, 4)}
-                seen = f": the board's {found.describe()}"
+                seen = f": board found, {found.describe()}"
             with replacing(out / entry["image"]) as image:
                 Image.fromarray(frame.rgb).save(image)
             with replacing(out / entry["depth"]) as depth:
@@ -175,7 +175,7 @@ def cmd_calibrate_record(args: argparse.Namespace) -> int:
             write_text(out / "recording.json", json.dumps(recording, indent=1))
             cell.close()
     if len(poses) < MIN_POSES:
-        print(f"bt-grasp: {len(poses)} poses recorded" + (f" ({missed} frames without the board skipped)" if board else "")
+        print(f"bt-grasp: {len(poses)} poses recorded" + (f" ({missed} frame{'' if missed == 1 else 's'} without the board skipped)" if board else "")
               + f"; the mount needs at least {MIN_POSES} (10 to 20, tilted about different axes, give a good one): record again",
               file=sys.stderr)
         return EXIT_FAILED
@@ -183,7 +183,7 @@ def cmd_calibrate_record(args: argparse.Namespace) -> int:
         print(f"{len(poses)} poses in {out / 'recording.json'}; estimate the target's pose in each image (docs/hardware.md), "
               f"then: bt-grasp calibrate solve {out} --targets TARGETS.json")
     else:
-        print(f"{len(poses)} poses with the board in {out / 'recording.json'} ({missed} frames without it skipped); "
+        print(f"{len(poses)} poses with the board in {out / 'recording.json'} ({missed} frame{'' if missed == 1 else 's'} without it skipped); "
               f"then: bt-grasp calibrate solve {out}")
     return EXIT_OK
 
