@@ -141,9 +141,9 @@
   }
   function nodeCell(i, path) {
     var name = i === undefined ? path : run.nodes[i].name;
-    var link = el("a", { "class": "jump", text: name });
+    var link = el("a", { "class": "jump", text: name, title: path });
     if (i !== undefined) link.addEventListener("click", function () { select(i); });
-    return el("td", null, [link, el("div", { "class": "path", text: path })]);
+    return el("td", null, [link]);
   }
   function drawChanges(before, state, k) {
     var box = $("changes");
