@@ -1,7 +1,7 @@
 """The web view in a real browser (Debian's headless chromium through chromedriver and selenium): the page made by
 ``bt-grasp view`` from a real run's log is stepped with its own controls (arrow keys, buttons, the slider), and the
 statuses, feedback, tick and clock it shows are the log's at that tick, computed here from the JSONL; a decision
-picture of a tick is shown from its data: URI.  Skipped only when chromium or chromedriver is not installed
+picture of a tick is shown from its data: URI; the live page of ``bt-grasp run --serve`` follows a run to its end.  Skipped only when chromium or chromedriver is not installed
 (``.ci/run`` installs them)."""
 
 from __future__ import annotations
@@ -146,3 +146,36 @@ def test_a_ticks_decision_picture_and_fault_are_shown(tmp_path: Path, browser):
     assert "/seen" in blackboard and "tick 2" in blackboard
     browser.find_element(By.ID, "next").click()
     assert "the last, of tick 2" in browser.find_element(By.ID, "pictures").text
+
+
+def test_the_live_page_follows_the_run_to_its_end(tmp_path: Path, browser):
+    """``bt-grasp run --serve``: the page opened while the run goes on (2 ticks a second on the wall clock) follows it to
+    its last tick and shows what the run's log holds there; Ctrl-C then ends the command with the run's own code."""
+    import re
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from selenium.webdriver.common.by import By
+
+    log = tmp_path / "run.jsonl"
+    process = subprocess.Popen([sys.executable, "-m", "bt_grasp.tools.cli", "run", str(REPO / "trees" / "example.yaml"), "--realtime",
+                                "--tick-rate", "2", "--serve", "0", "--quiet", "--log", str(log)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        url = re.search(r"http://127\.0\.0\.1:\d+/", process.stderr.readline()).group(0)
+        browser.get(url)
+        deadline = time.monotonic() + 60
+        while "SUCCESS" not in browser.find_element(By.ID, "run-result").text:
+            assert time.monotonic() < deadline, browser.find_element(By.ID, "run-result").text
+            time.sleep(0.2)
+        paths, states = expected_states(log)
+        check(browser, paths, states[-1], states[-1]["tick"])
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=30) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        process.stderr.close()
