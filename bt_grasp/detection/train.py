@@ -21,7 +21,7 @@ import numpy as np
 
 from bt_grasp.detection.detector import DEFAULT_WIDTH, DOWNSCALE, Detection, instances, network_input
 from bt_grasp.files import write_text
-from bt_grasp.tools.progress import Progress
+from bt_grasp.progress import Progress
 from bt_grasp.weights import save_weights
 
 

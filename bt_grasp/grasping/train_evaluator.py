@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.files import write_text
-from bt_grasp.tools.progress import Progress
+from bt_grasp.progress import Progress
 from bt_grasp.weights import save_weights
 
 

@@ -31,7 +31,7 @@ from bt_grasp.grasping.planar import (
     local_maxima,
     network_input,
 )
-from bt_grasp.tools.progress import Progress
+from bt_grasp.progress import Progress
 from bt_grasp.weights import save_weights
 
 

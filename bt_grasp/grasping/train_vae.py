@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.files import write_text
-from bt_grasp.tools.progress import Progress
+from bt_grasp.progress import Progress
 from bt_grasp.weights import save_weights
 
 from bt_grasp.geometry import rot_z

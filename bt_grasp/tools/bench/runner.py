@@ -23,10 +23,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from bt_grasp.files import write_text
+from bt_grasp.progress import Progress
 from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt, warm_up, worker_threads
 from bt_grasp.tools.bench.report import build_report, sweep_markdown, to_markdown, write_plots, write_sweep_plots
 from bt_grasp.tools.executor import Bundle, Executor, Journal, LocalExecutor, read_jsonl, report_failures
-from bt_grasp.tools.progress import Progress
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
         out: the output folder (``results.jsonl``, ``bench.json``, ``report.md``, ``report.json``, plots; ``failures.jsonl``
             when attempts were lost; ``attempts/TREE/OBJECT-INDEX/``, each local attempt's decision pictures).
         workers: local worker processes (when no ``executor`` is given).
-        stream: where the progress goes (a :class:`~bt_grasp.tools.progress.Progress`) and the closing line of this run.
+        stream: where the progress goes (a :class:`~bt_grasp.progress.Progress`) and the closing line of this run.
         limit: stop after this many new attempts (the rest stay to do: for tests of resuming).
         attempt: the function that runs one attempt (a test double in unit tests).
         executor: where attempts run (default: a :class:`~bt_grasp.tools.executor.LocalExecutor` of ``workers`` processes).
@@ -137,12 +137,12 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     if not executor.remote:  # a Ray worker, perhaps on another machine, draws none (it could not write under out)
         todo = [dataclasses.replace(spec, folder=str(attempt_folder(out, spec))) for spec in todo]
     successes = sum(r["outcome"] == "success" for r in journal.records)
-    progress = Progress(len(settings.specs()), "bench", "attempt", stream, initial=len(journal.done), figures=f"{successes} successes")
+    progress = Progress(len(settings.specs()), "bench", "attempt", stream, initial=len(journal.done), figures=f"{successes} succeeded")
 
     def count(row: dict[str, Any]) -> None:
         nonlocal successes
         successes += row["outcome"] == "success"
-        progress.update(figures=f"{successes} successes")
+        progress.update(figures=f"{successes} succeeded")
 
     start = time.perf_counter()
     try:

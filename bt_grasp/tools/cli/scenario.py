@@ -28,7 +28,7 @@ def add_parser(sub: Any) -> None:
 def cmd_scenario(args: argparse.Namespace) -> int:
     from collections import Counter
 
-    from bt_grasp.tools.progress import Progress
+    from bt_grasp.progress import Progress
     from bt_grasp.tools.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
     from bt_grasp.tree import TreeError
 

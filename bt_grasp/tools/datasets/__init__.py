@@ -57,7 +57,7 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
         record: in this process, writes a sample's files and returns its JSON record (with ``index``).
         files: user files the jobs read (shipped to remote workers).
         executor: where samples are made (default: this process).
-        stream: where the progress goes (a :class:`~bt_grasp.tools.progress.Progress`; None: nowhere).
+        stream: where the progress goes (a :class:`~bt_grasp.progress.Progress`; None: nowhere).
         counts: a few words on the records so far, shown after the progress (``"120 objects"``).
         desc, unit: what the progress calls the data set and one sample (``dataset detection``, ``image``).
 
@@ -65,7 +65,7 @@ def run_samples(out: str | Path, settings: dict[str, Any], make: Callable[[Any],
         ValueError: ``out`` holds a data set made with other settings, or samples failed (every try).
     """
     from bt_grasp.tools.executor import Bundle, Journal, LocalExecutor, report_failures
-    from bt_grasp.tools.progress import Progress
+    from bt_grasp.progress import Progress
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
