@@ -94,6 +94,7 @@ def write_curves(weights: str | Path, history: Sequence[dict[str, Any]], title: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     weights = Path(weights)
     series = history_series(history, metrics_path(weights))
@@ -110,11 +111,14 @@ def write_curves(weights: str | Path, history: Sequence[dict[str, Any]], title: 
             values += ys
         if panel in ("loss", "reconstruction") and min(values) > 0 and max(values) > 10 * min(values):
             ax.set_yscale("log")
+        if panel == "accuracy":
+            ax.set_ylim(0, 100)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("epoch (one pass over the training set)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{title}: training curves ({weights.name})", fontsize=10)
+    fig.suptitle(f"{title}\ntraining curves of {weights.name}", fontsize=10)
     fig.tight_layout()
     path = curves_path(weights)
     with replacing(path) as temporary:
