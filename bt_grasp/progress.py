@@ -8,12 +8,12 @@ the last epoch's loss), set with each :meth:`Progress.update`.
 Where it writes decides how:
 
 * **a terminal**: one bar redrawn in place (at most twice a second),
-  ``bench: 42%|████▏     | 50/120 [01:02<01:30,  1.24s/attempt, 38 successes]``,
+  ``bench: 42%|████▏     | 50/120 [01:02<01:30,  1.24s/attempt, 38 succeeded]``,
   ended with a newline when the job ends or is interrupted, so the next line
   (the summary, or ``bt-grasp: interrupted``) starts clean;
 * **anything else** (a pipe, a CI log, a file): whole lines that do not flood
   the log, ``bench: 50/120 attempts (42%), 01:02 elapsed, 01:30 left at
-  1.24s/attempt, 38 successes``: one at the start, one at each tenth of the
+  1.24s/attempt, 38 succeeded``: one at the start, one at each tenth of the
   total, one at least every ``interval`` seconds (default a minute) between
   them, and the last when it closes (also on an interrupt: where it stopped).
 
