@@ -151,10 +151,13 @@ def test_every_shipped_weights_file_has_a_model_card_with_its_facts(tmp_path):
         assert card["weights"] == weights.name and card["command"].startswith("bt-grasp train ")
         assert card["data"] and card["time"]["train_seconds"] > 0 and card["metrics"], weights.name
         assert "## Data" in body and "## Metrics" in body
+        assert f"![Training curves of {weights.name}]({weights.name}.png)" in body and (weights.parent / f"{weights.name}.png").is_file()
     data = tmp_path / "data"
     data.mkdir()
     (data / "meta.json").write_text('{"images": 3, "seed": 1}')
     (tmp_path / "w.pt").write_bytes(b"x")
-    card = write_model_card(tmp_path / "w.pt", "A network", data, {"train_seconds": 1.5, "map50": 0.5, "history": [1, 2]})
+    history = [{"epoch": 1, "loss": 0.5}, {"epoch": 2, "loss": 0.4}]
+    card = write_model_card(tmp_path / "w.pt", "A network", data, {"train_seconds": 1.5, "map50": 0.5, "history": history})
     head = yaml.safe_load(card.read_text().split("---\n")[1])
     assert head["data"] == [{"folder": str(data), "settings": {"images": 3, "seed": 1}}] and head["metrics"] == {"train_seconds": 1.5, "map50": 0.5}
+    assert "![Training curves of w.pt](w.pt.png)" in card.read_text() and (tmp_path / "w.pt.png").is_file()
