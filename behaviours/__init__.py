@@ -21,12 +21,14 @@ def default_registry() -> Registry:
     """
     import behaviours.oracle  # noqa: F401  (registers the simulator's oracle planner by name)
     from behaviours.cell import CELL_BEHAVIOURS
+    from behaviours.clutter import CLUTTER_BEHAVIOURS
     from behaviours.generate import GenerateGrasps
     from behaviours.planar import PLANAR_BEHAVIOURS
     from behaviours.scripted import SCRIPTED
     from behaviours.sixdof import SIXDOF_BEHAVIOURS
 
-    return load_plugins(Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS), scene_check=check_scene))
+    return load_plugins(Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS, *CLUTTER_BEHAVIOURS),
+                                 scene_check=check_scene))
 
 
 def check_scene(value: str, folder: Path) -> tuple[str, list[str]]:

@@ -50,7 +50,7 @@ from typing import Any
 import yaml
 
 from bt_grasp.tree.errors import Diagnostic, TreeError
-from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS
+from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, CONDITION_KINDS, DECORATOR_ATTRS
 from bt_grasp.tree.loading.model import Context, Scope
 from bt_grasp.tree.loading.ports import declared_ports
 from bt_grasp.tree.registry import Registry, suggest
@@ -66,7 +66,7 @@ KIND_OF_BUILTIN = {"Sequence": "sequence", "ReactiveSequence": "sequence", "Fall
 #: The ID of our own node for a kind that BT.CPP has no built-in for: ``BtGraspRetry``, ``BtGraspGuard`` ...
 CUSTOM_PREFIX = "BtGrasp"
 #: Attributes of our kinds that name a blackboard key: a port (``{key}``) in BT.CPP.
-KEY_ATTRS = {("guard", "key")}
+KEY_ATTRS = {("guard", "key"), ("repeat_until", "key")}
 #: BT.CPP 4's built-in nodes that have no bt-grasp equivalent (an import names them as such).
 OTHER_BUILTINS = (
     "SequenceWithMemory", "ParallelAll", "IfThenElse", "WhileDoElse", "Switch2", "Switch3", "Switch4", "Switch5", "Switch6",
@@ -304,7 +304,7 @@ class _Export:
                 value = info.attrs[p.name]
                 if (kind, p.name) in KEY_ATTRS:
                     attrs[p.name] = "{" + _key_text(value, scope) + "}"
-                elif not (kind == "guard" and p.name == "value" and info.attrs["op"] in ("is_set", "is_unset")):
+                elif not (kind in CONDITION_KINDS and p.name == "value" and info.attrs["op"] in ("is_set", "is_unset")):
                     attrs[p.name] = self.attr(path, value, p)
             self.models.setdefault(tag, self.kind_model(kind))
         element = ET.Element(tag, {"name": name, **attrs})

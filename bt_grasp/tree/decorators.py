@@ -100,6 +100,20 @@ GUARD_OPS: dict[str, Callable[[bool, Any, Any], bool]] = {
 }
 
 
+def compare(blackboard: Blackboard, key: str, op: str, value: Any) -> tuple[bool, str]:
+    """Whether ``blackboard[key] <op> value`` holds (:data:`GUARD_OPS`), and the comparison as text for the feedback.
+
+    A key that is not set compares false, except for ``!=``, ``not_in`` and ``is_unset``; values that cannot be
+    compared (a string against a number) compare false, and the text says why."""
+    present = key in blackboard
+    current = blackboard.get(key)
+    text = f"{key} {op} {value!r}" if op not in ("is_set", "is_unset") else f"{key} {op}"
+    try:
+        return GUARD_OPS[op](present, current, value), text
+    except TypeError as exc:
+        return False, f"{text}: cannot compare {current!r} ({exc})"
+
+
 class Guard(py_trees.decorators.Decorator):
     """Tick the child only while ``blackboard[key] <op> value`` holds; otherwise fail.
 
@@ -128,17 +142,8 @@ class Guard(py_trees.decorators.Decorator):
     def setup(self, **kwargs: Any) -> None:
         self.blackboard = kwargs.get("blackboard", self.blackboard)
 
-    def _holds(self) -> tuple[bool, str]:
-        present = self.key in self.blackboard
-        current = self.blackboard.get(self.key)
-        text = f"{self.key} {self.op} {self.value!r}" if self.op not in ("is_set", "is_unset") else f"{self.key} {self.op}"
-        try:
-            return GUARD_OPS[self.op](present, current, self.value), text
-        except TypeError as exc:
-            return False, f"{text}: cannot compare {current!r} ({exc})"
-
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
-        holds, text = self._holds()
+        holds, text = compare(self.blackboard, self.key, self.op, self.value)
         if not holds:
             self.failure = NodeFailure(ErrorCode.FAILED, f"guard false: {text}", self.path)
             self.feedback_message = self.failure.message
@@ -191,3 +196,92 @@ class Retry(py_trees.decorators.Retry):
                 self.feedback_message = f"giving up: {failure.code.value} is not retried"
                 return Status.FAILURE
         return super().update()
+
+
+class RepeatUntil(py_trees.decorators.Decorator):
+    """Run the child again and again until ``blackboard[key] <op> value`` holds; ``max_failures`` failures in a row end it.
+
+    This is the loop of a clearing round (VGN's clutter-removal protocol,
+    Breyer et al. 2020: grasp until the table is clear, or until two grasps
+    in a row have failed).  The condition is checked before each run of the
+    child (before the first one too: a table already clear succeeds at once)
+    and as soon as a run succeeds; while it does not hold:
+
+    * a run that succeeds resets the count of failures in a row, and the next
+      run starts at the next tick (as a retry's does);
+    * a run that fails adds one; at ``max_failures`` in a row the decorator
+      fails, the child's failure (its error code and path) being the run's;
+    * a run that fails with a code in ``give_up_on`` fails the decorator at once.
+
+    Args:
+        name: the decorator's name.
+        child: one run (a pick).
+        key: the absolute blackboard key of the condition.
+        op: one of :data:`GUARD_OPS` (as a guard's).
+        value: the reference value (ignored by ``is_set`` and ``is_unset``).
+        max_failures: failed runs in a row that end the loop (>= 1).
+        give_up_on: error codes that end the loop at once.
+
+    Attributes:
+        runs, successes, failures_in_a_row: the counts of the present loop.
+    """
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, key: str, op: str, value: Any, max_failures: int = 2,
+                 give_up_on: tuple[ErrorCode, ...] = ()):
+        if op not in GUARD_OPS:
+            raise ValueError(f"repeat_until '{name}': unknown operator {op!r} (one of {', '.join(GUARD_OPS)})")
+        if max_failures < 1:
+            raise ValueError(f"repeat_until '{name}': max_failures must be at least 1, got {max_failures}")
+        super().__init__(name=name, child=child)
+        self.key, self.op, self.value = key, op, value
+        self.max_failures = int(max_failures)
+        self.give_up_on = frozenset(give_up_on)
+        self.blackboard = Blackboard()
+        self.runs = self.successes = self.failures_in_a_row = 0
+        self.failure: NodeFailure | None = None
+        self.path = "/" + name
+
+    def setup(self, **kwargs: Any) -> None:
+        self.blackboard = kwargs.get("blackboard", self.blackboard)
+
+    def initialise(self) -> None:
+        self.runs = self.successes = self.failures_in_a_row = 0
+        self.failure = None
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        if self.decorated.status != Status.RUNNING:  # between runs: done already?
+            holds, text = compare(self.blackboard, self.key, self.op, self.value)
+            if holds:
+                if self.status != Status.RUNNING:
+                    self.initialise()
+                self.feedback_message = f"done before run {self.runs + 1}: {text}"
+                self.stop(Status.SUCCESS)
+                yield self
+                return
+        yield from super().tick()
+
+    def update(self) -> Status:
+        child = self.decorated.status
+        if child == Status.RUNNING:
+            self.feedback_message = f"run {self.runs + 1} ({self.successes} succeeded, {self.failures_in_a_row} failed in a row)"
+            return Status.RUNNING
+        self.runs += 1
+        if child == Status.SUCCESS:
+            self.successes += 1
+            self.failures_in_a_row = 0
+            holds, text = compare(self.blackboard, self.key, self.op, self.value)
+            if holds:
+                self.feedback_message = f"done after {self.runs} run(s), {self.successes} succeeded: {text}"
+                return Status.SUCCESS
+            self.feedback_message = f"run {self.runs} succeeded; again until {text}"
+            return Status.RUNNING
+        self.failures_in_a_row += 1
+        failure = failure_below(self.decorated)
+        if failure is not None and failure.code in self.give_up_on:
+            self.feedback_message = f"giving up after run {self.runs}: {failure.code.value} ends the loop"
+            return Status.FAILURE
+        if self.failures_in_a_row >= self.max_failures:
+            self.feedback_message = f"{self.failures_in_a_row} failures in a row: the loop ends after {self.runs} run(s), {self.successes} succeeded"
+            return Status.FAILURE
+        self.feedback_message = f"run {self.runs} failed ({self.failures_in_a_row} in a row of {self.max_failures}); again"
+        return Status.RUNNING

@@ -140,6 +140,8 @@ def caption(node: NodeInfo) -> str:
         return f"timeout {a['seconds']:g} s" if isinstance(a["seconds"], (int, float)) else "timeout"
     if node.kind == "guard" and "key" in a:
         return f"guard {a['key']} {a.get('op', '==')} {_short(a.get('value'))}"
+    if node.kind == "repeat_until" and "key" in a:
+        return f"until {a['key']} {a.get('op', '==')} {_short(a.get('value'))}"
     if node.kind == "parallel" and "policy" in a:
         return f"parallel ({a['policy']})"
     return node.kind

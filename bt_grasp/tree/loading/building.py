@@ -5,7 +5,7 @@ from __future__ import annotations
 import py_trees
 from py_trees.common import OneShotPolicy, ParallelPolicy
 
-from bt_grasp.tree.decorators import ClockTimeout, Guard, Retry
+from bt_grasp.tree.decorators import ClockTimeout, Guard, RepeatUntil, Retry
 from bt_grasp.tree.errors import ErrorCode
 from bt_grasp.tree.loading.model import Context, Def, NodeInfo
 
@@ -69,4 +69,7 @@ def build_decorator(d: Def, child: py_trees.behaviour.Behaviour) -> py_trees.beh
     if d.kind == "oneshot":
         policy = OneShotPolicy.ON_COMPLETION if a["policy"] == "on_completion" else OneShotPolicy.ON_SUCCESSFUL_COMPLETION
         return py_trees.decorators.OneShot(d.name, child, policy=policy)
+    if d.kind == "repeat_until":
+        return RepeatUntil(d.name, child, key=a["key"], op=a["op"], value=a["value"], max_failures=a["max_failures"],
+                           give_up_on=tuple(ErrorCode(c) for c in a["give_up_on"]))
     raise AssertionError(f"unhandled decorator kind {d.kind}")

@@ -37,6 +37,16 @@ DECORATOR_ATTRS: dict[str, tuple[Param, ...]] = {
         Param("value", object, None, "reference value"),
     ),
     "oneshot": (Param("policy", str, "on_completion", "run once to completion, or until it succeeds", choices=("on_completion", "on_success")),),
+    "repeat_until": (
+        Param("key", str, REQUIRED, "blackboard key of the condition that ends the loop"),
+        Param("op", str, "==", "comparison operator", choices=tuple(GUARD_OPS)),
+        Param("value", object, None, "reference value"),
+        Param("max_failures", int, 2, "failed runs of the child in a row that end the loop (VGN's clutter protocol: 2)", minimum=1),
+        Param("give_up_on", list, [ErrorCode.PROTECTIVE_STOP.value], "error codes that end the loop at once",
+              choices=tuple(c.value for c in ErrorCode)),
+    ),
 }
+#: Decorators that compare a blackboard key with a value (``key``, ``op``, ``value``), as a guard does.
+CONDITION_KINDS = ("guard", "repeat_until")
 LEAF_KINDS = ("behaviour", "subtree")
 ALL_KINDS = (*COMPOSITE_ATTRS, *DECORATOR_ATTRS, *LEAF_KINDS)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, DECORATOR_ATTRS, LEAF_KINDS, MAX_TREE_NODES
+from bt_grasp.tree.loading.kinds import ALL_KINDS, COMPOSITE_ATTRS, CONDITION_KINDS, DECORATOR_ATTRS, LEAF_KINDS, MAX_TREE_NODES
 from bt_grasp.tree.loading.model import BAD, Context, Def, Scope, a, key_mark, mark_of, type_name, value_mark
 from bt_grasp.tree.loading.params import bind_params, blackboard_values, declared_params, subst, value_bases
 from bt_grasp.tree.loading.ports import check_outputs, declared_ports, implicit_remap
@@ -160,9 +160,9 @@ class NodeReader:
         c = self.node(child, mark, d.path, depth + 1, scope)
         if c is not None:
             d.children.append(c)
-        if d.kind == "guard" and "key" in d.attrs:
+        if d.kind in CONDITION_KINDS and "key" in d.attrs:
             d.attrs["key"] = scope.resolve(d.attrs["key"])
-        if d.kind == "guard" and "op" in d.attrs:
+        if d.kind in CONDITION_KINDS and "op" in d.attrs:
             self.guard_value(d, data)
 
     def guard_value(self, d: Def, data: YMap) -> None:
@@ -341,7 +341,7 @@ class NodeReader:
 def used_keys(d: Def) -> set[str]:
     """Every blackboard key the nodes under ``d`` read, write or compare (absolute)."""
     keys = {k for k, _, _ in d.reads} | set(d.writes) | {k for k, _ in d.inputs}
-    if d.kind == "guard" and isinstance(d.attrs.get("key"), str):
+    if d.kind in CONDITION_KINDS and isinstance(d.attrs.get("key"), str):
         keys.add(d.attrs["key"])
     for c in d.children:
         keys |= used_keys(c)

@@ -1,0 +1,166 @@
+"""The clearing tree's leaves: every object in the frame, whether the table is clear, which object to take next.
+
+Thin leaves over :mod:`bt_grasp.planning.clutter`: they read the frame and
+its detections, hand the work to the engine off the tick, and write back.
+What is on the table is what the camera and the detector see (an object in a
+bin is put away, one outside the ``workspace`` is not the tree's), never the
+simulator's truth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from functools import partial
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from behaviours.cell import CellComputeLeaf
+from behaviours.planar import Detect
+from bt_grasp.grasping import GraspObservation
+from bt_grasp.planning import PLANNERS
+from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, on_table, seen_objects
+from bt_grasp.tree.errors import ErrorCode, PlanningFailed
+from bt_grasp.tree.spec import Param, Port
+
+#: The parameters that say what counts as on the table (TableClear's and ChooseNext's, so that a tree gives them once).
+TABLE_PARAMS = (
+    Param("classes", list, [], "only these classes count, in the order 'listed' takes them (selective clearing); []: every class"),
+    Param("workspace", list, [], "[x_min, y_min, x_max, y_max] of the table's area to clear, base frame, metres; []: all but the bins"),
+    Param("min_points", int, 20, "fewest valid depth pixels of a detection's mask to count it", minimum=1),
+)
+
+
+class TableLeaf(CellComputeLeaf):
+    """A leaf that places the frame's detections on the table (:func:`~bt_grasp.planning.clutter.on_table`)."""
+
+    params = TABLE_PARAMS
+    reads = (Port("frame", "frame", "the RGB-D frame"), Port("detections", "detections", "every detection of the frame"))
+    stage = "detect"
+
+    def __init__(self, name: str, params: Mapping[str, Any] | None = None, keys: Mapping[str, str] | None = None):
+        super().__init__(name, params, keys)
+        workspace = self.param["workspace"]
+        if workspace and (len(workspace) != 4 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in workspace)
+                          or workspace[0] >= workspace[2] or workspace[1] >= workspace[3]):
+            raise ValueError(f"workspace must be [x_min, y_min, x_max, y_max] in metres with min < max, got {workspace!r}")
+        if not all(isinstance(c, str) and c for c in self.param["classes"]):
+            raise ValueError(f"classes must be a list of class names, got {self.param['classes']!r}")
+        self.workspace = tuple(float(v) for v in workspace) if workspace else None
+        self.classes = tuple(self.param["classes"])
+
+    def table(self) -> Callable[[], list[SeenObject]]:
+        """The job that lists what is on the table in the present frame (read now, by value)."""
+        bins = self.cell.bins
+        return partial(self._table, self.read("frame"), list(self.read("detections")), lambda p: bins.holding(p) is not None)
+
+    def _table(self, frame: Any, detections: list[Any], in_a_bin: Callable[[np.ndarray], bool]) -> list[SeenObject]:
+        return on_table(seen_objects(frame, detections, self.param["min_points"]), in_a_bin, self.workspace, self.classes)
+
+
+class DetectObjects(Detect):
+    """Every object the detector finds in the latest frame (no class requested): ``detections``, possibly none."""
+
+    reads = (Port("frame", "frame", "the RGB-D frame"),)
+    writes = (Port("detections", "detections", "every detection of the frame"),)
+
+    def request(self) -> Callable[[], list[Any]]:
+        self._frame = self.read("frame")
+        return partial(self._detect, self._frame)
+
+    def finish(self, detections: list[Any]) -> Status:
+        self.write("detections", detections)
+        seen = ", ".join(f"{d.cls} ({d.score:.2f})" for d in detections) or "nothing"
+        self.feedback_message = f"frame {self._frame.index}: {seen}"
+        return Status.SUCCESS
+
+
+class TableClear(TableLeaf):
+    """Succeed when nothing (of ``classes``) is left on the table in the frame's detections, and say so in ``clear``;
+    fail (``failed``) while something is, so that a fallback takes it."""
+
+    writes = (Port("clear", "table_clear", "true when the table was seen clear, false while objects are left"),)
+
+    def request(self) -> Callable[[], list[SeenObject]]:
+        return self.table()
+
+    def finish(self, left: list[SeenObject]) -> Status:
+        self.write("clear", not left)
+        if left:
+            return self.fail(ErrorCode.FAILED, f"{len(left)} left: {', '.join(o.cls for o in left)}")
+        self.feedback_message = "the table is clear" + (f" of {', '.join(self.classes)}" if self.classes else "")
+        return Status.SUCCESS
+
+
+class ChooseNext(TableLeaf):
+    """Choose the object to take next (:func:`~bt_grasp.planning.clutter.choose_next`): its class becomes the target
+    and its mask the target's.
+
+    Orders: ``topmost`` (highest point first), ``graspable`` (the best score the ``planner`` gives each object's mask
+    first; GG-CNN's quality by default), ``listed`` (the first of ``classes`` present).  Nothing left to take is a
+    ``detection_miss``; no grasp on any object (``graspable``) is ``no_grasp``.
+    """
+
+    params = (
+        Param("order", str, "topmost", "which object first: topmost, graspable or listed (the order of 'classes')", choices=ORDERS),
+        *TABLE_PARAMS,
+        Param("planner", str, "ggcnn", "the grasp planner that scores each object for 'graspable' (on the frame and its mask)"),
+        Param("options", dict, {}, "that planner's options (bt-grasp behaviours lists each planner's)"),
+    )
+    writes = (
+        Port("target", "target", "the chosen object's class (its bin)"),
+        Port("mask", "target_mask", "(H, W) bool pixels of the chosen object"),
+    )
+
+    @classmethod
+    def nested_params(cls, params: Mapping[str, Any]) -> dict[str, tuple[Param, ...]]:
+        """The planner's declarations for ``options`` (the loader resolves and checks the weights files they name)."""
+        return {"options": PLANNERS.get(params.get("planner", "ggcnn")).params}
+
+    def __init__(self, name: str, params: Mapping[str, Any] | None = None, keys: Mapping[str, str] | None = None):
+        super().__init__(name, params, keys)
+        if self.param["order"] == "listed" and not self.classes:
+            raise ValueError("order 'listed' needs 'classes', the classes to take in order")
+        self.spec = PLANNERS.get(self.param["planner"])
+        if "frame" not in self.spec.needs or {"cloud", "normals"} & set(self.spec.needs):
+            raise ValueError(f"planner '{self.spec.name}' needs {', '.join(self.spec.needs)}: 'graspable' scores with a planner of "
+                             "the frame and a mask (ggcnn)")
+        self.options = self.spec.options(self.param["options"])
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.planner = self.spec.build(self.options, self.cell) if self.param["order"] == "graspable" else None
+
+    def request(self) -> Callable[[], tuple[SeenObject, float | None]]:
+        detections = list(self.read("detections"))
+        self._masks = [d.mask for d in detections]
+        return partial(self._choose, self.table(), self.read("frame"), self._masks)
+
+    def _choose(self, table: Callable[[], list[SeenObject]], frame: Any, masks: list[np.ndarray]) -> tuple[SeenObject, float | None]:
+        left = table()
+        scores = None
+        if self.planner is not None:
+            scores = [self._best_score(frame, o.cls, masks[o.index]) for o in left]
+        chosen = choose_next(left, self.param["order"], self.classes, scores)
+        return chosen, None if scores is None else scores[left.index(chosen)]
+
+    def _best_score(self, frame: Any, cls: str, mask: np.ndarray) -> float:
+        assert self.planner is not None
+        try:
+            grasps = self.planner(GraspObservation(target=cls, frame=frame, mask=mask, seed=(0, frame.index)))
+        except PlanningFailed:
+            return float("-inf")
+        return float(grasps.scores[0]) if len(grasps) else float("-inf")
+
+    def finish(self, result: tuple[SeenObject, float | None]) -> Status:
+        chosen, score = result
+        self.write("target", chosen.cls)
+        self.write("mask", self._masks[chosen.index])
+        why = {"topmost": f"top at {chosen.top * 100:.1f} cm", "graspable": f"grasp score {score:.2f}" if score is not None else "",
+               "listed": f"class {self.classes.index(chosen.cls) + 1} of {len(self.classes)}" if chosen.cls in self.classes else ""}
+        self.feedback_message = f"next: {chosen.cls} ({why[self.param['order']]})"
+        return Status.SUCCESS
+
+
+CLUTTER_BEHAVIOURS = (DetectObjects, TableClear, ChooseNext)

@@ -1,0 +1,144 @@
+"""Clearing a table of clutter: what is still on it, and which object to take next.
+
+The clearing tree (``trees/clear_table.yaml``) looks, asks :func:`on_table`
+what its detections leave on the table, and takes the object
+:func:`choose_next` names; it stops when nothing is left.  Everything here
+works from what a real cell gives too: an RGB-D frame (depth in metres, the
+camera's pose ``T_base_cam``) and the detector's masks; no simulator truth.
+
+Orders (:data:`ORDERS`):
+
+* ``topmost``: the object whose highest point is highest first (the top of a
+  pile, which nothing covers);
+* ``graspable``: the object with the best grasp score first (a planner's
+  best score on each object's mask: GG-CNN's quality);
+* ``listed``: the first class of a given list that is on the table
+  (selective clearing); a class not in the list is never taken.
+
+Ties are broken by the detector's score, then by the detection's order, so a
+choice is deterministic for a frame.
+
+:func:`on_table` and :func:`seen_objects` are the engine's description of a
+pile; the target-driven trees may use them to find what lies on top of a
+target (the highest object whose mask borders the target's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bt_grasp.errors import ErrorCode, PlanningFailed
+
+#: The orders :func:`choose_next` knows.
+ORDERS = ("topmost", "graspable", "listed")
+#: Percentile of an object's point heights taken as its top (robust to a few noisy depth pixels).
+TOP_PERCENTILE = 98.0
+
+
+@dataclass(frozen=True)
+class SeenObject:
+    """One detection, placed in the base frame.
+
+    Attributes:
+        index: its index in the frame's detections.
+        cls: its class.
+        score: the detector's confidence, 0 to 1.
+        top: the height of its highest point (:data:`TOP_PERCENTILE` of its points' z), base frame, metres.
+        centre: (3,) the median of its points, base frame, metres.
+        points: how many valid depth pixels its mask has.
+    """
+
+    index: int
+    cls: str
+    score: float
+    top: float
+    centre: np.ndarray
+    points: int
+
+
+def seen_objects(frame: Any, detections: Sequence[Any], min_points: int = 20) -> list[SeenObject]:
+    """Each detection with enough valid depth, placed in the base frame.
+
+    Args:
+        frame: an RGB-D frame (``depth`` (H, W) metres, ``intrinsics.matrix``, ``T_base_cam`` (4, 4)).
+        detections: the frame's detections (``cls``, ``score``, ``mask`` (H, W) bool).
+        min_points: fewest valid depth pixels of a mask to place it; a detection with fewer is left out.
+    """
+    from bt_grasp.perception import frame_cloud
+
+    out = []
+    for i, d in enumerate(detections):
+        points = frame_cloud(frame, mask=d.mask)
+        points = points[np.isfinite(points).all(axis=1)]
+        if len(points) < min_points:
+            continue
+        out.append(SeenObject(i, d.cls, float(d.score), float(np.percentile(points[:, 2], TOP_PERCENTILE)),
+                              np.median(points, axis=0), len(points)))
+    return out
+
+
+def on_table(objects: Sequence[SeenObject], in_a_bin: Callable[[np.ndarray], bool],
+             workspace: tuple[float, float, float, float] | None = None, classes: Sequence[str] = ()) -> list[SeenObject]:
+    """The objects still to clear: not in a bin, inside the workspace, and of ``classes`` when it names any.
+
+    Args:
+        objects: the frame's objects (:func:`seen_objects`).
+        in_a_bin: whether a point (3,), base frame, lies in one of the cell's bins (objects put away are seen there).
+        workspace: (x_min, y_min, x_max, y_max) of the table's area to clear, base frame, metres; None: everywhere.
+        classes: only these classes count (selective clearing); empty: every class.
+    """
+    kept = []
+    for o in objects:
+        x, y = float(o.centre[0]), float(o.centre[1])
+        if in_a_bin(o.centre):
+            continue
+        if workspace is not None and not (workspace[0] <= x <= workspace[2] and workspace[1] <= y <= workspace[3]):
+            continue
+        if classes and o.cls not in classes:
+            continue
+        kept.append(o)
+    return kept
+
+
+def choose_next(objects: Sequence[SeenObject], order: str, classes: Sequence[str] = (),
+                grasp_scores: Sequence[float] | None = None) -> SeenObject:
+    """The object to take next (see the module's orders).
+
+    Args:
+        objects: the objects still on the table (:func:`on_table`).
+        order: one of :data:`ORDERS`.
+        classes: for ``listed``, the classes in the order they are taken.
+        grasp_scores: for ``graspable``, each object's best grasp score (the same length as ``objects``;
+            a score of -inf for one with no grasp).
+
+    Raises:
+        ValueError: an unknown order, ``listed`` without classes, ``graspable`` without one score per object.
+        PlanningFailed: ``detection_miss`` when nothing is left to take; ``no_grasp`` when, by ``graspable``, no
+            object has a grasp.
+    """
+    if order not in ORDERS:
+        raise ValueError(f"unknown order {order!r} (one of {', '.join(ORDERS)})")
+    if order == "listed" and not classes:
+        raise ValueError("order 'listed' needs the classes to take, in order")
+    if order == "graspable" and (grasp_scores is None or len(grasp_scores) != len(objects)):
+        raise ValueError(f"order 'graspable' needs one grasp score per object ({len(objects)} objects)")
+    if not objects:
+        raise PlanningFailed(ErrorCode.DETECTION_MISS, "nothing left on the table to take")
+    ranked = list(range(len(objects)))
+    if order == "topmost":
+        ranked.sort(key=lambda i: (-objects[i].top, -objects[i].score, objects[i].index))
+    elif order == "graspable":
+        assert grasp_scores is not None
+        if not np.isfinite(np.asarray(grasp_scores, dtype=np.float64)).any():
+            raise PlanningFailed(ErrorCode.NO_GRASP, f"no grasp on any of the {len(objects)} objects on the table")
+        ranked.sort(key=lambda i: (-grasp_scores[i], -objects[i].score, objects[i].index))
+    else:
+        present = [i for i in ranked if objects[i].cls in classes]
+        if not present:
+            raise PlanningFailed(ErrorCode.DETECTION_MISS, f"none of {', '.join(classes)} is on the table")
+        ranked = sorted(present, key=lambda i: (list(classes).index(objects[i].cls), -objects[i].top, objects[i].index))
+    return objects[ranked[0]]

@@ -1,0 +1,22 @@
+# To the observation pose, a frame, and every object the detector finds in it
+# (no class requested: the clearing tree chooses among them).  A bad frame is
+# looked at again once.
+name: clutter_look
+description: Observe the table and detect every object on it.
+params:
+  detector: {}   # DetectObjects' weights
+ports:
+  frame: {direction: out, type: RGBDFrame, doc: "the frame the objects were found in"}
+  detections: {direction: out, type: "list[Detection]", doc: "every detection of the frame (possibly none)"}
+root:
+  retry: find_objects
+  attempts: 2
+  child:
+    sequence: look
+    children:
+      - behaviour: MoveToJoints
+        name: go_observe
+        params: {pose: observe}
+      - behaviour: Observe
+      - behaviour: DetectObjects
+        params: {weights: $detector}
