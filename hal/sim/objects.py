@@ -31,8 +31,12 @@ from bt_grasp.geometry import pose, rot_x, rot_y
 DEFAULT_CLASSES = ("bar_clamp", "gear_box", "nozzle", "part_1", "part_3", "vase")
 #: Density of a user mesh whose folder's manifest gives none: solid plastic (PLA, ABS), kg/m^3.
 DEFAULT_DENSITY = 1200.0
-#: The manifest beside a folder of meshes: per class (file stem), or ``default``, its ``density`` in kg/m^3.
+#: The manifest beside a folder of meshes: per class (file stem), or ``default``, its ``density`` in kg/m^3 or its
+#: ``mass`` in kg (which then stands, whatever the volume), and what :mod:`hal.sim.families` notes of a part it made
+#: (``family``, ``material``, ``size`` (m), ``seed``, ``split``, ``index``: read as information).
 MANIFEST = "objects.yaml"
+#: The keys a manifest's class entry may hold beside ``density`` and ``mass``: information, checked for their kind only.
+MANIFEST_NOTES = {"family": "str", "material": "str", "size": "vector", "seed": "int", "split": "str", "index": "int"}
 
 
 @dataclass(frozen=True)
@@ -174,7 +178,7 @@ def default_objects() -> dict[str, ObjectSpec]:
 def mesh_objects(directory: str | Path, scale: float = 1.0) -> dict[str, ObjectSpec]:
     """User meshes (``*.obj``, ``*.stl``) of a directory, one class per file named after its stem; each weighs its closed
     volume times its density, from the folder's manifest (:data:`MANIFEST`, ``{CLASS: {density: KG_M3}, default:
-    {density: KG_M3}}``) or :data:`DEFAULT_DENSITY`.
+    {density: KG_M3}}``) or :data:`DEFAULT_DENSITY`, or the ``mass`` (kg) its manifest entry gives.
 
     Every mesh is checked as an object to pick (:func:`hal.sim.decompose.check_mesh`: readable, closed, finite, of a size
     the gripper can hold) before the set is returned, and two files of one class (``x.obj`` beside ``x.stl``) are refused.
@@ -211,21 +215,23 @@ def mesh_objects(directory: str | Path, scale: float = 1.0) -> dict[str, ObjectS
             import sys
 
             print(f"warning: mesh '{p}': {repairs} (check the mesh)", file=sys.stderr)
-    densities = _manifest_densities(directory, [p.stem for p in files])
-    return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=None, density=densities.get(p.stem, densities.get("default", DEFAULT_DENSITY)))
+    densities, masses = _manifest(directory, [p.stem for p in files])
+    return {p.stem: ObjectSpec(p.stem, mesh_path=p, scale=scale, mass=masses.get(p.stem),
+                               density=densities.get(p.stem, densities.get("default", DEFAULT_DENSITY)))
             for p in files}
 
 
-def _manifest_densities(directory: Path, classes: list[str]) -> dict[str, float]:
-    """The densities of a mesh folder's manifest by class (and ``default``), checked, kg/m^3."""
+def _manifest(directory: Path, classes: list[str]) -> tuple[dict[str, float], dict[str, float]]:
+    """The densities (kg/m^3) and masses (kg) of a mesh folder's manifest by class (densities also for ``default``), checked."""
     from bt_grasp.yamlsrc import Diagnostic, FileErrors, Reader, YMap, load_file
 
     path = directory / MANIFEST
     if not path.exists():
-        return {}
+        return {}, {}
     data = load_file(path, "manifest")
     r = Reader(str(path))
     out: dict[str, float] = {}
+    masses: dict[str, float] = {}
     if not isinstance(data, YMap):
         raise FileErrors([Diagnostic(str(path), 1, 1, "", "the manifest is a mapping of class (or default) to {density: KG_M3}")])
     for cls, entry in data.items():
@@ -234,17 +240,27 @@ def _manifest_densities(directory: Path, classes: list[str]) -> dict[str, float]
             r.error(data.key_marks.get(cls, data.mark), where, f"no mesh of class '{cls}' in {directory} (classes: {', '.join(classes)})")
             continue
         if not isinstance(entry, YMap):
-            r.error(data.value_marks.get(cls, data.mark), where, "must be a mapping {density: KG_M3}")
+            r.error(data.value_marks.get(cls, data.mark), where, "must be a mapping {density: KG_M3} or {mass: KG}")
             continue
-        r.check_keys(entry, where, ("density",))
-        density = r.get(entry, "density", where, "float")
+        r.check_keys(entry, where, ("density",) if cls == "default" else ("density", "mass", *MANIFEST_NOTES))
+        density = r.get(entry, "density", where, "float", None)
         if density is not None and not 1.0 <= density <= 25_000.0:
             r.error(entry.value_marks["density"], f"{where}.density", f"must be a density in kg/m^3 from 1 to 25000, got {density}")
         elif density is not None:
             out[str(cls)] = float(density)
+        mass = r.get(entry, "mass", where, "float", None) if cls != "default" else None
+        if mass is not None and not 0.0 < mass <= 25.0:
+            r.error(entry.value_marks["mass"], f"{where}.mass", f"must be a mass in kg above 0 and at most 25, got {mass}")
+        elif mass is not None:
+            masses[str(cls)] = float(mass)
+        for key, kind in MANIFEST_NOTES.items():
+            if key in entry:
+                r.get(entry, key, where, kind, None, length=3)
+        if density is None and mass is None:
+            r.error(data.value_marks.get(cls, data.mark), where, "gives neither 'density' (kg/m^3) nor 'mass' (kg)")
     if r.diags:
         raise FileErrors(r.diags)
-    return out
+    return out, masses
 
 
 def random_objects(count: int, seed: int = 0) -> dict[str, ObjectSpec]:
