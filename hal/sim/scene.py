@@ -18,6 +18,7 @@ Format::
       - {class: any, at: [0.2, 0.42]}                         # takes every class no bin names; several may be given
     bin_size: [0.17, 0.17, 0.06]    # inner extents and wall height
     placement:                      # where objects are dropped at random, without overlap
+      kind: spread                  # spread (the default), pile or packed: see below
       lo: [0.38, -0.22]
       hi: [0.66, 0.22]
       z: 0.0                        # height of the surface they rest on
@@ -28,10 +29,31 @@ Format::
     success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`, or in a bin
     interior: {lo: [0.55, -0.22, 0.06], hi: [0.97, 0.22, 0.54]}   # for `removed`: the box it must leave
 
+Clutter placements follow VGN's protocol (Breyer et al., CoRL 2020, ``vgn/simulation.py``), its dimensions scaled by
+:data:`CLUTTER_SCALE`, the 2F-140's finger depth over the Panda's (0.065 / 0.05 m)::
+
+    placement: {kind: pile, count: 5}      # lo, hi: the workspace, default a CLUTTER_WORKSPACE square under observe's target
+    placement: {kind: packed, count: 5, lo: [0.325, -0.195], hi: [0.715, 0.195], z: 0.0, attempts: 15}
+
+- ``pile``: a box (``box: [inner x, inner y, wall height]``, default :data:`PILE_BOX_FRACTION` of the workspace and
+  :data:`PILE_BOX_HEIGHT`) stands centred in the workspace; ``count`` objects are dropped into it one by one, each at a
+  random orientation from ``drop_height`` above the surface (default :data:`PILE_DROP_HEIGHT`) over the workspace's
+  middle third, each given up to a second to come to rest; then the box is taken away.
+- ``packed``: objects stand upright (their resting face down, a random yaw) at random over the middle
+  :data:`PACKED_REGION` of the workspace, 2 mm above the surface; one that would touch another is taken away and tried
+  elsewhere, up to ``attempts`` tries in all (default 12, VGN's, or 3 per object if that is more).
+
+Then the world waits until every object is at rest (:func:`hal.sim.world.SimWorld.wait_until_rest`) and takes away
+those that left the workspace (their centre outside ``lo``-``hi``, below the surface or higher than the workspace is
+wide), again until none leaves: the objects placed are those that remain
+(:meth:`hal.sim.world.GroundTruth.placement`).  A round draws ``count`` distinct classes of the object set (a bin per
+class; a target named by class is one object): a count above the set's classes is an error at ``placement.count``.
+
 Besides each value's type, a scene is checked as geometry (:func:`check_geometry`), every problem located: the bins
 have a positive size, stand apart, clear of the placement region and of the furniture, within the arm's reach, and no
-class has two; the placement region lies in reach and holds its ``count`` objects ``min_separation`` apart; the camera's
-eye is away from its target, above it, and a pose the arm reaches; furniture sizes and mesh scales are positive.
+class has two; the placement region lies in reach and holds its ``count`` objects ``min_separation`` apart (a clutter workspace: its box
+fits in it, and the camera at ``observe`` sees all of it); the camera's eye is away from its target, above it, and a pose
+the arm reaches; furniture sizes and mesh scales are positive.
 
 Every class of the object set gets a bin (:func:`hal.sim.bins.assign_bins`): the one that names it; else
 a bin named for a class the set does not have, in the file's order (a set of the user's own classes
@@ -49,10 +71,11 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from bt_grasp.specs import D435, ROBOTIQ_2F140, D435Spec
 from bt_grasp.yamlsrc import Diagnostic, FileErrors, Mark, Reader, YMap, load_yaml, read_source
 from hal.interfaces import bin_names, read_bin_classes
 
-PACKAGED = ("tabletop", "printer")
+PACKAGED = ("tabletop", "printer", "pile", "packed")
 #: A bin's inner extents (x, y) and its wall height, metres: what a dropped object fits in and the arm reaches over.
 BIN_EXTENTS = (0.05, 1.0)
 BIN_HEIGHT = (0.01, 0.5)
@@ -61,6 +84,25 @@ BIN_HEIGHT = (0.01, 0.5)
 REACH = (0.15, 0.85)
 #: Most objects a scene may place.
 MAX_COUNT = 50
+#: How a placement puts its objects down: at random without overlap (the default), dropped into a box, or standing close.
+PLACEMENT_KINDS = ("spread", "pile", "packed")
+#: VGN's clutter dimensions are for the Panda hand's 0.05 m finger depth; ours are scaled by the 2F-140's (its pads' length).
+CLUTTER_SCALE = ROBOTIQ_2F140.pad_length / 0.05
+#: Side of the default clutter workspace, metres: VGN's six finger depths (0.30 m for the Panda).
+CLUTTER_WORKSPACE = 6 * ROBOTIQ_2F140.pad_length
+#: A pile's box, inner side over the workspace's: VGN sets its box 2 cm inside each side of its 0.30 m workspace (0.26 / 0.30).
+PILE_BOX_FRACTION = 0.26 / 0.30
+#: A pile's box wall height, metres (VGN's box file ships with its data, not its code: our choice, half its side).
+PILE_BOX_HEIGHT = 0.5 * 0.26 * CLUTTER_SCALE
+#: Height above the surface from which a pile's objects are dropped, metres (VGN: 0.2 m).
+PILE_DROP_HEIGHT = 0.2 * CLUTTER_SCALE
+#: Where a pile's objects are dropped and a packed set's stand, as fractions of the workspace on each axis (VGN: the middle
+#: third; 0.08 to 0.22 m of 0.30 m).
+PILE_DROP_REGION = (1 / 3, 2 / 3)
+PACKED_REGION = (0.08 / 0.30, 0.22 / 0.30)
+#: Tries at a packed placement in all (VGN's), unless 3 per object is more.
+PACKED_ATTEMPTS = 12
+_KIND_KEYS = {"spread": ("min_separation",), "pile": ("box", "drop_height"), "packed": ("attempts",)}
 
 
 class SceneError(FileErrors):
@@ -93,13 +135,39 @@ class BinSpec:
 
 @dataclass(frozen=True)
 class Placement:
-    """Where objects are placed: the rectangle ``lo``-``hi`` (x, y) at height ``z``, centres ``min_separation`` apart."""
+    """Where and how ``count`` objects are placed, base frame, metres.
+
+    ``spread``: at random in the rectangle ``lo``-``hi`` (x, y) on the surface at height ``z``, centres
+    ``min_separation`` apart.  ``pile`` and ``packed`` (VGN's clutter, see the module's description): ``lo``-``hi`` is the
+    workspace; a pile is dropped into a ``box`` (inner x, inner y, wall height) from ``drop_height`` above ``z``; a
+    packed set stands upright, placed in at most ``attempts`` tries.
+    """
 
     lo: tuple[float, float]
     hi: tuple[float, float]
     z: float
     min_separation: float
     count: int
+    kind: str = "spread"
+    box: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    drop_height: float = PILE_DROP_HEIGHT
+    attempts: int = PACKED_ATTEMPTS
+
+    @property
+    def clutter(self) -> bool:
+        """A pile or packed placement (VGN's protocol): objects may touch, and those that leave the workspace are removed."""
+        return self.kind != "spread"
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        """The region's centre (x, y)."""
+        return ((self.lo[0] + self.hi[0]) / 2, (self.lo[1] + self.hi[1]) / 2)
+
+    def subregion(self, fractions: tuple[float, float]) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The part of the region from ``fractions[0]`` to ``fractions[1]`` of it on each axis, as (lo, hi)."""
+        a, b = fractions
+        return ((self.lo[0] + a * (self.hi[0] - self.lo[0]), self.lo[1] + a * (self.hi[1] - self.lo[1])),
+                (self.lo[0] + b * (self.hi[0] - self.lo[0]), self.lo[1] + b * (self.hi[1] - self.lo[1])))
 
 
 @dataclass(frozen=True)
@@ -144,6 +212,64 @@ def _read_bins(r: Reader, data: YMap, marks: dict[str, Mark]) -> list[BinSpec]:
     for n in sorted({n for n in names if names.count(n) > 1}):
         r.error(data.value_marks.get("bins", data.mark), "bins", f"bin name {n!r} is given more than once")
     return [BinSpec(n, c, tuple(at)) for n, (_, c, at) in zip(names, entries)]  # type: ignore[arg-type]
+
+
+def _read_placement(r: Reader, pm: YMap) -> dict:
+    """The ``placement`` mapping's values, each checked and located; a clutter kind's defaults are filled in by :func:`_placement`."""
+    kind = r.get(pm, "kind", "placement", "str", "spread")
+    if kind is not None and kind not in PLACEMENT_KINDS:
+        r.error(pm.value_marks["kind"], "placement.kind", f"must be {', '.join(PLACEMENT_KINDS[:-1])} or {PLACEMENT_KINDS[-1]}, got {kind!r:.40}")
+        kind = None
+    r.check_keys(pm, "placement", ("kind", "lo", "hi", "z", "count") + tuple(k for keys in _KIND_KEYS.values() for k in keys))
+    for other, keys in _KIND_KEYS.items():
+        for key in keys:
+            if kind is not None and other != kind and key in pm:
+                r.error(pm.key_marks.get(key, pm.mark), f"placement.{key}", f"applies to a {other} placement, not to kind {kind!r}")
+    clutter = kind in ("pile", "packed")
+    lo = r.get(pm, "lo", "placement", "vector", None if clutter else ..., length=2)
+    hi = r.get(pm, "hi", "placement", "vector", None if clutter else ..., length=2)
+    if (lo is None) != (hi is None) and clutter:
+        r.error(pm.mark, "placement", "give both 'lo' and 'hi' (the workspace), or neither for the default square under observe's target")
+    if lo is not None and hi is not None and not (lo[0] < hi[0] and lo[1] < hi[1]):
+        r.error(pm.mark, "placement", f"lo {list(lo)} must be below hi {list(hi)} in x and y")
+    count = r.get(pm, "count", "placement", "int", 1)
+    if count is not None and count < 1:
+        r.error(pm.value_marks["count"], "placement.count", f"must be at least 1, got {count}")
+    elif count is not None and count > MAX_COUNT:
+        r.error(pm.value_marks["count"], "placement.count", f"must be at most {MAX_COUNT}, got {count}")
+    separation = r.get(pm, "min_separation", "placement", "float", 0.1)
+    if separation is not None and not separation > 0:
+        r.error(pm.value_marks["min_separation"], "placement.min_separation", f"must be positive (metres between object centres), got {separation}")
+    z = r.get(pm, "z", "placement", "float", 0.0)
+    if z is not None and not -0.2 <= z <= 1.0:
+        r.error(pm.value_marks["z"], "placement.z", f"must be a surface height from -0.2 to 1.0 m, got {z}")
+    box = r.get(pm, "box", "placement", "vector", None, length=3)
+    if box is not None and not min(box) > 0:
+        r.error(pm.value_marks["box"], "placement.box", f"a pile's box (inner x, inner y, wall height) must be positive, got {list(box)}")
+        box = None
+    drop = r.get(pm, "drop_height", "placement", "float", PILE_DROP_HEIGHT)
+    if drop is not None and not 0.05 <= drop <= 1.0:
+        r.error(pm.value_marks["drop_height"], "placement.drop_height", f"must be 0.05 to 1.0 m above the surface, got {drop}")
+    attempts = r.get(pm, "attempts", "placement", "int", None)
+    if attempts is not None and count is not None and not count <= attempts <= 100 * MAX_COUNT:
+        r.error(pm.value_marks["attempts"], "placement.attempts", f"must be from count ({count}) to {100 * MAX_COUNT} tries, got {attempts}")
+    return {"kind": kind or "spread", "lo": lo, "hi": hi, "z": z if z is not None else 0.0, "min_separation": separation or 0.1,
+            "count": count or 1, "box": box, "drop_height": drop or PILE_DROP_HEIGHT, "attempts": attempts}
+
+
+def _placement(fields: dict, observe_target: tuple[float, float, float]) -> Placement:
+    """A :class:`Placement` from the checked values: a clutter workspace defaults to a :data:`CLUTTER_WORKSPACE` square
+    centred under the camera's target, a pile's box to :data:`PILE_BOX_FRACTION` of it, the attempts to VGN's."""
+    kind, lo, hi = fields["kind"], fields["lo"], fields["hi"]
+    if lo is None or hi is None:
+        half = CLUTTER_WORKSPACE / 2
+        lo = (observe_target[0] - half, observe_target[1] - half)
+        hi = (observe_target[0] + half, observe_target[1] + half)
+        lo, hi = (round(lo[0], 6), round(lo[1], 6)), (round(hi[0], 6), round(hi[1], 6))
+    box = fields["box"] or (round(PILE_BOX_FRACTION * (hi[0] - lo[0]), 6), round(PILE_BOX_FRACTION * (hi[1] - lo[1]), 6), round(PILE_BOX_HEIGHT, 6))
+    attempts = fields["attempts"] or max(PACKED_ATTEMPTS, 3 * fields["count"])
+    return Placement(tuple(lo), tuple(hi), fields["z"], fields["min_separation"], fields["count"], kind,  # type: ignore[arg-type]
+                     tuple(box) if kind == "pile" else (0.0, 0.0, 0.0), fields["drop_height"], attempts)  # type: ignore[arg-type]
 
 
 def scene_path(name_or_path: str | Path) -> Path:
@@ -204,29 +330,14 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
                                       rgba or (0.7, 0.7, 0.7, 1.0), mesh, scale or 1.0))
     bins = _read_bins(r, data, marks)
     bin_size = r.get(data, "bin_size", "", "vector", (0.17, 0.17, 0.06), length=3)
-    placement = None
     pm = data.get("placement")
+    placement_fields: dict | None = None
     if not isinstance(pm, YMap):
-        r.error(data.value_marks.get("placement", data.mark), "placement", "missing or not a mapping {lo, hi, z, min_separation, count}")
+        r.error(data.value_marks.get("placement", data.mark), "placement", "missing or not a mapping {kind, lo, hi, z, min_separation, count}")
     else:
         marks["placement"] = pm.mark
         marks.update({f"placement.{k}": v for k, v in pm.value_marks.items() if isinstance(k, str)})
-        r.check_keys(pm, "placement", ("lo", "hi", "z", "min_separation", "count"))
-        lo, hi = r.get(pm, "lo", "placement", "vector", length=2), r.get(pm, "hi", "placement", "vector", length=2)
-        if lo is not None and hi is not None and not (lo[0] < hi[0] and lo[1] < hi[1]):
-            r.error(pm.mark, "placement", f"lo {list(lo)} must be below hi {list(hi)} in x and y")
-        count = r.get(pm, "count", "placement", "int", 1)
-        if count is not None and count < 1:
-            r.error(pm.value_marks["count"], "placement.count", f"must be at least 1, got {count}")
-        elif count is not None and count > MAX_COUNT:
-            r.error(pm.value_marks["count"], "placement.count", f"must be at most {MAX_COUNT}, got {count}")
-        separation = r.get(pm, "min_separation", "placement", "float", 0.1)
-        if separation is not None and not separation > 0:
-            r.error(pm.value_marks["min_separation"], "placement.min_separation", f"must be positive (metres between object centres), got {separation}")
-        z = r.get(pm, "z", "placement", "float", 0.0)
-        if z is not None and not -0.2 <= z <= 1.0:
-            r.error(pm.value_marks["z"], "placement.z", f"must be a surface height from -0.2 to 1.0 m, got {z}")
-        placement = Placement(lo or (0, 0), hi or (1, 1), z if z is not None else 0.0, separation or 0.1, count or 1)
+        placement_fields = _read_placement(r, pm)
     ob = data.get("observe")
     eye = target = None
     if not isinstance(ob, YMap):
@@ -255,7 +366,8 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         r.error(data.mark, "interior", "success 'removed' needs 'interior: {lo: [x, y, z], hi: [x, y, z]}', the box the object must leave")
     if r.diags:
         raise SceneError(r.diags)
-    assert placement is not None and eye is not None and target is not None
+    assert placement_fields is not None and eye is not None and target is not None
+    placement = _placement(placement_fields, target)
     spec = SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file,
                      success or "bin", interior, marks)
     problems = check_geometry(spec)
@@ -306,7 +418,12 @@ def check_geometry(scene: SceneSpec) -> list[Diagnostic]:
     if all(abs(x) < REACH[0] and abs(y) < REACH[0] for x, y in corners):
         error("placement", f"the placement region {list(pl.lo)} to {list(pl.hi)} lies over the robot's base")
     fits = (math.floor((pl.hi[0] - pl.lo[0]) / pl.min_separation) + 1) * (math.floor((pl.hi[1] - pl.lo[1]) / pl.min_separation) + 1)
-    if pl.count > fits:
+    if pl.kind == "pile" and (pl.box[0] > pl.hi[0] - pl.lo[0] or pl.box[1] > pl.hi[1] - pl.lo[1]):
+        error("placement.box", f"the pile's box {list(pl.box)} is wider than the workspace ({pl.hi[0] - pl.lo[0]:.3g} x "
+                               f"{pl.hi[1] - pl.lo[1]:.3g} m): the objects would fall outside it")
+    if pl.clutter:
+        pass  # objects may touch: the box or the packing decides how many fit, and the world reports how many did
+    elif pl.count > fits:
         error("placement", f"{pl.count} objects {pl.min_separation:g} m apart do not fit in the placement region "
                            f"({pl.hi[0] - pl.lo[0]:.3g} x {pl.hi[1] - pl.lo[1]:.3g} m holds {fits}): widen it, or lower count or min_separation")
     eye, target = scene.observe_eye, scene.observe_target
@@ -319,10 +436,42 @@ def check_geometry(scene: SceneSpec) -> list[Diagnostic]:
     elif not REACH[0] <= math.hypot(eye[0], eye[1]) <= REACH[1] or not -0.1 <= eye[2] <= 1.0:
         error("observe", f"the eye {list(eye)} is out of the arm's reach")
     else:
-        problem = observation_problem(scene)
+        problem = observation_problem(scene) or (unseen_workspace(scene) if pl.clutter else "")
         if problem:
             error("observe", problem)
     return out
+
+
+def unseen_workspace(scene: SceneSpec, camera: D435Spec = D435, samples: int = 9) -> str:
+    """Why the wrist camera at ``observe`` does not see the whole placement region on its surface ("" when it does): a
+    clutter round is judged on every object in the workspace, so a ``samples`` x ``samples`` grid over it, corners
+    included, must fall in the colour image (the simulated camera's pinhole, :class:`hal.sim.devices.SimCamera`) and not
+    behind the gripper's own fingers (:func:`bt_grasp.collision.own_gripper_depth`, at any opening)."""
+    import numpy as np
+
+    from bt_grasp.collision import own_gripper_depth
+    from bt_grasp.geometry import invert, look_at
+
+    pl = scene.placement
+    T_cam_base = invert(look_at(np.array(scene.observe_eye), np.array(scene.observe_target)))
+    f = (camera.height / 2) / math.tan(math.radians(camera.color_fov_deg[1]) / 2)
+    K = np.array([[f, 0.0, (camera.width - 1) / 2], [0.0, f, (camera.height - 1) / 2], [0.0, 0.0, 1.0]])
+    own = own_gripper_depth(K, (camera.height, camera.width), margin=0.0, camera=camera)
+    x, y = np.meshgrid(np.linspace(pl.lo[0], pl.hi[0], samples), np.linspace(pl.lo[1], pl.hi[1], samples))
+    points = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, pl.z)])
+    cam = points @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
+    depth = np.maximum(cam[:, 2], 1e-9)
+    u, v = np.round(K[0, 0] * cam[:, 0] / depth + K[0, 2]).astype(int), np.round(K[1, 1] * cam[:, 1] / depth + K[1, 2]).astype(int)
+    inside = (cam[:, 2] > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    seen = inside.copy()
+    seen[inside] = own[v[inside], u[inside]] == 0
+    if seen.all():
+        return ""
+    worst = points[np.flatnonzero(~seen)[0]]
+    why = "behind the gripper's fingers" if inside[np.flatnonzero(~seen)[0]] else "outside the image"
+    return (f"the camera at the eye {list(scene.observe_eye)} looking at {list(scene.observe_target)} does not see all of the workspace "
+            f"{list(pl.lo)} to {list(pl.hi)}: {(~seen).sum()} of its {samples}x{samples} grid points, e.g. "
+            f"{[round(float(c), 3) for c in worst[:2]]}, lie {why}: raise the eye or move its target, or shrink the workspace")
 
 
 def observation_problem(scene: SceneSpec) -> str:

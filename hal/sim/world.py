@@ -28,13 +28,29 @@ from bt_grasp.specs import D435, D435Spec
 from hal.sim.objects import ObjectSpec
 from hal.interfaces import Bin, Bins
 from hal.sim.bins import BIN_WALL, assign_bins
-from hal.sim.scene import SceneSpec
+from hal.sim.scene import PACKED_REGION, PILE_DROP_REGION, SceneSpec
 from hal.sim.urdf import ARM_JOINTS, FINGER_JOINTS, robot_urdf
 
 #: Physics step, seconds.
 TIME_STEP = 1.0 / 240.0
 #: Friction of furniture and bins.
 SURFACE_FRICTION = 0.6
+#: An object is at rest when its linear speed is below this (m/s, of its centre of mass) ...
+REST_LINEAR_SPEED = 0.002
+#: ... and its angular speed below this (rad/s: 1 mm/s at the end of a 10 cm object) ...
+REST_ANGULAR_SPEED = 0.02
+#: ... at every physics step for this long (simulated seconds): a bounce's top is not rest.
+REST_HOLD = 0.1
+#: Simulated seconds a placement is given to come to rest after its last object is down.
+SETTLE_TIMEOUT = 4.0
+#: Simulated seconds each object of a pile is given to come to rest before the next is dropped (VGN's).
+DROP_SETTLE = 1.0
+#: Draws of a clutter placement (the seed's, then the next offsets) before a placement that never comes to rest is an error.
+PLACEMENT_DRAWS = 3
+#: Gap a packed object keeps from the others when it is set down, metres: no initial contact.
+PACKED_GAP = 0.001
+#: Wall thickness of a pile's box, metres.
+PILE_BOX_WALL = 0.01
 
 
 @dataclass
@@ -53,6 +69,34 @@ class SpawnedObject:
     the base's orientation as theirs."""
 
 
+@dataclass(frozen=True)
+class PlacementReport:
+    """What the scene's placement put in the cell when it was built (ground truth: the clutter bench's "objects placed").
+
+    Attributes:
+        kind: ``spread``, ``pile`` or ``packed`` (:data:`hal.sim.scene.PLACEMENT_KINDS`).
+        requested: the classes drawn (or given) to place, in order.
+        placed: instance names of the objects that were in the workspace, at rest, when the cell was handed over.
+        removed: classes that left the workspace while settling (a pile's objects rolling off) and were taken away.
+        unplaced: classes of a packed set for which no place clear of the others was found in ``placement.attempts`` tries.
+        draw: which draw came to rest: 0 for the seed's own; k for the k-th re-draw (seeded ``[seed, 4, k]``).
+        settle_time: simulated seconds the objects took to come to rest after the last was down (and a pile's box removed).
+    """
+
+    kind: str
+    requested: tuple[str, ...]
+    placed: tuple[str, ...]
+    removed: tuple[str, ...] = ()
+    unplaced: tuple[str, ...] = ()
+    draw: int = 0
+    settle_time: float = 0.0
+
+    @property
+    def placed_count(self) -> int:
+        """How many objects were placed: the protocol's denominator of the declutter rate."""
+        return len(self.placed)
+
+
 class SimWorld:
     """A simulated cell's physics.
 
@@ -60,7 +104,8 @@ class SimWorld:
         scene: the scene to build.
         objects: object classes by name.
         classes: the classes to place, in order (the first is usually the target);
-            default: ``scene.placement.count`` classes drawn at random.
+            default: ``scene.placement.count`` distinct classes drawn at random (a clutter placement
+            whose count is more than the object set's classes is a :class:`hal.sim.scene.SceneError`).
         seed: seed of every random choice and of the sensor noise.
         random_colours: give each object a random colour (else mid grey).
         camera: the wrist camera's figures and mount.
@@ -125,13 +170,27 @@ class SimWorld:
             p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
         self.objects: list[SpawnedObject] = []
         available = list(objects)
+        pl = scene.placement
         if classes is None:
-            picks = self.rng.choice(len(available), size=min(scene.placement.count, len(available)), replace=False)
+            if pl.clutter and pl.count > len(available):
+                raise scene.error("placement.count", f"a {pl.kind} of {pl.count} objects draws {pl.count} distinct classes (one bin each), "
+                                                     f"but the object set has {len(available)} ({', '.join(available)}): lower count, or "
+                                                     "use a larger set (--objects random:N, a folder of meshes)")
+            picks = self.rng.choice(len(available), size=min(pl.count, len(available)), replace=False)
             classes = [available[i] for i in picks]
         unknown = [cl for cl in classes if cl not in objects]
         if unknown:
             raise KeyError(f"unknown object class(es) {', '.join(unknown)}; known: {', '.join(available)}")
-        self._place(list(classes), objects, random_colours)
+        if pl.clutter:
+            self.placement = self._place_clutter(list(classes), objects, random_colours)
+        else:
+            self._place(list(classes), objects, random_colours)
+            settle_time = self.wait_until_rest(SETTLE_TIMEOUT) if not self.at_rest() else 0.0
+            if settle_time is None:
+                raise scene.error("placement", f"the objects did not come to rest within {SETTLE_TIMEOUT:g} s of simulated time "
+                                               f"(seed {self.seed}): {self._moving()}")
+            self.placement = PlacementReport("spread", tuple(classes), tuple(o.name for o in self.objects), settle_time=settle_time)
+        """What the placement put in the cell: :meth:`GroundTruth.placement`."""
 
     # ----------------------------------------------------------- building
     def _static_box(self, size: Sequence[float], at: Sequence[float], rgba: Sequence[float]) -> int:
@@ -169,10 +228,11 @@ class SimWorld:
         ):
             self.furniture[f"bin/{b.name}/{name}"] = self._static_box(size, centre, grey)
 
-    def _body(self, spec: ObjectSpec, position: Sequence[float], yaw: float, rgba: tuple[float, ...]) -> tuple[int, list[float], list[float]]:
-        """A pybullet body of an object; its id, its centre of mass and the orientation of its principal axes in its frame."""
+    def _body(self, spec: ObjectSpec, position: Sequence[float], R: np.ndarray, rgba: tuple[float, ...]) -> tuple[int, list[float], list[float]]:
+        """A pybullet body of an object with its frame at ``position`` turned by ``R`` (3, 3); its id, its centre of mass and
+        the orientation of its principal axes in its frame."""
         c = self.client
-        q = quat_xyzw_from_matrix(rot_z(yaw)).tolist()
+        q = quat_xyzw_from_matrix(R).tolist()
         inertial = [0.0, 0.0, 0.0, 1.0]
         inertia_diagonal = None
         mass = spec.mass
@@ -226,7 +286,6 @@ class SimWorld:
     def _place(self, classes: list[str], objects: Mapping[str, ObjectSpec], random_colours: bool) -> None:
         pl = self.scene.placement
         centres: list[np.ndarray] = []
-        counts: dict[str, int] = {}
         for cls in classes:
             for _ in range(2000):
                 xy = self.rng.uniform(pl.lo, pl.hi)
@@ -238,13 +297,149 @@ class SimWorld:
                                                     f"{list(pl.lo)} to {list(pl.hi)} (found room for {len(centres)}): widen it, or lower "
                                                     "count or min_separation")
             centres.append(xy)
-            counts[cls] = counts.get(cls, 0) + 1
-            name = cls if counts[cls] == 1 else f"{cls}_{counts[cls]}"
             rgba = (*self.rng.uniform(0.15, 0.95, 3), 1.0) if random_colours else (0.5, 0.5, 0.5, 1.0)
             yaw = float(self.rng.uniform(-math.pi, math.pi))
-            body, com, inertial = self._body(objects[cls], (xy[0], xy[1], pl.z + 0.002), yaw, rgba)
-            self.objects.append(SpawnedObject(name, cls, body, objects[cls], tuple(float(v) for v in rgba), tuple(com), tuple(inertial)))
+            self._spawn(cls, objects[cls], (xy[0], xy[1], pl.z + 0.002), rot_z(yaw), rgba)
         self.settle(0.4)
+
+    def _spawn(self, cls: str, spec: ObjectSpec, position: Sequence[float], R: np.ndarray, rgba: Sequence[float]) -> SpawnedObject:
+        """Add an object of class ``cls`` (its instance name: the class, then ``cls_2``, ... for more of it) to the world."""
+        count = sum(o.cls == cls for o in self.objects)
+        name = cls if count == 0 else f"{cls}_{count + 1}"
+        body, com, inertial = self._body(spec, position, R, tuple(rgba))
+        obj = SpawnedObject(name, cls, body, spec, tuple(float(v) for v in rgba), tuple(com), tuple(inertial))  # type: ignore[arg-type]
+        self.objects.append(obj)
+        return obj
+
+    # ------------------------------------------------- clutter (VGN's pile and packed)
+    def _place_clutter(self, classes: list[str], objects: Mapping[str, ObjectSpec], random_colours: bool) -> PlacementReport:
+        """Place ``classes`` as the scene's pile or packed set, wait until they rest, take away those that left the workspace.
+
+        A draw that does not come to rest within :data:`SETTLE_TIMEOUT` is taken away and drawn again with the next seed
+        offset (``[seed, 4, k]``), up to :data:`PLACEMENT_DRAWS` draws; then it is a :class:`hal.sim.scene.SceneError`.
+        """
+        pl = self.scene.placement
+        for draw in range(PLACEMENT_DRAWS):
+            rng = np.random.default_rng([self.seed, 4, draw])
+            colours = [(*rng.uniform(0.15, 0.95, 3), 1.0) if random_colours else (0.5, 0.5, 0.5, 1.0) for _ in classes]
+            unplaced: list[str] = []
+            if pl.kind == "pile":
+                self._pile(classes, objects, colours, rng)
+            else:
+                unplaced = self._packed(classes, objects, colours, rng)
+            removed: list[str] = []
+            settle_time = self._rest_in_workspace(removed)
+            if settle_time is not None:
+                return PlacementReport(pl.kind, tuple(classes), tuple(o.name for o in self.objects), tuple(removed), tuple(unplaced), draw,
+                                       settle_time)
+            moving = self._moving()
+            self.remove_bodies([o.body for o in self.objects])
+            self.objects.clear()
+        raise self.scene.error("placement", f"the {pl.kind} of {len(classes)} objects did not come to rest within {SETTLE_TIMEOUT:g} s of "
+                                            f"simulated time in {PLACEMENT_DRAWS} draws (seed {self.seed}; last: {moving})")
+
+    def _pile(self, classes: list[str], objects: Mapping[str, ObjectSpec], colours: list[tuple[float, ...]], rng: np.random.Generator) -> None:
+        """Drop the objects one by one into a box centred in the workspace, then take the box away (VGN's pile)."""
+        pl = self.scene.placement
+        (cx, cy), (sx, sy, h), t = pl.centre, pl.box, PILE_BOX_WALL
+        grey = (0.75, 0.75, 0.78, 1.0)
+        box = [self._static_box((t, sy + 2 * t, h), (cx + sign * (sx + t) / 2, cy, pl.z + h / 2), grey) for sign in (-1, 1)] + \
+              [self._static_box((sx, t, h), (cx, cy + sign * (sy + t) / 2, pl.z + h / 2), grey) for sign in (-1, 1)]
+        lo, hi = pl.subregion(PILE_DROP_REGION)
+        for cls, rgba in zip(classes, colours):
+            xy = rng.uniform(lo, hi)
+            q = rng.normal(size=4)
+            obj = self._spawn(cls, objects[cls], (xy[0], xy[1], pl.z + pl.drop_height), matrix_from_quat_xyzw(q / np.linalg.norm(q)), rgba)
+            # the drop height is that of the object's centre; one that would start inside the pile below starts above it
+            low, high = (np.array(v) for v in p.getAABB(obj.body, physicsClientId=self.client))
+            top = max((p.getAABB(o.body, physicsClientId=self.client)[1][2] for o in self.objects[:-1]), default=pl.z)
+            centre = (low[2] + high[2]) / 2
+            self._lift(obj, max(pl.z + pl.drop_height - centre, top + 0.01 - low[2]))
+            self.wait_until_rest(DROP_SETTLE)
+        self.remove_bodies(box)
+
+    def _packed(self, classes: list[str], objects: Mapping[str, ObjectSpec], colours: list[tuple[float, ...]], rng: np.random.Generator) -> list[str]:
+        """Stand the objects upright, one by one, at random over the workspace's middle, each clear of the others by
+        :data:`PACKED_GAP` (else taken away, to be tried elsewhere after the others), in ``placement.attempts`` tries in
+        all (VGN's packed); the classes left without a place."""
+        pl = self.scene.placement
+        lo, hi = pl.subregion(PACKED_REGION)
+        queue = list(zip(classes, colours))
+        for _ in range(pl.attempts):
+            if not queue:
+                break
+            cls, rgba = queue[0]
+            xy = rng.uniform(lo, hi)
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            obj = self._spawn(cls, objects[cls], (xy[0], xy[1], pl.z + 0.1), rot_z(yaw), rgba)
+            self._lift(obj, pl.z + 0.002 - p.getAABB(obj.body, physicsClientId=self.client)[0][2])  # its lowest point 2 mm above
+            if any(p.getClosestPoints(obj.body, o.body, PACKED_GAP, physicsClientId=self.client) for o in self.objects[:-1]):
+                self.remove_bodies([obj.body])
+                self.objects.pop()
+                queue.append(queue.pop(0))  # the others are tried before it again
+                continue
+            queue.pop(0)
+            self._rest_in_workspace([])  # VGN waits after each: the next is placed among objects that have settled
+        return [cls for cls, _ in queue]
+
+    def _lift(self, obj: SpawnedObject, dz: float) -> None:
+        """Move an object up by ``dz`` metres (down if negative), at rest."""
+        position, q = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.client)
+        p.resetBasePositionAndOrientation(obj.body, [position[0], position[1], position[2] + dz], q, physicsClientId=self.client)
+        p.resetBaseVelocity(obj.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+
+    def _rest_in_workspace(self, removed: list[str]) -> float | None:
+        """Wait until the objects rest, take away those outside the workspace (adding their classes to ``removed``), again
+        until none is; the simulated seconds it took, or None if they did not rest within :data:`SETTLE_TIMEOUT` each time."""
+        total = 0.0
+        while True:
+            took = self.wait_until_rest(SETTLE_TIMEOUT)
+            if took is None:
+                return None
+            total += took
+            outside = [o for o in self.objects if not self._in_workspace(o)]
+            if not outside:
+                return total
+            removed += [o.cls for o in outside]
+            self.remove_bodies([o.body for o in outside])
+            self.objects[:] = [o for o in self.objects if o not in outside]
+
+    def _in_workspace(self, obj: SpawnedObject) -> bool:
+        """Whether an object's centre of mass lies over the workspace, no lower than 2 cm below its surface (fallen off the
+        table) and no higher than the workspace is wide (VGN's cube)."""
+        pl = self.scene.placement
+        x, y, z = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.client)[0]
+        height = max(pl.hi[0] - pl.lo[0], pl.hi[1] - pl.lo[1])
+        return pl.lo[0] <= x <= pl.hi[0] and pl.lo[1] <= y <= pl.hi[1] and pl.z - 0.02 <= z <= pl.z + height
+
+    def at_rest(self) -> bool:
+        """Whether every object moves slower than :data:`REST_LINEAR_SPEED` (m/s) and turns slower than
+        :data:`REST_ANGULAR_SPEED` (rad/s) now."""
+        for o in self.objects:
+            linear, angular = p.getBaseVelocity(o.body, physicsClientId=self.client)
+            if np.linalg.norm(linear) >= REST_LINEAR_SPEED or np.linalg.norm(angular) >= REST_ANGULAR_SPEED:
+                return False
+        return True
+
+    def wait_until_rest(self, timeout: float) -> float | None:
+        """Step the physics (not the cell's clock) until every object has been at rest (:meth:`at_rest`) at each step for
+        :data:`REST_HOLD` simulated seconds; the seconds that took, or None when ``timeout`` seconds passed first."""
+        hold, need = 0, int(round(REST_HOLD / TIME_STEP))
+        for step in range(1, int(round(timeout / TIME_STEP)) + 1):
+            p.stepSimulation(physicsClientId=self.client)
+            hold = hold + 1 if self.at_rest() else 0
+            if hold >= need:
+                return step * TIME_STEP
+        return None
+
+    def _moving(self) -> str:
+        """The objects not at rest, with their speeds (for an error)."""
+        out = []
+        for o in self.objects:
+            linear, angular = (float(np.linalg.norm(v)) for v in p.getBaseVelocity(o.body, physicsClientId=self.client))
+            if linear >= REST_LINEAR_SPEED or angular >= REST_ANGULAR_SPEED:
+                out.append(f"{o.name} at {linear:.3f} m/s, {angular:.2f} rad/s")
+        return ", ".join(out) or "none moving"
 
     def obstacles(self) -> list[Obstacle]:
         """The static geometry (furniture and bins) as boxes in the base frame (meshes by their bounding box)."""
@@ -363,6 +558,12 @@ class GroundTruth:
 
     def object_names(self) -> list[str]:
         return [o.name for o in self.world.objects]
+
+    def placement(self) -> PlacementReport:
+        """What the scene's placement put in the cell when it was built: the classes asked for, the objects placed (at rest,
+        in the workspace; ``placed_count`` is the declutter rate's denominator), those taken away as they left the
+        workspace, and those a packed set found no room for.  It does not change as objects are picked."""
+        return self.world.placement
 
     def object_class(self, name: str) -> str:
         return self._object(name).cls
