@@ -26,9 +26,10 @@ def default_registry() -> Registry:
     from behaviours.planar import PLANAR_BEHAVIOURS
     from behaviours.scripted import SCRIPTED
     from behaviours.sixdof import SIXDOF_BEHAVIOURS
+    from behaviours.uncover import UNCOVER_BEHAVIOURS
 
-    return load_plugins(Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS, *CLUTTER_BEHAVIOURS),
-                                 scene_check=check_scene))
+    return load_plugins(Registry((*SCRIPTED, *CELL_BEHAVIOURS, GenerateGrasps, *PLANAR_BEHAVIOURS, *SIXDOF_BEHAVIOURS, *CLUTTER_BEHAVIOURS,
+                                 *UNCOVER_BEHAVIOURS), scene_check=check_scene))
 
 
 def check_scene(value: str, folder: Path) -> tuple[str, list[str]]:
