@@ -224,6 +224,8 @@ class RepeatUntil(py_trees.decorators.Decorator):
 
     Attributes:
         runs, successes, failures_in_a_row: the counts of the present loop.
+        history: each finished run of the present loop: ``success``, or the failed run's error code (``failed`` when it
+            has none), in order (what a bench reads as the round's picks).
     """
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, key: str, op: str, value: Any, max_failures: int = 2,
@@ -238,6 +240,7 @@ class RepeatUntil(py_trees.decorators.Decorator):
         self.give_up_on = frozenset(give_up_on)
         self.blackboard = Blackboard()
         self.runs = self.successes = self.failures_in_a_row = 0
+        self.history: list[str] = []
         self.failure: NodeFailure | None = None
         self.path = "/" + name
 
@@ -246,6 +249,7 @@ class RepeatUntil(py_trees.decorators.Decorator):
 
     def initialise(self) -> None:
         self.runs = self.successes = self.failures_in_a_row = 0
+        self.history = []
         self.failure = None
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
@@ -269,6 +273,7 @@ class RepeatUntil(py_trees.decorators.Decorator):
         if child == Status.SUCCESS:
             self.successes += 1
             self.failures_in_a_row = 0
+            self.history.append("success")
             holds, text = compare(self.blackboard, self.key, self.op, self.value)
             if holds:
                 self.feedback_message = f"done after {self.runs} run(s), {self.successes} succeeded: {text}"
@@ -277,6 +282,7 @@ class RepeatUntil(py_trees.decorators.Decorator):
             return Status.RUNNING
         self.failures_in_a_row += 1
         failure = failure_below(self.decorated)
+        self.history.append(failure.code.value if failure is not None else ErrorCode.FAILED.value)
         if failure is not None and failure.code in self.give_up_on:
             self.feedback_message = f"giving up after run {self.runs}: {failure.code.value} ends the loop"
             return Status.FAILURE

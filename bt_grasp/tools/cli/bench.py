@@ -14,6 +14,12 @@ from bt_grasp.tools.cli.common import (
 )
 
 
+#: Simulated seconds a pick attempt may take unless --max-time says otherwise.
+ATTEMPT_TIME = 120.0
+#: Simulated seconds a clutter round may take unless --max-time says otherwise.
+CLUTTER_ROUND_TIME = 900.0
+
+
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("bench", help="many seeded pick attempts in the simulated cell, with the thesis' tables")
     p.add_argument("--tree", help="the tree to bench")
@@ -24,18 +30,92 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--trials-per-object", type=number(int, min=1, max=100000), default=20)
     p.add_argument("--seed", type=SEED, default=0)
     executor_arguments(p, "attempt")
-    p.add_argument("--max-time", type=POSITIVE, default=120.0, help="simulated seconds per attempt before it is stopped")
+    p.add_argument("--max-time", type=POSITIVE, default=None,
+                   help=f"simulated seconds per attempt (default {ATTEMPT_TIME:g}), or per clutter round (default {CLUTTER_ROUND_TIME:g}), before it is stopped")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="value of a parameter the trees declare (each tree)")
     p.add_argument("--sweep", default=None, metavar="NAME=V1,V2,...",
                    help="one bench per value of a parameter the trees declare, and the curve of success against generation time")
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
+    c = p.add_argument_group("the clutter protocol (VGN's clutter removal: rounds of clearing a pile; --protocol clutter)")
+    c.add_argument("--protocol", choices=("picks", "clutter"), default="picks",
+                   help="picks: seeded pick attempts (the default); clutter: rounds of clearing the table, GSR and DR")
+    c.add_argument("--placement", default=None, help="the clutter scene: pile, packed, or a scene file (default pile)")
+    c.add_argument("--objects-per-round", type=number(int, min=1, max=1000), default=None, help="objects placed in each round (default 5)")
+    c.add_argument("--rounds", type=number(int, min=1, max=100000), default=None, help="rounds, each on a fresh scene of its own seed (default 20)")
+    c.add_argument("--target-class", action="append", default=[], metavar="CLASS",
+                   help="target-driven rounds: a class that must end in its bin (repeat for several, in order); each round places them")
     p.set_defaults(func=cmd_bench)
+
+
+def cmd_clutter(args: argparse.Namespace) -> int:
+    """``bt-grasp bench --protocol clutter``: rounds of the clearing tree (:mod:`bt_grasp.tools.bench.clutter`)."""
+    from bt_grasp.tools.bench.clutter import ClutterSettings, clutter_markdown, run_clutter_bench
+    from bt_grasp.tree import TreeError, load_tree
+
+    for flag, given in (("--compare", args.compare), ("--sweep", args.sweep), ("--classes", args.classes)):
+        if given is not None:
+            raise BadInput(f"{flag} is not an option of --protocol clutter (one --tree; --target-class for target-driven rounds)")
+    args.placement = args.placement or "pile"
+    args.objects_per_round = args.objects_per_round or 5
+    args.rounds = args.rounds or 20
+    tree = tree_file(args.tree or "clear_table")
+    input_file(tree, "--tree")
+    output_folder(args.out)
+    params = assignments(args.param, "--param")
+    targets = tuple(args.target_class)
+    if targets and "classes" not in params:  # a clearing tree's selective mode takes the targets, in order
+        selective = {**params, "classes": list(targets), "order": params.get("order", "listed")}
+        try:
+            load_tree(tree, registry(), params=selective)
+            params = selective
+        except TreeError:
+            pass  # a tree without those parameters: it is given the others only
+    try:
+        load_tree(tree, registry(), params=params)
+    except TreeError as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        check_scene(args.placement)
+    except BadInput as exc:
+        raise BadInput(str(exc).replace("--scene", "--placement", 1)) from None
+    objects = object_set(args.objects, args.seed)
+    unknown = [c for c in targets if c not in objects]
+    if unknown:
+        raise BadInput(f"--target-class: unknown class(es) {', '.join(unknown)} (known: {', '.join(objects)})")
+    if len(set(targets)) != len(targets):
+        raise BadInput(f"--target-class: a class given twice ({', '.join(targets)})")
+    if len(targets) > args.objects_per_round:
+        raise BadInput(f"--target-class: {len(targets)} targets do not fit --objects-per-round {args.objects_per_round}")
+    if args.objects_per_round > len(objects):
+        raise BadInput(f"--objects-per-round {args.objects_per_round}: a round places distinct classes, and the object set "
+                       f"{args.objects!r} has {len(objects)}")
+    settings = ClutterSettings(tree, args.placement, args.objects, args.objects_per_round, args.rounds, args.seed,
+                               args.max_time if args.max_time is not None else CLUTTER_ROUND_TIME, tuple(sorted(params.items())), targets)
+    runs_on = executor(args, warm=True)
+    try:
+        report = run_clutter_bench(settings, args.out, executor=runs_on)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    finally:
+        runs_on.close()
+    print(clutter_markdown(report))
+    print(f"report: {Path(args.out) / 'report.md'} (and report.json, rounds.jsonl)")
+    return EXIT_FAILED if report["lost_rounds"] else EXIT_OK
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from bt_grasp.tools.bench import BenchSettings, run_bench, to_markdown
     from bt_grasp.tree import TreeError, load_tree
 
+    if args.protocol == "clutter":
+        return cmd_clutter(args)
+    for flag, given in (("--placement", args.placement), ("--objects-per-round", args.objects_per_round), ("--rounds", args.rounds),
+                        ("--target-class", args.target_class or None)):
+        if given is not None:
+            raise BadInput(f"{flag} belongs to --protocol clutter")
+    if args.max_time is None:
+        args.max_time = ATTEMPT_TIME
     if args.tree and args.compare:
         raise BadInput("--tree and --compare exclude each other (--compare TREE_A TREE_B ... benches several)")
     trees = list(args.compare or []) + ([args.tree] if args.tree else [])
