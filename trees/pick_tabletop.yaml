@@ -20,7 +20,8 @@ params:   # those without type and default take them from the behaviour paramete
   decisions: {doc: "folder for the annotated images of each decision"}
   attempts: {type: int, default: 3, doc: "picks of the object tried before giving up"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
-  attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take"}
+  attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take (the objects moved off the target included)"}
+  max_moved: {type: int, default: 3, minimum: 1, doc: "most objects taken off the target, each to its own class' bin, before it is picked"}
 blackboard:
   target: vase
 root:
@@ -39,17 +40,34 @@ root:
           children:
             - sequence: attempt
               children:
-                - retry: find_target
-                  attempts: 2
-                  child:
-                    sequence: look
-                    children:
-                      - behaviour: MoveToJoints
-                        name: go_observe
-                        params: {pose: observe}
-                      - behaviour: Observe
-                      - behaviour: Detect
-                        params: {weights: $detector}
+                - subtree: subtrees/find_target.yaml
+                  name: look
+                  params: {detector: $detector}
+                - selector: free_or_uncover   # the target taken out of a pile: what lies on it goes to its own bin first
+                  children:
+                    - behaviour: TargetFree
+                    - retry: uncover
+                      attempts: $max_moved
+                      give_up_on: [protective_stop, gripper_fault, detection_miss]   # the coverer is picked once; failed, the attempt looks again
+                      child:
+                        sequence: uncover_one
+                        children:
+                          - behaviour: PickCoverer
+                          - subtree: subtrees/planar_grasp.yaml
+                            name: plan_coverer
+                            params: {detector: $detector, opening_margins: $opening_margins, pregrasp_distance: 0.12}
+                            remap: {target: pick_class, target_mask: pick_mask}
+                          - subtree: subtrees/grasp_and_bin.yaml
+                            name: take_coverer
+                            remap: {target: pick_class}
+                          - behaviour: Grip
+                            name: drop_coverer
+                            params: {action: open, speed: 0.25}
+                          - subtree: subtrees/find_target.yaml
+                            name: look_again
+                            params: {detector: $detector}
+                          - behaviour: TargetFree
+                            name: free_now
                 - selector: window
                   children:
                     - behaviour: InWindow

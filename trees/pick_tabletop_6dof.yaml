@@ -20,7 +20,8 @@ params:   # those without type and default take them from the subtree or behavio
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
-  attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take"}
+  attempt_timeout: {type: float, default: 60.0, doc: "simulated seconds one attempt may take (the objects moved off the target included)"}
+  max_moved: {type: int, default: 3, minimum: 1, doc: "most objects taken off the target, each to its own class' bin, before it is picked"}
   decisions: {doc: "folder for the pictures of each decision"}
 blackboard:
   target: vase
@@ -43,6 +44,34 @@ root:
                 - subtree: subtrees/printer_look.yaml
                   name: look
                   params: {detector: $detector, front_x: -10.0}   # no printer front to stop at on the table
+                - selector: free_or_uncover   # the target taken out of a pile: what lies on it goes to its own bin first
+                  children:
+                    - behaviour: TargetFree
+                    - retry: uncover
+                      attempts: $max_moved
+                      give_up_on: [protective_stop, gripper_fault, detection_miss]   # the coverer is picked once; failed, the attempt looks again
+                      child:
+                        sequence: uncover_one
+                        children:
+                          - behaviour: PickCoverer
+                          - behaviour: ObjectCloud
+                            name: coverer_cloud
+                            params: {mask: pick_mask}
+                          - subtree: subtrees/sixdof_grasp.yaml
+                            name: plan_coverer
+                            params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
+                                     pregrasp_distance: 0.12}
+                          - subtree: subtrees/grasp_and_bin.yaml
+                            name: take_coverer
+                            remap: {target: pick_class}
+                          - behaviour: Grip
+                            name: drop_coverer
+                            params: {action: open, speed: 0.25}
+                          - subtree: subtrees/printer_look.yaml
+                            name: look_again
+                            params: {detector: $detector, front_x: -10.0}
+                          - behaviour: TargetFree
+                            name: free_now
                 - subtree: subtrees/sixdof_grasp.yaml
                   name: plan
                   params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,

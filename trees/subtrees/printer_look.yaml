@@ -10,6 +10,7 @@ ports:
   target: {direction: in, type: str, doc: "the requested class"}
   frame: {direction: out, type: RGBDFrame, doc: "the frame the target was found in"}
   target_mask: {direction: out, type: "(H, W) bool", doc: "the target's pixels"}
+  detections: {direction: out, type: "list[Detection]", doc: "every detection of the frame"}
   object_cloud: {direction: out, type: "(M, 3) float", doc: "the target's points N_f, base frame, metres"}
   object_normals: {direction: out, type: "(M, 3) float", doc: "their unit normals"}
   workspace_cloud: {direction: out, type: "(K, 3) float", doc: "the workspace's points K_d, base frame, metres"}
