@@ -24,6 +24,16 @@ def scene(name: str, old: str, new: str, message: str, files: dict | None = None
                {"s.yaml": TABLETOP.replace(old, new, 1), **(files or {})})
 
 
+SCENES_DIR = Path(__file__).resolve().parents[1] / "hal" / "sim" / "scenes"
+PILE, PACKED = (SCENES_DIR / "pile.yaml").read_text(), (SCENES_DIR / "packed.yaml").read_text()
+
+
+def clutter(name: str, base: str, old: str, new: str, message: str) -> Bad:
+    """The packaged pile or packed scene (``base``) with ``old`` replaced by ``new`` (``old`` must be in it)."""
+    assert old in base, old
+    return Bad("scene", name, ("sim", "snapshot", "--scene", "{tmp}/s.yaml", "--out", "{tmp}/o"), message, {"s.yaml": base.replace(old, new, 1)})
+
+
 def scene_file(name: str, content, message: str) -> Bad:
     return Bad("scene", name, ("sim", "snapshot", "--scene", "{tmp}/s.yaml", "--out", "{tmp}/o"), message,
                {"s.yaml": content} if content is not None else {})
@@ -140,6 +150,27 @@ SCENES = [
     scene("interior-inverted", "success: bin", "success: removed\ninterior: {lo: [1, 1, 1], hi: [0, 0, 0]}", S + r":\d+:\d+: interior: lo .* must be below hi"),
     scene("unknown-key", "light: 1.0", "light: 1.0\nlights: 2", S + r":\d+:1: unknown key 'lights'"),
     scene("name-missing", "name: tabletop\n", "", S + r":\d+:1: missing 'name'"),
+    clutter("placement-kind-unknown", PILE, "kind: pile", "kind: heap", S + r":15:9: placement\.kind: must be spread, pile or packed, got 'heap'"),
+    clutter("placement-kind-a-number", PILE, "kind: pile", "kind: 3", S + r":15:9: placement\.kind: must be a string"),
+    clutter("pile-with-min-separation", PILE, "  count: 5\n", "  count: 5\n  min_separation: 0.1\n",
+            S + r":17:3: placement\.min_separation: applies to a spread placement, not to kind 'pile'"),
+    clutter("packed-with-a-box", PACKED, "  count: 5\n", "  count: 5\n  box: [0.3, 0.3, 0.1]\n", S + r":17:3: placement\.box: applies to a pile placement, not to kind 'packed'"),
+    clutter("spread-with-attempts", TABLETOP, "  count: 4\n", "  count: 4\n  attempts: 9\n", S + r":\d+:3: placement\.attempts: applies to a packed placement, not to kind 'spread'"),
+    clutter("pile-unknown-key", PILE, "  count: 5\n", "  count: 5\n  boxes: 2\n", S + r":17:3: placement: unknown key 'boxes'"),
+    clutter("pile-box-negative", PILE, "  count: 5\n", "  count: 5\n  box: [0.3, -0.3, 0.1]\n", S + r":17:8: placement\.box: a pile's box .* must be positive"),
+    clutter("pile-box-two-numbers", PILE, "  count: 5\n", "  count: 5\n  box: [0.3, 0.3]\n", S + r":17:8: placement\.box: must be a list of 3 numbers"),
+    clutter("pile-box-wider-than-workspace", PILE, "  count: 5\n", "  count: 5\n  box: [0.5, 0.3, 0.1]\n",
+            S + r":17:8: placement\.box: the pile's box \[0\.5, 0\.3, 0\.1\] is wider than the workspace \(0\.39 x 0\.39 m\)"),
+    clutter("pile-drop-too-low", PILE, "  count: 5\n", "  count: 5\n  drop_height: 0.01\n", S + r":17:16: placement\.drop_height: must be 0\.05 to 1\.0 m"),
+    clutter("pile-drop-nan", PILE, "  count: 5\n", "  count: 5\n  drop_height: .nan\n", S + r":17:16: placement\.drop_height: must be a finite number"),
+    clutter("packed-attempts-below-count", PACKED, "attempts: 40", "attempts: 3", S + r":17:13: placement\.attempts: must be from count \(5\)"),
+    clutter("packed-attempts-float", PACKED, "attempts: 40", "attempts: 4.5", S + r":17:13: placement\.attempts: must be an integer"),
+    clutter("clutter-lo-without-hi", PILE, "  hi: [0.715, 0.195]\n", "", S + r":15:3: placement: give both 'lo' and 'hi'"),
+    clutter("clutter-more-than-the-classes", PILE, "count: 5", "count: 7", S + r":16:10: placement\.count: a pile of 7 objects draws 7 distinct classes .* has 6"),
+    clutter("clutter-workspace-behind-the-fingers", PILE, "  eye: [0.52, 0.0, 0.8]\n  target: [0.425, 0.0, 0.0]", "  eye: [0.52, 0.0, 0.58]\n  target: [0.52, 0.0, 0.0]",
+            S + r":\d+:3: observe: the camera at the eye .* does not see all of the workspace .* behind the gripper's fingers"),
+    clutter("clutter-workspace-outside-the-image", PACKED, "  hi: [0.715, 0.195]", "  hi: [0.8, 0.195]",
+            S + r":\d+:3: observe: the camera .* does not see all of the workspace .* outside the image"),
     scene_file("a-list", "- name: x\n", S + r":1:1: a scene file is a mapping"),
     scene_file("empty", "", S + r":1:1: a scene file is a mapping"),
     scene_file("nul-byte", b"name: t\x00\n", S + r":1:8: .*U\+0000 \(NUL\)"),
@@ -216,6 +247,6 @@ def test_a_repaired_mesh_is_loaded_with_a_warning(tmp_path, capsys):
 def test_the_packaged_scenes_pass_their_checks():
     from hal.sim.scene import check_geometry, load_scene
 
-    for name in ("tabletop", "printer"):
+    for name in ("tabletop", "printer", "pile", "packed"):
         assert check_geometry(load_scene(name)) == []
 

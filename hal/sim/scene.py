@@ -32,7 +32,7 @@ Format::
 Clutter placements follow VGN's protocol (Breyer et al., CoRL 2020, ``vgn/simulation.py``), its dimensions scaled by
 :data:`CLUTTER_SCALE`, the 2F-140's finger depth over the Panda's (0.065 / 0.05 m)::
 
-    placement: {kind: pile, count: 5}      # lo, hi: the workspace, default a CLUTTER_WORKSPACE square under observe's target
+    placement: {kind: pile, count: 5}      # lo, hi: the workspace, default a CLUTTER_WORKSPACE square under observe's eye
     placement: {kind: packed, count: 5, lo: [0.325, -0.195], hi: [0.715, 0.195], z: 0.0, attempts: 15}
 
 - ``pile``: a box (``box: [inner x, inner y, wall height]``, default :data:`PILE_BOX_FRACTION` of the workspace and
@@ -44,8 +44,8 @@ Clutter placements follow VGN's protocol (Breyer et al., CoRL 2020, ``vgn/simula
   elsewhere, up to ``attempts`` tries in all (default 12, VGN's, or 3 per object if that is more).
 
 Then the world waits until every object is at rest (:func:`hal.sim.world.SimWorld.wait_until_rest`) and takes away
-those that left the workspace (their centre outside ``lo``-``hi``, below the surface or higher than the workspace is
-wide), again until none leaves: the objects placed are those that remain
+those that leave the workspace as they leave (their centre outside ``lo``-``hi``, or 2 cm below the surface): the
+objects placed are those that remain
 (:meth:`hal.sim.world.GroundTruth.placement`).  A round draws ``count`` distinct classes of the object set (a bin per
 class; a target named by class is one object): a count above the set's classes is an error at ``placement.count``.
 
@@ -229,7 +229,7 @@ def _read_placement(r: Reader, pm: YMap) -> dict:
     lo = r.get(pm, "lo", "placement", "vector", None if clutter else ..., length=2)
     hi = r.get(pm, "hi", "placement", "vector", None if clutter else ..., length=2)
     if (lo is None) != (hi is None) and clutter:
-        r.error(pm.mark, "placement", "give both 'lo' and 'hi' (the workspace), or neither for the default square under observe's target")
+        r.error(pm.mark, "placement", "give both 'lo' and 'hi' (the workspace), or neither for the default square under observe's eye")
     if lo is not None and hi is not None and not (lo[0] < hi[0] and lo[1] < hi[1]):
         r.error(pm.mark, "placement", f"lo {list(lo)} must be below hi {list(hi)} in x and y")
     count = r.get(pm, "count", "placement", "int", 1)
@@ -257,14 +257,15 @@ def _read_placement(r: Reader, pm: YMap) -> dict:
             "count": count or 1, "box": box, "drop_height": drop or PILE_DROP_HEIGHT, "attempts": attempts}
 
 
-def _placement(fields: dict, observe_target: tuple[float, float, float]) -> Placement:
+def _placement(fields: dict, observe_eye: tuple[float, float, float]) -> Placement:
     """A :class:`Placement` from the checked values: a clutter workspace defaults to a :data:`CLUTTER_WORKSPACE` square
-    centred under the camera's target, a pile's box to :data:`PILE_BOX_FRACTION` of it, the attempts to VGN's."""
+    centred under the camera's eye (a camera looking down and back, as the wrist camera must for its fingers to hide none
+    of the workspace, sees it there), a pile's box to :data:`PILE_BOX_FRACTION` of it, the attempts to VGN's."""
     kind, lo, hi = fields["kind"], fields["lo"], fields["hi"]
     if lo is None or hi is None:
         half = CLUTTER_WORKSPACE / 2
-        lo = (observe_target[0] - half, observe_target[1] - half)
-        hi = (observe_target[0] + half, observe_target[1] + half)
+        lo = (observe_eye[0] - half, observe_eye[1] - half)
+        hi = (observe_eye[0] + half, observe_eye[1] + half)
         lo, hi = (round(lo[0], 6), round(lo[1], 6)), (round(hi[0], 6), round(hi[1], 6))
     box = fields["box"] or (round(PILE_BOX_FRACTION * (hi[0] - lo[0]), 6), round(PILE_BOX_FRACTION * (hi[1] - lo[1]), 6), round(PILE_BOX_HEIGHT, 6))
     attempts = fields["attempts"] or max(PACKED_ATTEMPTS, 3 * fields["count"])
@@ -367,7 +368,7 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     if r.diags:
         raise SceneError(r.diags)
     assert placement_fields is not None and eye is not None and target is not None
-    placement = _placement(placement_fields, target)
+    placement = _placement(placement_fields, eye)
     spec = SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file,
                      success or "bin", interior, marks)
     problems = check_geometry(spec)

@@ -323,12 +323,12 @@ class SimWorld:
             rng = np.random.default_rng([self.seed, 4, draw])
             colours = [(*rng.uniform(0.15, 0.95, 3), 1.0) if random_colours else (0.5, 0.5, 0.5, 1.0) for _ in classes]
             unplaced: list[str] = []
-            if pl.kind == "pile":
-                self._pile(classes, objects, colours, rng)
-            else:
-                unplaced = self._packed(classes, objects, colours, rng)
             removed: list[str] = []
-            settle_time = self._rest_in_workspace(removed)
+            if pl.kind == "pile":
+                self._pile(classes, objects, colours, rng, removed)
+            else:
+                unplaced = self._packed(classes, objects, colours, rng, removed)
+            settle_time = self.wait_until_rest(SETTLE_TIMEOUT, removed)
             if settle_time is not None:
                 return PlacementReport(pl.kind, tuple(classes), tuple(o.name for o in self.objects), tuple(removed), tuple(unplaced), draw,
                                        settle_time)
@@ -338,8 +338,10 @@ class SimWorld:
         raise self.scene.error("placement", f"the {pl.kind} of {len(classes)} objects did not come to rest within {SETTLE_TIMEOUT:g} s of "
                                             f"simulated time in {PLACEMENT_DRAWS} draws (seed {self.seed}; last: {moving})")
 
-    def _pile(self, classes: list[str], objects: Mapping[str, ObjectSpec], colours: list[tuple[float, ...]], rng: np.random.Generator) -> None:
-        """Drop the objects one by one into a box centred in the workspace, then take the box away (VGN's pile)."""
+    def _pile(self, classes: list[str], objects: Mapping[str, ObjectSpec], colours: list[tuple[float, ...]], rng: np.random.Generator,
+              removed: list[str]) -> None:
+        """Drop the objects one by one into a box centred in the workspace, then take the box away (VGN's pile); the classes
+        of those that leave the workspace are added to ``removed``."""
         pl = self.scene.placement
         (cx, cy), (sx, sy, h), t = pl.centre, pl.box, PILE_BOX_WALL
         grey = (0.75, 0.75, 0.78, 1.0)
@@ -355,13 +357,14 @@ class SimWorld:
             top = max((p.getAABB(o.body, physicsClientId=self.client)[1][2] for o in self.objects[:-1]), default=pl.z)
             centre = (low[2] + high[2]) / 2
             self._lift(obj, max(pl.z + pl.drop_height - centre, top + 0.01 - low[2]))
-            self.wait_until_rest(DROP_SETTLE)
+            self.wait_until_rest(DROP_SETTLE, removed)
         self.remove_bodies(box)
 
-    def _packed(self, classes: list[str], objects: Mapping[str, ObjectSpec], colours: list[tuple[float, ...]], rng: np.random.Generator) -> list[str]:
+    def _packed(self, classes: list[str], objects: Mapping[str, ObjectSpec], colours: list[tuple[float, ...]], rng: np.random.Generator,
+                removed: list[str]) -> list[str]:
         """Stand the objects upright, one by one, at random over the workspace's middle, each clear of the others by
         :data:`PACKED_GAP` (else taken away, to be tried elsewhere after the others), in ``placement.attempts`` tries in
-        all (VGN's packed); the classes left without a place."""
+        all (VGN's packed); the classes left without a place (those that leave the workspace are added to ``removed``)."""
         pl = self.scene.placement
         lo, hi = pl.subregion(PACKED_REGION)
         queue = list(zip(classes, colours))
@@ -379,7 +382,7 @@ class SimWorld:
                 queue.append(queue.pop(0))  # the others are tried before it again
                 continue
             queue.pop(0)
-            self._rest_in_workspace([])  # VGN waits after each: the next is placed among objects that have settled
+            self.wait_until_rest(SETTLE_TIMEOUT, removed)  # VGN waits after each: the next is placed among objects that have settled
         return [cls for cls, _ in queue]
 
     def _lift(self, obj: SpawnedObject, dz: float) -> None:
@@ -388,29 +391,12 @@ class SimWorld:
         p.resetBasePositionAndOrientation(obj.body, [position[0], position[1], position[2] + dz], q, physicsClientId=self.client)
         p.resetBaseVelocity(obj.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
 
-    def _rest_in_workspace(self, removed: list[str]) -> float | None:
-        """Wait until the objects rest, take away those outside the workspace (adding their classes to ``removed``), again
-        until none is; the simulated seconds it took, or None if they did not rest within :data:`SETTLE_TIMEOUT` each time."""
-        total = 0.0
-        while True:
-            took = self.wait_until_rest(SETTLE_TIMEOUT)
-            if took is None:
-                return None
-            total += took
-            outside = [o for o in self.objects if not self._in_workspace(o)]
-            if not outside:
-                return total
-            removed += [o.cls for o in outside]
-            self.remove_bodies([o.body for o in outside])
-            self.objects[:] = [o for o in self.objects if o not in outside]
-
     def _in_workspace(self, obj: SpawnedObject) -> bool:
-        """Whether an object's centre of mass lies over the workspace, no lower than 2 cm below its surface (fallen off the
-        table) and no higher than the workspace is wide (VGN's cube)."""
+        """Whether an object's centre of mass lies over the workspace and no lower than 2 cm below its surface (not fallen
+        off the table).  VGN's workspace is a cube; objects dropped from above it are not taken away for being high."""
         pl = self.scene.placement
         x, y, z = p.getBasePositionAndOrientation(obj.body, physicsClientId=self.client)[0]
-        height = max(pl.hi[0] - pl.lo[0], pl.hi[1] - pl.lo[1])
-        return pl.lo[0] <= x <= pl.hi[0] and pl.lo[1] <= y <= pl.hi[1] and pl.z - 0.02 <= z <= pl.z + height
+        return pl.lo[0] <= x <= pl.hi[0] and pl.lo[1] <= y <= pl.hi[1] and z >= pl.z - 0.02
 
     def at_rest(self) -> bool:
         """Whether every object moves slower than :data:`REST_LINEAR_SPEED` (m/s) and turns slower than
@@ -421,12 +407,22 @@ class SimWorld:
                 return False
         return True
 
-    def wait_until_rest(self, timeout: float) -> float | None:
+    def wait_until_rest(self, timeout: float, removed: list[str] | None = None) -> float | None:
         """Step the physics (not the cell's clock) until every object has been at rest (:meth:`at_rest`) at each step for
-        :data:`REST_HOLD` simulated seconds; the seconds that took, or None when ``timeout`` seconds passed first."""
+        :data:`REST_HOLD` simulated seconds; the seconds that took, or None when ``timeout`` seconds passed first.
+
+        With ``removed`` (a clutter placement), an object whose centre leaves the workspace is taken away as it leaves and
+        its class appended to ``removed`` (VGN's removal of the objects that fall outside): it no longer counts as moving.
+        """
         hold, need = 0, int(round(REST_HOLD / TIME_STEP))
         for step in range(1, int(round(timeout / TIME_STEP)) + 1):
             p.stepSimulation(physicsClientId=self.client)
+            if removed is not None:
+                outside = [o for o in self.objects if not self._in_workspace(o)]
+                if outside:
+                    removed += [o.cls for o in outside]
+                    self.remove_bodies([o.body for o in outside])
+                    self.objects[:] = [o for o in self.objects if o not in outside]
             hold = hold + 1 if self.at_rest() else 0
             if hold >= need:
                 return step * TIME_STEP
