@@ -1,0 +1,154 @@
+"""The clearing loop (repeat_until, VGN's end rule) and the choice of the next object (bt_grasp.planning.clutter)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from behaviours import default_registry
+from bt_grasp.clock import SimulatedClock
+from bt_grasp.errors import PlanningFailed
+from bt_grasp.planning.clutter import SeenObject, choose_next, on_table
+from bt_grasp.tree import Runner, TreeError, load_tree
+from bt_grasp.tree.decorators import RepeatUntil
+
+
+def loop_tree(tmp_path, statuses, extra=""):
+    path = tmp_path / "loop.yaml"
+    path.write_text(f"""
+root:
+  repeat_until: picks
+  key: table_clear
+  value: true
+  {extra}
+  child:
+    behaviour: StatusScript
+    name: pick
+    params: {{statuses: {statuses}, then: FAILURE}}
+""")
+    return load_tree(str(path), default_registry())
+
+
+def run(tree):
+    result = Runner(tree, SimulatedClock(), tick_rate=10.0, max_time=60.0).run()
+    loop = next(o for o in tree.objects if isinstance(o, RepeatUntil))
+    return result, loop
+
+
+def test_two_failures_in_a_row_end_the_round(tmp_path):
+    result, loop = run(loop_tree(tmp_path, "[SUCCESS, FAILURE, SUCCESS, FAILURE, FAILURE, SUCCESS]"))
+    assert result.status == "FAILURE"
+    assert loop.history == ["success", "failed", "success", "failed", "failed"]  # the sixth run never starts
+    assert (loop.runs, loop.successes, loop.failures_in_a_row) == (5, 2, 2)
+
+
+def test_a_success_between_failures_resets_the_count_and_max_failures_is_a_parameter(tmp_path):
+    result, loop = run(loop_tree(tmp_path, "[FAILURE, SUCCESS, FAILURE, FAILURE, SUCCESS, FAILURE, FAILURE, FAILURE]", "max_failures: 3"))
+    assert result.status == "FAILURE"
+    assert loop.history == ["failed", "success", "failed", "failed", "success", "failed", "failed", "failed"]
+
+
+def test_the_condition_ends_the_loop_with_success_before_and_between_runs(tmp_path):
+    tree = loop_tree(tmp_path, "[SUCCESS]")
+    tree.blackboard["/table_clear"] = True
+    result = Runner(tree, SimulatedClock(), tick_rate=10.0, max_time=5.0).run()
+    loop = next(o for o in tree.objects if isinstance(o, RepeatUntil))
+    assert result.status == "SUCCESS" and loop.history == []  # a clear table: no run at all
+
+    path = tmp_path / "clear.yaml"  # the third run finds the table clear
+    path.write_text("""
+root:
+  repeat_until: picks
+  key: table_clear
+  value: true
+  child:
+    sequence: pick
+    children:
+      - behaviour: StatusScript
+        name: left
+        params: {statuses: [SUCCESS, SUCCESS, FAILURE], then: FAILURE}
+      - behaviour: WriteBlackboard
+        params: {key: table_clear, value: true}
+""")
+    tree = load_tree(str(path), default_registry())
+    result, loop = run(tree)
+    assert result.status == "SUCCESS"
+    assert loop.history == ["success"]
+
+
+def test_a_give_up_code_ends_the_loop_at_once(tmp_path):
+    path = tmp_path / "stop.yaml"
+    path.write_text("""
+root:
+  repeat_until: picks
+  key: table_clear
+  value: true
+  max_failures: 5
+  give_up_on: [failed]
+  child:
+    behaviour: Fail
+""")
+    result, loop = run(load_tree(str(path), default_registry()))
+    assert result.status == "FAILURE" and loop.history == ["failed"]
+
+
+@pytest.mark.parametrize("attrs, message", [
+    ("max_failures: 0", "max_failures"),
+    ("op: is_set\n  value: 1", "takes no 'value'"),
+    ("give_up_on: [no_such_code]", "give_up_on"),
+])
+def test_bad_loop_attributes_are_errors_at_their_line(tmp_path, attrs, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"root:\n  repeat_until: picks\n  key: table_clear\n  {attrs}\n  child:\n    behaviour: Fail\n")
+    with pytest.raises(TreeError, match=message) as err:
+        load_tree(str(path), default_registry())
+    assert "bad.yaml:" in str(err.value)
+
+
+def test_the_shipped_clearing_trees_load_with_each_order():
+    for tree in ("trees/clear_table.yaml", "trees/clear_table_planar.yaml"):
+        for params in ({}, {"order": "graspable"}, {"order": "listed", "classes": ["vase", "nozzle"]}):
+            loaded = load_tree(tree, default_registry(), params=params)
+            assert any(n.kind == "repeat_until" for n in loaded.nodes)
+    with pytest.raises(TreeError, match="'listed' needs 'classes'"):
+        load_tree("trees/clear_table.yaml", default_registry(), params={"order": "listed"})
+
+
+def seen(index, cls, top, x=0.5, y=0.0, score=0.9):
+    return SeenObject(index, cls, score, top, np.array([x, y, top / 2]), 100)
+
+
+PILE = [seen(0, "vase", 0.10), seen(1, "nozzle", 0.16), seen(2, "part_1", 0.04), seen(3, "gear_box", 0.16, score=0.95)]
+
+
+def test_topmost_takes_the_highest_point_first_ties_by_the_detectors_score():
+    assert choose_next(PILE, "topmost").cls == "gear_box"
+    assert choose_next(PILE[:3], "topmost").cls == "nozzle"
+
+
+def test_graspable_takes_the_best_grasp_score_and_fails_when_none_has_a_grasp():
+    assert choose_next(PILE, "graspable", grasp_scores=[0.2, 0.1, 0.7, -np.inf]).cls == "part_1"
+    with pytest.raises(PlanningFailed) as err:
+        choose_next(PILE, "graspable", grasp_scores=[-np.inf] * 4)
+    assert err.value.code.value == "no_grasp"
+    with pytest.raises(ValueError, match="one grasp score per object"):
+        choose_next(PILE, "graspable", grasp_scores=[0.5])
+
+
+def test_listed_takes_the_first_class_of_the_list_present():
+    assert choose_next(PILE, "listed", classes=["bar_clamp", "part_1", "vase"]).cls == "part_1"
+    with pytest.raises(PlanningFailed) as err:
+        choose_next(PILE, "listed", classes=["bar_clamp"])
+    assert err.value.code.value == "detection_miss"
+    with pytest.raises(ValueError, match="needs the classes"):
+        choose_next(PILE, "listed")
+
+
+def test_what_is_on_the_table_leaves_out_the_bins_the_outside_and_other_classes():
+    objects = [*PILE, seen(4, "vase", 0.05, y=-0.42), seen(5, "nozzle", 0.05, x=1.2)]
+    in_a_bin = lambda p: p[1] < -0.3  # noqa: E731
+    assert [o.index for o in on_table(objects, in_a_bin)] == [0, 1, 2, 3, 5]
+    assert [o.index for o in on_table(objects, in_a_bin, workspace=(0.3, -0.2, 0.7, 0.2))] == [0, 1, 2, 3]
+    assert [o.index for o in on_table(objects, in_a_bin, classes=("nozzle",))] == [1, 5]
+    with pytest.raises(PlanningFailed):
+        choose_next([], "topmost")
