@@ -22,8 +22,16 @@ from pathlib import Path
 
 @contextmanager
 def replacing(path: str | Path) -> Iterator[Path]:
-    """A temporary path beside ``path`` to write; renamed to ``path`` when the block ends normally, removed when it raises."""
+    """A temporary path beside ``path`` to write; renamed to ``path`` when the block ends normally, removed when it raises.
+
+    A symbolic link is written through (its target is replaced, the link kept), and an existing path that is not a
+    regular file (``/dev/null``, ``/dev/stdout``, a pipe) is written in place: no rename may replace a device."""
     path = Path(path)
+    if path.is_symlink():
+        path = path.resolve()
+    if path.exists() and not path.is_file():
+        yield path
+        return
     temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}{path.suffix}")
     try:
         yield temporary

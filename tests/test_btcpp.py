@@ -263,3 +263,20 @@ def test_a_value_that_would_read_as_a_blackboard_reference_is_refused() -> None:
         encode("{key}", Param("p", str))
     with pytest.raises(ValueError, match="must be int"):
         decode("2.5", Param("p", int))
+
+
+def test_import_writes_the_same_yaml_whatever_the_hash_seed(tmp_path: Path) -> None:
+    """The imported file's text follows the XML's order, not a set's: the same on every run (diffs and version control)."""
+    import os
+    import subprocess
+    import sys
+
+    xml = tmp_path / "pick.xml"
+    assert main(["export", "--btcpp", str(TREES / "pick_printer.yaml"), "-o", str(xml)]) == 0
+    texts = []
+    for seed in ("1", "2"):
+        out = tmp_path / f"seed{seed}" / "pick.yaml"
+        subprocess.run([sys.executable, "-m", "bt_grasp.tools.cli", "import", str(xml), "-o", str(out)], check=True,
+                       env={**os.environ, "PYTHONHASHSEED": seed}, capture_output=True)
+        texts.append(sorted((p.relative_to(out.parent).as_posix(), p.read_text()) for p in out.parent.rglob("*.yaml")))
+    assert texts[0] == texts[1]

@@ -24,7 +24,7 @@ def test_run_succeeds_with_exit_code_0(capsys):
 def test_run_failure_is_exit_code_1(capsys, write_tree):
     path = write_tree("root:\n  behaviour: Fail\n  params: {code: no_grasp, message: nothing to hold}\n")
     assert main(["run", str(path), "--quiet"]) == 1
-    assert capsys.readouterr().out == "result: FAILURE [no_grasp] at /Fail: nothing to hold (1 ticks, t=0.000 s)\n"
+    assert capsys.readouterr().out == "result: FAILURE [no_grasp] at /Fail: nothing to hold (1 tick, t=0.000 s)\n"
 
 
 def test_bad_input_is_exit_code_2(capsys, write_tree):

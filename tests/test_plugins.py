@@ -57,7 +57,7 @@ def test_run_uses_the_behaviour_of_a_plugin_given_with_plugin():
     refused = cli("run", "--plugin", PLUGIN, str(POLICY_TREE), "--set", "target=gear_box", "--quiet", pythonpath=(PLUGIN_ROOT,))
     assert refused.returncode == 1
     assert refused.stdout == ("result: FAILURE [failed] at /pick_if_allowed/policy: 'gear_box' may not be picked (allowed: vase, nozzle) "
-                              "(1 ticks, t=0.000 s)\n")
+                              "(1 tick, t=0.000 s)\n")
 
 
 def test_an_importable_module_that_is_not_named_is_not_loaded(monkeypatch, capsys):
@@ -96,6 +96,7 @@ def test_a_broken_entry_point_is_exit_2_naming_it(tmp_path):
 @pytest.mark.parametrize("name, body, message", [
     ("p_missing", None, "plugin 'p_missing': no module named 'p_missing' (is it installed, or on PYTHONPATH?)"),
     ("p_no_register", "X = 1\n", "plugin 'p_no_register': module 'p_no_register' has no register(registry) function (name one as MODULE:FUNCTION)"),
+    ("os:path", None, "plugin 'os:path': 'os:path' is a module ('posixpath'), not a register(registry) function"),
     ("p_dependency", "import surely_not_installed_anywhere\n", "plugin 'p_dependency': module 'p_dependency' imports 'surely_not_installed_anywhere', which is not installed"),
     ("p_raises", "raise RuntimeError('no licence server')\n", "plugin 'p_raises': importing 'p_raises' raised RuntimeError: no licence server"),
     ("p_nothing", "def register(registry):\n    pass\n",

@@ -617,11 +617,11 @@ class _Import:
             specs = {p.name: p for p in (COMPOSITE_ATTRS.get(kind) or DECORATOR_ATTRS[kind])}
             keys = {name for k, name in KEY_ATTRS if k == kind}
             attrs = self.values(x, path, {n: p for n, p in specs.items() if n not in keys}, skip | keys, what)
-            for name in keys & set(x.attrs):
+            for name in (n for n in x.attrs if n in keys):  # in the document's order: the same YAML every run
                 key = self.key(x, path, name)
                 if key is not None:
                     attrs[name] = key
-            for name in keys - set(x.attrs):
+            for name in sorted(keys - set(x.attrs)):
                 self.error(x, path, f"{what} needs '{name}' ({specs[name].doc})")
             return {n: v for n, v in attrs.items() if n in keys or specs[n].required or not _same(v, specs[n].default)}
         count = Param("count", int, -1, "", minimum=-1)
@@ -652,11 +652,11 @@ class _Import:
         return {}
 
     def behaviour(self, x: XNode, path: str, name: str, spec: BehaviourSpec, skip: set[str]) -> dict[str, Any]:
-        ports = {p.name for p in (*spec.reads, *spec.writes)}
-        params = self.values(x, path, {n: p for n, p in spec.all_params.items() if n not in ports}, skip | ports, f"behaviour '{spec.name}'")
-        for port in ports & set(x.attrs):
+        ports = {p.name: p.default for p in (*spec.reads, *spec.writes)}
+        params = self.values(x, path, {n: p for n, p in spec.all_params.items() if n not in ports}, skip | set(ports), f"behaviour '{spec.name}'")
+        for port in (n for n in x.attrs if n in ports):  # in the document's order: the same YAML every run
             key = self.key(x, path, port)
-            if key is not None:
+            if key is not None and key != ports[port]:  # a port on its default key is left out, as a tree file would
                 params[port] = key
         out: dict[str, Any] = {"behaviour": spec.name}
         if name != spec.name:

@@ -225,6 +225,8 @@ def _register_function(plugin: Plugin) -> Callable[[Registry], Any]:
             if not hasattr(loaded, part):
                 raise PluginError(f"plugin {plugin.label}: module '{module_name}' has no '{attribute}'")
             loaded = getattr(loaded, part)
+    if isinstance(loaded, types.ModuleType) and attribute:  # MODULE:FUNCTION named a module (os:path)
+        raise PluginError(f"plugin {plugin.label}: '{plugin.reference}' is a module ('{loaded.__name__}'), not a register(registry) function")
     if isinstance(loaded, types.ModuleType):
         if not callable(getattr(loaded, "register", None)):
             raise PluginError(f"plugin {plugin.label}: module '{loaded.__name__}' has no register(registry) function "

@@ -104,7 +104,7 @@ def describe_result(result: dict[str, Any]) -> str:
     where = f" at {printable(result['node'])}" if result.get("node") else ""
     code = f" [{printable(result['error'])}]" if result.get("error", "none") != "none" else ""
     message = f": {printable(result['message'])}" if result.get("message") else ""
-    return f"result: {printable(result['status'])}{code}{where}{message} ({result['ticks']} ticks, t={result['time']:.3f} s)"
+    return f"result: {printable(result['status'])}{code}{where}{message} ({result['ticks']} tick{'' if result['ticks'] == 1 else 's'}, t={result['time']:.3f} s)"
 
 
 def describe_fault(event: dict[str, Any]) -> str:

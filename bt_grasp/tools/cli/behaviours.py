@@ -7,7 +7,7 @@ import argparse
 import json
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, BadInput, output_file, registry
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput, output_file, registry, write_output
 
 
 def add_parser(sub: Any) -> None:
@@ -22,7 +22,6 @@ def add_parser(sub: Any) -> None:
 
 
 def cmd_behaviours(args: argparse.Namespace) -> int:
-    from bt_grasp.files import write_text
     from bt_grasp.planning import PLANNERS
     from bt_grasp.tree.schema import registry_json, tree_schema
     from hal.sim.scene import PACKAGED
@@ -35,7 +34,7 @@ def cmd_behaviours(args: argparse.Namespace) -> int:
         data = registry_json(known, PLANNERS) if args.json else tree_schema(known, scenes=tuple(PACKAGED))
         text = json.dumps(data, indent=2, ensure_ascii=False, default=str) + "\n"  # (a plugin's default that JSON has no type for: as text)
         if out is not None:
-            write_text(out, text)
+            write_output(out, text, "--out")
         else:
             print(text, end="")
         return EXIT_OK

@@ -275,7 +275,7 @@ def registry() -> Any:
 
 
 #: The commands that load trees or list behaviours: each takes ``--plugin`` (those not in this version are skipped).
-PLUGIN_COMMANDS = ("run", "validate", "show", "behaviours", "bench", "scenario", "export", "import", "view")
+PLUGIN_COMMANDS = ("run", "validate", "show", "behaviours", "bench", "scenario", "export", "import")
 
 
 def plugin_options(sub: Any) -> None:
@@ -581,6 +581,23 @@ def text_printer(args: argparse.Namespace, stream: Any) -> Any:
     from bt_grasp.tree.text import TickPrinter
 
     return TickPrinter(stream, view=text_view(args), every_tick=args.every_tick, quiet=args.quiet, colour=colour(args.colour, stream))
+
+
+def write_output(path: str | Path, data: str | bytes, option: str = "--out") -> None:
+    """Write a command's output file (checked before any work by :func:`output_file`) whole or not at all, its folder
+    made if missing: through a temporary name (a link is written through, a device such as ``/dev/null`` in place; see
+    :func:`bt_grasp.files.replacing`); text as UTF-8; an operating system's refusal is bad input naming ``option``."""
+    from bt_grasp import files
+
+    p = Path(path)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(data, str):
+            files.write_text(p, data)
+        else:
+            files.write_bytes(p, data)
+    except OSError as exc:
+        raise BadInput(f"{option} '{path}': cannot write it ({exc.strerror or type(exc).__name__})") from None
 
 
 output_file = _path_checked(_output_file)

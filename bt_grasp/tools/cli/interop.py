@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from bt_grasp.tools.cli.common import EXIT_OK, BadInput, assignments, output_file, output_folder, registry, tree_file
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput, assignments, output_file, output_folder, registry, tree_file, write_output
 
 
 @dataclass(frozen=True)
@@ -56,14 +56,11 @@ def cmd_export(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        from bt_grasp.files import write_text
-
-        write_text(args.out, text)
+        write_output(args.out, text, "--out")
     return EXIT_OK
 
 
 def cmd_import(args: argparse.Namespace) -> int:
-    from bt_grasp.files import write_text
     from bt_grasp.tree import Diagnostic, TreeError, load_tree
     from bt_grasp.tree.btcpp import import_xml
 
@@ -92,7 +89,6 @@ def cmd_import(args: argparse.Namespace) -> int:
         sys.stdout.write(texts[target])
         return EXIT_OK
     for path, text in texts.items():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_text(path, text)
+        write_output(path, text, "--out")
         print(f"wrote {path}")
     return EXIT_OK

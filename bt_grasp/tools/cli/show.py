@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
-import stat
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, BadInput, load, output_file
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput, load, output_file, write_output
 
 
 def add_parser(sub: Any) -> None:
@@ -42,23 +39,6 @@ def cmd_show(args: argparse.Namespace) -> int:
         data = to_svg(layout, title=f"{tree.name} ({args.tree})").encode("utf-8") if option == "--svg" else to_png(layout)
         write_output(path, data, option)
     return EXIT_OK
-
-
-def write_output(path: str | Path, data: bytes, option: str) -> None:
-    """Write a command's output file whole or not at all (through a temporary name; a character device such as
-    ``/dev/null`` is written directly), its folder made if missing; an operating system's refusal is bad input."""
-    from bt_grasp import files
-
-    p = Path(path)
-    try:
-        if os.path.exists(p) and stat.S_ISCHR(p.stat().st_mode):
-            with p.open("wb") as fh:
-                fh.write(data)
-            return
-        p.parent.mkdir(parents=True, exist_ok=True)
-        files.write_bytes(p, data)
-    except OSError as exc:
-        raise BadInput(f"{option} '{path}': cannot write it ({exc.strerror or type(exc).__name__})") from None
 
 
 def dot_text(text: Any) -> str:

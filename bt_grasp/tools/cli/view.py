@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, output_file
+from bt_grasp.tools.cli.common import EXIT_FAILED, EXIT_OK, BadInput, output_file, write_output
 
 
 def add_parser(sub: Any) -> None:
@@ -19,7 +19,6 @@ def add_parser(sub: Any) -> None:
 
 def cmd_view(args: argparse.Namespace) -> int:
     """Read the whole log as a run (a malformed one is refused at its line), put its pictures in, write the page."""
-    from bt_grasp.tools.cli.show import write_output
     from bt_grasp.tools.view import embedded, render_page
     from bt_grasp.tree import RunLogError, RunReader
     from bt_grasp.tree.loading.model import NodeInfo
@@ -36,7 +35,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     nodes = [NodeInfo.from_dict(d) for d in start["nodes"]]
     missing = [e for e in events if e["event"] == "picture" and "missing" in e]
     page = render_page(nodes, events, title=f"{start['tree']} — {args.log}", cut_short=reader.cut_short)
-    write_output(args.out, page.encode("utf-8"), "--out")
+    write_output(args.out, page, "--out")
     ticks = sum(1 for e in events if e["event"] == "tick")
     pictures = sum(1 for e in events if e["event"] == "picture")
     print(f"view: {args.out} ({ticks} ticks, {pictures} decision picture{'s' if pictures != 1 else ''}"
