@@ -83,6 +83,11 @@ SPLITS: dict[str, int] = {"train": 0, "test": 1}
 SIZE_RANGE = (0.03, 0.15)
 #: A part's narrowest side, at most, metres: within the 2F-140's stroke less a margin for the fingers' approach.
 MAX_NARROWEST = GRIPPER_STROKE - 0.02
+#: The tilt, radians, a part resting on a face must take before it tips over (its centre of mass beyond the face's edge),
+#: at least: a shaft too slender to stand on its end lies on its side.
+TIP_MARGIN = np.radians(10.0)
+#: Angles round a gear on a shaft (its teeth, 10 to 28, are drawn over them: 6 angles a tooth at the least).
+GEAR_SECTIONS = 180
 #: How many draws a part may take to meet its family's ranges before the generator gives up (a family that is wrong).
 MAX_DRAWS = 50
 
@@ -209,8 +214,10 @@ def _random_outline(rng: np.random.Generator, radius: float, vertices: tuple[int
 # --- the families' builders (each about `size` metres at its largest; the caller scales it exactly) -----------------
 
 def _extrusion(rng: np.random.Generator, size: float) -> Any:
-    outline = _random_outline(rng, size / 2)
-    holes = _holes(rng, outline, int(rng.integers(1, 4)), (0.05 * size, 0.12 * size), 0.06 * size)
+    holes: list[np.ndarray] = []
+    while not holes:  # an outline too thin for any hole is drawn again
+        outline = _random_outline(rng, size / 2)
+        holes = _holes(rng, outline, int(rng.integers(1, 4)), (0.05 * size, 0.12 * size), 0.06 * size)
     return extrude(outline, float(rng.uniform(0.15, 0.5)) * size, holes)
 
 
@@ -260,11 +267,11 @@ def _shaft_flanged(rng: np.random.Generator, size: float) -> Any:
     return lathe(r, z, 0.0, top)
 
 
-def _gear_radii(rng: np.random.Generator, outer: float, sections_per_tooth: int = 8) -> np.ndarray:
-    """A spur gear's radius at N angles (a trapezoidal tooth profile), ``outer`` metres at the tips."""
+def _gear_radii(rng: np.random.Generator, outer: float, sections: int) -> np.ndarray:
+    """A spur gear's radius at ``sections`` angles round it (a trapezoidal tooth profile), ``outer`` metres at the tips."""
     teeth = int(rng.integers(10, 29))
     depth = outer * min(0.25, 2.25 * 2.0 / (teeth + 2))  # a module's 2.25, for a pitch diameter of module x teeth
-    phase = (np.arange(teeth * sections_per_tooth) % sections_per_tooth) / sections_per_tooth
+    phase = (np.arange(sections) * teeth / sections) % 1.0
     tooth = np.clip(np.minimum(phase, 1.0 - phase) * 4.0 - 0.3, 0.0, 1.0)  # 0 at the root, 1 at the tip
     return outer - depth * (1.0 - tooth)
 
@@ -276,12 +283,11 @@ def _gear_shaft(rng: np.random.Generator, size: float) -> Any:
     widths = list(size * rng.uniform(0.08, 0.18, gears))
     free = size * (1.0 - 0.05 * (gears + 1)) - sum(widths)  # shaft between and beyond the gears: 5% of the size at least
     gaps = 0.05 * size + free * rng.dirichlet(np.ones(gears + 1))
-    n = 8 * 40
+    n = GEAR_SECTIONS
     rows, heights, top = [np.full(n, shaft)], [0.0], 0.0
     for k in range(gears):
         top += gaps[k]
-        g = _gear_radii(rng, outers[k])
-        g = np.interp(np.arange(n) / n, np.arange(len(g)) / len(g), g, period=1.0)
+        g = _gear_radii(rng, outers[k], n)
         rows += [np.full(n, shaft), g, g, np.full(n, shaft)]
         heights += [top, top, top + widths[k], top + widths[k]]
         top += widths[k]
@@ -390,8 +396,14 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
 
 
 def rest_on_largest_face(mesh: Any) -> Any:
-    """``mesh`` turned so that it rests on the largest face of its convex hull under which its centre of mass lies (a
-    stable rest: a face's plane with the centre of mass above the face); returned after recentring."""
+    """``mesh`` turned to rest on its largest stable face, and recentred.
+
+    The candidates are the faces of its convex hull (coplanar triangles merged) that are stable with a margin: the centre
+    of mass lies above the face, at least :data:`TIP_MARGIN` of tilt from its edges.  Of those, the one on which the mesh
+    itself lies flat over the largest area wins (an L bracket on the back of a leg, not across its two tips), then the
+    largest hull face (a gear on a shaft, touching the table only along edges, lies on its rim and the shaft's end).  A
+    part with no face of that margin rests on the face it tips least easily from.
+    """
     import trimesh
 
     hull = mesh.convex_hull
@@ -401,16 +413,33 @@ def rest_on_largest_face(mesh: Any) -> Any:
         in_facet[f] = True
     groups += [np.array([i]) for i in np.flatnonzero(~in_facet)]
     com = np.asarray(mesh.center_mass)
-    for g in sorted(groups, key=lambda g: -float(hull.area_faces[g].sum())):
-        n = hull.face_normals[g[0]]
-        tri = hull.triangles[g]
-        foot = com - float(np.dot(com - tri[0, 0], n)) * n
-        bary = trimesh.triangles.points_to_barycentric(tri, np.repeat(foot[None], len(g), axis=0))
-        if np.any(np.all(bary >= -1e-9, axis=1)):
-            R = trimesh.geometry.align_vectors(n, [0.0, 0.0, -1.0])
-            mesh.apply_transform(R)
-            return recentred(mesh)
-    raise GenerationError("no face of the convex hull holds the centre of mass above it")  # a hull always has one
+    tolerance = 1e-6 * float(np.max(mesh.extents))
+    normals, triangles = np.asarray(hull.face_normals), np.asarray(hull.triangles)
+    heights = np.einsum("ij,ij->i", com - triangles[:, 0], normals)  # negative: the centre of mass lies inside
+    feet = com - heights[:, None] * normals
+    under = np.all(trimesh.triangles.points_to_barycentric(triangles, feet) >= -1e-9, axis=1)  # its foot on this triangle
+    face_normals, face_points, face_areas = np.asarray(mesh.face_normals), np.asarray(mesh.triangles[:, 0]), np.asarray(mesh.area_faces)
+    hull_areas, hull_edges, hull_vertices = np.asarray(hull.area_faces), np.asarray(hull.edges_sorted).reshape(-1, 3, 2), np.asarray(hull.vertices)
+    best: tuple[float, float, float] | None = None
+    best_normal = None
+    for g in groups:
+        if not under[g].any():
+            continue  # it would tip over an edge
+        n, height, foot = normals[g[0]], float(heights[g[0]]), feet[g[0]]
+        unique, counts = np.unique(hull_edges[g].reshape(-1, 2), axis=0, return_counts=True)
+        boundary = hull_vertices[unique[counts == 1]]  # (E, 2, 3): the face's outline
+        ab = boundary[:, 1] - boundary[:, 0]
+        t = np.clip(np.einsum("ij,ij->i", foot - boundary[:, 0], ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+        to_edge = float(np.min(np.linalg.norm(boundary[:, 0] + t[:, None] * ab - foot, axis=1)))
+        flat = (face_normals @ n > 1.0 - 1e-6) & (np.abs((face_points - triangles[g[0], 0]) @ n) < tolerance)
+        steady = to_edge >= np.tan(TIP_MARGIN) * abs(height)
+        key = (float(steady), float(face_areas[flat].sum()) if steady else to_edge / abs(height), float(hull_areas[g].sum()))
+        if best is None or key > best:
+            best, best_normal = key, n
+    if best_normal is None:  # a convex hull always has a face under its centre of mass
+        raise GenerationError("no face of the convex hull holds the centre of mass above it")
+    mesh.apply_transform(trimesh.geometry.align_vectors(best_normal, [0.0, 0.0, -1.0]))
+    return recentred(mesh)
 
 
 def _stream(family: str, index: int, seed: int, split: str) -> np.random.Generator:
@@ -461,7 +490,7 @@ def write_family(directory: str | Path, family: str, count: int, seed: int = 0, 
 
     Raises:
         KeyError: an unknown family or split.
-        ValueError: ``count`` below 1, or a manifest already there that is not a mapping.
+        ValueError: ``count`` below 1, or a manifest already there that is not YAML or not a mapping (nothing is written).
     """
     import yaml
 
@@ -474,7 +503,10 @@ def write_family(directory: str | Path, family: str, count: int, seed: int = 0, 
     manifest_path = directory / MANIFEST
     manifest: dict[str, Any] = {}
     if manifest_path.is_file():
-        manifest = yaml.safe_load(manifest_path.read_text()) or {}
+        try:
+            manifest = yaml.safe_load(manifest_path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{manifest_path}: the manifest there is not YAML ({' '.join(str(exc).split())}): mend or move it") from None
         if not isinstance(manifest, dict):
             raise ValueError(f"{manifest_path}: the manifest there is not a mapping of class to its entry: move it away")
     for part in parts:

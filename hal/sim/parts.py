@@ -6,6 +6,13 @@ them to get their contacts right (:mod:`hal.sim.decompose`).  Every part is
 a closed, consistently wound mesh whose graspable widths fit the 2F-140, with
 its dimensions drawn from a seed.
 
+The building blocks are shared with :mod:`hal.sim.families` (parts of
+families like real ones): :func:`extrude` (a profile, with holes, by
+:func:`ear_clip`), :func:`lathe` (rings about an axis: turned shafts,
+thin-walled vessels, gears), :func:`ring`, and the profiles of brackets and
+clamps (:func:`u_profile`, :func:`c_profile`, :func:`l_profile`,
+:func:`z_profile`).
+
     bt-grasp sim parts --out my_parts --seed 0        # then: bt-grasp bench ... --objects my_parts
 """
 
