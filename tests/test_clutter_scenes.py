@@ -89,7 +89,8 @@ def test_the_count_placed_is_reported(worlds, kind):
     assert report.kind == kind and len(report.requested) == 3 and len(set(report.requested)) == 3  # distinct classes
     assert list(report.placed) == GroundTruth(world).object_names()
     assert report.placed_count + len(report.removed) + len(report.unplaced) == 3
-    assert sorted([world.objects[i].cls for i in range(report.placed_count)] + list(report.removed) + list(report.unplaced)) == sorted(report.requested)
+    accounted = [o.cls for o in world.objects] + list(report.removed) + list(report.unplaced)
+    assert sorted(accounted) == sorted(report.requested)
 
 
 def test_an_object_that_leaves_the_workspace_is_taken_away_and_not_counted(tmp_path):

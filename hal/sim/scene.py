@@ -1,6 +1,6 @@
 """Scenes as data: furniture boxes, bins, an object placement region, an observation pose, light.
 
-The packaged scenes are ``tabletop`` and ``printer`` (``hal/sim/scenes/*.yaml``);
+The packaged scenes are ``tabletop``, ``printer``, and the clutter scenes ``pile`` and ``packed`` (``hal/sim/scenes/*.yaml``);
 a user writes a new scene file in the same format and passes its path.  All
 positions are in the robot's base frame (z up, the table top at z = 0),
 metres.  Problems are reported like tree files' (``FILE:LINE:COL: key: message``).
@@ -281,7 +281,7 @@ def scene_path(name_or_path: str | Path) -> Path:
 
 
 def load_scene(name_or_path: str | Path) -> SceneSpec:
-    """Load and validate a scene by packaged name (``tabletop``, ``printer``) or path.
+    """Load and validate a scene by packaged name (:data:`PACKAGED`) or path.
 
     Raises:
         SceneError: the file is missing or malformed, or its geometry impossible (every problem, located).

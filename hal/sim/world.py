@@ -8,7 +8,9 @@ devices register controllers that run before every step.  Everything random
 world's seed, so the same seed gives the same scene, images and outcome.
 
 :class:`GroundTruth` gives tests and benchmarks what the pipeline must never
-see: object poses, which object is where, and the segmentation of a frame.
+see: object poses, which object is where, the segmentation of a frame, and what
+the scene's placement put down (:meth:`GroundTruth.placement`: for a pile or a
+packed set, the objects that stayed in the workspace once all came to rest).
 """
 
 from __future__ import annotations
