@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from bt_grasp.detection.detector import DOWNSCALE, Detection, instances, network_input
-from bt_grasp.detection.train import average_precision, box_iou
+from bt_grasp.detection.detector import DOWNSCALE, Detection, depth_parts, instances, network_input
+from bt_grasp.detection.train import OCCLUSION_BINS, average_precision, box_iou, detection_metrics, occlusion_bin
 
 
 def test_instances_are_connected_regions_of_a_class():
@@ -22,6 +22,46 @@ def test_instances_are_connected_regions_of_a_class():
     assert [(d.cls, round(d.score, 2)) for d in found] == [("a", 0.9), ("a", 0.8), ("b", 0.7)]
     first = found[0]
     assert first.box == (2 * DOWNSCALE, 2 * DOWNSCALE, 8 * DOWNSCALE, 8 * DOWNSCALE) and first.mask.sum() == 36 * DOWNSCALE**2
+
+
+def _table_with(*boxes: tuple[slice, slice, float]) -> np.ndarray:
+    """(120, 160) depth of a table 0.5 m away with boxes (rows, columns, height above the table in metres) on it."""
+    depth = np.full((120, 160), 0.5)
+    for rows, cols, height in boxes:
+        depth[rows, cols] = 0.5 - height
+    return depth
+
+
+def test_a_region_is_cut_where_one_object_stands_above_the_other():
+    """Two touching objects of one class, one 3 cm higher: two parts, together the region; a step inside one object that
+    the object walls in (a vase's mouth) and a flat region stay whole; no cut without a jump threshold."""
+    region = np.zeros((120, 160), bool)
+    region[20:80, 20:120] = True
+    depth = _table_with((slice(20, 80), slice(20, 70), 0.05), (slice(20, 80), slice(70, 120), 0.08))
+    parts = depth_parts(region, depth, 0.01, 500)
+    assert len(parts) == 2 and sorted(int(m.sum()) for m in parts) == [3000, 3000]
+    assert not (parts[0] & parts[1]).any() and np.array_equal(parts[0] | parts[1], region)
+    assert {(int(np.flatnonzero(m.any(axis=0)).min()), int(np.flatnonzero(m.any(axis=0)).max())) for m in parts} == {(20, 69), (70, 119)}
+    assert len(depth_parts(region, depth, 0.0, 500)) == 1 and len(depth_parts(region, depth, 0.04, 500)) == 1  # no cut; a step under 4 cm
+    mouth = _table_with((slice(20, 80), slice(20, 120), 0.1), (slice(35, 65), slice(50, 90), 0.02))  # 8 cm deep, inside the rim
+    assert len(depth_parts(region, mouth, 0.01, 500)) == 1
+    assert len(depth_parts(region, _table_with((slice(20, 80), slice(20, 120), 0.05)), 0.01, 500)) == 1
+    holes = depth.copy()
+    holes[50, 30:40] = 0.0  # a few pixels without depth: edges, given back to the part around them
+    assert sorted(int(m.sum()) for m in depth_parts(region, holes, 0.01, 500)) == [3000, 3000]
+
+
+def test_instances_cut_a_region_along_depth_into_its_objects():
+    """One class-1 region at quarter resolution over two objects at different heights: two detections with their own
+    masks and boxes given the depth, one without it."""
+    probs = np.zeros((2, 30, 40))
+    probs[0] = 1.0
+    probs[:, 5:20, 5:30] = [[[0.1]], [[0.9]]]
+    depth = _table_with((slice(20, 80), slice(20, 70), 0.05), (slice(20, 80), slice(70, 120), 0.08))
+    assert len(instances(probs, ("a",), (120, 160))) == 1
+    found = instances(probs, ("a",), (120, 160), depth=depth)
+    assert sorted(d.box for d in found) == [(20, 20, 70, 80), (70, 20, 120, 80)]
+    assert all(d.mask.sum() == 3000 and d.score == pytest.approx(0.9) for d in found)
 
 
 def test_network_input_is_quarter_resolution_rgbd():
@@ -45,6 +85,53 @@ def test_box_iou_and_average_precision():
     assert np.isnan(average_precision(perfect, truths, "b", 0.5))
 
 
+def test_ap_per_occlusion_level_counts_only_that_level():
+    """An object 60% hidden and missed, one 10% hidden and found: AP 1 in the 0-25% bin, 0 in the 50-75% bin, no figure
+    where no object is; a detection of an ignored (other level) object is no false positive, a stray one is."""
+    assert [occlusion_bin(v) for v in (0.0, 0.25, 0.26, 0.6, 0.75, 0.9, None)] == ["0-25%", "0-25%", "25-50%", "50-75%", "50-75%", ">75%", None]
+    assert [b[0] for b in OCCLUSION_BINS] == ["0-25%", "25-50%", "50-75%", ">75%"]
+    mask = np.zeros((2, 2), bool)
+    truths = [[("a", (0, 0, 10, 10), 0.1), ("a", (20, 20, 30, 30), 0.6)]]
+    found = [[Detection("a", 0.9, (0, 0, 10, 10), mask)]]
+    metrics = detection_metrics(found, truths, ("a",), ["set"])
+    assert metrics["by_occlusion"]["0-25%"] == {"objects": 1, "map50": 1.0, "map50_95": 1.0}
+    assert metrics["by_occlusion"]["50-75%"] == {"objects": 1, "map50": 0.0, "map50_95": 0.0}
+    assert metrics["by_occlusion"][">75%"] == {"objects": 0, "map50": None, "map50_95": None}
+    assert metrics["map50"] == pytest.approx(0.5, abs=0.01)
+    both = [[Detection("a", 0.9, (0, 0, 10, 10), mask), Detection("a", 0.95, (20, 20, 30, 30), mask)]]
+    low = lambda t: t[2] <= 0.25  # noqa: E731
+    assert average_precision(both, truths, "a", 0.5, low) == pytest.approx(1.0)  # the 60% one's detection is ignored
+    stray = [[Detection("a", 0.9, (0, 0, 10, 10), mask), Detection("a", 0.95, (50, 50, 60, 60), mask)]]
+    assert average_precision(stray, truths, "a", 0.5, low) < 0.6
+    assert "by_occlusion" not in detection_metrics(found, [[("a", (0, 0, 10, 10))]], ("a",), ["set"])  # an older data set
+
+
+def test_objects_alone_gives_each_objects_whole_outline_and_leaves_the_world_as_it_was():
+    """Rendered alone, an object is at least what the scene shows of it (its occluded pixels come back); the world's
+    poses and the next frame's segmentation are unchanged."""
+    from hal.sim.cell import make_sim_cell
+    from bt_grasp.tools.datasets.detection import occlusions
+
+    cell = make_sim_cell("tabletop", seed=3)
+    try:
+        seg = cell.ground_truth.segmentation(cell.camera.render(0).index)
+        names = cell.ground_truth.object_names()
+        before = [cell.ground_truth.object_pose(n) for n in names]
+        alone = cell.camera.objects_alone([0, 2])
+        assert alone.shape == (2, *seg.shape) and not ((seg == 0) & ~alone[0]).any() and not ((seg == 2) & ~alone[1]).any()
+        assert all(np.allclose(b, cell.ground_truth.object_pose(n), rtol=0, atol=1e-12) for b, n in zip(before, names))  # float rounding
+        assert np.array_equal(cell.ground_truth.segmentation(cell.camera.render(1).index), seg)
+    finally:
+        cell.close()
+    seg = np.full((4, 10), -1)
+    seg[:, :3] = 1  # object 1 covers three of object 0's eight columns
+    seg[:, 3:8] = 0
+    alone = np.zeros((2, 4, 10), bool)
+    alone[0, :, :8], alone[1, :, :3] = True, True
+    assert occlusions(seg, alone, [0, 1]) == [(20, 32, pytest.approx(0.375)), (12, 12, 0.0)]
+    assert occlusions(seg, np.zeros((1, 4, 10), bool), [5]) == [(0, 0, 0.0)]  # not in view alone: nothing hidden
+
+
 def test_detection_data_set_is_coco_like(tmp_path):
     from bt_grasp.tools.datasets.detection import generate
 
@@ -52,6 +139,8 @@ def test_detection_data_set_is_coco_like(tmp_path):
     coco = json.loads((tmp_path / "annotations.json").read_text())
     assert summary["images"] == 3 and len(coco["images"]) == 3 and len(coco["categories"]) == 6
     assert coco["annotations"] and all(a["bbox"][2] > 0 and a["area"] > 0 for a in coco["annotations"])
+    assert all(0.0 <= a["occlusion"] <= 1.0 and a["full_area"] >= a["area"] and
+               a["occlusion"] == pytest.approx(1 - a["area"] / a["full_area"], abs=1e-4) for a in coco["annotations"])
     from PIL import Image
 
     labels = np.asarray(Image.open(tmp_path / coco["images"][0]["label_file"]))

@@ -5,11 +5,21 @@ A :class:`Detector` returns, for an aligned RGB-D frame, one
 :class:`SegmentationDetector`, is a small encoder-decoder (about 0.1 M
 parameters) that labels every pixel of a quarter-resolution RGB-D image
 with a class (or background); instances are the connected regions of each
-class, upsampled back to the full image.  In this cell's scenes instances
-of one class stand apart (placement keeps them 13 cm apart), so connected
-regions separate them; a user with touching objects plugs in another
-detector through the same interface (for example torchvision's Mask R-CNN
-with their own weights).
+class, upsampled back to the full image, then cut along the depth image's
+edges (:func:`depth_parts`).
+
+Touching objects: two objects of different classes fall in different
+regions.  Two of one class that touch (in a pile, or packed) make one
+region; seen by a camera, where one object meets another the nearer one's
+outline is an occluding edge, a jump in depth (and a hole in a stereo
+sensor's depth), so the region is cut where neighbouring pixels' depths
+differ by more than ``split_jump`` (or a depth is missing), and each part
+of at least ``min_part`` pixels becomes an instance of its own; the rest of
+the region's pixels go to the nearest such part.  Objects of one class that
+meet without a step in depth (two boxes of one height, flush side by side)
+stay one region: a user with such scenes plugs in another detector through
+the same interface (for example torchvision's Mask R-CNN with their own
+weights).
 """
 
 from __future__ import annotations
@@ -25,6 +35,12 @@ from scipy import ndimage
 DOWNSCALE = 4
 #: Channels of the network's first block (the next blocks have 2x and 4x as many).
 DEFAULT_WIDTH = 12
+#: Depth step between neighbouring pixels, metres, along which a class's region is cut into instances.
+SPLIT_JUMP = 0.01
+#: Fewest pixels (full image) of a part cut off a region that stands as an instance of its own.
+MIN_PART = 1000
+#: Least share of a part's outline that borders pixels outside its region for the part to stand as an instance.
+MIN_OPEN = 0.3
 
 
 @dataclass(frozen=True)
@@ -154,9 +170,12 @@ class SegmentationDetector:
         weights: a file written by ``bt-grasp train detector`` (classes inside).
         min_area: least area of an instance, full-image pixels.
         min_score: least mean class probability of an instance.
+        split_jump: depth step, metres, along which touching objects of one class are cut apart (0: not cut).
+        min_part: fewest pixels of a part that stands as an instance of its own.
     """
 
-    def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5):
+    def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5, split_jump: float = SPLIT_JUMP,
+                 min_part: int = MIN_PART):
         import torch
 
         from bt_grasp.weights import read_detector, state_of
@@ -167,7 +186,9 @@ class SegmentationDetector:
         net = build_network(len(self.classes), int(state["width"]))
         net.load_state_dict(state_of(state, net, path, "detector", "detector"))
         self.net = fuse_batch_norm(net.eval()).to(memory_format=torch.channels_last)  # about a quarter faster on the CPU
-        self.min_area, self.min_score = min_area, min_score
+        if split_jump < 0 or min_part < 1:
+            raise ValueError(f"split_jump is a depth step in metres (0 or more) and min_part a pixel count (1 or more), got {split_jump} and {min_part}")
+        self.min_area, self.min_score, self.split_jump, self.min_part = min_area, min_score, split_jump, min_part
         self._torch = torch
 
     def probabilities(self, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -178,7 +199,7 @@ class SegmentationDetector:
 
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
         probs = self.probabilities(rgb, depth)
-        return instances(probs, self.classes, depth.shape, self.min_area, self.min_score)
+        return instances(probs, self.classes, depth.shape, self.min_area, self.min_score, depth, self.split_jump, self.min_part)
 
 
 def not_own_gripper(detections: list[Detection], depth: np.ndarray, own_depth: np.ndarray, max_share: float = 0.5) -> list[Detection]:
@@ -194,30 +215,105 @@ def not_own_gripper(detections: list[Detection], depth: np.ndarray, own_depth: n
     return kept
 
 
-def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int], min_area: int = 150, min_score: float = 0.5) -> list[Detection]:
-    """Detections from per-pixel class probabilities: the connected regions of each class, best first."""
+def depth_parts(mask: np.ndarray, depth: np.ndarray, jump: float = SPLIT_JUMP, min_part: int = MIN_PART,
+                min_open: float = MIN_OPEN) -> list[np.ndarray]:
+    """A region's pixels cut along the depth image's edges: one (H, W) bool mask per part, together the whole region.
+
+    ``mask`` (H, W) bool; ``depth`` (H, W) metres, 0 where missing.  A pixel
+    is an edge where its depth is missing, or where a 4-neighbour in the
+    region is nearer than it by more than ``jump`` metres (the farther side of
+    a step: the occluded object's pixels along the occluding one's outline).
+    The region less its edges falls into connected parts; those of at least
+    ``min_part`` pixels are the candidates, and every other pixel of the region
+    (edges, smaller parts) goes to the nearest of them.  A step inside one
+    object (a vase's mouth, a stepped housing) walls its deeper side in: a
+    candidate of which less than ``min_open`` of the outline borders pixels
+    outside the region (the table, other classes, the image's edge) is merged
+    into the candidate it borders most, the least open first, whereas
+    touching objects each keep most of their outline free.  Fewer than two
+    candidates left: the region, whole.
+    """
+    if jump <= 0:
+        return [mask]
+    valid = mask & (depth > 0)
+    z = np.where(valid, depth, np.nan)  # a neighbour outside the region or without depth is never nearer
+    edge = ~valid
+    for axis in (0, 1):
+        step = np.diff(z, axis=axis)  # z[i + 1] - z[i], NaN beside a pixel without depth (no comparison holds)
+        far_second, far_first = step > jump, -step > jump
+        if axis == 0:
+            edge[1:] |= far_second
+            edge[:-1] |= far_first
+        else:
+            edge[:, 1:] |= far_second
+            edge[:, :-1] |= far_first
+    parts, n = ndimage.label(mask & ~edge)
+    if n < 2:
+        return [mask]
+    sizes = np.bincount(parts.ravel(), minlength=n + 1)
+    big = np.flatnonzero(sizes >= min_part)
+    big = big[big > 0]
+    if len(big) < 2:
+        return [mask]
+    keep = np.isin(parts, big)
+    nearest = ndimage.distance_transform_edt(~keep, return_distances=False, return_indices=True)
+    owner = np.where(mask, parts[nearest[0], nearest[1]], 0)
+    owners = list(big)
+    while len(owners) >= 2:  # a part mostly walled in by the others is a step inside one object (a vase's mouth): merged
+        padded = np.pad(owner, 1)
+        shares, rings = [], []
+        for b in owners:
+            part = padded == b
+            ring = ndimage.binary_dilation(part) & ~part
+            rings.append(padded[ring])
+            shares.append(np.count_nonzero(rings[-1] == 0) / max(len(rings[-1]), 1))
+        worst = int(np.argmin(shares))
+        if shares[worst] >= min_open:
+            break
+        beside = rings[worst][rings[worst] != 0]
+        into = int(np.bincount(beside).argmax())
+        owner[owner == owners[worst]] = into
+        owners.pop(worst)
+    if len(owners) < 2:
+        return [mask]
+    return [owner == b for b in owners]
+
+
+def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int], min_area: int = 150, min_score: float = 0.5,
+              depth: np.ndarray | None = None, split_jump: float = SPLIT_JUMP, min_part: int = MIN_PART) -> list[Detection]:
+    """Detections from per-pixel class probabilities ((C + 1, H/4, W/4)): the connected regions of each class, each cut
+    along the edges of ``depth`` ((H, W) metres, 0 missing; None: not cut) into touching objects (:func:`depth_parts`),
+    best first.  An instance's score is its class' mean probability over its blocks."""
     labels = probs.argmax(axis=0)
     out: list[Detection] = []
     h, w = shape
+    d = DOWNSCALE
     present = np.bincount(labels.ravel(), minlength=len(classes) + 1)
     for k, cls in enumerate(classes, start=1):
-        if present[k] * DOWNSCALE * DOWNSCALE < min_area:
+        if present[k] * d * d < min_area:
             continue
         regions, _ = ndimage.label(labels == k)
         for r, box in enumerate(ndimage.find_objects(regions), start=1):
             small = regions[box] == r
-            if small.sum() * DOWNSCALE * DOWNSCALE < min_area:
+            if small.sum() * d * d < min_area:
                 continue
-            score = float(probs[k][box][small].mean())
-            if score < min_score:
-                continue
-            top, left = box[0].start * DOWNSCALE, box[1].start * DOWNSCALE
-            (sh, sw), d = small.shape, DOWNSCALE
+            top, left = box[0].start * d, box[1].start * d
+            (sh, sw) = small.shape
             up = np.broadcast_to(small[:, None, :, None], (sh, d, sw, d)).reshape(sh * d, sw * d)[: h - top, : w - left]
-            mask = np.zeros((h, w), dtype=bool)
-            mask[top:top + up.shape[0], left:left + up.shape[1]] = up
-            rows, cols = np.flatnonzero(small.any(axis=1)), np.flatnonzero(small.any(axis=0))
-            x0, y0 = left + d * int(cols.min()), top + d * int(rows.min())
-            x1, y1 = min(left + d * int(cols.max() + 1), w), min(top + d * int(rows.max() + 1), h)
-            out.append(Detection(cls, score, (x0, y0, x1, y1), mask))
+            window = (slice(top, top + up.shape[0]), slice(left, left + up.shape[1]))
+            parts = [up] if depth is None else depth_parts(up, depth[window], split_jump, min_part)
+            block_probs = np.broadcast_to(probs[k][box][:, None, :, None], (sh, d, sw, d)).reshape(sh * d, sw * d)[: up.shape[0], : up.shape[1]]
+            for part in parts:
+                area = int(np.count_nonzero(part))
+                if area < min_area:
+                    continue
+                score = float(block_probs[part].mean())
+                if score < min_score:
+                    continue
+                mask = np.zeros((h, w), dtype=bool)
+                mask[window] = part
+                rows, cols = np.flatnonzero(part.any(axis=1)), np.flatnonzero(part.any(axis=0))
+                x0, y0 = left + int(cols.min()), top + int(rows.min())
+                x1, y1 = left + int(cols.max()) + 1, top + int(rows.max()) + 1
+                out.append(Detection(cls, score, (x0, y0, x1, y1), mask))
     return sorted(out, key=lambda d: -d.score)

@@ -3,8 +3,11 @@
 Per-pixel cross-entropy at quarter resolution (background weighted down),
 Adam, flips for augmentation; the last 10% of the images are held out.
 Metrics on the held-out images: box AP at IoU 0.5 and averaged over IoU
-0.5:0.95 (COCO's 101-point interpolated precision), per class and mean, and
-the CPU inference time per frame.  Each epoch's training and held-out loss
+0.5:0.95 (COCO's 101-point interpolated precision), per class and mean, per
+data set, per occlusion level where the data set labels occlusion (the
+objects of other levels ignored, as COCO ignores those outside an area
+range), and the CPU inference time per frame; :func:`evaluate` gives the
+same figures of trained weights on other data sets.  Each epoch's training and held-out loss
 go in the metrics' ``history`` (the curves beside the model card) and on the
 progress.
 """
@@ -14,7 +17,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -65,10 +68,33 @@ def box_iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float
     return inter / union if union > 0 else 0.0
 
 
-def average_precision(detections: list[list[Detection]], truths: list[list[tuple[str, tuple[int, int, int, int]]]], cls: str, iou: float) -> float:
-    """COCO-style AP (101-point interpolation) of one class at one IoU threshold."""
+#: Occlusion levels the metrics report AP at: (label, lowest share hidden, highest), a truth in the bin whose
+#: lowest share is below its occlusion and whose highest is at least it (the first bin takes 0 too).
+OCCLUSION_BINS = (("0-25%", 0.0, 0.25), ("25-50%", 0.25, 0.5), ("50-75%", 0.5, 0.75), (">75%", 0.75, 1.0))
+
+#: A true object of an image: its class, its box (x0, y0, x1, y1) pixels, x1 and y1 exclusive, and, where the data set
+#: has it, its occlusion (the share of its pixels other objects hide, from 0 to 1).
+Truth = tuple[str, tuple[int, int, int, int]] | tuple[str, tuple[int, int, int, int], float | None]
+
+
+def occlusion_bin(occlusion: float | None) -> str | None:
+    """The label of the :data:`OCCLUSION_BINS` bin an occlusion falls in (None for None)."""
+    if occlusion is None:
+        return None
+    return next(label for label, lo, hi in OCCLUSION_BINS if occlusion <= hi and (occlusion > lo or lo == 0.0))
+
+
+def average_precision(detections: list[list[Detection]], truths: list[list[Truth]], cls: str, iou: float,
+                      counted: Callable[[Truth], bool] | None = None) -> float:
+    """COCO-style AP (101-point interpolation) of one class at one IoU threshold.
+
+    ``counted``: which truths count (default: all).  The others are ignored
+    as COCO ignores objects outside an area range: a detection that matches
+    none of the counted truths but one of the ignored ones is neither a hit
+    nor a false positive; one that matches nothing is a false positive.
+    """
     scored = []
-    n_true = sum(1 for t in truths for c, _ in t if c == cls)
+    n_true = sum(1 for t in truths for truth in t if truth[0] == cls and (counted is None or counted(truth)))
     if n_true == 0:
         return float("nan")
     for image, (dets, trues) in enumerate(zip(detections, truths)):
@@ -79,15 +105,20 @@ def average_precision(detections: list[list[Detection]], truths: list[list[tuple
     used: set[tuple[int, int]] = set()
     tp = []
     for _, image, box in scored:
-        best, best_j = 0.0, -1
-        for j, (c, tbox) in enumerate(truths[image]):
-            if c == cls and (image, j) not in used:
-                v = box_iou(box, tbox)
-                if v > best:
-                    best, best_j = v, j
+        best, best_j, best_ignored, best_ignored_j = 0.0, -1, 0.0, -1
+        for j, truth in enumerate(truths[image]):
+            if truth[0] == cls and (image, j) not in used:
+                v = box_iou(box, truth[1])
+                if counted is None or counted(truth):
+                    if v > best:
+                        best, best_j = v, j
+                elif v > best_ignored:
+                    best_ignored, best_ignored_j = v, j
         if best >= iou:
             used.add((image, best_j))
             tp.append(1)
+        elif best_ignored >= iou:
+            used.add((image, best_ignored_j))
         else:
             tp.append(0)
     if not tp:
@@ -100,13 +131,13 @@ def average_precision(detections: list[list[Detection]], truths: list[list[tuple
     return float(np.mean([envelope[recall >= r].max() if (recall >= r).any() else 0.0 for r in points]))
 
 
-def _per_class_ap(detections: list[list[Detection]], truths: list[list[tuple[str, tuple[int, int, int, int]]]],
-                  classes: Sequence[str]) -> dict[str, dict[str, float | None]]:
-    """AP at IoU 0.5 and averaged over 0.5:0.95 of each class (None for a class with no true object)."""
+def _per_class_ap(detections: list[list[Detection]], truths: list[list[Truth]], classes: Sequence[str],
+                  counted: Callable[[Truth], bool] | None = None) -> dict[str, dict[str, float | None]]:
+    """AP at IoU 0.5 and averaged over 0.5:0.95 of each class (None for a class with no (counted) true object)."""
     per_class: dict[str, dict[str, float | None]] = {}
     for cls in classes:
-        ap50 = average_precision(detections, truths, cls, 0.5)
-        aps = [average_precision(detections, truths, cls, t) for t in np.arange(0.5, 0.96, 0.05)]
+        ap50 = average_precision(detections, truths, cls, 0.5, counted)
+        aps = [average_precision(detections, truths, cls, t, counted) for t in np.arange(0.5, 0.96, 0.05)]
         ap = float("nan") if np.isnan(aps).all() else float(np.nanmean(aps))
         per_class[cls] = {"ap50": None if np.isnan(ap50) else round(ap50, 4), "ap50_95": None if np.isnan(ap) else round(ap, 4)}
     return per_class
@@ -116,6 +147,70 @@ def _mean_ap(per_class: dict[str, dict[str, float | None]]) -> dict[str, float]:
     """mAP at 0.5 and 0.5:0.95 over the classes that have true objects."""
     return {key: round(float(np.mean([v[k] for v in per_class.values() if v[k] is not None] or [0.0])), 4)
             for key, k in (("map50", "ap50"), ("map50_95", "ap50_95"))}
+
+
+def detection_metrics(detections: list[list[Detection]], truths: list[list[Truth]], classes: Sequence[str],
+                      folder_of: Sequence[str]) -> dict[str, Any]:
+    """The evaluation's figures of detections in images against their truths: ``map50`` and ``map50_95`` (means over
+    the classes), ``per_class``, ``by_data_set`` (``folder_of``: each image's folder) and, where the truths carry
+    occlusions, ``by_occlusion``: per :data:`OCCLUSION_BINS` bin, the true objects in it and the mAPs counting only
+    them (see :func:`average_precision`)."""
+    per_class = _per_class_ap(detections, truths, classes)
+    by_folder = {}
+    for folder in dict.fromkeys(folder_of):
+        pick = [i for i, f in enumerate(folder_of) if f == folder]
+        by_folder[folder] = _mean_ap(_per_class_ap([detections[i] for i in pick], [truths[i] for i in pick], classes))
+    metrics: dict[str, Any] = {**_mean_ap(per_class), "per_class": per_class, "by_data_set": by_folder}
+    levels = [occlusion_bin(t[2] if len(t) > 2 else None) for image in truths for t in image]
+    if any(level is not None for level in levels):
+        metrics["by_occlusion"] = {}
+        for label, _, _ in OCCLUSION_BINS:
+            objects = levels.count(label)
+            counted = (lambda t, label=label: occlusion_bin(t[2] if len(t) > 2 else None) == label)
+            figures = _mean_ap(_per_class_ap(detections, truths, classes, counted)) if objects else {"map50": None, "map50_95": None}
+            metrics["by_occlusion"][label] = {"objects": objects, **figures}
+    return metrics
+
+
+def load_truths(root: Path, records: list[dict[str, Any]], coco: dict[str, Any]) -> list[list[Truth]]:
+    """Each image's true objects (class, box, occlusion or None) from a data set's annotations."""
+    names = [c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"])]
+    by_image: dict[int, list[dict[str, Any]]] = {}
+    for ann in coco["annotations"]:
+        by_image.setdefault(ann["image_id"], []).append(ann)
+    return [[(names[a["category_id"] - 1], (a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]),
+              a.get("occlusion")) for a in by_image.get(r["id"], [])] for r in records]
+
+
+def evaluate(weights: str | Path, data_dir: str | Path | Sequence[str | Path], stream: Any = None) -> dict[str, Any]:
+    """The figures of :func:`detection_metrics` of a trained detector (``weights``, as :class:`SegmentationDetector`
+    runs it) on every image of one or more data set folders (a held-out set: none of it trained on).
+
+    Raises:
+        FileNotFoundError: a folder holds no data set.
+        ValueError: a folder's classes are not the detector's.
+    """
+    from PIL import Image
+
+    from bt_grasp.detection.detector import SegmentationDetector
+
+    detector = SegmentationDetector(weights)
+    folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
+    detections, truths, folder_of = [], [], []
+    sets = [(root, *load_detection_set(root)) for root in folders]
+    for root, records, coco in sets:
+        names = tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
+        if names != detector.classes:
+            raise ValueError(f"data set '{root}' has classes {list(names)}, the detector '{weights}' has {list(detector.classes)}")
+    with Progress(sum(len(records) for _, records, _ in sets), "evaluate detector", "image", stream) as progress:
+        for root, records, coco in sets:
+            truths += load_truths(root, records, coco)
+            for r in records:
+                rgb = np.asarray(Image.open(root / r["file_name"]).convert("RGB"))
+                detections.append(detector.detect(rgb, np.load(root / r["depth_file"]).astype(np.float32)))
+                folder_of.append(str(root))
+                progress.update()
+    return {"weights": str(weights), "images": len(detections), **detection_metrics(detections, truths, detector.classes, folder_of)}
 
 
 def held_out_loss(net: Any, x: np.ndarray, y: np.ndarray, weight: Any, batch_size: int) -> float:
@@ -167,8 +262,7 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
         train_set += samples[:-n_val]
         val_set += samples[-n_val:]
         val_folder += [str(root)] * n_val
-        val_truths += [[(names[a["category_id"] - 1], (a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]))
-                        for a in by_image.get(r["id"], [])] for r in records[-n_val:]]
+        val_truths += load_truths(root, records[-n_val:], coco)
     assert classes is not None
     x = np.stack([s[0] for s in train_set]).astype(np.float32)
     y = np.stack([s[1] for s in train_set]).astype(np.int64)
@@ -207,20 +301,16 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
         t0 = time.perf_counter()
         with torch.inference_mode():
             probs = torch.softmax(net(torch.from_numpy(network_input(rgb, depth)[None])), dim=1)[0].numpy()
-        detections.append(instances(probs, classes, depth.shape))
+        detections.append(instances(probs, classes, depth.shape, depth=depth))
         infer.append(time.perf_counter() - t0)
-    per_class = _per_class_ap(detections, val_truths, classes)
-    by_folder = {}
-    for folder in folders:
-        pick = [i for i, f in enumerate(val_folder) if f == str(folder)]
-        by_folder[str(folder)] = _mean_ap(_per_class_ap([detections[i] for i in pick], [val_truths[i] for i in pick], classes))
+    figures = detection_metrics(detections, val_truths, classes, val_folder)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_weights({"model": net.state_dict(), "classes": list(classes), "width": width}, out)
     metrics = {
         "images": len(train_set) + len(val_set), "held_out": len(val_set), "epochs": epochs, "seed": seed, "width": width,
         "classes": list(classes), "parameters": int(sum(p.numel() for p in net.parameters())), "train_seconds": round(seconds, 1),
-        **_mean_ap(per_class), "per_class": per_class, "by_data_set": by_folder, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
+        **figures, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
     }
     write_text(out.with_suffix(".json"), json.dumps(metrics, indent=2))
     return metrics

@@ -216,7 +216,7 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Seq
         sources.append({"folder": str(folder), "settings": meta})
         data.append(f"Generated in the simulated cell by `bt-grasp dataset` with: `{json.dumps(meta)}`." if meta else f"From `{folder}`.")
     command = "bt-grasp " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if Path(sys.argv[0]).name == "bt-grasp" else "(called from Python)"
-    shown = {k: v for k, v in metrics.items() if k not in ("history", "per_class", "by_data_set")}
+    shown = {k: v for k, v in metrics.items() if k not in ("history", "per_class", "by_data_set", "by_occlusion")}
     lines = [
         front_matter(weights, sources, command, metrics.get("train_seconds"), metrics) + f"# {title}", "",
         f"Model card of `{weights.name}`: the data it was trained on, the command that trained it, the training time and the "
@@ -236,6 +236,11 @@ def write_model_card(weights: str | Path, title: str, data_dir: str | Path | Seq
     if len(metrics.get("by_data_set", {})) > 1:
         lines += ["", "| held-out images of | mAP@0.5 | mAP@0.5:0.95 |", "|---|---|---|"]
         lines += [f"| `{d}` | {v['map50']} | {v['map50_95']} |" for d, v in metrics["by_data_set"].items()]
+    if "by_occlusion" in metrics:
+        lines += ["", "Per occlusion level (the share of an object's pixels other objects hide; the objects of other levels "
+                  "ignored, as COCO ignores those outside an area range):", "",
+                  "| occlusion | objects | mAP@0.5 | mAP@0.5:0.95 |", "|---|---|---|---|"]
+        lines += [f"| {level} | {v['objects']} | {v['map50']} | {v['map50_95']} |" for level, v in metrics["by_occlusion"].items()]
     history = metrics.get("history") or []
     if history:
         write_curves(weights, history, title)

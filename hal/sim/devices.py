@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pybullet as p
@@ -227,10 +228,7 @@ class SimCamera(Camera):
         """Render the frame ``index`` (its stamp is ``index / fps``) from the current camera pose."""
         spec, w = self.spec, self.world
         T = self.camera_pose()
-        T_gl = T @ np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL camera: y up, looking along -z
-        view = np.linalg.inv(T_gl).T.reshape(-1).tolist()
-        _, _, rgba, zbuf, seg = p.getCameraImage(spec.width, spec.height, view, self._projection, renderer=p.ER_TINY_RENDERER,
-                                                 lightDirection=[0.4, -0.3, 1.0], shadow=0, physicsClientId=w.client)
+        rgba, zbuf, seg = self._image(T)
         self.renders += 1
         rng = np.random.default_rng([w.seed, 2, index])
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(spec.height, spec.width, 4)[..., :3].astype(np.float32)
@@ -239,14 +237,50 @@ class SimCamera(Camera):
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(spec.height, spec.width)
         depth = self.far * self.near / (self.far - (self.far - self.near) * zbuf)
         depth = self._noisy(depth, rng)
-        seg = np.asarray(seg, dtype=np.int64).reshape(spec.height, spec.width)
-        labels = np.full(seg.shape, -1, dtype=np.int32)
-        for i, obj in enumerate(w.objects):
-            labels[seg == obj.body] = i
+        labels = self._labels(seg)
         self.ground_truth.segmentations[index] = labels
         for old in [k for k in self.ground_truth.segmentations if k < index - 8]:
             del self.ground_truth.segmentations[old]
         return RGBDFrame(np.clip(rgb, 0, 255).astype(np.uint8), depth.astype(np.float32), self.intrinsics, T, index / spec.fps, index)
+
+    def _image(self, T: np.ndarray) -> tuple[object, object, object]:
+        """pybullet's raw colour, z-buffer and body segmentation seen from ``T_base_cam`` ``T`` (colour optical frame)."""
+        T_gl = T @ np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL camera: y up, looking along -z
+        view = np.linalg.inv(T_gl).T.reshape(-1).tolist()
+        _, _, rgba, zbuf, seg = p.getCameraImage(self.spec.width, self.spec.height, view, self._projection, renderer=p.ER_TINY_RENDERER,
+                                                 lightDirection=[0.4, -0.3, 1.0], shadow=0, physicsClientId=self.world.client)
+        return rgba, zbuf, seg
+
+    def _labels(self, seg: object) -> np.ndarray:
+        """(H, W) int32: the index in the world's objects of the object seen at each pixel of a body segmentation, -1 elsewhere."""
+        seg = np.asarray(seg, dtype=np.int64).reshape(self.spec.height, self.spec.width)
+        labels = np.full(seg.shape, -1, dtype=np.int32)
+        for i, obj in enumerate(self.world.objects):
+            labels[seg == obj.body] = i
+        return labels
+
+    def objects_alone(self, which: Sequence[int] | None = None) -> np.ndarray:
+        """(K, H, W) bool: the pixels of each object ``which`` names (indices in the world's objects, as the ground
+        truth's segmentation numbers them; default: all) as the camera sees it now with every other object (labelled or
+        clutter) out of the scene; the furniture, the bins and the robot stay.  Ground truth for occlusion labels (tests
+        and data sets only): the others are moved 100 m below the table for each render (one per object) and put back
+        at their exact poses and velocities, without a physics step, so the world is as it was."""
+        w, T = self.world, self.camera_pose()
+        bodies = [o.body for o in w.objects]
+        which = range(len(bodies)) if which is None else which
+        saved = [(p.getBasePositionAndOrientation(b, physicsClientId=w.client), p.getBaseVelocity(b, physicsClientId=w.client)) for b in bodies]
+        out = np.zeros((len(which), self.spec.height, self.spec.width), dtype=bool)
+        try:
+            for k, i in enumerate(which):
+                for j, other in enumerate(bodies):
+                    position, q = saved[j][0] if j == i else ((0.0, 0.0, -100.0 - j), saved[j][0][1])
+                    p.resetBasePositionAndOrientation(other, position, q, physicsClientId=w.client)
+                out[k] = self._labels(self._image(T)[2]) == i
+        finally:
+            for body, ((position, q), (linear, angular)) in zip(bodies, saved):
+                p.resetBasePositionAndOrientation(body, position, q, physicsClientId=w.client)
+                p.resetBaseVelocity(body, linear, angular, physicsClientId=w.client)
+        return out
 
     def _noisy(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Stereo-like depth: noise growing with z^2, 1 mm quantisation, holes at discontinuities and out of range."""

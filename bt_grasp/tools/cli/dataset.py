@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from bt_grasp.tools.datasets.detection import PLACEMENTS
 from bt_grasp.tools.cli.common import (
     EXIT_OK, FRACTION, SEED, BadInput, check_scene, executor, executor_arguments, number, object_set, output_folder,
 )
@@ -31,6 +32,9 @@ def add_parser(sub: Any) -> None:
     q.add_argument("--clutter", type=number(int, min=0, max=20), default=2, help="most pybullet_data random objects added as unlabelled clutter")
     q.add_argument("--scene", default="tabletop", help="the packaged scene (tabletop, printer) or a scene file to render")
     q.add_argument("--own-colours", type=FRACTION, default=0.25, help="share of the images whose furniture keeps the scene's colours")
+    q.add_argument("--placement", choices=PLACEMENTS,
+                   help="how the objects lie: spread apart, in a pile, or packed upright and close together (VGN's clutter; the packaged "
+                        "pile or packed scene unless --scene names one of that kind); default: as the scene lays them out")
     q.add_argument("--seed", type=SEED, default=0)
     q.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
     executor_arguments(q, "sample")
@@ -78,7 +82,7 @@ def cmd_dataset_detection(args: argparse.Namespace) -> int:
     check_scene(args.scene)
     object_set(args.objects, args.seed)
     print(json.dumps(_generate(args, generate, args.out, args.objects, args.images, args.seed, args.clutter, args.scene,
-                               own_colours=args.own_colours)))
+                               own_colours=args.own_colours, placement=args.placement)))
     return EXIT_OK
 
 

@@ -34,6 +34,8 @@ def add_parser(sub: Any) -> None:
         q.add_argument("--seed", type=SEED, default=0)
         if name == "detector":
             q.add_argument("--width", type=number(int, min=1, max=512), default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
+            q.add_argument("--evaluate", metavar="WEIGHTS", help="train nothing: print the AP (overall, per class, data set and occlusion "
+                                                                 "level) of these weights on every image of --data (a held-out set)")
         q.set_defaults(func=func)
     q = tr.add_parser("curves", help="draw a trained network's curves again from the history in its metrics JSON (no training)")
     q.add_argument("weights", nargs="+", metavar="WEIGHTS",
@@ -82,8 +84,17 @@ def cmd_train_curves(args: argparse.Namespace) -> int:
 
 
 def cmd_train_detector(args: argparse.Namespace) -> int:
-    from bt_grasp.detection.train import train
+    from bt_grasp.detection.train import evaluate, train
 
+    if args.evaluate is not None:
+        input_file(args.evaluate, "--evaluate")
+        for folder in args.data:
+            input_folder(folder, "--data")
+        try:
+            print(json.dumps(evaluate(args.evaluate, args.data, stream=sys.stderr)))
+        except (FileNotFoundError, ValueError) as exc:
+            raise BadInput(str(exc)) from None
+        return EXIT_OK
     return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.",
                   width=args.width)
 

@@ -8,11 +8,26 @@ walls; a quarter of the images keep the scene's own), a random light level, pybu
 (labelled as background), and the wrist camera at a random pose around the
 observation pose.  Annotations come from the simulator's segmentation.
 
+``placement`` says how the objects lie: ``spread`` (objects
+``min_separation`` apart), ``pile`` or ``packed`` (VGN's clutter placements
+of the scene format, 2 to ``count`` labelled objects, a few of the clutter
+among them); by default as the scene lays them out, and ``pile`` or
+``packed`` alone render the packaged scene of that name.
+
+Each annotation carries its object's occlusion: the share of the object's
+pixels that other objects hide, ``1 - area / full_area``, where ``area``
+counts the object's pixels in the image and ``full_area`` its pixels in a
+render from the same camera pose with every other object (labelled or
+clutter) taken out of the scene (the furniture, bins and robot stay, so
+what they hide is not counted, nor what lies outside the image).
+Objects with fewer than 30 visible pixels are not annotated (they are
+labelled background).
+
 ``OUT/images/NNNNN.png`` (RGB), ``OUT/depth/NNNNN.npy`` (float16 metres),
 ``OUT/labels/NNNNN.png`` (uint8 instance ids: 0 background, i + 1 the i-th
 annotation of the image) and ``OUT/annotations.json``: ``images``,
 ``annotations`` (``bbox`` [x, y, w, h] in pixels, ``area``, ``category_id``,
-``instance``) and ``categories``, as COCO lays them out.
+``instance``, and ``occlusion`` and ``full_area`` as above) and ``categories``, as COCO lays them out.
 """
 
 from __future__ import annotations
@@ -28,6 +43,12 @@ from bt_grasp.files import replacing, write_text
 
 #: Most objects (labelled and clutter) in one scene: what the tabletop's placement region holds.
 MAX_OBJECTS = 5
+#: How the objects of an image lie (``--placement``): the scene's own placement, or VGN's clutter placements.
+PLACEMENTS = ("spread", "pile", "packed")
+#: The scene rendered unless told otherwise.
+DEFAULT_SCENE = "tabletop"
+#: Fewest visible pixels of an annotated object.
+MIN_PIXELS = 30
 
 
 @dataclass(frozen=True)
@@ -40,6 +61,42 @@ class DetectionJob:
     clutter: int
     scene: str
     own_colours: float = 0.0
+    placement: str | None = None
+
+
+def placed_scene(scene: str, placement: str | None = None) -> Any:
+    """The spec of the scene whose objects lie as ``placement`` says (one of :data:`PLACEMENTS`; None: as ``scene`` lays
+    them out): ``scene`` (a packaged name or a file) if its placement is of that kind, else, for ``pile`` or ``packed``
+    and the default scene, the packaged scene of that name (the tabletop cell with VGN's clutter workspace).
+
+    Raises:
+        ValueError: an unknown placement, or one the scene format cannot lay out.
+    """
+    from hal.sim.scene import load_scene
+
+    if placement is None:
+        return load_scene(scene)
+    if placement not in PLACEMENTS:
+        raise ValueError(f"unknown placement '{placement}' (known: {', '.join(PLACEMENTS)})")
+    spec = load_scene(scene)
+    kind = getattr(spec.placement, "kind", "spread")
+    if kind == placement:
+        return spec
+    if scene == DEFAULT_SCENE and placement != "spread":
+        return load_scene(placement)
+    raise ValueError(f"placement '{placement}': scene '{scene}' lays its objects out as '{kind}'; give --placement {kind}, or a "
+                     f"scene whose placement kind is '{placement}' (the packaged '{placement}' scene when --scene is left out)")
+
+
+def occlusions(seg: np.ndarray, alone: np.ndarray, which: list[int]) -> list[tuple[int, int, float]]:
+    """For each object index in ``which``: its visible pixels (``seg == index``), its pixels alone (``alone[k]``, the
+    k-th of ``which`` rendered with the other objects out of the scene) and its occlusion ``1 - visible / alone``
+    (0 for an object not in view alone).  ``seg``: (H, W) object indices (-1 elsewhere); ``alone``: (K, H, W) bool."""
+    out = []
+    for k, index in enumerate(which):
+        visible, full = int(np.count_nonzero(seg == index)), int(np.count_nonzero(alone[k]))
+        out.append((visible, full, 1.0 - visible / full if full else 0.0))
+    return out
 
 
 def render_image(job: DetectionJob) -> dict[str, Any]:
@@ -48,14 +105,14 @@ def render_image(job: DetectionJob) -> dict[str, Any]:
     from bt_grasp.tools.datasets import object_sets
     from bt_grasp.tools.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
-    from hal.sim.scene import load_scene
 
-    spec = load_scene(job.scene)
-    most = MAX_OBJECTS if spec.placement.count > 1 else 1  # a region placed one object at a time (the printer's bed) holds one
+    spec = placed_scene(job.scene, job.placement)
+    heap = getattr(spec.placement, "kind", "spread") != "spread"
+    most = spec.placement.count if heap else MAX_OBJECTS if spec.placement.count > 1 else 1  # the printer's bed holds one
     object_set, distractors = object_sets(job.objects, job.seed, 20 if job.clutter else 0, job.seed + 1)
     classes = list(object_set)
     rng = np.random.default_rng([job.seed, 10, job.index])
-    count = min(int(rng.integers(1, 5)), most)
+    count = min(int(rng.integers(2, most + 1)) if heap else int(rng.integers(1, 5)), most)  # a pile of at least two
     chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
     n_clutter = int(rng.integers(0, max(min(job.clutter, most - len(chosen)), 0) + 1)) if job.clutter else 0
     extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
@@ -71,32 +128,37 @@ def render_image(job: DetectionJob) -> dict[str, Any]:
         random_view(cell, rng)
         frame = cell.camera.render(0)
         seg = cell.ground_truth.segmentation(0)
-        names = cell.ground_truth.object_names()
+        class_of = [cell.ground_truth.object_class(name) for name in cell.ground_truth.object_names()]
+        labelled = [i for i, cls in enumerate(class_of) if cls in chosen]  # the clutter is background
+        hidden = dict(zip(labelled, occlusions(seg, cell.camera.objects_alone(labelled), labelled)))
     finally:
         cell.close()
     category_of = {c: i + 1 for i, c in enumerate(classes)}
     labels = np.zeros(seg.shape, np.uint8)
     annotations = []
-    for index, name in enumerate(names):
-        cls = next((c for c in chosen if name == c or name.startswith(f"{c}_")), None)
-        pixels = seg == index
-        if cls is None or pixels.sum() < 30:
+    for index, (visible, full, occlusion) in hidden.items():
+        if visible < MIN_PIXELS:
             continue
+        pixels = seg == index
         labels[pixels] = len(annotations) + 1
         rows, cols = np.nonzero(pixels)
         x0, y0, x1, y1 = int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1
-        annotations.append({"category_id": category_of[cls], "instance": len(annotations) + 1, "bbox": [x0, y0, x1 - x0, y1 - y0],
-                            "area": int(pixels.sum()), "iscrowd": 0})
+        annotations.append({"category_id": category_of[class_of[index]], "instance": len(annotations) + 1, "bbox": [x0, y0, x1 - x0, y1 - y0],
+                            "area": visible, "full_area": full, "occlusion": round(occlusion, 4), "iscrowd": 0})
     return {"rgb": frame.rgb, "depth": frame.depth.astype(np.float16), "labels": labels, "annotations": annotations}
 
 
 def generate(out: str | Path, objects: str = "default", images: int = 300, seed: int = 0, clutter: int = 2, scene: str = "tabletop",
-             stream: Any = None, executor: Any = None, own_colours: float = 0.25) -> dict[str, Any]:
+             stream: Any = None, executor: Any = None, own_colours: float = 0.25, placement: str | None = None) -> dict[str, Any]:
     """Write ``images`` annotated images of ``scene`` under ``out`` (resuming what a previous run began); the data set's summary.
 
     ``own_colours``: the share of images whose furniture keeps the scene file's colours (the others' are random): the
     cell as it is, where a robot works, must be in the data as well as its variations.
     ``executor``: where images are rendered (default: this process).
+    ``placement``: how the objects lie (one of :data:`PLACEMENTS`; None: as the scene lays them out; see :func:`placed_scene`).
+
+    Raises:
+        ValueError: a bad share or placement, or ``out`` holds a data set made with other settings.
     """
     from PIL import Image
 
@@ -120,8 +182,11 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
 
     if not 0.0 <= own_colours <= 1.0:
         raise ValueError(f"own_colours is a share from 0 to 1, got {own_colours}")
+    kind = getattr(placed_scene(scene, placement).placement, "kind", "spread")  # a bad placement before any work
     settings = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter, "own_colours": own_colours}
-    jobs = [DetectionJob(i, objects, seed, clutter, scene, own_colours) for i in range(images)]
+    if kind != "spread":  # a spread data set's settings stay as they were: an older folder resumes
+        settings["placement"] = kind
+    jobs = [DetectionJob(i, objects, seed, clutter, scene, own_colours, placement) for i in range(images)]
     rows, seconds = run_samples(out, settings, render_image, jobs, record,
                                 input_files(scene, objects), executor, stream,
                                 counts=lambda rows: f"{sum(len(r['annotations']) for r in rows)} objects", desc="dataset detection", unit="image")
