@@ -133,6 +133,8 @@ def test_the_schema_follows_the_loaders_keys():
 def test_behaviours_schema_writes_the_schema(tmp_path, capsys):
     out = tmp_path / "tree.schema.json"
     assert main(["behaviours", "--schema", "-o", str(out)]) == 0
-    assert json.loads(out.read_text()) == tree_schema(default_registry(), scenes=("tabletop", "printer"))
+    from hal.sim.scene import PACKAGED
+
+    assert json.loads(out.read_text()) == tree_schema(default_registry(), scenes=PACKAGED)
     assert main(["behaviours", "--schema"]) == 0
     assert json.loads(capsys.readouterr().out) == json.loads(out.read_text())
