@@ -205,8 +205,7 @@ def _random_outline(rng: np.random.Generator, radius: float, vertices: tuple[int
     """A random star-shaped polygon about the origin, counter-clockwise, reaching ``radius`` metres at most."""
     n = int(rng.integers(*vertices))
     angles = np.sort(rng.uniform(0.0, 2 * np.pi, n))
-    angles = np.linspace(0.0, 2 * np.pi, n, endpoint=False) * 0.5 + angles * 0.5  # keep the vertices apart
-    angles = np.sort(angles)
+    angles = np.linspace(0.0, 2 * np.pi, n, endpoint=False) * 0.5 + angles * 0.5  # still in order, and kept apart
     radii = radius * rng.uniform(0.55, 1.0, n)
     return np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
 

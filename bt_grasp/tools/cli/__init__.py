@@ -1,7 +1,7 @@
 """The ``bt-grasp`` command: :func:`main`, and the parser assembled from one module per command.
 
 Each command module (``run``, ``calibrate``, ``replay``, ``validate``, ``show``,
-``behaviours``, ``sim``, ``bench``, ``scenario``, ``dataset``, ``train``,
+``behaviours``, ``sim``, ``objects``, ``bench``, ``scenario``, ``dataset``, ``train``,
 ``perf``) adds its own subparser (``add_parser``) and holds its handler;
 :mod:`bt_grasp.tools.cli.common` holds what they share.
 
