@@ -198,3 +198,17 @@ def test_a_manifest_that_is_not_a_mapping_is_refused_before_anything_is_written(
     assert main(["objects", "generate", "--family", "ring", "--out", str(tmp_path)]) == 2
     assert "the manifest there is not a mapping" in capsys.readouterr().err
     assert not list(tmp_path.glob("*.obj"))
+
+
+def test_a_set_never_replaces_another_sets_parts_or_the_users_meshes(tmp_path, capsys):
+    out = str(tmp_path)
+    assert main(["objects", "generate", "--family", "ring", "--out", out]) == 0
+    before = (tmp_path / "ring_000.obj").read_bytes()
+    assert main(["objects", "generate", "--family", "ring", "--out", out]) == 0  # the same set again: the same part
+    assert (tmp_path / "ring_000.obj").read_bytes() == before
+    assert main(["objects", "generate", "--family", "ring", "--split", "test", "--out", out]) == 2
+    assert "ring_000 there is a part of the train split, seed 0: the test split's, seed 0, would replace it" in capsys.readouterr().err
+    trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / "plate_000.stl")
+    assert main(["objects", "generate", "--family", "plate", "--out", out]) == 2
+    assert "plate_000.stl there is not a generated part" in capsys.readouterr().err
+    assert (tmp_path / "ring_000.obj").read_bytes() == before and not (tmp_path / "plate_000.obj").exists()

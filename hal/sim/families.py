@@ -485,11 +485,12 @@ def write_family(directory: str | Path, family: str, count: int, seed: int = 0, 
     """``count`` parts of ``family`` (or of each family, for ``all``) written to ``directory`` as ``NAME.obj``, with their
     entries in its manifest (:data:`hal.sim.objects.MANIFEST`: ``NAME: {family, material, density, mass, size, seed,
     split, index}``, mass in kg, density in kg/m^3, size the extents along x, y, z in metres); the entries of other
-    classes already in the manifest are kept.
+    classes already in the manifest are kept, and a part written again by the same split and seed is replaced.
 
     Raises:
         KeyError: an unknown family or split.
-        ValueError: ``count`` below 1, or a manifest already there that is not YAML or not a mapping (nothing is written).
+        ValueError: ``count`` below 1; a manifest already there that is not YAML or not a mapping; a mesh already there
+            of the part's class that another split or seed, or the user, made (nothing is written).
     """
     import yaml
 
@@ -508,6 +509,14 @@ def write_family(directory: str | Path, family: str, count: int, seed: int = 0, 
             raise ValueError(f"{manifest_path}: the manifest there is not YAML ({' '.join(str(exc).split())}): mend or move it") from None
         if not isinstance(manifest, dict):
             raise ValueError(f"{manifest_path}: the manifest there is not a mapping of class to its entry: move it away")
+    for part in parts:  # nothing of another set, or of the user's, is replaced
+        entry = manifest.get(part.name)
+        there = [p.name for p in directory.glob(f"{part.name}.*") if p.suffix.lower() in (".obj", ".stl")]
+        if isinstance(entry, dict) and "family" in entry and (entry.get("split"), entry.get("seed")) != (split, seed):
+            raise ValueError(f"{part.name} there is a part of the {entry.get('split')} split, seed {entry.get('seed')}: the {split} split's, "
+                             f"seed {seed}, would replace it (give each set its own folder)")
+        if there and not (isinstance(entry, dict) and "family" in entry):
+            raise ValueError(f"{there[0]} there is not a generated part: {part.name} would replace it (give the set its own folder)")
     for part in parts:
         part.mesh.export(directory / f"{part.name}.obj")
         manifest[part.name] = {"family": part.family, "material": part.material, "density": part.density, "mass": round(part.mass, 6),

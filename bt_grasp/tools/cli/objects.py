@@ -44,7 +44,7 @@ def cmd_objects_generate(args: argparse.Namespace) -> int:
     out = output_folder(args.out)
     try:
         parts = write_family(out, args.family, args.count, args.seed, args.split)
-    except ValueError as exc:  # a manifest already there that is not ours to merge into
+    except ValueError as exc:  # a manifest already there that is not ours to merge into, a mesh that is not ours to replace
         raise BadInput(f"--out {args.out}: {exc}") from None
     for part in parts:
         x, y, z = (e * 100 for e in part.extents)
