@@ -39,6 +39,8 @@ class Detect(CellComputeLeaf):
         Param("min_score", float, 0.5, "least score of a detection", minimum=0.0, maximum=1.0),
         Param("max_own_share", float, 0.5, "a detection more than this share of whose pixels are the robot's own gripper is dropped",
               minimum=0.0, maximum=1.0),
+        Param("split_jump", float, 0.0, "depth step, metres, along which touching objects of one class are cut into separate "
+              "detections (0: not cut; 0.01 cuts this cell's objects, and some objects' own steps too)", minimum=0.0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("target", "target", "the requested class"))
     writes = (
@@ -51,7 +53,8 @@ class Detect(CellComputeLeaf):
         super().setup(**kwargs)
         from bt_grasp.detection import SegmentationDetector
 
-        self.detector = self.cell.wrap_detector(SegmentationDetector(self.param["weights"], min_score=self.param["min_score"]))
+        self.detector = self.cell.wrap_detector(SegmentationDetector(self.param["weights"], min_score=self.param["min_score"],
+                                                                     split_jump=self.param["split_jump"]))
         intrinsics = getattr(self.cell.camera, "intrinsics", None)
         if intrinsics is not None:  # the gripper's image is computed once per camera: before the first frame, not in it
             own_gripper_depth(intrinsics.matrix, (intrinsics.height, intrinsics.width))

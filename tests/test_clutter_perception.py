@@ -52,16 +52,22 @@ def detector():
 
 @pytest.mark.parametrize("classes, seed", [(["vase", "gear_box"], 4), (["nozzle", "part_1"], 7), (["bar_clamp", "bar_clamp"], 6)])
 def test_touching_objects_come_out_as_separate_detections(detector, classes, seed):
-    """Two touching objects, of different classes or of one (one resting against the other: a step in depth between
-    them), give two detections of their classes, each mask covering its own object (IoU at least 0.6), not both."""
+    """Two touching objects, of different classes (the default detector) or of one (one resting against the other: a step
+    in depth between them; the detector cutting along depth steps), give two detections of their classes, each mask
+    covering its own object (IoU at least 0.6), not both; without the cut two of one class make one region."""
+    from bt_grasp.detection import SegmentationDetector
+    from bt_grasp.detection.detector import SPLIT_JUMP
+
     cell, a, b, frame = _touching(classes, seed)
     try:
         seg = cell.ground_truth.segmentation(frame.index)
-        found = detector.detect(frame.rgb, frame.depth)
+        same = classes[0] == classes[1]
+        cutting = SegmentationDetector(REPO / "weights" / "detector.pt", split_jump=SPLIT_JUMP) if same else detector
+        found = cutting.detect(frame.rgb, frame.depth)
         for index, (name, cls) in enumerate(zip((a, b), classes)):
             assert _best_iou(found, cls, seg == index) >= 0.6, f"{name}: {[(d.cls, int(d.mask.sum())) for d in found]}"
-        if classes[0] == classes[1]:  # without the cut along depth they make one region of the class
-            merged = type(detector)(REPO / "weights" / "detector.pt", split_jump=0.0).detect(frame.rgb, frame.depth)
+        if same:
+            merged = detector.detect(frame.rgb, frame.depth)
             assert max(_best_iou(merged, classes[0], seg == i) for i in (0, 1)) < 0.6
     finally:
         cell.close()

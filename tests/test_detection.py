@@ -53,13 +53,13 @@ def test_a_region_is_cut_where_one_object_stands_above_the_other():
 
 def test_instances_cut_a_region_along_depth_into_its_objects():
     """One class-1 region at quarter resolution over two objects at different heights: two detections with their own
-    masks and boxes given the depth, one without it."""
+    masks and boxes given the depth and a step to cut at, one otherwise."""
     probs = np.zeros((2, 30, 40))
     probs[0] = 1.0
     probs[:, 5:20, 5:30] = [[[0.1]], [[0.9]]]
     depth = _table_with((slice(20, 80), slice(20, 70), 0.05), (slice(20, 80), slice(70, 120), 0.08))
-    assert len(instances(probs, ("a",), (120, 160))) == 1
-    found = instances(probs, ("a",), (120, 160), depth=depth)
+    assert len(instances(probs, ("a",), (120, 160))) == 1 and len(instances(probs, ("a",), (120, 160), depth=depth)) == 1  # not asked to cut
+    found = instances(probs, ("a",), (120, 160), depth=depth, split_jump=0.01)
     assert sorted(d.box for d in found) == [(20, 20, 70, 80), (70, 20, 120, 80)]
     assert all(d.mask.sum() == 3000 and d.score == pytest.approx(0.9) for d in found)
 

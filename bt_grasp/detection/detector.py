@@ -5,21 +5,24 @@ A :class:`Detector` returns, for an aligned RGB-D frame, one
 :class:`SegmentationDetector`, is a small encoder-decoder (about 0.1 M
 parameters) that labels every pixel of a quarter-resolution RGB-D image
 with a class (or background); instances are the connected regions of each
-class, upsampled back to the full image, then cut along the depth image's
-edges (:func:`depth_parts`).
+class, upsampled back to the full image.
 
 Touching objects: two objects of different classes fall in different
-regions.  Two of one class that touch (in a pile, or packed) make one
-region; seen by a camera, where one object meets another the nearer one's
-outline is an occluding edge, a jump in depth (and a hole in a stereo
-sensor's depth), so the region is cut where neighbouring pixels' depths
-differ by more than ``split_jump`` (or a depth is missing), and each part
-of at least ``min_part`` pixels becomes an instance of its own; the rest of
-the region's pixels go to the nearest such part.  Objects of one class that
-meet without a step in depth (two boxes of one height, flush side by side)
-stay one region: a user with such scenes plugs in another detector through
-the same interface (for example torchvision's Mask R-CNN with their own
-weights).
+regions, so their masks stay apart (VGN's piles and packed sets draw
+distinct classes).  Two of one class that touch make one region.  With
+``split_jump`` (off by default) the region is cut along the depth image's
+edges (:func:`depth_parts`): where one object lies against or on another,
+the nearer one's outline is an occluding edge, a step in depth (and a hole
+in a stereo sensor's depth), and each part of at least ``min_part`` pixels
+that is not walled in by the rest becomes an instance of its own.  It is
+off by default because steps inside one object cut it too: on 80 held-out
+spread images (``dataset detection --images 80 --seed 8``, objects of one
+class never touching) the shipped weights' mAP@0.5 falls from 0.934 to
+0.832 (mAP@0.5:0.95 from 0.791 to 0.617) with ``split_jump`` 0.01 m.  Turn
+it on for scenes of repeated classes in contact; objects of one class that
+meet without a step (two boxes of one height, flush side by side) stay one
+region even then: such scenes need another detector through the same
+interface (for example torchvision's Mask R-CNN with their own weights).
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ from scipy import ndimage
 DOWNSCALE = 4
 #: Channels of the network's first block (the next blocks have 2x and 4x as many).
 DEFAULT_WIDTH = 12
-#: Depth step between neighbouring pixels, metres, along which a class's region is cut into instances.
+#: Depth step between neighbouring pixels, metres, along which a class's region is cut into instances when cutting is
+#: asked for (``split_jump``; see the module's description).
 SPLIT_JUMP = 0.01
 #: Fewest pixels (full image) of a part cut off a region that stands as an instance of its own.
 MIN_PART = 1000
@@ -170,11 +174,12 @@ class SegmentationDetector:
         weights: a file written by ``bt-grasp train detector`` (classes inside).
         min_area: least area of an instance, full-image pixels.
         min_score: least mean class probability of an instance.
-        split_jump: depth step, metres, along which touching objects of one class are cut apart (0: not cut).
+        split_jump: depth step, metres, along which touching objects of one class are cut apart (0, the default: not cut;
+            :data:`SPLIT_JUMP` is the step that cuts the objects of this cell).
         min_part: fewest pixels of a part that stands as an instance of its own.
     """
 
-    def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5, split_jump: float = SPLIT_JUMP,
+    def __init__(self, weights: str | Path, min_area: int = 150, min_score: float = 0.5, split_jump: float = 0.0,
                  min_part: int = MIN_PART):
         import torch
 
@@ -280,10 +285,10 @@ def depth_parts(mask: np.ndarray, depth: np.ndarray, jump: float = SPLIT_JUMP, m
 
 
 def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int], min_area: int = 150, min_score: float = 0.5,
-              depth: np.ndarray | None = None, split_jump: float = SPLIT_JUMP, min_part: int = MIN_PART) -> list[Detection]:
+              depth: np.ndarray | None = None, split_jump: float = 0.0, min_part: int = MIN_PART) -> list[Detection]:
     """Detections from per-pixel class probabilities ((C + 1, H/4, W/4)): the connected regions of each class, each cut
-    along the edges of ``depth`` ((H, W) metres, 0 missing; None: not cut) into touching objects (:func:`depth_parts`),
-    best first.  An instance's score is its class' mean probability over its blocks."""
+    along the steps of more than ``split_jump`` metres of ``depth`` ((H, W) metres, 0 missing) into touching objects
+    (:func:`depth_parts`; not cut without depth or with ``split_jump`` 0), best first.  An instance's score is its class' mean probability over its blocks."""
     labels = probs.argmax(axis=0)
     out: list[Detection] = []
     h, w = shape
@@ -301,7 +306,7 @@ def instances(probs: np.ndarray, classes: tuple[str, ...], shape: tuple[int, int
             (sh, sw) = small.shape
             up = np.broadcast_to(small[:, None, :, None], (sh, d, sw, d)).reshape(sh * d, sw * d)[: h - top, : w - left]
             window = (slice(top, top + up.shape[0]), slice(left, left + up.shape[1]))
-            parts = [up] if depth is None else depth_parts(up, depth[window], split_jump, min_part)
+            parts = [up] if depth is None or split_jump <= 0 else depth_parts(up, depth[window], split_jump, min_part)
             block_probs = np.broadcast_to(probs[k][box][:, None, :, None], (sh, d, sw, d)).reshape(sh * d, sw * d)[: up.shape[0], : up.shape[1]]
             for part in parts:
                 area = int(np.count_nonzero(part))

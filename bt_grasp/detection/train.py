@@ -301,7 +301,7 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
         t0 = time.perf_counter()
         with torch.inference_mode():
             probs = torch.softmax(net(torch.from_numpy(network_input(rgb, depth)[None])), dim=1)[0].numpy()
-        detections.append(instances(probs, classes, depth.shape, depth=depth))
+        detections.append(instances(probs, classes, depth.shape))
         infer.append(time.perf_counter() - t0)
     figures = detection_metrics(detections, val_truths, classes, val_folder)
     out = Path(out)

@@ -47,6 +47,9 @@ MAX_OBJECTS = 5
 PLACEMENTS = ("spread", "pile", "packed")
 #: The scene rendered unless told otherwise.
 DEFAULT_SCENE = "tabletop"
+#: Draws of an image's scene (objects, seed) tried before its scene's error stands: one whose objects do not come to rest
+#: is drawn again, the n-th draw from the seed sequence [seed, 10, index, n] (the first from [seed, 10, index]).
+DRAWS = 3
 #: Fewest visible pixels of an annotated object.
 MIN_PIXELS = 30
 
@@ -105,19 +108,26 @@ def render_image(job: DetectionJob) -> dict[str, Any]:
     from bt_grasp.tools.datasets import object_sets
     from bt_grasp.tools.datasets.grasps import random_view
     from hal.sim.cell import make_sim_cell
+    from hal.sim.scene import SceneError
 
     spec = placed_scene(job.scene, job.placement)
     heap = getattr(spec.placement, "kind", "spread") != "spread"
     most = spec.placement.count if heap else MAX_OBJECTS if spec.placement.count > 1 else 1  # the printer's bed holds one
     object_set, distractors = object_sets(job.objects, job.seed, 20 if job.clutter else 0, job.seed + 1)
     classes = list(object_set)
-    rng = np.random.default_rng([job.seed, 10, job.index])
-    count = min(int(rng.integers(2, most + 1)) if heap else int(rng.integers(1, 5)), most)  # a pile of at least two
-    chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
-    n_clutter = int(rng.integers(0, max(min(job.clutter, most - len(chosen)), 0) + 1)) if job.clutter else 0
-    extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
-    cell = make_sim_cell(spec, {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
-                         light=float(rng.uniform(0.35, 1.0)))
+    for draw in range(DRAWS):
+        rng = np.random.default_rng([job.seed, 10, job.index, *([draw] if draw else [])])  # the first draw as before draws were retried
+        count = min(int(rng.integers(2, most + 1)) if heap else int(rng.integers(1, 5)), most)  # a pile of at least two
+        chosen = [classes[k] for k in rng.choice(len(classes), size=min(count, len(classes)), replace=False)]
+        n_clutter = int(rng.integers(0, max(min(job.clutter, most - len(chosen)), 0) + 1)) if job.clutter else 0
+        extra = [list(distractors)[k] for k in rng.choice(len(distractors), size=n_clutter, replace=False)]
+        try:
+            cell = make_sim_cell(spec, {**object_set, **distractors}, classes=chosen + extra, seed=int(rng.integers(2**31)),
+                                 light=float(rng.uniform(0.35, 1.0)))
+            break
+        except SceneError:  # the draw did not come to rest (a rocking clutter object): the image is drawn again
+            if draw == DRAWS - 1:
+                raise
     try:
         import pybullet as p
 
