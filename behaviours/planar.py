@@ -156,6 +156,12 @@ class FilterCollisions(CloudCollisions):
     clamped so that the fingertips clear the table (see
     :data:`~bt_grasp.grasping.planar.MIN_TCP_HEIGHT`), and the sensor's
     noise on the table would otherwise reject every low grasp.
+
+    No object's points are taken out, the target's included (its mask plays
+    no part here: the fingers open wider than it, so its own points lie
+    between them): a neighbour that touches the target stays in the cloud,
+    and a grasp whose open gripper would pass through it is rejected, not
+    ranked (tests/test_clutter_perception.py).
     """
 
     params = (

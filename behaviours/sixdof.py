@@ -60,7 +60,8 @@ class ObjectCloud(CellComputeLeaf):
 
 class WorkspaceCloud(CellComputeLeaf):
     """The workspace cloud K_d: the whole frame's depth (every ``stride``-th pixel, less the gripper's own fingers) in the
-    base frame, voxel-downsampled."""
+    base frame, voxel-downsampled.  Every object's points stay in, the target's and a neighbour's touching it alike (the
+    target's own cloud N_f comes from its mask, in ObjectCloud), so CloudCollisions rejects a grasp through a neighbour."""
 
     params = (
         Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
