@@ -3,8 +3,8 @@
 Thin leaves over :mod:`bt_grasp.planning.clutter`: they read the frame and
 its detections, hand the work to the engine off the tick, and write back.
 What is on the table is what the camera and the detector see (an object in a
-bin is put away, one outside the ``workspace`` is not the tree's), never the
-simulator's truth.
+bin is put away, a detection lying on a bin's walls is the bin's, one outside
+the ``workspace`` is not the tree's), never the simulator's truth.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from behaviours.cell import CellComputeLeaf
 from behaviours.planar import Detect
 from bt_grasp.grasping import GraspObservation
 from bt_grasp.planning import PLANNERS
-from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, on_table, seen_objects
+from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, failed_before, on_bins, on_table, seen_objects
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
 
@@ -29,6 +29,8 @@ TABLE_PARAMS = (
     Param("classes", list, [], "only these classes count, in the order 'listed' takes them (selective clearing); []: every class"),
     Param("workspace", list, [], "[x_min, y_min, x_max, y_max] of the table's area to clear, base frame, metres; []: all but the bins"),
     Param("min_points", int, 20, "fewest valid depth pixels of a detection's mask to count it", minimum=1),
+    Param("bin_margin", float, 0.02, "how far beyond a bin's inside its walls and rim reach, metres: a detection mostly on a bin "
+          "is the bin's, not an object on the table", minimum=0.0),
 )
 
 
@@ -53,10 +55,12 @@ class TableLeaf(CellComputeLeaf):
     def table(self) -> Callable[[], list[SeenObject]]:
         """The job that lists what is on the table in the present frame (read now, by value)."""
         bins = self.cell.bins
-        return partial(self._table, self.read("frame"), list(self.read("detections")), lambda p: bins.holding(p) is not None)
+        return partial(self._table, self.read("frame"), list(self.read("detections")), lambda p: bins.holding(p) is not None,
+                       partial(on_bins, bins=list(bins.bins), margin=self.param["bin_margin"]))
 
-    def _table(self, frame: Any, detections: list[Any], in_a_bin: Callable[[np.ndarray], bool]) -> list[SeenObject]:
-        return on_table(seen_objects(frame, detections, self.param["min_points"]), in_a_bin, self.workspace, self.classes)
+    def _table(self, frame: Any, detections: list[Any], in_a_bin: Callable[[np.ndarray], bool],
+               on_a_bin: Callable[[np.ndarray], np.ndarray]) -> list[SeenObject]:
+        return on_table(seen_objects(frame, detections, self.param["min_points"], on_a_bin), in_a_bin, self.workspace, self.classes)
 
 
 class DetectObjects(Detect):
@@ -98,7 +102,8 @@ class ChooseNext(TableLeaf):
     and its mask the target's.
 
     Orders: ``topmost`` (highest point first), ``graspable`` (the best score the ``planner`` gives each object's mask
-    first; GG-CNN's quality by default), ``listed`` (the first of ``classes`` present).  Nothing left to take is a
+    first; GG-CNN's quality by default), ``listed`` (the first of ``classes`` present).  An object still where an
+    earlier choice of the run aimed (a pick that failed on it) comes after the others.  Nothing left to take is a
     ``detection_miss``; no grasp on any object (``graspable``) is ``no_grasp``.
     """
 
@@ -131,18 +136,20 @@ class ChooseNext(TableLeaf):
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
         self.planner = self.spec.build(self.options, self.cell) if self.param["order"] == "graspable" else None
+        self.aims: list[np.ndarray] = []  # the centres of the run's earlier choices, base frame, metres
 
     def request(self) -> Callable[[], tuple[SeenObject, float | None]]:
         detections = list(self.read("detections"))
         self._masks = [d.mask for d in detections]
-        return partial(self._choose, self.table(), self.read("frame"), self._masks)
+        return partial(self._choose, self.table(), self.read("frame"), self._masks, list(self.aims))
 
-    def _choose(self, table: Callable[[], list[SeenObject]], frame: Any, masks: list[np.ndarray]) -> tuple[SeenObject, float | None]:
+    def _choose(self, table: Callable[[], list[SeenObject]], frame: Any, masks: list[np.ndarray],
+                aims: list[np.ndarray]) -> tuple[SeenObject, float | None]:
         left = table()
         scores = None
         if self.planner is not None:
             scores = [self._best_score(frame, o.cls, masks[o.index]) for o in left]
-        chosen = choose_next(left, self.param["order"], self.classes, scores)
+        chosen = choose_next(left, self.param["order"], self.classes, scores, aims)
         return chosen, None if scores is None else scores[left.index(chosen)]
 
     def _best_score(self, frame: Any, cls: str, mask: np.ndarray) -> float:
@@ -155,11 +162,14 @@ class ChooseNext(TableLeaf):
 
     def finish(self, result: tuple[SeenObject, float | None]) -> Status:
         chosen, score = result
+        retried = failed_before(chosen, self.aims)
+        self.aims.append(chosen.centre)
         self.write("target", chosen.cls)
         self.write("mask", self._masks[chosen.index])
         why = {"topmost": f"top at {chosen.top * 100:.1f} cm", "graspable": f"grasp score {score:.2f}" if score is not None else "",
                "listed": f"class {self.classes.index(chosen.cls) + 1} of {len(self.classes)}" if chosen.cls in self.classes else ""}
-        self.feedback_message = f"next: {chosen.cls} ({why[self.param['order']]})"
+        self.feedback_message = f"next: {chosen.cls} ({why[self.param['order']]})" + (
+            f"; still where {retried} earlier pick(s) aimed" if retried else "")
         return Status.SUCCESS
 
 

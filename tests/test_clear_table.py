@@ -8,7 +8,7 @@ import pytest
 from behaviours import default_registry
 from bt_grasp.clock import SimulatedClock
 from bt_grasp.errors import PlanningFailed
-from bt_grasp.planning.clutter import SeenObject, choose_next, on_table
+from bt_grasp.planning.clutter import SeenObject, choose_next, failed_before, on_bins, on_table
 from bt_grasp.tree import Runner, TreeError, load_tree
 from bt_grasp.tree.decorators import RepeatUntil
 
@@ -152,3 +152,29 @@ def test_what_is_on_the_table_leaves_out_the_bins_the_outside_and_other_classes(
     assert [o.index for o in on_table(objects, in_a_bin, classes=("nozzle",))] == [1, 5]
     with pytest.raises(PlanningFailed):
         choose_next([], "topmost")
+
+
+def test_a_detection_lying_on_the_bins_walls_is_not_on_the_table():
+    from hal.interfaces import Bin, Footprint
+
+    bins = [Bin("vase", ("vase",), np.eye(4), Footprint((0.4, -0.42), (0.17, 0.17)), 0.06)]
+    # a row of bin walls seen as one object: the bin's near wall (y = -0.335 +- 0.01) and its top; one table point
+    wall = np.array([[0.35, -0.332, 0.06], [0.45, -0.328, 0.03], [0.40, -0.342, 0.055], [0.40, -0.30, 0.0]])
+    assert on_bins(wall, bins).tolist() == [True, True, True, False]
+    assert not on_bins(wall, bins, margin=0.0)[:2].any()  # the wall's outer half lies outside the inside: the margin takes it in
+    assert not on_bins(np.array([[0.4, -0.42, 0.2]]), bins).any()  # far above the rim: the arm carrying it, not the bin's
+    objects = [seen(0, "vase", 0.10), SeenObject(1, "part_1", 0.9, 0.063, np.array([0.46, -0.334, 0.037]), 11000, bin_share=0.75)]
+    assert [o.index for o in on_table(objects, lambda p: False)] == [0]
+
+
+def test_an_object_an_earlier_pick_failed_on_comes_after_the_others():
+    moved = [seen(i, o.cls, o.top, x=0.3 + 0.1 * i, score=o.score) for i, o in enumerate(PILE)]  # 10 cm apart
+    failed_at = moved[3].centre + [0.01, -0.01, 0.0]  # gear_box, the topmost, is still (about) where the last pick aimed
+    assert failed_before(moved[3], [failed_at]) == 1 and failed_before(moved[2], [failed_at]) == 0
+    assert choose_next(moved, "topmost").cls == "gear_box"
+    assert choose_next(moved, "topmost", aims=[moved[3].centre]).cls == "nozzle"
+    assert choose_next(moved, "topmost", aims=[moved[3].centre, moved[1].centre]).cls == "vase"
+    assert choose_next(moved, "graspable", grasp_scores=[0.2, 0.1, 0.7, 0.9], aims=[moved[3].centre]).cls == "part_1"
+    assert choose_next(moved, "graspable", grasp_scores=[-np.inf, 0.1, -np.inf, -np.inf], aims=[moved[1].centre]).cls == "nozzle"
+    assert choose_next(moved, "listed", classes=["part_1", "vase"], aims=[moved[2].centre]).cls == "part_1"  # the list's order first
+    assert choose_next(moved[3:], "topmost", aims=[moved[3].centre]).cls == "gear_box"  # nothing else left: tried again

@@ -16,7 +16,15 @@ Orders (:data:`ORDERS`):
   (selective clearing); a class not in the list is never taken.
 
 Ties are broken by the detector's score, then by the detection's order, so a
-choice is deterministic for a frame.
+choice is deterministic for a frame.  An object that an earlier pick of the
+round failed on (:func:`failed_before`: still where that pick aimed) comes
+after every other one, whatever the order: VGN's planner, which looks at the
+whole scene, tries another object after a failure too, and two failures in a
+row on one object would otherwise end the round while others are graspable.
+
+What lies on a bin (inside it, on its walls or its rim) is not on the table:
+the detector can take a row of bin walls for an object, and a pick that
+closes on a wall leaves the fingers against it.
 
 :func:`on_table` and :func:`seen_objects` are the engine's description of a
 pile; the target-driven trees may use them to find what lies on top of a
@@ -37,6 +45,11 @@ from bt_grasp.errors import ErrorCode, PlanningFailed
 ORDERS = ("topmost", "graspable", "listed")
 #: Percentile of an object's point heights taken as its top (robust to a few noisy depth pixels).
 TOP_PERCENTILE = 98.0
+#: A detection with more than this share of its points on a bin (:func:`on_bins`) is not on the table.
+MAX_BIN_SHARE = 0.5
+#: How near (metres, in x and y) an object's centre must be to the centre an earlier pick aimed at to be the object
+#: that pick failed on.
+SAME_OBJECT_DISTANCE = 0.03
 
 
 @dataclass(frozen=True)
@@ -50,6 +63,7 @@ class SeenObject:
         top: the height of its highest point (:data:`TOP_PERCENTILE` of its points' z), base frame, metres.
         centre: (3,) the median of its points, base frame, metres.
         points: how many valid depth pixels its mask has.
+        bin_share: the share of those points that lie on a bin (:func:`on_bins`), 0 to 1.
     """
 
     index: int
@@ -58,15 +72,40 @@ class SeenObject:
     top: float
     centre: np.ndarray
     points: int
+    bin_share: float = 0.0
 
 
-def seen_objects(frame: Any, detections: Sequence[Any], min_points: int = 20) -> list[SeenObject]:
+def on_bins(points: np.ndarray, bins: Sequence[Any], margin: float = 0.02, above_rim: float = 0.05) -> np.ndarray:
+    """(N,) bool: which points (N, 3), base frame, metres, lie on a bin: over its footprint grown by ``margin`` metres
+    (its walls and rim) and at most ``above_rim`` metres over its rim.  Bins without a footprint hold no point.
+
+    Args:
+        points: (N, 3) points, base frame, metres.
+        bins: the cell's bins (:class:`hal.interfaces.Bin`: ``footprint``, ``rim``).
+        margin: how far beyond a bin's inside its walls reach, metres.
+        above_rim: how far above the rim a point still counts as the bin's (an object lying in it), metres.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    hit = np.zeros(len(points), dtype=bool)
+    for b in bins:
+        if b.footprint is None or b.rim is None:
+            continue
+        (cx, cy), (sx, sy) = b.footprint.centre, b.footprint.extents
+        hit |= ((np.abs(points[:, 0] - cx) < sx / 2 + margin) & (np.abs(points[:, 1] - cy) < sy / 2 + margin)
+                & (points[:, 2] < b.rim + above_rim))
+    return hit
+
+
+def seen_objects(frame: Any, detections: Sequence[Any], min_points: int = 20,
+                 on_a_bin: Callable[[np.ndarray], np.ndarray] | None = None) -> list[SeenObject]:
     """Each detection with enough valid depth, placed in the base frame.
 
     Args:
         frame: an RGB-D frame (``depth`` (H, W) metres, ``intrinsics.matrix``, ``T_base_cam`` (4, 4)).
         detections: the frame's detections (``cls``, ``score``, ``mask`` (H, W) bool).
         min_points: fewest valid depth pixels of a mask to place it; a detection with fewer is left out.
+        on_a_bin: which of (N, 3) points, base frame, lie on a bin ((N,) bool; :func:`on_bins`), for each object's
+            ``bin_share``; None: no point does.
     """
     from bt_grasp.perception import frame_cloud
 
@@ -76,14 +115,17 @@ def seen_objects(frame: Any, detections: Sequence[Any], min_points: int = 20) ->
         points = points[np.isfinite(points).all(axis=1)]
         if len(points) < min_points:
             continue
+        share = float(np.mean(on_a_bin(points))) if on_a_bin is not None else 0.0
         out.append(SeenObject(i, d.cls, float(d.score), float(np.percentile(points[:, 2], TOP_PERCENTILE)),
-                              np.median(points, axis=0), len(points)))
+                              np.median(points, axis=0), len(points), share))
     return out
 
 
 def on_table(objects: Sequence[SeenObject], in_a_bin: Callable[[np.ndarray], bool],
              workspace: tuple[float, float, float, float] | None = None, classes: Sequence[str] = ()) -> list[SeenObject]:
-    """The objects still to clear: not in a bin, inside the workspace, and of ``classes`` when it names any.
+    """The objects still to clear: not in a bin nor on one, inside the workspace, and of ``classes`` when it names any.
+
+    An object whose centre lies in a bin, or more than :data:`MAX_BIN_SHARE` of whose points lie on bins, is left out.
 
     Args:
         objects: the frame's objects (:func:`seen_objects`).
@@ -94,7 +136,7 @@ def on_table(objects: Sequence[SeenObject], in_a_bin: Callable[[np.ndarray], boo
     kept = []
     for o in objects:
         x, y = float(o.centre[0]), float(o.centre[1])
-        if in_a_bin(o.centre):
+        if in_a_bin(o.centre) or o.bin_share > MAX_BIN_SHARE:
             continue
         if workspace is not None and not (workspace[0] <= x <= workspace[2] and workspace[1] <= y <= workspace[3]):
             continue
@@ -104,9 +146,16 @@ def on_table(objects: Sequence[SeenObject], in_a_bin: Callable[[np.ndarray], boo
     return kept
 
 
+def failed_before(obj: SeenObject, aims: Sequence[np.ndarray], distance: float = SAME_OBJECT_DISTANCE) -> int:
+    """How many earlier picks of the round aimed where ``obj`` still is: their chosen objects' centres (3,), base frame,
+    within ``distance`` metres of its centre in x and y (a pick that took its object leaves no object there)."""
+    return sum(1 for a in aims if float(np.hypot(*(np.asarray(a)[:2] - obj.centre[:2]))) <= distance)
+
+
 def choose_next(objects: Sequence[SeenObject], order: str, classes: Sequence[str] = (),
-                grasp_scores: Sequence[float] | None = None) -> SeenObject:
-    """The object to take next (see the module's orders).
+                grasp_scores: Sequence[float] | None = None, aims: Sequence[np.ndarray] = ()) -> SeenObject:
+    """The object to take next (see the module's orders); an object earlier picks failed on (:func:`failed_before`)
+    comes after those they did not, the fewer failures first.
 
     Args:
         objects: the objects still on the table (:func:`on_table`).
@@ -114,6 +163,7 @@ def choose_next(objects: Sequence[SeenObject], order: str, classes: Sequence[str
         classes: for ``listed``, the classes in the order they are taken.
         grasp_scores: for ``graspable``, each object's best grasp score (the same length as ``objects``;
             a score of -inf for one with no grasp).
+        aims: the centres (3,), base frame, metres, of the objects the round's earlier picks chose.
 
     Raises:
         ValueError: an unknown order, ``listed`` without classes, ``graspable`` without one score per object.
@@ -129,16 +179,17 @@ def choose_next(objects: Sequence[SeenObject], order: str, classes: Sequence[str
     if not objects:
         raise PlanningFailed(ErrorCode.DETECTION_MISS, "nothing left on the table to take")
     ranked = list(range(len(objects)))
+    failed = [failed_before(o, aims) for o in objects]
     if order == "topmost":
-        ranked.sort(key=lambda i: (-objects[i].top, -objects[i].score, objects[i].index))
+        ranked.sort(key=lambda i: (failed[i], -objects[i].top, -objects[i].score, objects[i].index))
     elif order == "graspable":
         assert grasp_scores is not None
         if not np.isfinite(np.asarray(grasp_scores, dtype=np.float64)).any():
             raise PlanningFailed(ErrorCode.NO_GRASP, f"no grasp on any of the {len(objects)} objects on the table")
-        ranked.sort(key=lambda i: (-grasp_scores[i], -objects[i].score, objects[i].index))
+        ranked.sort(key=lambda i: (not np.isfinite(grasp_scores[i]), failed[i], -grasp_scores[i], -objects[i].score, objects[i].index))
     else:
         present = [i for i in ranked if objects[i].cls in classes]
         if not present:
             raise PlanningFailed(ErrorCode.DETECTION_MISS, f"none of {', '.join(classes)} is on the table")
-        ranked = sorted(present, key=lambda i: (list(classes).index(objects[i].cls), -objects[i].top, objects[i].index))
+        ranked = sorted(present, key=lambda i: (list(classes).index(objects[i].cls), failed[i], -objects[i].top, objects[i].index))
     return objects[ranked[0]]
