@@ -42,6 +42,8 @@ def test_a_scenario_file_loads_with_its_defaults(tmp_path):
     (f"tree: {TREE}\nfaults:\n  - {{device: camera, kind: melt}}\nexpect: {{}}\n", "s.yaml:3:5: faults[0]: "),
     (f"tree: {TREE}\nmax_time: -1\nexpect: {{}}\n", "s.yaml:2:11: max_time: must be positive"),
     ("- just\n- a list\n", "a scenario file is a mapping"),
+    (f"tree: {TREE}\nexpect: {{binned: vase}}\n", "s.yaml:2:18: expect.binned: must be a list of object names"),
+    (f"tree: {TREE}\nexpect: {{binned: [vase, nozzle, vase]}}\n", "s.yaml:2:18: expect.binned: 'vase' is listed more than once"),
 ])
 def test_malformed_scenario_files_get_located_errors(tmp_path, text, message):
     with pytest.raises(ScenarioError) as info:
@@ -185,3 +187,52 @@ def test_an_unreachable_best_grasp_gives_way_to_the_next_one(load):
         assert result.error is ErrorCode.NO_IK_SOLUTION
     finally:
         cell.close()
+
+
+class _Bins:
+    """A scripted ground truth: which objects lie in their class' bin, as the ticks go by."""
+
+    def __init__(self, names, arrivals, leaves=()):
+        self.names, self.arrivals, self.leaves, self.tick = list(names), dict(arrivals), set(leaves), 0
+
+    def object_names(self):
+        return self.names
+
+    def in_bin(self, name):
+        return name in self.arrivals and self.arrivals[name] <= self.tick and not (name in self.leaves and self.tick > 8)
+
+
+def _watch(names, arrivals, leaves=()):
+    from bt_grasp.tools.scenario.checks import BinWatcher
+
+    truth = _Bins(["gear_box", "vase", "nozzle"], arrivals, leaves)
+    watcher = BinWatcher(truth, tuple(names))
+    for k in range(1, 11):
+        truth.tick = k
+        watcher({"event": "tick", "tick": k})
+    watcher.finish()
+    return check_run(Expectation(status=None, properties=(), binned=tuple(names)), _result(), "success", [], "idle", np.zeros(6), POSES, watcher)
+
+
+def test_binned_holds_when_the_coverer_reaches_its_bin_before_the_target():
+    assert _watch(["vase", "gear_box"], {"vase": 3, "gear_box": 7, "nozzle": 5}) == []
+    assert load_scenario(REPO / "tests" / "scenarios" / "27_covered_target.yaml").expect.binned == ("vase", "gear_box")
+
+
+def test_binned_catches_the_wrong_order_a_tie_an_object_left_out_and_one_not_in_the_scene():
+    wrong = _watch(["vase", "gear_box"], {"vase": 7, "gear_box": 3})
+    assert [v.check for v in wrong] == ["binned"] and "the gear_box reached its bin in tick 3, before the vase (tick 7)" in str(wrong[0])
+    assert wrong[0].tick == 3
+    tie = _watch(["vase", "gear_box"], {"vase": 4, "gear_box": 4})
+    assert "the gear_box reached its bin in tick 4, with the vase" in str(tie[0])
+    missing = _watch(["vase", "gear_box"], {"vase": 4})
+    assert [str(v) for v in missing] == ["binned: the gear_box is not in a bin for its class at the end"]
+    left = _watch(["vase", "gear_box"], {"vase": 2, "gear_box": 5}, leaves={"vase"})
+    assert [str(v) for v in left] == ["binned: the vase is not in a bin for its class at the end (it lay in one after tick 2, and left it)"]
+    unknown = _watch(["vase", "part_9"], {"vase": 2})
+    assert "no object 'part_9' in the scene (objects: gear_box, vase, nozzle)" in str(unknown[0])
+
+
+def test_binned_without_a_record_of_the_bins_is_a_violation():
+    out = check_run(Expectation(status=None, properties=(), binned=("vase",)), _result(), "success", [], "idle", np.zeros(6), POSES)
+    assert [v.check for v in out] == ["binned"]

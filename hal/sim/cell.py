@@ -96,7 +96,7 @@ def make_sim_cell(
         scene: a packaged scene name, a scene file, or a loaded spec.
         objects: object classes by name (default: the six default classes).
         classes: exactly which classes to place; default: ``target`` (if
-            given) and distractors drawn at random, ``placement.count`` in all.
+            given), the objects the scene's ``stack`` names, and distractors drawn at random, ``placement.count`` in all.
         target: a class that must be among the placed objects (placed first).
         seed: seed of the scene (placement, colours) and of the sensor noise.
         light: light level 0 to 1 (default: the scene's).
@@ -112,7 +112,8 @@ def make_sim_cell(
         rng = np.random.default_rng([seed, 3])
         others = [c for c in objects if c != target]
         extra = rng.choice(len(others), size=min(spec.placement.count - 1, len(others)), replace=False) if others else []
-        classes = [target] + [others[i] for i in extra]
+        named = [n for s in spec.stack for n in (s.lies_on, s.object) if n in objects]  # a stack's objects are placed too
+        classes = list(dict.fromkeys([target] + named + [others[i] for i in extra]))[:max(spec.placement.count, len(set(named) | {target}))]
     world = SimWorld(spec, objects, classes, seed=seed, random_colours=random_colours, camera=camera, gui=gui)
     kinematics = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
     envelope = SafetyEnvelope(kinematics=kinematics)

@@ -28,6 +28,8 @@ Format::
     light: 1.0                      # 0 (dark) to 1 (full light)
     success: bin                    # bin: the object ends in its class' bin; removed: held outside `interior`, or in a bin
     interior: {lo: [0.55, -0.22, 0.06], hi: [0.97, 0.22, 0.54]}   # for `removed`: the box it must leave
+    stack:                          # objects laid on others once the placement has come to rest (see below)
+      - {object: part_3, lies_on: gear_box, offset: [0.0, 0.0], yaw: 0.0}
 
 Clutter placements follow VGN's protocol (Breyer et al., CoRL 2020, ``vgn/simulation.py``), its dimensions scaled by
 :data:`CLUTTER_SCALE`, the 2F-140's finger depth over the Panda's (0.065 / 0.05 m)::
@@ -48,6 +50,15 @@ those that leave the workspace as they leave (their centre outside ``lo``-``hi``
 objects placed are those that remain
 (:meth:`hal.sim.world.GroundTruth.placement`).  A round draws ``count`` distinct classes of the object set (a bin per
 class; a target named by class is one object): a count above the set's classes is an error at ``placement.count``.
+
+``stack`` lays objects on others, in the file's order, once the placement has come to rest: a covered target, as in
+a pile, but chosen.  ``object`` and ``lies_on`` (not ``on``, which YAML reads as true) are instance names (a class's
+first object is named by its class); both must be among the objects placed (a drawn placement places them first).
+``object`` is lifted over ``lies_on``, its origin ``offset`` (x, y, metres, default 0, 0) from that object's origin
+along that object's own x and y axes, turned to that object's yaw plus ``yaw`` (radians; default: it keeps its own),
+and let go with its lowest point :data:`STACK_DROP_GAP` above that object's highest; then the world waits until
+everything rests again.  An object that does not come to rest touching the one below is an error at ``stack[i]``
+(change the offset or the yaw, or lay it on another object).
 
 Besides each value's type, a scene is checked as geometry (:func:`check_geometry`), every problem located: the bins
 have a positive size, stand apart, clear of the placement region and of the furniture, within the arm's reach, and no
@@ -102,6 +113,8 @@ PILE_DROP_REGION = (1 / 3, 2 / 3)
 PACKED_REGION = (0.08 / 0.30, 0.22 / 0.30)
 #: Tries at a packed placement in all (VGN's), unless 3 per object is more.
 PACKED_ATTEMPTS = 12
+#: Gap between an object laid on another (``stack``) and the top of the one below when it is let go, metres.
+STACK_DROP_GAP = 0.005
 _KIND_KEYS = {"spread": ("min_separation",), "pile": ("box", "drop_height"), "packed": ("attempts",)}
 
 
@@ -171,6 +184,18 @@ class Placement:
 
 
 @dataclass(frozen=True)
+class StackSpec:
+    """An object laid on another once the placement rests (``stack``): instance ``object`` on instance ``lies_on``, its
+    origin ``offset`` (x, y, metres) from that one's along its x and y axes, turned to its yaw plus ``yaw`` radians
+    (None: it keeps its own yaw)."""
+
+    object: str
+    lies_on: str
+    offset: tuple[float, float] = (0.0, 0.0)
+    yaw: float | None = None
+
+
+@dataclass(frozen=True)
 class SceneSpec:
     """A scene, as loaded from its file."""
 
@@ -186,6 +211,8 @@ class SceneSpec:
     file: str
     success: str = "bin"
     interior: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    stack: tuple[StackSpec, ...] = ()
+    """Objects laid on others once the placement rests, in order (:class:`StackSpec`)."""
     marks: dict[str, Mark] = field(default_factory=dict, compare=False, repr=False)
     """Where the file gives ``placement``, ``observe``, ``bins`` (and ``bins[i]``): for the errors found when the cell is built."""
 
@@ -212,6 +239,33 @@ def _read_bins(r: Reader, data: YMap, marks: dict[str, Mark]) -> list[BinSpec]:
     for n in sorted({n for n in names if names.count(n) > 1}):
         r.error(data.value_marks.get("bins", data.mark), "bins", f"bin name {n!r} is given more than once")
     return [BinSpec(n, c, tuple(at)) for n, (_, c, at) in zip(names, entries)]  # type: ignore[arg-type]
+
+
+def _read_stack(r: Reader, data: YMap, marks: dict[str, Mark]) -> list[StackSpec]:
+    """The ``stack`` list: each entry's ``object`` and ``lies_on`` (two different objects; an object laid once), its ``offset``
+    and ``yaw``, checked and located."""
+    out: list[StackSpec] = []
+    laid: dict[str, str] = {}
+    for where, item in r.mappings(data, "stack", ("object", "lies_on", "offset", "yaw")):
+        marks[where] = item.mark
+        if True in item:
+            r.error(item.key_marks.get(True, item.mark), where, "YAML reads the key 'on' as true: write 'lies_on: NAME'")
+        marks.update({f"{where}.{k}": v for k, v in item.value_marks.items() if isinstance(k, str)})
+        top, below = r.get(item, "object", where, "str"), r.get(item, "lies_on", where, "str")
+        offset = r.get(item, "offset", where, "vector", (0.0, 0.0), length=2)
+        if offset is not None and math.hypot(*offset) > 0.2:
+            r.error(item.value_marks["offset"], f"{where}.offset", f"must be within 0.2 m of the object below (x, y, metres), got {list(offset)}")
+        yaw = r.get(item, "yaw", where, "float", None)
+        if yaw is not None and abs(yaw) > 2 * math.pi:
+            r.error(item.value_marks["yaw"], f"{where}.yaw", f"must be from -2 pi to 2 pi radians, got {yaw}")
+        if top is not None and top == below:
+            r.error(item.value_marks["lies_on"], f"{where}.lies_on", f"'{top}' cannot lie on itself: name another object")
+        elif top is not None and top in laid:
+            r.error(item.value_marks["object"], f"{where}.object", f"'{top}' is already laid on something ({laid[top]}): an object is laid once")
+        if top is not None and below is not None:
+            laid.setdefault(top, where)
+            out.append(StackSpec(top, below, tuple(offset or (0.0, 0.0)), yaw))  # type: ignore[arg-type]
+    return out
 
 
 def _read_placement(r: Reader, pm: YMap) -> dict:
@@ -299,7 +353,8 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
     if not isinstance(data, YMap):
         raise SceneError([Diagnostic(file, 1, 1, "", "a scene file is a mapping (see hal/sim/scenes/tabletop.yaml)")])
     marks: dict[str, Mark] = {key: data.value_marks.get(key, data.mark) for key in data if isinstance(key, str)}
-    r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light", "success", "interior"))
+    r.check_keys(data, "", ("name", "description", "furniture", "bins", "bin_size", "placement", "observe", "light", "success", "interior",
+                          "stack"))
     name = r.get(data, "name", "", "str")
     description = r.get(data, "description", "", "str", "")
     furniture = []
@@ -365,12 +420,13 @@ def load_scene(name_or_path: str | Path) -> SceneSpec:
         r.error(data.value_marks["interior"], "interior", "must be a mapping {lo, hi}")
     if success == "removed" and interior is None and "interior" not in data:
         r.error(data.mark, "interior", "success 'removed' needs 'interior: {lo: [x, y, z], hi: [x, y, z]}', the box the object must leave")
+    stack = _read_stack(r, data, marks)
     if r.diags:
         raise SceneError(r.diags)
     assert placement_fields is not None and eye is not None and target is not None
     placement = _placement(placement_fields, eye)
     spec = SceneSpec(name, description, tuple(furniture), tuple(bins), bin_size, placement, eye, target, float(light), file,
-                     success or "bin", interior, marks)
+                     success or "bin", interior, tuple(stack), marks)
     problems = check_geometry(spec)
     if problems:
         raise SceneError(problems)

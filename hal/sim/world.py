@@ -15,6 +15,7 @@ packed set, the objects that stayed in the workspace once all came to rest).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
@@ -30,7 +31,7 @@ from bt_grasp.specs import D435, D435Spec
 from hal.sim.objects import ObjectSpec
 from hal.interfaces import Bin, Bins
 from hal.sim.bins import BIN_WALL, assign_bins
-from hal.sim.scene import PACKED_REGION, PILE_DROP_REGION, SceneSpec
+from hal.sim.scene import PACKED_REGION, PILE_DROP_REGION, STACK_DROP_GAP, SceneSpec
 from hal.sim.urdf import ARM_JOINTS, FINGER_JOINTS, robot_urdf
 
 #: Physics step, seconds.
@@ -180,6 +181,9 @@ class SimWorld:
                                                      "use a larger set (--objects random:N, a folder of meshes)")
             picks = self.rng.choice(len(available), size=min(pl.count, len(available)), replace=False)
             classes = [available[i] for i in picks]
+            if scene.stack:  # the objects a stack names are placed first (then those drawn, up to count)
+                named = list(dict.fromkeys(n for s in scene.stack for n in (s.lies_on, s.object) if n in objects))
+                classes = (named + [cl for cl in classes if cl not in named])[:max(pl.count, len(named))]
         unknown = [cl for cl in classes if cl not in objects]
         if unknown:
             raise KeyError(f"unknown object class(es) {', '.join(unknown)}; known: {', '.join(available)}")
@@ -193,6 +197,8 @@ class SimWorld:
                                                f"(seed {self.seed}): {self._moving()}")
             self.placement = PlacementReport("spread", tuple(classes), tuple(o.name for o in self.objects), settle_time=settle_time)
         """What the placement put in the cell: :meth:`GroundTruth.placement`."""
+        if scene.stack:
+            self._stack()
 
     # ----------------------------------------------------------- building
     def _static_box(self, size: Sequence[float], at: Sequence[float], rgba: Sequence[float]) -> int:
@@ -386,6 +392,50 @@ class SimWorld:
             queue.pop(0)
             self.wait_until_rest(SETTLE_TIMEOUT, removed)  # VGN waits after each: the next is placed among objects that have settled
         return [cls for cls, _ in queue]
+
+    # ------------------------------------------------- stacks (an object laid on another)
+    def _stack(self) -> None:
+        """Lay the scene's ``stack`` objects on the others, in order (see :mod:`hal.sim.scene`), wait until all rest again,
+        and check that each still touches the one it was laid on; the placement's report is brought up to date.
+
+        Raises:
+            hal.sim.scene.SceneError: at ``stack[i]``: an object not placed, one that does not come to rest, or one that
+                slid off the object below.
+        """
+        c, pl = self.client, self.scene.placement
+        by_name = {o.name: o for o in self.objects}
+        removed = list(self.placement.removed) if pl.clutter else None
+        for i, entry in enumerate(self.scene.stack):
+            for key, name in (("object", entry.object), ("lies_on", entry.lies_on)):
+                if name not in by_name:
+                    raise self.scene.error(f"stack[{i}].{key}", f"no object '{name}' among those placed ({', '.join(by_name) or 'none'}): "
+                                                                f"place its class (the scene's classes, or a larger count)")
+            top, below = by_name[entry.object], by_name[entry.lies_on]
+            T_base_below = GroundTruth(self).object_pose(below.name)
+            T_base_top = GroundTruth(self).object_pose(top.name)
+            yaw_below = math.atan2(T_base_below[1, 0], T_base_below[0, 0])
+            R = T_base_top[:3, :3] if entry.yaw is None else rot_z(yaw_below + entry.yaw - math.atan2(T_base_top[1, 0], T_base_top[0, 0])) @ T_base_top[:3, :3]
+            xy = T_base_below[:2, 3] + T_base_below[:2, :2] @ np.asarray(entry.offset)
+            self._set_pose(top, pose(R, (xy[0], xy[1], T_base_top[2, 3])))
+            top_low = p.getAABB(top.body, physicsClientId=c)[0][2]
+            below_high = p.getAABB(below.body, physicsClientId=c)[1][2]
+            self._lift(top, below_high + STACK_DROP_GAP - top_low)
+            if self.wait_until_rest(SETTLE_TIMEOUT, removed) is None:
+                raise self.scene.error(f"stack[{i}]", f"'{top.name}' laid on '{below.name}' did not come to rest within {SETTLE_TIMEOUT:g} s "
+                                                      f"(seed {self.seed}): {self._moving()}")
+            if top not in self.objects or not p.getContactPoints(top.body, below.body, physicsClientId=c):
+                where = "left the workspace" if top not in self.objects else "came to rest off it"
+                raise self.scene.error(f"stack[{i}]", f"'{top.name}' laid on '{below.name}' {where} (seed {self.seed}): change the offset "
+                                                      "or the yaw, or lay it on a flatter object")
+        self.placement = dataclasses.replace(self.placement, placed=tuple(o.name for o in self.objects),
+                                             removed=tuple(removed) if removed is not None else self.placement.removed)
+
+    def _set_pose(self, obj: SpawnedObject, T_base_obj: np.ndarray) -> None:
+        """Put an object's frame at ``T_base_obj`` (4, 4), at rest (pybullet places the inertial frame: it is converted)."""
+        T_base_inertial = T_base_obj @ pose(matrix_from_quat_xyzw(np.array(obj.inertial)), obj.com)
+        p.resetBasePositionAndOrientation(obj.body, T_base_inertial[:3, 3].tolist(), quat_xyzw_from_matrix(T_base_inertial[:3, :3]).tolist(),
+                                          physicsClientId=self.client)
+        p.resetBaseVelocity(obj.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
 
     def _lift(self, obj: SpawnedObject, dz: float) -> None:
         """Move an object up by ``dz`` metres (down if negative), at rest."""

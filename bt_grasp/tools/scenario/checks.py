@@ -18,12 +18,16 @@ events, the injected faults, and the device records of
     the arm is not moving when the run ends.
 ``no_exceptions``
     no behaviour raised an exception.
+
+The expectation ``binned`` is judged from the simulator's ground truth, which
+the scenario runner, a judge like the bench, may read: a :class:`BinWatcher`
+notes after every tick which objects lie in a bin that takes their class.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -46,6 +50,61 @@ class Violation:
 
     def __str__(self) -> str:
         return f"{self.check}: {self.message}" + (f" (tick {self.tick})" if self.tick else "")
+
+
+@dataclass
+class BinWatcher:
+    """The tick at which each named object first lay in a bin that takes its class, read from the ground truth after every
+    tick (a run listener), and where each lies at the end (:meth:`finish`).
+
+    Args:
+        ground_truth: the simulated cell's :class:`hal.sim.world.GroundTruth` (its ``in_bin`` and ``object_names``).
+        names: the objects watched, by instance name.
+    """
+
+    ground_truth: Any
+    names: tuple[str, ...]
+    first_tick: dict[str, int] = field(default_factory=dict)
+    """Name to the first tick after which the object lay in its class' bin."""
+    at_end: dict[str, bool] = field(default_factory=dict)
+    """Name to whether it lies in its class' bin at the end."""
+    objects: tuple[str, ...] = ()
+    """The scene's objects (names that are not among them are not watched)."""
+
+    def __post_init__(self) -> None:
+        self.objects = tuple(self.ground_truth.object_names())
+
+    def _watched(self) -> list[str]:
+        return [n for n in self.names if n in self.objects]
+
+    def __call__(self, event: dict[str, Any]) -> None:
+        if event.get("event") != "tick":
+            return
+        for name in self._watched():
+            if name not in self.first_tick and self.ground_truth.in_bin(name):
+                self.first_tick[name] = int(event["tick"])
+
+    def finish(self) -> None:
+        """Note where each watched object lies once the run is over."""
+        self.at_end = {name: bool(self.ground_truth.in_bin(name)) for name in self._watched()}
+
+
+def _binned(names: Sequence[str], watcher: BinWatcher) -> list[Violation]:
+    """Each listed object in its class' bin at the end, the first ticks in them rising in the listed order."""
+    out = []
+    for name in names:
+        if name not in watcher.objects:
+            out.append(Violation("binned", f"no object '{name}' in the scene (objects: {', '.join(watcher.objects)})"))
+        elif not watcher.at_end.get(name):
+            reached = watcher.first_tick.get(name)
+            out.append(Violation("binned", f"the {name} is not in a bin for its class at the end"
+                                           + (f" (it lay in one after tick {reached}, and left it)" if reached else "")))
+    ticks = [(name, watcher.first_tick[name]) for name in names if name in watcher.first_tick]
+    for (before, t0), (after, t1) in zip(ticks, ticks[1:]):
+        if t1 <= t0:
+            out.append(Violation("binned", f"the {after} reached its bin in tick {t1}, {'with' if t1 == t0 else 'before'} the {before} "
+                                           f"(tick {t0}): expected the order {', '.join(names)}", t1))
+    return out
 
 
 def node_matches(path: str, name: str) -> bool:
@@ -125,7 +184,7 @@ def _reaction(events: Sequence[dict[str, Any]], most: int) -> list[Violation]:
 
 
 def check_run(expect: Expectation, result: Any, outcome: str, events: Sequence[dict[str, Any]], final_status: str,
-              final_joints: np.ndarray, poses: dict[str, np.ndarray]) -> list[Violation]:
+              final_joints: np.ndarray, poses: dict[str, np.ndarray], bins: BinWatcher | None = None) -> list[Violation]:
     """Everything that broke in a finished run.
 
     Args:
@@ -136,6 +195,7 @@ def check_run(expect: Expectation, result: Any, outcome: str, events: Sequence[d
         final_status: the arm's motion status at the end (``moving`` ...).
         final_joints: (6,) the arm's joints at the end, radians.
         poses: the cell's named joints (``observe``, ``home``).
+        bins: what a :class:`BinWatcher` of ``expect.binned`` saw (finished); needed when ``expect.binned`` names objects.
     """
     out: list[Violation] = []
     if expect.status is not None and result.status != expect.status:
@@ -164,6 +224,9 @@ def check_run(expect: Expectation, result: Any, outcome: str, events: Sequence[d
                                         f"from its {expect.ends_at} pose"))
     if expect.reaction_ticks is not None:
         out.extend(_reaction(events, expect.reaction_ticks))
+    if expect.binned:
+        out.extend(_binned(expect.binned, bins) if bins is not None else
+                   [Violation("binned", "the run kept no record of the bins (a cell without ground truth)")])
     view = _RunView(events)
     for prop in expect.properties:
         if prop == "open_before_approach":

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.tools.scenario.checks import Violation, check_run
+from bt_grasp.tools.scenario.checks import BinWatcher, Violation, check_run
 from bt_grasp.tools.scenario.spec import PROPERTIES, Expectation, Scenario
 from bt_grasp.tree.errors import ErrorCode
 from hal.faults import FaultSpec
@@ -118,18 +118,21 @@ def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
     events: list[dict[str, Any]] = []
     text = _TextByTick()
     try:
+        bins = BinWatcher(cell.ground_truth, scenario.expect.binned) if scenario.expect.binned and cell.ground_truth else None
         watched, tap = monitored(inject_faults(cell, scenario.faults))
         watched.events.extend([events.append, text])
         try:
             result = Runner(tree, watched.clock, tick_rate=scenario.tick_rate, max_time=scenario.max_time, seed=scenario.seed,
-                            listeners=[events.append, tap.on_event, text], setup_kwargs={"cell": watched},
+                            listeners=[events.append, tap.on_event, text, *([bins] if bins else [])], setup_kwargs={"cell": watched},
                             work=InlineWork(watched.clock, scenario.latency)).run()
         except Exception as exc:  # noqa: BLE001  (a crash of the executive is what a scenario reports)
             return ScenarioResult(scenario, "CRASH", "exception", "", str(exc), "crash", 0.0, [], text.chunks,
                                   crash=f"{type(exc).__name__}: {exc}")
         outcome = judge(cell, target, result.error.value)
         poses = {"observe": np.asarray(cell.observe_joints), "home": np.asarray(cell.home)}
-        violations = check_run(scenario.expect, result, outcome, events, cell.arm.status().value, cell.arm.joint_positions(), poses)
+        if bins is not None:
+            bins.finish()
+        violations = check_run(scenario.expect, result, outcome, events, cell.arm.status().value, cell.arm.joint_positions(), poses, bins)
     finally:
         cell.close()
     return ScenarioResult(scenario, result.status, result.error.value, result.node, result.message, outcome, result.time,

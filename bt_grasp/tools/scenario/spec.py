@@ -25,6 +25,14 @@ A scenario file (YAML)::
       ends_at: observe                       # observe or home: where the arm is at the end
       reaction_ticks: 1                      # the run ends at most this many ticks after the first injected fault
       properties: [open_before_approach]     # default: every property of checks.PROPERTIES
+      binned: [vase, gear_box]               # these objects (instance names) end in their class' bins, reaching them in this order
+
+The scene is a packaged name or a scene file, from the scenario's folder when it is there (as the tree).
+``binned`` is judged from the simulator's ground truth, read after every tick
+(:class:`bt_grasp.tools.scenario.checks.BinWatcher`): the tick at which each
+object first lay in a bin that takes its class; each listed object must lie
+in such a bin at the end, and their first ticks must rise in the listed order
+(an object covering the target is moved first).
 
 Every problem of a file is reported at once, located (``FILE:LINE:COL``),
 as trees and scenes are.
@@ -46,7 +54,7 @@ PROPERTIES = ("open_before_approach", "no_motion_after_protective_stop", "no_mot
               "arm_still_at_end", "no_exceptions")
 _TOP_KEYS = ("name", "description", "tree", "scene", "seed", "objects", "classes", "target", "params", "max_time", "tick_rate",
              "latency", "faults", "expect")
-_EXPECT_KEYS = ("status", "outcome", "error", "node", "max_time", "starts", "ends_at", "reaction_ticks", "properties")
+_EXPECT_KEYS = ("status", "outcome", "error", "node", "max_time", "starts", "ends_at", "reaction_ticks", "properties", "binned")
 _OUTCOMES = ("success", "wrong_object", "recognition_failure", "grasp_failure", *(c.value for c in ErrorCode))
 
 
@@ -75,6 +83,8 @@ class Expectation:
     ends_at: str | None = None
     reaction_ticks: int | None = None
     properties: tuple[str, ...] = PROPERTIES
+    binned: tuple[str, ...] = ()
+    """Objects (instance names) that must end in a bin taking their class, and first reach one in this order."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +144,7 @@ def load_scenario(path: str | Path) -> Scenario:
             r.error(data.value_marks["tree"], "tree", f"no tree file '{data['tree']}' (from {path.parent} or the working directory), "
                                                       "and no shipped tree of that name")
     scene = r.get(data, "scene", "", "str", default="tabletop")
+    scene = _resolve(scene, path.parent) if scene is not None else None
     seed = r.get(data, "seed", "", "int", default=0)
     objects = r.get(data, "objects", "", "str", default="default")
     target = r.get(data, "target", "", "str", default=None)
@@ -214,7 +225,13 @@ def _expectation(r: Reader, data: YMap) -> Expectation:
     for p in properties:
         if p not in PROPERTIES:
             r.error(e.value_marks["properties"], "expect.properties", f"unknown property {p!r} (one of {', '.join(PROPERTIES)})")
-    return Expectation(status, outcome, error, node, max_time, _starts(r, e), ends_at, reaction, tuple(properties))
+    binned = e.get("binned", [])
+    if not (isinstance(binned, list) and all(isinstance(n, str) and n for n in binned)):
+        r.error(e.value_marks["binned"], "expect.binned", f"must be a list of object names (vase, vase_2 ...), got {binned!r:.80}")
+        binned = []
+    for n in sorted({n for n in binned if binned.count(n) > 1}):
+        r.error(e.value_marks["binned"], "expect.binned", f"'{n}' is listed more than once: an object reaches its bin once")
+    return Expectation(status, outcome, error, node, max_time, _starts(r, e), ends_at, reaction, tuple(properties), tuple(binned))
 
 
 def _starts(r: Reader, e: YMap) -> dict[str, Bounds]:
