@@ -117,3 +117,82 @@ def test_the_files_a_bench_ships_to_its_workers_include_weights_named_in_planner
 
     names = {p.name for p in bench_files(BenchSettings(("trees/pick_tabletop.yaml",), "tabletop", "default", (), 1, 0))}
     assert {"detector.pt", "ggcnn.pt", "pick_tabletop.yaml", "grasp_and_bin.yaml"} <= names
+
+
+class _Truth:
+    """A scripted ground truth: poses of named objects (their frames' origins), their classes, what the placement placed."""
+
+    def __init__(self, at, classes=None, placed=None):
+        import numpy as np
+
+        self.at = {n: np.asarray(v, dtype=float) for n, v in at.items()}
+        self.classes = classes or {n: n for n in at}
+        self.placed = tuple(at) if placed is None else placed
+
+    def object_pose(self, name):
+        import numpy as np
+
+        T = np.eye(4)
+        T[:3, 3] = self.at[name]
+        return T
+
+    def object_class(self, name):
+        return self.classes[name]
+
+    def placement(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(placed=self.placed)
+
+
+class _Bins:
+    def holding(self, p):
+        return "bin" if p[1] > 0.4 else None  # the scripted bins lie beyond y = 0.4
+
+
+def test_the_objects_moved_are_those_binned_or_displaced_by_3_cm_or_more():
+    from types import SimpleNamespace
+
+    from bt_grasp.tools.bench.attempt import others_moved
+
+    start = {"vase": (0.5, 0.0, 0.0), "nozzle": (0.6, 0.1, 0.0), "part_3": (0.45, -0.1, 0.0), "gear_box": (0.55, -0.05, 0.0)}
+    end = {"vase": (0.6, 0.45, 0.01),      # taken off the target to its bin
+           "nozzle": (0.6, 0.129, 0.0),    # nudged by 2.9 cm: not moved
+           "part_3": (0.45, -0.1, 0.031),  # lifted 3.1 cm (knocked onto another): moved
+           "gear_box": (0.55, -0.05, 0.0)}
+    cell = SimpleNamespace(ground_truth=_Truth(end), bins=_Bins())
+    assert others_moved(cell, start) == (2, 1)
+    assert others_moved(cell, {"nozzle": start["nozzle"]}) == (0, 0)
+
+
+def test_a_target_that_rolled_off_is_drawn_again_then_skipped_and_reported_apart():
+    from types import SimpleNamespace
+
+    from bt_grasp.tools.bench.attempt import NOT_PLACED, TARGET_DRAWS, AttemptSpec, placed_with_target
+
+    spec = AttemptSpec("trees/pick_tabletop.yaml", "pile", "default", "vase", 3, 0)
+    seeds, closed = [], []
+
+    def make(placed_from):
+        def make_cell(seed):
+            seeds.append(seed)
+            has = len(seeds) >= placed_from
+            cell = SimpleNamespace(ground_truth=_Truth({"vase": (0, 0, 0), "nozzle": (1, 0, 0)}, placed=("vase", "nozzle") if has else ("nozzle",)))
+            cell.close = lambda: closed.append(seed)
+            return cell
+        return make_cell
+
+    cell, draws = placed_with_target(make(2), spec)
+    assert draws == 2 and seeds == [spec.attempt_seed, spec.draw_seed(1)] and closed == [spec.attempt_seed] and cell is not None
+    assert len({spec.draw_seed(k) for k in range(TARGET_DRAWS)}) == TARGET_DRAWS
+    seeds.clear(), closed.clear()
+    assert placed_with_target(make(99), spec) == (None, TARGET_DRAWS) and closed == seeds and len(seeds) == TARGET_DRAWS
+
+    records = [AttemptResult(**{**_record("a", "vase", i, o), "others_moved": m, "others_binned": b, "draws": d}).to_dict()
+               for i, (o, m, b, d) in enumerate([("success", 0, 0, 1), ("success", 2, 1, 2), ("grasp_failure", 1, 0, 1), (NOT_PLACED, 0, 0, 3)])]
+    r = build_report(records, {"trees": ["a.yaml"], "scene": "pile", "objects": "default", "trials_per_object": 4, "seed": 0})["trees"]["a"]
+    assert r["attempts"] == 3 and r["successes"] == 2 and r["skipped_not_placed"] == 1 and r["redrawn"] == 1
+    assert r["others_moved"] == {"mean": 1.0, "distribution": {"0": 1, "1": 1, "2": 1}, "binned_mean": pytest.approx(1 / 3)}
+    text = to_markdown(build_report(records, {"trees": ["a.yaml"], "scene": "pile", "objects": "default", "trials_per_object": 4, "seed": 0}))
+    assert "Other objects moved per attempt (ended in a bin, or 3 cm or more from where they lay): mean 1.00 (attempts by objects moved: 0: 1, 1: 1, 2: 1)" in text
+    assert "1 attempt(s) on a scene drawn again; 1 skipped, in no draw" in text and "| vase | 3 | 2 | 1 | 0 | 0 | - |" in text

@@ -17,6 +17,17 @@ Picking another object instead is ``wrong_object``; a run that ends with
 ``detection_miss`` is a recognition failure; grasp failures are the others
 where the object was found but not delivered.
 
+Each attempt also counts the *other objects moved* (:func:`others_moved`),
+what target-driven picking in clutter pays to reach its target: an object
+other than the target is moved when it ends in a bin (taken off the target,
+or picked by mistake), or when its frame's origin ends
+:data:`MOVED_DISTANCE` or more from where it lay when the tree started
+(pushed, knocked over, dragged along). In a pile the target may roll out
+of the workspace while it settles (the placement takes it away): the
+attempt's scene is drawn again (:data:`TARGET_DRAWS` draws, seeded from the
+attempt), and an attempt whose target was in none is ``not_placed``, a
+skipped attempt the report counts apart, not a failure of the tree.
+
 Time is counted as a real cell would spend it: sensing is the camera's
 frame period for every frame used; computation is the measured wall time of
 the behaviours' own code (the motion behaviours' planning included, rendering
@@ -41,6 +52,13 @@ COMPUTE_STAGES = ("detect", "generate", "filter", "collision", "ik", "plan")
 MOTION_STAGES = ("motion", "gripper")
 #: Error codes that mean the object was found but not delivered.
 GRASP_FAILURE_CODES = ("slip", "no_grasp", "all_in_collision", "no_ik_solution", "none")
+#: How far an object other than the target must end from where it lay to count as moved, metres (its frame's origin).
+MOVED_DISTANCE = 0.03
+#: Draws of an attempt's scene, the attempt's seed then others from it, before an attempt whose target was never placed
+#: (it rolled out of a pile's workspace as the pile settled) is skipped.
+TARGET_DRAWS = 3
+#: The outcome of an attempt whose target was placed in none of its draws: skipped, and reported apart.
+NOT_PLACED = "not_placed"
 
 
 @dataclass(frozen=True)
@@ -75,7 +93,12 @@ class AttemptSpec:
     @property
     def attempt_seed(self) -> int:
         """The seed of this attempt's cell: the same for every tree, so trees compare on equal scenes."""
-        return zlib.crc32(f"{self.seed}/{self.scene}/{self.objects}/{self.target}/{self.index}".encode())
+        return self.draw_seed(0)
+
+    def draw_seed(self, draw: int) -> int:
+        """The seed of the attempt's ``draw``-th scene (0: :attr:`attempt_seed`), drawn again when its target was not placed."""
+        tail = f"/{draw}" if draw else ""
+        return zlib.crc32(f"{self.seed}/{self.scene}/{self.objects}/{self.target}/{self.index}{tail}".encode())
 
 
 @dataclass
@@ -98,6 +121,12 @@ class AttemptResult:
     motion_s: float
     stages: dict[str, float] = field(default_factory=dict)
     wall_s: float = 0.0
+    others_moved: int = 0
+    """Objects other than the target that ended in a bin or :data:`MOVED_DISTANCE` or more from where they lay."""
+    others_binned: int = 0
+    """Of those, the ones that ended in a bin."""
+    draws: int = 1
+    """Scenes drawn until the target was placed (:data:`TARGET_DRAWS` at most; the last of a ``not_placed`` attempt)."""
 
     @property
     def attempt_s(self) -> float:
@@ -176,6 +205,34 @@ def judge(cell: Any, target: str, error: str) -> str:
     return error
 
 
+def others_moved(cell: Any, start: dict[str, Any]) -> tuple[int, int]:
+    """How many of the objects in ``start`` (instance name to the (3,) position of its frame's origin when the tree
+    started, base frame, metres) were moved: (ended in a bin or :data:`MOVED_DISTANCE` or more from there, ended in a
+    bin), from the ground truth and the cell's bins."""
+    import numpy as np
+
+    moved = binned = 0
+    for name, where in start.items():
+        now = cell.ground_truth.object_pose(name)[:3, 3]
+        in_a_bin = cell.bins.holding(now) is not None
+        binned += in_a_bin
+        moved += in_a_bin or float(np.linalg.norm(now - np.asarray(where))) >= MOVED_DISTANCE
+    return moved, binned
+
+
+def placed_with_target(make_cell: Any, spec: "AttemptSpec") -> tuple[Any, int]:
+    """The attempt's cell, built by ``make_cell(seed)``, with its target among the objects placed
+    (:meth:`hal.sim.world.GroundTruth.placement`), and how many draws that took; (None, draws) when no draw of
+    :data:`TARGET_DRAWS` placed it (every cell built is closed but the one returned)."""
+    for draw in range(TARGET_DRAWS):
+        cell = make_cell(spec.draw_seed(draw))
+        truth = cell.ground_truth
+        if any(truth.object_class(n) == spec.target for n in truth.placement().placed):
+            return cell, draw + 1
+        cell.close()
+    return None, TARGET_DRAWS
+
+
 def in_its_bin(cell: Any, name: str, cls: str) -> bool:
     """Whether the object ``name`` lies in a bin that takes ``cls``, by the cell's bin assignment (``cell.bins``, the one
     MoveToBin reads and the simulated world keeps)."""
@@ -228,12 +285,22 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     registry = default_registry()
     tree = load_tree(spec.tree, registry, params=dict(spec.params), blackboard={"target": spec.target})
     stage_of = {n.path: getattr(registry.get(n.type).cls, "stage", "") for n in tree.nodes if n.kind == "behaviour"}
-    cell = make_sim_cell(spec.scene, resolve_object_set(spec.objects, spec.seed), target=spec.target, seed=spec.attempt_seed)
+    objects = resolve_object_set(spec.objects, spec.seed)
+    cell, draws = placed_with_target(lambda seed: make_sim_cell(spec.scene, objects, target=spec.target, seed=seed), spec)
+    if cell is None:
+        return AttemptResult(tree=Path(spec.tree).stem, object=spec.target, index=spec.index, seed=spec.draw_seed(draws - 1), outcome=NOT_PLACED,
+                             error="none", node="", message=f"the {spec.target} left the workspace while the scene settled, in {draws} draws",
+                             ticks=0, sim_time=0.0, frames=0, sensing_s=0.0, computation_s=0.0, motion_s=0.0,
+                             wall_s=round(time.perf_counter() - start, 3), draws=draws)
+    seed = spec.draw_seed(draws - 1)
     clock = _StageClock(stage_of)
     try:
-        result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=spec.attempt_seed,
+        truth = cell.ground_truth
+        start_at = {n: truth.object_pose(n)[:3, 3] for n in truth.object_names() if truth.object_class(n) != spec.target}
+        result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=seed,
                         listeners=[clock], setup_kwargs={"cell": cell}, folder=RunFolder(spec.folder) if spec.folder else None).run()
         outcome = judge(cell, spec.target, result.error.value)
+        moved, binned = others_moved(cell, start_at)
     finally:
         cell.close()
     stages: dict[str, float] = {}
@@ -247,10 +314,11 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     stages["observe"] = len(clock.frames) / fps
     stages.update(clock.motion)
     return AttemptResult(
-        tree=Path(spec.tree).stem, object=spec.target, index=spec.index, seed=spec.attempt_seed, outcome=outcome,
+        tree=Path(spec.tree).stem, object=spec.target, index=spec.index, seed=seed, outcome=outcome,
         error=result.error.value, node=result.node, message=result.message, ticks=result.ticks, sim_time=round(result.time, 6),
         frames=len(clock.frames), sensing_s=round(stages["observe"], 6),
         computation_s=round(sum(v for k, v in stages.items() if k in COMPUTE_STAGES), 6),
         motion_s=round(sum(v for k, v in stages.items() if k in MOTION_STAGES), 6),
         stages={k: round(v, 6) for k, v in sorted(stages.items())}, wall_s=round(time.perf_counter() - start, 3),
+        others_moved=moved, others_binned=binned, draws=draws,
     )

@@ -6,6 +6,10 @@
   = success rate x attempts per hour) with the split of an attempt's time
   into sensing, computation and motion (Table 3.5's form);
 * time per stage: median and 95th percentile;
+* the other objects moved per attempt (in a bin, or 3 cm or more from where
+  they lay: :func:`~bt_grasp.tools.bench.attempt.others_moved`), their mean
+  and distribution, and the attempts skipped because their target was never
+  placed (``not_placed``: counted apart, not in the success rate);
 * with several trees, one side-by-side table (Table 4.1's form).
 """
 
@@ -19,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.tools.bench.attempt import COMPUTE_STAGES, MOTION_STAGES
+from bt_grasp.tools.bench.attempt import COMPUTE_STAGES, MOTION_STAGES, MOVED_DISTANCE, NOT_PLACED
 
 #: The stages that decide the grasp (the thesis' computation: detection to IK, motion planning excluded).
 DECISION_STAGES = ("detect", "generate", "filter", "collision", "ik")
@@ -37,7 +41,17 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def _moved(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The other objects moved per attempt: mean, distribution (count moved to attempts), and the mean put in a bin."""
+    moved = [int(r.get("others_moved", 0)) for r in records]
+    return {"mean": float(np.mean(moved)) if moved else 0.0, "distribution": {str(k): v for k, v in sorted(Counter(moved).items())},
+            "binned_mean": float(np.mean([int(r.get("others_binned", 0)) for r in records])) if records else 0.0}
+
+
 def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    skipped = [r for r in records if r["outcome"] == NOT_PLACED]
+    redrawn = sum(1 for r in records if r.get("draws", 1) > 1 and r["outcome"] != NOT_PLACED)
+    records = [r for r in records if r["outcome"] != NOT_PLACED]
     objects = sorted({r["object"] for r in records})
     per_object = {}
     for obj in objects:
@@ -77,6 +91,9 @@ def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "median_decision_s": float(np.median(decision)) if n else 0.0,
         "stages": stages,
         "per_object": per_object,
+        "others_moved": _moved(records),
+        "skipped_not_placed": len(skipped),
+        "redrawn": redrawn,
     }
 
 
@@ -113,6 +130,7 @@ def to_markdown(report: dict[str, Any]) -> str:
             f"Success {r['successes']}/{r['attempts']} = {_pct(r['success_rate'])} (95% CI {_pct(lo)} to {_pct(hi)}); "
             f"MPPH {r['mpph']:.0f}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms "
             f"(detection to IK: {1000 * r['median_decision_s']:.1f} ms; the rest is motion planning)", "",
+            *_moved_lines(r),
             "| object | attempts | success | grasp failure | recognition failure | wrong object | other |",
             "|---|---|---|---|---|---|---|",
         ]
@@ -145,6 +163,20 @@ def to_markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _moved_lines(r: dict[str, Any]) -> list[str]:
+    """The report's lines on the other objects moved, and on attempts re-drawn or skipped for a target not placed."""
+    m = r.get("others_moved")
+    lines = []
+    if m is not None:
+        spread = ", ".join(f"{k}: {v}" for k, v in m["distribution"].items()) or "none"
+        lines.append(f"Other objects moved per attempt (ended in a bin, or {100 * MOVED_DISTANCE:g} cm or more from where they lay): "
+                     f"mean {m['mean']:.2f} (attempts by objects moved: {spread}); of them in a bin: mean {m['binned_mean']:.2f}")
+    if r.get("skipped_not_placed") or r.get("redrawn"):
+        lines.append(f"Target not placed (it left the workspace as the scene settled): {r.get('redrawn', 0)} attempt(s) on a scene drawn "
+                     f"again; {r.get('skipped_not_placed', 0)} skipped, in no draw (not counted above)")
+    return [line for text in lines for line in (text, "")]
+
+
 def _save(fig: Any, path: Path) -> Path:
     """Write a figure to ``path`` and close it; the path."""
     import matplotlib.pyplot as plt
@@ -164,7 +196,7 @@ def write_plots(records: Sequence[dict[str, Any]], report: dict[str, Any], out: 
 
     paths = []
     for tree in report["trees"]:
-        rs = [r for r in records if r["tree"] == tree]
+        rs = [r for r in records if r["tree"] == tree and r["outcome"] != NOT_PLACED]
         fig, ax = plt.subplots(figsize=(6, 4))
         for obj in sorted({r["object"] for r in rs}):
             ordered = sorted((r for r in rs if r["object"] == obj), key=lambda r: r["index"])
