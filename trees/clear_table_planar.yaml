@@ -46,7 +46,8 @@ root:
                           params: {order: $order, classes: $classes, workspace: $workspace}
                         - subtree: subtrees/planar_grasp.yaml
                           name: plan
-                          params: {detector: $detector, opening_margins: $opening_margins, pregrasp_distance: 0.12}
+                          params: {detector: $detector, opening_margins: $opening_margins, pregrasp_distance: 0.12,
+                                   peak_distance: 3}   # several grasps per object: in a pile the best often meets a neighbour
                         - subtree: subtrees/grasp_and_bin.yaml
                           name: take
                         - subtree: subtrees/release.yaml

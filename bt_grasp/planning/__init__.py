@@ -30,6 +30,8 @@ PLANNERS.register(PlannerSpec(
         Param("depth_offset", float, 0.02, "how far below the grasped surface the TCP goes, metres", minimum=0.0),
         Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
         Param("mask_margin", int, 0, "pixels around the mask where a grasp centre may also lie", minimum=0),
+        Param("peak_distance", int, 8, "pixels of the 300x300 window between two grasp centres: a smaller distance gives more grasps "
+              "on one object (alternatives where the best one meets a neighbour)", minimum=1),
     ),
     needs=("frame",), budget="top_k"))
 PLANNERS.register(PlannerSpec(

@@ -52,9 +52,11 @@ class GGCNNPlanner:
         depth_offset: how far below the grasped surface the TCP goes, metres.
         table_z: height of the table top in the base frame, metres.
         mask_margin: pixels around the mask where a grasp centre may also lie.
+        peak_distance: least distance between two grasp centres, pixels of the window (local maxima's ``min_distance``).
     """
 
-    def __init__(self, *, weights: str, top_k: int, min_quality: float, depth_offset: float, table_z: float, mask_margin: int):
+    def __init__(self, *, weights: str, top_k: int, min_quality: float, depth_offset: float, table_z: float, mask_margin: int,
+                 peak_distance: int):
         import torch
 
         from bt_grasp.grasping.ggcnn import InferenceGGCNN, load_ggcnn
@@ -62,7 +64,7 @@ class GGCNNPlanner:
         self.model = InferenceGGCNN(load_ggcnn(weights)).to(memory_format=torch.channels_last)
         self._torch = torch
         self.top_k, self.min_quality, self.depth_offset = top_k, min_quality, depth_offset
-        self.table_z, self.mask_margin = table_z, mask_margin
+        self.table_z, self.mask_margin, self.peak_distance = table_z, mask_margin, peak_distance
 
     def __call__(self, observation: GraspObservation) -> GraspSet:
         observation.require("ggcnn", "frame")
@@ -94,7 +96,7 @@ class GGCNNPlanner:
         if mask is not None:  # grasps on the object only: GG-CNN may still see a weak grasp in the flat table around it
             keep = window.crop(mask)
             quality = quality * (ndimage.binary_dilation(keep, iterations=self.mask_margin) if self.mask_margin else keep)  # (iterations=0 dilates without end)
-        peaks = local_maxima(quality, self.top_k, threshold=self.min_quality)
+        peaks = local_maxima(quality, self.top_k, min_distance=self.peak_distance, threshold=self.min_quality)
         grasps = planar_grasps(peaks, quality, angle, width_px, crop, window, K, frame.T_base_cam, self.table_z, self.depth_offset)
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, f"GG-CNN found no grasp above quality {self.min_quality}")

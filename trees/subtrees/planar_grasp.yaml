@@ -9,6 +9,7 @@ params:   # those without type and default take them from the behaviour paramete
   detector: {doc: "detector weights (for the view after realigning)"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
   pregrasp_distance: {doc: "how far the pre-grasp backs off along the approach, metres"}
+  peak_distance: {type: int, default: 8, doc: "pixels between two GG-CNN grasp centres (fewer: more grasps on one object, the alternatives a pile needs)"}
 ports:
   target: {direction: in, type: str, doc: "the class to grasp"}
   frame: {direction: inout, type: RGBDFrame, doc: "the frame the target's mask is from (a new one after realigning)"}
@@ -34,7 +35,7 @@ root:
           params: {margin: 2}
     - behaviour: GenerateGrasps
       name: ggcnn
-      params: {planner: ggcnn, options: {top_k: 24, min_quality: 0.02}}
+      params: {planner: ggcnn, options: {top_k: 24, min_quality: 0.02, peak_distance: $peak_distance}}
     - behaviour: FilterCollisions
       params: {opening_margins: $opening_margins}
     - behaviour: SelectReachable
