@@ -2,7 +2,7 @@
 
 Each image is a scene of the cell (the tabletop by default, or the printer)
 with 1 to 4 objects of the set at random (one in the printer, whose bed
-holds one), random colours per object (so that a detector learns shape, not
+holds one; 2 to the placement's count in a pile or packed set), random colours per object (so that a detector learns shape, not
 paint), random colours of the furniture (the table, the printer's frame and
 walls; a quarter of the images keep the scene's own), a random light level, pybullet_data random objects as clutter
 (labelled as background), and the wrist camera at a random pose around the
@@ -10,8 +10,7 @@ observation pose.  Annotations come from the simulator's segmentation.
 
 ``placement`` says how the objects lie: ``spread`` (objects
 ``min_separation`` apart), ``pile`` or ``packed`` (VGN's clutter placements
-of the scene format, 2 to ``count`` labelled objects, a few of the clutter
-among them); by default as the scene lays them out, and ``pile`` or
+of the scene format, the clutter among them); by default as the scene lays them out, and ``pile`` or
 ``packed`` alone render the packaged scene of that name.
 
 Each annotation carries its object's occlusion: the share of the object's
@@ -73,7 +72,7 @@ def placed_scene(scene: str, placement: str | None = None) -> Any:
     and the default scene, the packaged scene of that name (the tabletop cell with VGN's clutter workspace).
 
     Raises:
-        ValueError: an unknown placement, or one the scene format cannot lay out.
+        ValueError: an unknown placement, or one the scene does not have (a scene file of another kind).
     """
     from hal.sim.scene import load_scene
 
@@ -82,7 +81,7 @@ def placed_scene(scene: str, placement: str | None = None) -> Any:
     if placement not in PLACEMENTS:
         raise ValueError(f"unknown placement '{placement}' (known: {', '.join(PLACEMENTS)})")
     spec = load_scene(scene)
-    kind = getattr(spec.placement, "kind", "spread")
+    kind = spec.placement.kind
     if kind == placement:
         return spec
     if scene == DEFAULT_SCENE and placement != "spread":
@@ -111,7 +110,7 @@ def render_image(job: DetectionJob) -> dict[str, Any]:
     from hal.sim.scene import SceneError
 
     spec = placed_scene(job.scene, job.placement)
-    heap = getattr(spec.placement, "kind", "spread") != "spread"
+    heap = spec.placement.kind != "spread"
     most = spec.placement.count if heap else MAX_OBJECTS if spec.placement.count > 1 else 1  # the printer's bed holds one
     object_set, distractors = object_sets(job.objects, job.seed, 20 if job.clutter else 0, job.seed + 1)
     classes = list(object_set)
@@ -192,7 +191,7 @@ def generate(out: str | Path, objects: str = "default", images: int = 300, seed:
 
     if not 0.0 <= own_colours <= 1.0:
         raise ValueError(f"own_colours is a share from 0 to 1, got {own_colours}")
-    kind = getattr(placed_scene(scene, placement).placement, "kind", "spread")  # a bad placement before any work
+    kind = placed_scene(scene, placement).placement.kind  # a bad placement before any work
     settings = {"scene": scene, "objects": objects, "images": images, "seed": seed, "clutter": clutter, "own_colours": own_colours}
     if kind != "spread":  # a spread data set's settings stay as they were: an older folder resumes
         settings["placement"] = kind
