@@ -355,17 +355,10 @@ def run_clutter_bench(settings: ClutterSettings, out: str | Path, workers: int =
         ValueError: ``out`` holds a bench with other settings.
     """
     from bt_grasp.progress import Progress
-    from bt_grasp.tools.bench.runner import BenchSettings, bench_files
+    from bt_grasp.tools.bench.runner import BenchSettings, bench_files, claim_folder
     from bt_grasp.tools.executor import Bundle, Journal, LocalExecutor, report_failures
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = out / "bench.json"
-    if meta.is_file():
-        if json.loads(meta.read_text()) != settings.to_dict():
-            raise ValueError(f"'{out}' holds a bench with other settings ({meta}); use another --out")
-    else:
-        write_text(meta, json.dumps(settings.to_dict(), indent=2))
+    out = claim_folder(out, settings.to_dict())
     journal = Journal(out / "rounds.jsonl", _key)
     todo = [s for s in settings.specs() if _spec_key(s) not in journal.done]
     if limit is not None:

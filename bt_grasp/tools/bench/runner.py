@@ -102,6 +102,24 @@ def _named_files(value: object) -> list[Path]:
     return []
 
 
+def claim_folder(out: str | Path, settings: dict[str, Any]) -> Path:
+    """The bench folder ``out``, made if missing, its ``bench.json`` written with ``settings`` (a new bench) or equal to
+    them (a bench to finish).
+
+    Raises:
+        ValueError: ``out`` holds a bench with other settings.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = out / "bench.json"
+    if meta.is_file():
+        if json.loads(meta.read_text()) != settings:
+            raise ValueError(f"'{out}' holds a bench with other settings ({meta}); use another --out")
+    else:
+        write_text(meta, json.dumps(settings, indent=2))
+    return out
+
+
 def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream: TextIO = sys.stderr,
               limit: int | None = None, attempt: Callable[[AttemptSpec], Any] = run_attempt, executor: Executor | None = None) -> dict[str, Any]:
     """Run (or finish) a bench into ``out`` and write its report; return the report.
@@ -119,15 +137,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     Raises:
         ValueError: ``out`` holds a bench with other settings.
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = out / "bench.json"
-    if meta.is_file():
-        previous = json.loads(meta.read_text())
-        if previous != settings.to_dict():
-            raise ValueError(f"'{out}' holds a bench with other settings ({meta}); use another --out")
-    else:
-        write_text(meta, json.dumps(settings.to_dict(), indent=2))
+    out = claim_folder(out, settings.to_dict())
     journal = Journal(out / "results.jsonl", _record_key)
     todo = [s for s in settings.specs() if _spec_key(s) not in journal.done]
     if limit is not None:
