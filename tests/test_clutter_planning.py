@@ -65,3 +65,52 @@ def test_the_release_goes_back_to_observe_where_the_rise_from_the_bin_is_out_of_
         assert cell.gripper.width() > 0.1  # opened: the object dropped
     finally:
         cell.close()
+
+
+def flat_part_on_a_table(step: float = 0.004) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A part lying flat, 8 x 8 x 3 cm, at (0.5, 0) on the table (z = 0), as the camera above sees it: its top and its
+    four sides (points and outward normals), and the table around it (base frame, metres)."""
+    g = np.arange(-0.04, 0.04 + 1e-9, step)
+    top = np.array([(0.5 + x, y, 0.03) for x in g for y in g])
+    zs = np.arange(0.002, 0.03, step)
+    sides, side_normals = [], []
+    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1)):
+        for u in g:
+            for z in zs:
+                p = [0.5, 0.0, z]
+                p[axis] += sign * 0.04
+                p[1 - axis] += u
+                sides.append(p)
+                n = [0.0, 0.0, 0.0]
+                n[axis] = sign
+                side_normals.append(n)
+    cloud = np.concatenate([top, np.array(sides)])
+    normals = np.concatenate([np.tile([0.0, 0.0, 1.0], (len(top), 1)), np.array(side_normals)])
+    t = np.arange(-0.2, 0.2 + 1e-9, 0.008)
+    table = np.array([(0.5 + x, y, 0.0) for x in t for y in t if max(abs(x), abs(y)) > 0.045])
+    return cloud, normals, table
+
+
+def test_shallow_hands_grasp_a_part_lying_flat_whose_usual_hands_reach_into_the_table():
+    from types import SimpleNamespace
+
+    from bt_grasp.collision import clear_along_approach
+    from bt_grasp.geometry import look_at
+    from bt_grasp.grasping import GraspObservation
+    from bt_grasp.planning import PLANNERS
+
+    cloud, normals, table = flat_part_on_a_table()
+    frame = SimpleNamespace(T_base_cam=look_at(np.array([0.5, 0.0, 0.8]), np.array([0.5, 0.0, 0.0])), index=0)
+    spec = PLANNERS.get("geometric")
+    with pytest.raises(ValueError, match="shallow"):
+        spec.options({"shallow": 0.05})
+    clear = {}
+    for shallow in (0.0, 0.02):
+        planner = spec.build(spec.options({"samples": 200, "shallow": shallow}))
+        grasps = planner(GraspObservation(target="part", frame=frame, cloud=cloud, normals=normals, seed=(0, 0)))
+        clear[shallow] = clear_along_approach(grasps.poses, grasps.widths, np.concatenate([cloud, table]), 0.02, 0.12, 4)
+        if shallow:
+            kept = grasps.poses[clear[shallow]]
+            assert (kept[:, 2, 2] < -0.8).mean() > 0.5  # most from above, over the part
+    assert clear[0.0].mean() < 0.01  # nearly every usual hand meets the table (or the part itself)
+    assert clear[0.02].sum() > 20 * clear[0.0].sum()

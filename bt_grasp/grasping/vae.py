@@ -134,10 +134,14 @@ class GraspVAESampler:
         return decode_grasps(codes, centroid)
 
     def sample(self, points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, n: int, rng: np.random.Generator,
-               min_points: int = 15) -> GraspSet:
-        """Grasps of the cloud (base frame), best score first: ``n`` proposals that pass the geometric hand test."""
+               min_points: int = 15, shallow: float = 0.0) -> GraspSet:
+        """Grasps of the cloud (base frame), best score first: ``n`` proposals that pass the geometric hand test; with
+        ``shallow`` (metres), each proposal is also tried that far back along its approach and half as far."""
+        from bt_grasp.geometry import pose
         from bt_grasp.grasping.sixdof import SamplerParams, score_hands
 
         T, _ = self.propose(points, n, rng)
+        if shallow > 0:
+            T = np.concatenate([T, T @ pose(t=(0.0, 0.0, -shallow)), T @ pose(t=(0.0, 0.0, -shallow / 2))])
         grasps = score_hands(points, normals, viewpoint, T, SamplerParams(min_points=min_points), source="vae")
         return grasps.sorted_by(-grasps.scores)

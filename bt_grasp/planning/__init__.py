@@ -20,6 +20,9 @@ from bt_grasp.tree.spec import Param
 
 _SAMPLER_OPTIONS = (
     Param("min_points", int, SamplerParams.min_points, "fewest object points between the pads", minimum=1),
+    Param("shallow", float, 0.0, "hands also tried this far back along their approach, and half as far (short of the surface "
+          "point the geometric sampler pushes them to; back from where the learned one decodes them), metres (0: none): on an "
+          "object lying flat, the usual hands put the fingertips into the table", minimum=0.0, maximum=0.03),
 )
 PLANNERS.register(PlannerSpec(
     "ggcnn", "bt_grasp.planning.generators:GGCNNPlanner", "GG-CNN's top-down grasps on a 300x300 depth window over the target's mask",

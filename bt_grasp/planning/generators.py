@@ -109,11 +109,14 @@ class GeometricSampler:
     Args:
         samples: surface points tried.
         min_points: fewest object points between the pads.
+        shallow: metres short of the surface point where hands are also tried (and half as far), besides the usual
+            depths beyond it (:attr:`SamplerParams.depths`); 0: none.
         budget: seconds of sampling before it returns what it has (0: no limit; wall clock, so not deterministic).
     """
 
-    def __init__(self, *, samples: int, min_points: int, budget: float):
-        self.params = SamplerParams(samples=samples, min_points=min_points, budget=budget or None)
+    def __init__(self, *, samples: int, min_points: int, shallow: float, budget: float):
+        depths = SamplerParams.depths if shallow <= 0 else (-shallow, -shallow / 2, *SamplerParams.depths)
+        self.params = SamplerParams(samples=samples, min_points=min_points, depths=depths, budget=budget or None)
 
     def __call__(self, observation: GraspObservation) -> GraspSet:
         observation.require("geometric", "frame", "cloud", "normals")
@@ -130,18 +133,19 @@ class LearnedSampler:
         weights: the sampler's weights (``bt-grasp train sampler``).
         samples: grasps decoded from the prior.
         min_points: fewest object points between the pads.
+        shallow: metres back along the approach where each decoded hand is also tried (and half as far); 0: none.
     """
 
-    def __init__(self, *, weights: str, samples: int, min_points: int):
+    def __init__(self, *, weights: str, samples: int, min_points: int, shallow: float):
         from bt_grasp.grasping.vae import GraspVAESampler
 
         self.sampler = GraspVAESampler(weights)
-        self.samples, self.min_points = samples, min_points
+        self.samples, self.min_points, self.shallow = samples, min_points, shallow
 
     def __call__(self, observation: GraspObservation) -> GraspSet:
         observation.require("learned", "frame", "cloud", "normals")
         grasps = self.sampler.sample(observation.cloud, observation.normals, observation.frame.T_base_cam[:3, 3], self.samples,
-                                     observation.rng(), self.min_points)
+                                     observation.rng(), self.min_points, self.shallow)
         if len(grasps) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, "no decoded hand fits the object's cloud")
         return grasps.of_object(observation.cloud)

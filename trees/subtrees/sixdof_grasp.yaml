@@ -2,7 +2,9 @@
 # well near the gripper's present orientation (the thesis' filter), drop those
 # whose open gripper meets the workspace cloud on its way in, and choose the
 # best reachable one whose arm clears the cell; when that leaves nothing,
-# sample again with twice the samples and a wider orientation interval.
+# sample again with twice the samples and a wider orientation interval (and,
+# with shallow_hands, hands that stop short of the surface: an object lying
+# flat, whose every usual hand puts the fingertips into the table).
 name: sixdof_grasp
 description: Sample, filter, check and choose a 6-DoF grasp, with a wider search as the fallback.
 params:   # those without type and default take them from the behaviour parameters they are substituted into
@@ -13,6 +15,7 @@ params:   # those without type and default take them from the behaviour paramete
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first (each grasp opens as wide as its check cleared)"}
   pregrasp_distance: {doc: "how far the pre-grasp backs off along the approach, metres"}
   candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
+  shallow_hands: {type: float, default: 0.0, doc: "the wider search also tries hands this far short of the surface point (and half as far), metres (geometric planner; 0: none)"}
 ports:
   frame: {direction: in, type: RGBDFrame, doc: "the frame the clouds are from (its camera position)"}
   object_cloud: {direction: in, type: "(M, 3) float", doc: "the object's points, base frame, metres"}
@@ -38,7 +41,7 @@ root:
       children:
         - behaviour: GenerateGrasps
           name: sample_more
-          params: {planner: $planner, options: {samples: $samples}, scale: 2.0, seed: 1}
+          params: {planner: $planner, options: {samples: $samples, shallow: $shallow_hands}, scale: 2.0, seed: 1}
         - behaviour: FilterGrasps
           name: filter_wider
           params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates}
