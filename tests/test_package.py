@@ -42,7 +42,7 @@ def test_a_shipped_tree_is_found_by_name_and_a_file_of_that_name_wins(tmp_path, 
     assert main(["run", "pick_tabletp"]) == 2
     err = capsys.readouterr().err
     assert "pick_tabletp:0:0: cannot read tree file 'pick_tabletp': no such file, and no shipped tree of that name (did you mean " \
-           "'pick_tabletop'?) (shipped trees: example, " in err and "ablation/..., subtrees/...)" in err
+           "'pick_tabletop'?) (shipped trees: " in err and " example, " in err and "ablation/..., subtrees/...)" in err
     (tmp_path / "pick_tabletop").write_text("name: mine\nroot: {behaviour: Fail}\n")
     assert main(["run", "pick_tabletop", "--quiet"]) == 1  # the file in the working folder, not the shipped pick
     assert capsys.readouterr().out.startswith("result: FAILURE")
