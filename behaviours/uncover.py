@@ -77,7 +77,7 @@ class PickCoverer(Leaf):
     again rather than plan on a frame from before the failed pick.
     """
 
-    reads = (Port("coverer", "coverer", "the detection that covers the target (TargetFree)"),)
+    reads = (Port("coverer", "coverer", "the detection that covers the target (TargetFree); none yet: nothing to pick", optional=True),)
     writes = (
         Port("pick_class", "pick_class", "the class of the object to pick now (its bin)"),
         Port("pick_mask", "pick_mask", "(H, W) bool pixels of the object to pick now"),
@@ -85,7 +85,7 @@ class PickCoverer(Leaf):
     )
 
     def update(self) -> Status:
-        coverer: Any = self.read("coverer")
+        coverer: Any = self.read("coverer", None)
         if coverer is None:
             return self.fail(ErrorCode.DETECTION_MISS, "no covering object known from the latest look: look again")
         self.write("pick_class", coverer.cls)
