@@ -289,3 +289,33 @@ def test_each_grasp_opens_as_wide_as_its_check_cleared_and_the_motion_opens_that
     assert PlannedGrasp(kept.poses[0], 0.04, np.zeros(6), np.zeros(6), 0.1, float(kept.openings[0])).opening == pytest.approx(0.06)
     with pytest.raises(Exception, match="opening_margins"):
         load("root:\n  behaviour: CloudCollisions\n  params: {opening_margins: [-0.01]}\n", blackboard={"grasps": grasps, "workspace_cloud": wall})
+
+
+def test_a_detection_too_small_to_plan_on_is_a_miss_and_unmeasured_depth_a_camera_fault():
+    """A fragment of a partly hidden object is no camera fault (a clearing round would end on it as on a hardware fault);
+    a mask large enough whose depth the sensor did not measure is one."""
+    from types import SimpleNamespace
+
+    from bt_grasp.errors import ErrorCode, PlanningFailed
+    from bt_grasp.perception import object_cloud
+
+    K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
+    depth = np.full((480, 640), 0.5, np.float32)
+    frame = SimpleNamespace(depth=depth, intrinsics=SimpleNamespace(matrix=K), T_base_cam=pose(rot_x(np.pi), (0.4, 0.0, 0.6)))
+    fragment = np.zeros((480, 640), bool)
+    fragment[200:207, 300:307] = True  # 7 x 7 pixels: 9 left off the edge
+    with pytest.raises(PlanningFailed) as miss:
+        object_cloud(frame, fragment)
+    assert miss.value.code is ErrorCode.DETECTION_MISS and "too small a detection" in str(miss.value)
+    sparse = np.zeros((480, 640), bool)
+    sparse[200:240, 300:302] = True  # 80 pixels, 36 off the edge; at 3 mm voxels a thin sliver of about 6 cells
+    with pytest.raises(PlanningFailed) as small:
+        object_cloud(frame, sparse, erode_px=0)
+    assert small.value.code is ErrorCode.DETECTION_MISS and "left after filtering" in str(small.value)
+    block = np.zeros((480, 640), bool)
+    block[150:250, 250:350] = True
+    unmeasured = SimpleNamespace(depth=np.where(block, 0.0, depth).astype(np.float32), intrinsics=frame.intrinsics, T_base_cam=frame.T_base_cam)
+    with pytest.raises(PlanningFailed) as fault:
+        object_cloud(unmeasured, block)
+    assert fault.value.code is ErrorCode.CAMERA_FAULT
+    assert len(object_cloud(frame, block).points) >= 30

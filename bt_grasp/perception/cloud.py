@@ -157,19 +157,27 @@ def object_cloud(frame: Any, mask: np.ndarray, erode_px: int = 2, neighbours: in
     0: none); normals facing the camera.
 
     Raises:
-        PlanningFailed: ``camera_fault`` when fewer than ``min_points`` points are valid, or are left after filtering.
+        PlanningFailed: ``detection_miss`` when the detection is too small to plan on (its eroded mask holds fewer than
+            ``min_points`` pixels, or fewer than ``min_points`` of its points are left after filtering: a fragment of a
+            partly hidden object); ``camera_fault`` when the mask is large enough but fewer than ``min_points`` of its
+            pixels have valid depth (the sensor did not measure it).
     """
     from scipy import ndimage
 
     from bt_grasp.errors import ErrorCode, PlanningFailed
 
     core = ndimage.binary_erosion(mask, iterations=erode_px) if erode_px else mask
+    pixels = int(np.count_nonzero(core))
+    if pixels < min_points:
+        raise PlanningFailed(ErrorCode.DETECTION_MISS, f"the target's mask holds {pixels} pixels off its edge (fewer than {min_points}): "
+                                                       "too small a detection to plan on")
     raw = frame_cloud(frame, core)
     if len(raw) < min_points:
-        raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"the target's mask holds {len(raw)} valid depth points (fewer than {min_points})")
+        raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"the target's mask holds {len(raw)} valid depth points of {pixels} pixels (fewer than {min_points})")
     cloud = raw[remove_outliers(raw, neighbours, std_ratio)]
     if voxel > 0:
         cloud = voxel_downsample(cloud, voxel)
     if len(cloud) < min_points:
-        raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"{len(cloud)} of the target's points are left after filtering (fewer than {min_points})")
+        raise PlanningFailed(ErrorCode.DETECTION_MISS, f"{len(cloud)} of the target's points are left after filtering (fewer than {min_points}): "
+                                                       "too small a detection to plan on")
     return ObjectCloud(cloud, estimate_normals(cloud, frame.T_base_cam[:3, 3]), len(raw))
