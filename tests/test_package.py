@@ -13,7 +13,7 @@ import zipfile
 from pathlib import Path
 
 import bt_grasp
-from bt_grasp.shipped import ROOT, TREES, WEIGHTS, shipped_tree, tree_names
+from bt_grasp.shipped import TREES, WEIGHTS, shipped_tree, tree_names
 from bt_grasp.tools.cli import main
 
 CHECKOUT = Path(__file__).resolve().parents[1]
