@@ -346,7 +346,7 @@ def _spec_key(spec: RoundSpec) -> tuple[str, int]:
     return Path(spec.tree).stem, spec.index
 
 
-def run_clutter_bench(settings: ClutterSettings, out: str | Path, workers: int = 1, stream: TextIO = sys.stderr,
+def run_clutter_bench(settings: ClutterSettings, out: str | Path, workers: int = 1, stream: TextIO | None = None,
                       limit: int | None = None, round_fn: Callable[[RoundSpec], Any] = run_round, executor: Any = None) -> dict[str, Any]:
     """Run (or finish) a clutter bench into ``out`` (``rounds.jsonl``, ``bench.json``, ``report.md``, ``report.json``) and
     return its report; ``limit``: stop after this many new rounds; ``round_fn``: what runs a round (a double in tests).
@@ -354,6 +354,7 @@ def run_clutter_bench(settings: ClutterSettings, out: str | Path, workers: int =
     Raises:
         ValueError: ``out`` holds a bench with other settings.
     """
+    stream = sys.stderr if stream is None else stream  # the stderr of the call, not of the import
     from bt_grasp.progress import Progress
     from bt_grasp.tools.bench.runner import BenchSettings, bench_files, claim_folder
     from bt_grasp.tools.executor import Bundle, Journal, LocalExecutor, report_failures

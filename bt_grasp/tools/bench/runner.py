@@ -120,7 +120,7 @@ def claim_folder(out: str | Path, settings: dict[str, Any]) -> Path:
     return out
 
 
-def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream: TextIO = sys.stderr,
+def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream: TextIO | None = None,
               limit: int | None = None, attempt: Callable[[AttemptSpec], Any] = run_attempt, executor: Executor | None = None) -> dict[str, Any]:
     """Run (or finish) a bench into ``out`` and write its report; return the report.
 
@@ -137,6 +137,7 @@ def run_bench(settings: BenchSettings, out: str | Path, workers: int = 1, stream
     Raises:
         ValueError: ``out`` holds a bench with other settings.
     """
+    stream = sys.stderr if stream is None else stream  # the stderr of the call, not of the import
     out = claim_folder(out, settings.to_dict())
     journal = Journal(out / "results.jsonl", _record_key)
     todo = [s for s in settings.specs() if _spec_key(s) not in journal.done]
@@ -187,7 +188,7 @@ def write_report(records: Sequence[dict[str, Any]], settings: BenchSettings, out
 
 
 def run_sweep(settings: BenchSettings, name: str, values: Sequence[Any], out: str | Path, executor: Executor | None = None,
-              stream: TextIO = sys.stderr, attempt: Callable[[AttemptSpec], Any] = run_attempt) -> dict[str, Any]:
+              stream: TextIO | None = None, attempt: Callable[[AttemptSpec], Any] = run_attempt) -> dict[str, Any]:
     """One bench per value of the trees' parameter ``name`` (each in ``OUT/NAME=VALUE``, resumable), and the curve of
     success against the generation time it bought: ``OUT/sweep.md``, ``sweep.json``, ``sweep_TREE.png``.
 
@@ -200,6 +201,7 @@ def run_sweep(settings: BenchSettings, name: str, values: Sequence[Any], out: st
     Raises:
         ValueError: ``name`` is already set in ``settings.params``, or no values.
     """
+    stream = sys.stderr if stream is None else stream  # the stderr of the call, not of the import
     if not values:
         raise ValueError("a sweep needs at least one value")
     if any(k == name for k, _ in settings.params):

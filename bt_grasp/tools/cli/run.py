@@ -43,12 +43,11 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=cmd_run)
 
 
-def needs_cell(tree: Any) -> bool:
-    """Whether any behaviour of the tree drives a cell (a robot, real or simulated)."""
-    from behaviours.cell import CellLeaf
-
+def uses(tree: Any, base: type) -> bool:
+    """Whether any behaviour of the tree is a ``base`` (:class:`~behaviours.cell.CellLeaf`: it drives a cell, a robot real or
+    simulated; :class:`~behaviours.cell.PictureLeaf`: it draws)."""
     known = registry()
-    return any(n.kind == "behaviour" and issubclass(known.get(n.type).cls, CellLeaf) for n in tree.nodes)
+    return any(n.kind == "behaviour" and issubclass(known.get(n.type).cls, base) for n in tree.nodes)
 
 
 #: Where a run without --log or --run-folder keeps its files: a new numbered folder per run, named after the tree's file.
@@ -61,8 +60,7 @@ def run_folder(args: argparse.Namespace, tree: Any) -> Any:
     from behaviours.cell import PictureLeaf
     from bt_grasp.tree.runlog import RunFolder
 
-    known = registry()
-    if not any(n.kind == "behaviour" and issubclass(known.get(n.type).cls, PictureLeaf) for n in tree.nodes):
+    if not uses(tree, PictureLeaf):
         return None
     log_dir = Path(args.log).parent if args.log is not None else None
     if args.run_folder is not None:
@@ -96,6 +94,7 @@ def check_options(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from behaviours.cell import CellLeaf
     from bt_grasp.clock import PacedClock
     from bt_grasp.tools.cli.view import after_run, live_view
     from bt_grasp.tree import RunLog, Runner, SimulatedClock, WallClock
@@ -107,7 +106,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.log is not None:
         output_file(args.log, "--log", inputs=tree.files)
     folder = run_folder(args, tree)
-    if args.scene is None and args.cell is None and needs_cell(tree):
+    if args.scene is None and args.cell is None and uses(tree, CellLeaf):
         args.scene = tree.scene or "tabletop"
         print(f"(the tree needs a cell and no --scene was given: running it in the simulated {args.scene} cell)", file=sys.stderr)
     if args.scene is None:
