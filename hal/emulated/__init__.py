@@ -1,0 +1,10 @@
+"""Emulators of the cell's real devices, backed by a simulated cell, that the real backends (hal/real) talk to over
+their own protocols on loopback sockets (docs/emulator.md).
+
+A device layer: it uses :mod:`hal.sim`, never the tree engine or the leaves.
+
+* :mod:`hal.emulated.realtime`: :class:`~hal.emulated.realtime.RealTimeWorld` steps a
+  :class:`~hal.sim.world.SimWorld` paced to the wall clock; its ``lock`` guards pybullet across threads.
+* :mod:`hal.emulated.ur_controller`: an emulated UR CB3 controller (RTDE on 30004, the dashboard on 29999, the
+  script interfaces on 30001-30003) driving the simulated arm; what ur_rtde 1.6 needs of it.
+"""
