@@ -21,8 +21,10 @@ from bt_grasp.motion import (
     SafetyEnvelope,
     finite_differences,
     limit_ratio,
+    plan_blended_motion,
     plan_cartesian_path,
     plan_joint_motion,
+    via_velocities,
 )
 
 HOME = np.array([0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0])
@@ -115,6 +117,68 @@ def test_a_wrist_flip_is_refused_however_short_the_step():
     goal[:3, 3] += 0.08 * np.array([0.0834, -0.6609, 0.7459])
     with pytest.raises(PlanningError, match=r"IK branch changes at .* mm step\)"):
         plan_cartesian_path(KIN, q, goal)
+
+
+# ------------------------------------------------------------ blended motion
+#: How close (radians, every joint) a blended motion passes each waypoint: ruckig ends each segment exactly on a sample.
+WAYPOINT_TOLERANCE = 1e-9
+
+
+def _waypoint_samples(traj: JointTrajectory, waypoints: np.ndarray) -> list[int]:
+    """The sample of ``traj`` nearest each waypoint, searching forward from the previous one's."""
+    found, start = [], 0
+    for w in waypoints:
+        gaps = np.abs(traj.positions[start:] - w).max(axis=1)
+        k = start + int(np.argmin(gaps))
+        assert gaps[k - start] <= WAYPOINT_TOLERANCE, f"the motion passes {gaps[k - start]:.3g} rad from waypoint {w.round(3).tolist()}"
+        found.append(k)
+        start = k
+    return found
+
+
+@settings(max_examples=60, deadline=None)
+@given(steps=arrays(np.float64, st.tuples(st.integers(1, 5), st.just(6)), elements=st.floats(-0.8, 0.8)),
+       scaling=st.sampled_from([1.0, 0.5, 0.25]))
+def test_a_blended_motion_passes_every_waypoint_in_order_within_the_limits_from_rest_to_rest(steps, scaling):
+    waypoints = np.concatenate([HOME[None], HOME + np.cumsum(steps, axis=0)])
+    limits = MotionLimits(speed_scaling=scaling)
+    traj = plan_blended_motion(waypoints, limits)
+    assert np.array_equal(traj.start, waypoints[0]) and np.abs(traj.end - waypoints[-1]).max() <= WAYPOINT_TOLERANCE
+    samples = _waypoint_samples(traj, waypoints)
+    assert samples == sorted(samples)
+    assert limit_ratio(traj.positions, traj.dt, limits) <= 1 + 1e-6  # with rest before the first sample and after the last
+    v = traj.velocities()
+    vmax, amax, _ = limits.scaled()
+    # at rest at both ends: the first and last central differences are at most what one period of the acceleration limit gives
+    assert np.all(np.abs(v[[0, -1]]) <= amax * traj.dt)
+    assert traj.duration <= plan_joint_motion(waypoints, limits).duration + 1e-9  # never slower than stopping at each waypoint
+
+
+def test_a_blended_motion_along_a_line_of_waypoints_does_not_stop_at_them():
+    waypoints = HOME + np.linspace(0.0, 1.0, 5)[:, None] * np.array([1.5, 0.5, -0.8, 0.2, 0.1, 0.3])
+    blended, stopping = plan_blended_motion(waypoints), plan_joint_motion(waypoints)
+    assert blended.duration < 0.6 * stopping.duration
+    v = blended.velocities()
+    for k in _waypoint_samples(blended, waypoints)[1:-1]:
+        assert np.abs(v[k]).max() > 1.0  # it passes the inner waypoints moving, not at rest
+    ENVELOPE.check(blended, current=HOME)
+
+
+def test_via_velocities_are_zero_at_the_ends_and_where_a_joint_turns_back():
+    waypoints = np.stack([HOME, HOME + [0.5, 0.2, 0.0, 0.1, 0.0, 0.0], HOME + [1.0, 0.0, 0.3, 0.2, 0.0, 0.0]])
+    v = via_velocities(waypoints)
+    assert np.all(v[[0, -1]] == 0.0)
+    assert v[1, 0] > 0 and v[1, 3] > 0  # joints 0 and 3 go on the same way
+    assert v[1, 1] == 0.0 and v[1, 2] == 0.0 and v[1, 4] == 0.0  # joint 1 turns back, joint 2 starts, joint 4 stands still
+    assert np.all(np.abs(v) <= np.array(MotionLimits().max_velocity))
+
+
+def test_bad_blended_waypoints_are_planning_errors():
+    with pytest.raises(PlanningError, match="non-finite"):
+        plan_blended_motion(np.stack([HOME, HOME * np.nan, HOME]))
+    with pytest.raises(PlanningError, match="shape"):
+        plan_blended_motion(np.zeros((3, 5)))
+    assert plan_blended_motion(HOME[None]).duration == 0.0
 
 
 # ------------------------------------------------------------ envelope

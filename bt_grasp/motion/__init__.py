@@ -8,12 +8,14 @@ from bt_grasp.motion.trajectory import (
     PlanningError,
     finite_differences,
     limit_ratio,
+    plan_blended_motion,
     plan_cartesian_path,
     plan_joint_motion,
     plan_stop,
+    via_velocities,
 )
 
 __all__ = [
     "CONTROL_PERIOD", "EnvelopeViolation", "JointTrajectory", "MotionLimits", "PlanningError", "SafetyEnvelope",
-    "finite_differences", "limit_ratio", "plan_cartesian_path", "plan_joint_motion", "plan_stop",
+    "finite_differences", "limit_ratio", "plan_blended_motion", "plan_cartesian_path", "plan_joint_motion", "plan_stop", "via_velocities",
 ]

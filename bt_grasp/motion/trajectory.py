@@ -10,6 +10,9 @@ executed.
   waypoints with ruckig (each segment time-optimal, synchronised across
   joints; the community edition of ruckig has no intermediate waypoints, so
   the arm comes to rest at each waypoint).
+* :func:`plan_blended_motion`: the same through intermediate waypoints without
+  stopping at them: ruckig segments joined at via velocities (target
+  velocities at the joins, :func:`via_velocities`) that every segment can meet.
 * :func:`plan_cartesian_path`: a straight line of the TCP (position linear,
   orientation along the geodesic) through IK at fine steps, keeping one IK
   branch (a jump between branches is an error), time-parameterised by ruckig
@@ -125,15 +128,17 @@ class JointTrajectory:
         return JointTrajectory(np.concatenate([self.positions, other.positions[1:]]), self.dt)
 
 
-def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, dt: float) -> np.ndarray:
-    """Samples (K, dofs) of one time-optimal rest-to-rest segment, duration a multiple of dt."""
+def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, dt: float,
+                    start_velocity: np.ndarray | None = None, goal_velocity: np.ndarray | None = None) -> np.ndarray:
+    """Samples (K, dofs) of one time-optimal segment, duration a multiple of dt: from rest (or ``start_velocity``, at
+    zero acceleration) to rest (or ``goal_velocity``, at zero acceleration), velocities in units per second."""
     dofs = len(start)
     inp = InputParameter(dofs)
     inp.current_position = start.tolist()
-    inp.current_velocity = [0.0] * dofs
+    inp.current_velocity = [0.0] * dofs if start_velocity is None else np.asarray(start_velocity, dtype=np.float64).tolist()
     inp.current_acceleration = [0.0] * dofs
     inp.target_position = goal.tolist()
-    inp.target_velocity = [0.0] * dofs
+    inp.target_velocity = [0.0] * dofs if goal_velocity is None else np.asarray(goal_velocity, dtype=np.float64).tolist()
     inp.target_acceleration = [0.0] * dofs
     inp.max_velocity = vmax.tolist()
     inp.max_acceleration = amax.tolist()
@@ -202,6 +207,83 @@ def plan_joint_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits
     for a, b in zip(waypoints[:-1], waypoints[1:]):
         traj = traj.then(JointTrajectory(_ruckig_segment(a, b, vmax, amax, jmax, dt), dt))
     return traj
+
+
+#: Fractions of the via velocities :func:`plan_blended_motion` tries (0: at rest at every waypoint, as :func:`plan_joint_motion`).
+BLEND_SCALES = (1.0, 0.7, 0.4, 0.0)
+
+
+def via_velocities(waypoints: np.ndarray, limits: MotionLimits = MotionLimits()) -> np.ndarray:
+    """Joint velocities (W, 6), rad/s, at which a blended motion passes its waypoints (W, 6), radians.
+
+    Zero at the first and the last waypoint, and for a joint that turns back at a waypoint (or stands still on one side
+    of it).  Elsewhere the joints keep their directions along the mean of their mean velocities over the two
+    neighbouring segments (each timed rest to rest), scaled up together until one joint reaches its cap: the velocity it
+    could reach from rest over the shorter of its two segments (with the acceleration and jerk limits), or its velocity
+    limit.  The joints thus keep their proportions (the path stays near the waypoints' polyline), and each segment can
+    meet the velocities at its ends.
+    """
+    waypoints = np.asarray(waypoints, dtype=np.float64)
+    v = np.zeros_like(waypoints)
+    if len(waypoints) < 3:
+        return v
+    vmax, amax, jmax = limits.scaled()
+    d = np.diff(waypoints, axis=0)
+    durations = np.array([max((len(_ruckig_segment(a, b, vmax, amax, jmax, CONTROL_PERIOD)) - 1) * CONTROL_PERIOD, CONTROL_PERIOD)
+                          for a, b in zip(waypoints[:-1], waypoints[1:])])
+    mean = d / durations[:, None]
+    d_in, d_out = d[:-1], d[1:]
+    c = amax / (2 * jmax)  # the jerk-limited distance from rest to speed v is v^2 / (2 amax) + v c
+    reach = amax * (np.sqrt(c**2 + 2 * np.minimum(np.abs(d_in), np.abs(d_out)) / amax) - c)
+    cap = np.minimum(vmax, reach)
+    direction = np.where(d_in * d_out > 0, (mean[:-1] + mean[1:]) / 2, 0.0)
+    moving = np.abs(direction) > 1e-12
+    factor = np.where(moving, cap / np.where(moving, np.abs(direction), 1.0), np.inf).min(axis=1, initial=np.inf)
+    v[1:-1] = direction * np.where(np.isfinite(factor), factor, 0.0)[:, None]
+    return v
+
+
+def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:
+    """Jerk-limited joint motion from the first waypoint through the others without stopping at the inner ones.
+
+    Each segment is time-optimal with ruckig from one waypoint's via velocity to the next's (:func:`via_velocities`,
+    at zero acceleration), so velocity and acceleration are continuous at the joins and the jerk stays within its limit;
+    the motion starts and ends at rest and passes every waypoint exactly at a sample.  The via velocities are tried at
+    each of :data:`BLEND_SCALES` and the quickest plan is kept (the last, 0, stops at every waypoint): a blended
+    motion is never slower than :func:`plan_joint_motion` through the same waypoints.  Between waypoints the joints
+    need not follow straight lines: check the trajectory, not the waypoints, for collisions.
+
+    Args:
+        waypoints: (W, 6) joint positions, radians, the first being the current joints.
+        limits: velocity, acceleration and jerk limits.
+        dt: sampling period, seconds.
+
+    Raises:
+        PlanningError: a waypoint is not finite, or ruckig fails even at rest at every waypoint.
+    """
+    waypoints = np.asarray(waypoints, dtype=np.float64)
+    if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
+        raise PlanningError(f"waypoints must have shape (W, 6) with W >= 1, got {waypoints.shape}")
+    if not np.all(np.isfinite(waypoints)):
+        raise PlanningError("waypoints contain non-finite values")
+    vmax, amax, jmax = limits.scaled()
+    via = via_velocities(waypoints, limits)
+    best: JointTrajectory | None = None
+    for scale in BLEND_SCALES:
+        try:
+            traj = JointTrajectory(waypoints[:1].copy(), dt)
+            for k in range(len(waypoints) - 1):
+                segment = _ruckig_segment(waypoints[k], waypoints[k + 1], vmax, amax, jmax, dt, scale * via[k], scale * via[k + 1])
+                traj = traj.then(JointTrajectory(segment, dt))
+        except PlanningError:
+            if scale == 0.0 and best is None:
+                raise
+            continue
+        if limit_ratio(traj.positions, dt, limits) <= 1.0 + 1e-6 and (best is None or traj.duration < best.duration):
+            best = traj
+    if best is None:
+        raise PlanningError("no blended motion through the waypoints stays within the limits")
+    return best
 
 
 def finite_differences(positions: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
