@@ -115,7 +115,7 @@ def stand_ins(monkeypatch):
         devices.append(device)
         made = {"controller": controller}
 
-        def connect(config, speed):
+        def connect(config, speed, target=None):  # connect_cell's target: a twin's only
             arm, log = tur.make_arm(controller)
             arm.envelope = envelope_for(config)
             gripper = Robotiq2F140(URCapConnection("127.0.0.1", server.port, timeout=0.2), calibration=config.gripper.calibration)

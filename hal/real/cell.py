@@ -31,6 +31,13 @@ devices document (servoJ's ``lookahead_time`` 0.03 to 0.2 s and ``gain`` 100 to 
 an address), a camera mount on the wrist, and bins whose drop points lie in the workspace and the arm's reach, a class
 in one bin only.
 ``examples/cell.yaml`` is a complete file; ``docs/hardware.md`` the procedure.
+
+A *twin* cell (``hal/real/twin_cell.yaml``, ``docs/emulator.md``) has a ``twin`` key,
+``twin: {scene: tabletop, seed: 0, speed: 1.0}``: its devices are the same backends, pointed at emulators
+(:mod:`hal.emulated`) backed by one simulated cell of that scene (a packaged scene, or a scene file relative
+to the cell file) stepping in real time (``speed`` simulated seconds per wall second).  The emulators choose
+their loopback address, so the arm and gripper give no ``host`` or ``port``; the geometry (``workspace``,
+``home``, ``observe``, ``bins``, ``obstacles``) is the simulated scene's, so the file gives none of it.
 """
 
 from __future__ import annotations
@@ -67,6 +74,10 @@ TIMEOUT = (0.01, 30.0)
 MAX_MOUNT_OFFSET = 0.3
 #: Horizontal distance of a bin's drop point from the base axis, metres (the UR5 reaches 0.85 m).
 BIN_REACH = (0.15, 0.85)
+#: A twin's real-time factor, simulated seconds per wall second.
+TWIN_SPEED = (0.1, 1.0)
+#: The keys a twin cell's simulated scene gives instead of the file.
+TWIN_GEOMETRY = ("workspace", "home", "observe", "bins", "obstacles")
 
 
 class CellFileError(FileErrors):
@@ -121,6 +132,16 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class TwinSettings:
+    """The simulated cell behind a twin's emulators: a scene (a packaged name, or a scene file's path resolved against
+    the cell file), the seed of its placement and sensor noise, and the real-time factor (simulated s per wall s)."""
+
+    scene: str = "tabletop"
+    seed: int = 0
+    speed: float = 1.0
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """A cell file, read and checked (see the module's description)."""
 
@@ -136,6 +157,8 @@ class CellConfig:
     observe: np.ndarray
     bins: Bins
     obstacles: list[Obstacle]
+    twin: TwinSettings | None = None
+    """Set for a twin cell: its devices are emulated (:mod:`hal.emulated.twin`), its geometry is the scene's."""
 
 
 def _mapping(r: Reader, data: YMap, key: str, allowed: tuple[str, ...], required: bool = True) -> YMap | None:
@@ -186,6 +209,44 @@ def _joints(r: Reader, data: YMap, key: str) -> np.ndarray:
     return np.array(q if q is not None else [0.0] * 6)
 
 
+def _twin(r: Reader, data: YMap, file: str) -> TwinSettings | None:
+    """The ``twin`` key, checked: a scene that loads, a seed, a speed in :data:`TWIN_SPEED`; and no key the scene gives."""
+    tm = _mapping(r, data, "twin", ("scene", "seed", "speed"), required=False)
+    if tm is None:
+        return None
+    from hal.sim.scene import PACKAGED, SceneError, load_scene
+
+    scene = r.get(tm, "scene", "twin", "str", "tabletop")
+    if scene is not None and scene not in PACKAGED:
+        resolved = Path(file).parent / scene
+        if not resolved.is_file():
+            r.error(tm.value_marks["scene"], "twin.scene", f"no scene '{scene}' (a packaged scene: {', '.join(PACKAGED)}; or a scene file "
+                                                           f"relative to the cell file, looked for at {resolved})")
+            scene = None
+        else:
+            try:
+                load_scene(resolved)
+                scene = str(resolved)
+            except SceneError as exc:
+                r.error(tm.value_marks["scene"], "twin.scene", f"scene file '{scene}': {exc.diagnostics[0]}")
+                scene = None
+    seed = r.get(tm, "seed", "twin", "int", 0)
+    if seed is not None and seed < 0:
+        r.error(tm.value_marks["seed"], "twin.seed", f"must be a non-negative integer, got {seed}")
+    speed = _ranged(r, tm, "speed", "twin", "float", 1.0, *TWIN_SPEED, " simulated seconds per wall second")
+    for key in TWIN_GEOMETRY:
+        if key in data:
+            r.error(data.key_marks.get(key, data.mark), key, "a twin cell takes it from its simulated scene (twin.scene): remove it")
+    for device, keys in (("arm", ("host",)), ("gripper", ("host", "port"))):
+        m = data.get(device)
+        for key in keys:
+            if isinstance(m, YMap) and key in m:
+                r.error(m.key_marks.get(key, m.mark), f"{device}.{key}", "a twin's emulators choose their own loopback address: remove it")
+    if scene is None or seed is None or speed is None:
+        return None
+    return TwinSettings(scene, int(seed), float(speed))
+
+
 def load_cell_config(path: str | Path) -> CellConfig:
     """Read and check a cell file.
 
@@ -202,14 +263,16 @@ def load_cell_config(path: str | Path) -> CellConfig:
     if not isinstance(data, YMap):
         raise CellFileError([Diagnostic(file, 1, 1, "", "a cell file is a mapping (see hal/real/example_cell.yaml)")])
     r = Reader(file)
-    r.check_keys(data, "", ("name", "arm", "gripper", "camera", "speed_scaling", "workspace", "home", "observe", "bins", "obstacles"))
+    r.check_keys(data, "", ("name", "arm", "gripper", "camera", "speed_scaling", "workspace", "home", "observe", "bins", "obstacles", "twin"))
     name = r.get(data, "name", "", "str", Path(path).stem)
+    twin = _twin(r, data, file)
+    is_twin = "twin" in data
 
     arm = ArmConfig(host="")
     am = _mapping(r, data, "arm", ("backend", "host", "payload", "lookahead_time", "gain"))
     if am is not None:
         _backend(r, am, "arm")
-        kwargs: dict[str, Any] = {"host": _host(r, am, "arm", required=True) or ""}
+        kwargs: dict[str, Any] = {"host": "" if is_twin else _host(r, am, "arm", required=True) or ""}
         pm = _mapping(r, am, "payload", ("mass", "cog"), required=False)
         if pm is not None:
             kwargs["payload_mass"] = r.get(pm, "mass", "arm.payload", "float", arm.payload_mass)
@@ -235,7 +298,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
                 r.error(gm.mark, "gripper", str(exc))
         port = _ranged(r, gm, "port", "gripper", "int", URCAP_PORT, 1, 65535)
         timeout = _ranged(r, gm, "timeout", "gripper", "float", 1.0, *TIMEOUT, " s")
-        gripper = GripperConfig(_host(r, gm, "gripper", required=False), port or URCAP_PORT, timeout or 1.0, calibration)
+        gripper = GripperConfig(None if is_twin else _host(r, gm, "gripper", required=False), port or URCAP_PORT, timeout or 1.0, calibration)
 
     camera = CameraConfig(RealSenseSettings(), nominal_mount())
     cm = _mapping(r, data, "camera", ("backend", "serial", "width", "height", "fps", "filters", "timeout", "mount"))
@@ -244,7 +307,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
         serial = cm.get("serial")
         if serial is not None and not isinstance(serial, (str, int)):
             r.error(cm.value_marks["serial"], "camera.serial", f"must be the camera's serial number, got {serial!r}")
-        filters = cm.get("filters", {})
+        filters = cm.get("filters", YMap())
         if not isinstance(filters, YMap) or not all(isinstance(v, YMap) or v is None for v in filters.values()):
             r.error(cm.value_marks.get("filters", cm.mark), "camera.filters", "must map filter names to their options, e.g. {hole_filling: {mode: 1}}")
             filters = {}
@@ -259,7 +322,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
                                              {k: dict(v or {}) for k, v in filters.items()}, sizes[3])
             except ValueError as exc:
                 r.error(cm.mark, "camera", str(exc))
-        mount = _mapping(r, cm, "mount", ("xyz", "rpy"))
+        mount = _mapping(r, cm, "mount", ("xyz", "rpy"), required=not is_twin)  # a twin's camera sits where the design puts it
         T_tool0_cam = nominal_mount()
         if mount is not None:
             xyz, rpy = r.get(mount, "xyz", "camera.mount", "vector", length=3), r.get(mount, "rpy", "camera.mount", "vector", length=3)
@@ -273,6 +336,11 @@ def load_cell_config(path: str | Path) -> CellConfig:
     speed = r.get(data, "speed_scaling", "", "float", DEFAULT_SPEED_SCALING)
     if speed is not None and not 0.0 < speed <= 1.0:
         r.error(data.value_marks["speed_scaling"], "speed_scaling", f"must be in (0, 1], got {speed}")
+    if is_twin:  # the geometry is the simulated scene's (hal.emulated.twin fills it in when the twin starts)
+        if r.diags:
+            raise CellFileError(r.diags)
+        return CellConfig(file, name, arm, gripper, camera, float(speed), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), np.zeros(6), np.zeros(6),
+                          Bins(), [], twin)
     lo = hi = (0.0, 0.0, 0.0)
     wm = _mapping(r, data, "workspace", ("lo", "hi"))
     if wm is not None:
@@ -353,18 +421,24 @@ def envelope_for(config: CellConfig) -> SafetyEnvelope:
                           workspace_hi=config.workspace_hi)
 
 
-def connect_cell(config: CellConfig, speed_scaling: float | None = None) -> RealCell:
-    """Open the arm, the gripper (activating it) and the camera of a cell file; nothing moves.
+def connect_cell(config: CellConfig, speed_scaling: float | None = None, target: str | None = None) -> RealCell:
+    """Open the arm, the gripper (activating it) and the camera of a cell file; nothing moves.  A twin cell's file
+    starts its simulated cell and emulators first (:func:`hal.emulated.twin.connect_twin`).
 
     Args:
         config: the cell file.
         speed_scaling: overrides the file's (in (0, 1]).
+        target: a twin's simulated scene places this class first (a real cell has what it has).
 
     Raises:
         ValueError: a speed scaling outside (0, 1]; nothing was opened.
         DeviceFault: a device cannot be opened; those already open are closed again.
     """
     limits = MotionLimits(speed_scaling=config.speed_scaling if speed_scaling is None else float(speed_scaling))  # checked before anything opens
+    if config.twin is not None:
+        from hal.emulated.twin import connect_twin
+
+        return connect_twin(config, limits, target)
     envelope = envelope_for(config)
     opened: list[Any] = []
     try:

@@ -124,15 +124,20 @@ class RealSenseD435(Camera):
         self.filters, self.timeout = list(filters), float(timeout)
         self._align = rs.align(rs.stream.color)
         self.pipeline: Any = None
+        self.sensors: list[Any] = []
 
     @classmethod
-    def open(cls, settings: RealSenseSettings, arm: Arm, T_tool0_cam: np.ndarray, clock: Any) -> "RealSenseD435":
-        """Start a pipeline on the camera of ``settings``.
+    def open(cls, settings: RealSenseSettings, arm: Arm, T_tool0_cam: np.ndarray, clock: Any, device: Any = None) -> "RealSenseD435":
+        """Start a pipeline on the camera of ``settings``; or, given a ``device`` (a ``pyrealsense2.device`` in hand, such as
+        the ``software_device`` of :mod:`hal.emulated.realsense`, which librealsense's pipeline does not enumerate), open
+        its depth and colour sensors with the profiles of ``settings`` and sync them.
 
         Raises:
             DeviceFault: no such camera, or it does not stream the requested profile.
         """
         rs = _rs()
+        if device is not None:
+            return cls._open_sensors(settings, device, arm, T_tool0_cam, clock)
         config = rs.config()
         if settings.serial:
             config.enable_device(str(settings.serial))
@@ -146,6 +151,38 @@ class RealSenseD435(Camera):
             raise DeviceFault("camera", f"cannot start the D435 ({which}, {settings.width}x{settings.height} at {settings.fps} FPS): {exc}") from None
         camera = cls(pipeline, arm, T_tool0_cam, clock, make_filters(settings.filters), settings.timeout)
         camera.pipeline = pipeline
+        return camera
+
+    @classmethod
+    def _open_sensors(cls, settings: RealSenseSettings, device: Any, arm: Arm, T_tool0_cam: np.ndarray, clock: Any) -> "RealSenseD435":
+        rs = _rs()
+        serial = device.get_info(rs.camera_info.serial_number) if device.supports(rs.camera_info.serial_number) else "?"
+        if settings.serial and settings.serial != serial:
+            raise DeviceFault("camera", f"the device handed in has serial {serial}, not the cell file's {settings.serial}")
+        syncer, started = rs.syncer(), []
+        try:
+            for kind, fmt in ((rs.stream.depth, rs.format.z16), (rs.stream.color, rs.format.rgb8)):
+                found = [(sensor, profile) for sensor in device.query_sensors() for profile in sensor.get_stream_profiles()
+                         if profile.stream_type() == kind and profile.format() == fmt and profile.fps() == settings.fps
+                         and profile.is_video_stream_profile()
+                         and (profile.as_video_stream_profile().width(), profile.as_video_stream_profile().height()) == (settings.width, settings.height)]
+                if not found:
+                    raise DeviceFault("camera", f"device {serial} streams no {kind} {fmt} at {settings.width}x{settings.height}, {settings.fps} FPS")
+                sensor, profile = found[0]
+                sensor.open(profile)
+                sensor.start(syncer)
+                started.append(sensor)
+        except DeviceFault:
+            raise
+        except RuntimeError as exc:
+            raise DeviceFault("camera", f"cannot start device {serial}: {exc}") from None
+        finally:
+            if len(started) < 2:
+                for sensor in started:
+                    sensor.stop()
+                    sensor.close()
+        camera = cls(syncer, arm, T_tool0_cam, clock, make_filters(settings.filters), settings.timeout)
+        camera.sensors = started
         return camera
 
     def capture(self) -> RGBDFrame:
@@ -178,3 +215,7 @@ class RealSenseD435(Camera):
         if self.pipeline is not None:
             self.pipeline.stop()
             self.pipeline = None
+        for sensor in self.sensors:
+            sensor.stop()
+            sensor.close()
+        self.sensors = []

@@ -32,6 +32,7 @@ protocol with a loopback server (``tests/test_robotiq.py``).
 from __future__ import annotations
 
 import socket
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,7 +43,12 @@ from hal.interfaces import DeviceFault, Gripper, GripperStatus
 URCAP_PORT = 63352
 #: Activation status once the gripper is activated.
 ACTIVATED = 3
-_OBJECT_STATUS = {0: GripperStatus.MOVING, 1: GripperStatus.OBJECT_DETECTED, 2: GripperStatus.OBJECT_DETECTED, 3: GripperStatus.ARRIVED}
+#: Seconds :meth:`Robotiq2F140.activate` waits for the activation, and between its status reads.
+ACTIVATION_TIMEOUT, ACTIVATION_POLL = 10.0, 0.02
+#: The object status (OBJ) values, by what the 2F-140 reports.
+OBJ_MOVING, OBJ_STOPPED_OPENING, OBJ_STOPPED_CLOSING, OBJ_ARRIVED = 0, 1, 2, 3
+_OBJECT_STATUS = {OBJ_MOVING: GripperStatus.MOVING, OBJ_STOPPED_OPENING: GripperStatus.OBJECT_DETECTED,
+                  OBJ_STOPPED_CLOSING: GripperStatus.OBJECT_DETECTED, OBJ_ARRIVED: GripperStatus.ARRIVED}
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,25 @@ class RobotiqCalibration:
     def __post_init__(self) -> None:
         if not 0 <= self.open_position < self.closed_position <= 255:
             raise ValueError(f"calibration needs 0 <= open < closed <= 255, got {self.open_position} and {self.closed_position}")
+
+    def position_of(self, width: float, stroke: float = ROBOTIQ_2F140.stroke) -> int:
+        """The position register for an opening in metres (0 ... ``stroke``)."""
+        return int(round(self.closed_position - (self.closed_position - self.open_position) * width / stroke))
+
+    def width_of(self, position: int, stroke: float = ROBOTIQ_2F140.stroke) -> float:
+        """The opening in metres of a position register value (clamped to the stroke)."""
+        fraction = (self.closed_position - position) / (self.closed_position - self.open_position)
+        return stroke * min(max(fraction, 0.0), 1.0)
+
+
+def register_of(value: float, lo: float, hi: float) -> int:
+    """The 0-255 register of a speed (m/s) or force (N) in the gripper's range ``[lo, hi]``."""
+    return int(round(255 * (value - lo) / (hi - lo)))
+
+
+def value_of(register: int, lo: float, hi: float) -> float:
+    """The speed (m/s) or force (N) a 0-255 register stands for in the range ``[lo, hi]`` (clamped to it)."""
+    return lo + (hi - lo) * min(max(register, 0), 255) / 255
 
 
 class URCapConnection:
@@ -137,42 +162,37 @@ class Robotiq2F140(Gripper):
         """Close the URCap session (the fingers stay where they are)."""
         self.connection.close()
 
-    def activate(self, polls: int = 50) -> None:
-        """Activate the gripper (``SET ACT 1``) and wait until it reports activated.
+    def activate(self, timeout: float = ACTIVATION_TIMEOUT) -> None:
+        """Activate the gripper (``SET ACT 1``) and wait until it reports activated (a 2F-140 opens and closes its
+        fingers to find its ends first, which takes seconds).
 
         Raises:
-            DeviceFault: it does not report activated after ``polls`` status reads.
+            DeviceFault: it does not report activated within ``timeout`` seconds.
         """
         if self.connection.get("STA") == ACTIVATED:
             return
         self.connection.set(ACT=1)
-        for _ in range(polls):
-            if self.connection.get("STA") == ACTIVATED:
-                return
-        raise DeviceFault("gripper", f"not activated after {polls} status reads")
+        deadline = time.monotonic() + timeout
+        while self.connection.get("STA") != ACTIVATED:
+            if time.monotonic() > deadline:
+                raise DeviceFault("gripper", f"not activated within {timeout:g} s of 'SET ACT 1'")
+            time.sleep(ACTIVATION_POLL)
 
     # ---------------------------------------------------------------- units
     def position_of(self, width: float) -> int:
         """The position register for an opening in metres (0 ... stroke)."""
-        c = self.calibration
-        return int(round(c.closed_position - (c.closed_position - c.open_position) * width / self.spec.stroke))
+        return self.calibration.position_of(width, self.spec.stroke)
 
     def width_of(self, position: int) -> float:
         """The opening in metres of a position register value (clamped to the stroke)."""
-        c = self.calibration
-        fraction = (c.closed_position - position) / (c.closed_position - c.open_position)
-        return self.spec.stroke * min(max(fraction, 0.0), 1.0)
-
-    @staticmethod
-    def _register(value: float, lo: float, hi: float) -> int:
-        return int(round(255 * (value - lo) / (hi - lo)))
+        return self.calibration.width_of(position, self.spec.stroke)
 
     # ----------------------------------------------------------------- HAL
     def move(self, width: float, speed: float, force: float) -> None:
         s = self.spec
         s.check_command(width, speed, force)
-        self.connection.set(POS=self.position_of(width), SPE=self._register(speed, s.speed_min, s.speed_max),
-                            FOR=self._register(force, s.force_min, s.force_max), GTO=1)
+        self.connection.set(POS=self.position_of(width), SPE=register_of(speed, s.speed_min, s.speed_max),
+                            FOR=register_of(force, s.force_min, s.force_max), GTO=1)
 
     def width(self) -> float:
         return self.width_of(self.connection.get("POS"))

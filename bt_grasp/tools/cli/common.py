@@ -487,8 +487,9 @@ def sim_target(target: Any, objects: Any, option: str = "--target") -> None:
         raise BadInput(f"{option} {target!r}: not a class of the object set (known: {', '.join(objects)})")
 
 
-def open_real_cell(path: str, speed: float | None = None) -> Any:
-    """Open the real cell of a cell file and print its state; nothing moves."""
+def open_real_cell(path: str, speed: float | None = None, target: str | None = None) -> Any:
+    """Open the real cell of a cell file and print its state; nothing moves (a twin cell's file: its simulated cell,
+    placing ``target`` first, and its emulators start)."""
     from hal.interfaces import DeviceFault
     from hal.real.cell import CellFileError, connect_cell, load_cell_config
 
@@ -497,7 +498,7 @@ def open_real_cell(path: str, speed: float | None = None) -> Any:
     except CellFileError as exc:
         raise BadInput(str(exc)) from None
     try:
-        cell = connect_cell(config, speed)
+        cell = connect_cell(config, speed, target)
     except ValueError as exc:
         raise BadInput(f"--speed: {exc}") from None
     except DeviceFault as exc:
@@ -507,7 +508,8 @@ def open_real_cell(path: str, speed: float | None = None) -> Any:
     except DeviceFault as exc:
         cell.close()
         raise BadInput(f"cannot read the cell of '{path}': {exc}") from None
-    print(f"cell '{config.name}' ({path}): arm at {config.arm.host}, joints [{', '.join(f'{x:.3f}' for x in q)}] rad; "
+    where = f"twin of the simulated {config.twin.scene} (seed {config.twin.seed}) on {cell.twin.host}" if config.twin else f"arm at {config.arm.host}"
+    print(f"cell '{config.name}' ({path}): {where}, joints [{', '.join(f'{x:.3f}' for x in q)}] rad; "
           f"gripper open {width * 1000:.0f} mm; camera {config.camera.settings.serial or '(first found)'}; "
           f"speed {cell.limits.speed_scaling:.0%} of the UR5's", file=sys.stderr)
     return cell

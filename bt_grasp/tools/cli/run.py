@@ -148,7 +148,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             cell.events.extend(listeners)
             clock: Any = PacedClock(cell.clock) if args.realtime else cell.clock  # held to the wall clock: computations on a worker
         elif args.cell:
-            cell = real_cell(args)
+            cell = real_cell(args, tree.blackboard.get("/target"))
             start_log()
             cell.events.extend(listeners)
             clock = cell.clock
@@ -178,6 +178,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise
     try:
         result = runner(clock, cell).run()
+        twin_outcome(cell, tree.blackboard.get("/target"), result.error.value)
     finally:
         if log is not None:
             log.close()
@@ -193,10 +194,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
-def real_cell(args: argparse.Namespace) -> Any:
-    """Open the real cell of ``--cell`` and ask before anything moves (unless ``--yes``)."""
-    cell = open_real_cell(args.cell, args.speed)
-    if not args.yes:
+def twin_outcome(cell: Any, target: str | None, error: str) -> None:
+    """After a run on a twin cell: what the simulator's ground truth says of it (the bench's judge), on stderr."""
+    twin = getattr(cell, "twin", None)
+    if twin is None or target is None:
+        return
+    from bt_grasp.tools.bench.attempt import judge
+
+    twin.realtime.stop()  # the world stands still while it is judged
+    print(f"twin: {judge(twin.sim, target, error)} (the simulator's ground truth for {target})", file=sys.stderr)
+
+
+def real_cell(args: argparse.Namespace, target: str | None = None) -> Any:
+    """Open the real cell of ``--cell`` (placing ``target`` first in a twin's scene) and ask before anything moves (unless
+    ``--yes``, or the cell is a twin)."""
+    cell = open_real_cell(args.cell, args.speed, target)
+    if not args.yes and getattr(cell, "twin", None) is None:
         try:
             answer = input("The arm will move. Is the workspace clear and the emergency stop at hand? Type 'yes' to start: ") if sys.stdin.isatty() else ""
         except (EOFError, KeyboardInterrupt):
