@@ -1,0 +1,161 @@
+"""The twin: the real backends (URCap socket, pyrealsense2) against the emulators of one simulated cell in real time."""
+
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyrealsense2", reason="the D435 emulator is a pyrealsense2 software device")
+
+from bt_grasp.clock import WallClock  # noqa: E402
+from hal.emulated.realsense import CellCopy, EmulatedD435  # noqa: E402
+from hal.emulated.realtime import RealTimeWorld  # noqa: E402
+from hal.emulated.robotiq import FAULT_NOT_ACTIVATED, FAULT_OVERCURRENT, EmulatedRobotiq  # noqa: E402
+from hal.interfaces import DeviceFault, GripperStatus  # noqa: E402
+from hal.real.cell import CellFileError, load_cell_config  # noqa: E402
+from hal.real.realsense import RealSenseD435, RealSenseSettings  # noqa: E402
+from hal.real.robotiq import Robotiq2F140, URCapConnection  # noqa: E402
+from hal.sim.cell import make_sim_cell  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TWIN_FILE = ROOT / "hal" / "real" / "twin_cell.yaml"
+
+
+@pytest.fixture
+def world():
+    """The tabletop with the vase, stepping in real time."""
+    cell = make_sim_cell("tabletop", target="vase", seed=0)
+    realtime = RealTimeWorld(cell.world)
+    realtime.start()
+    yield cell, realtime
+    realtime.stop()
+    cell.close()
+
+
+@pytest.fixture
+def gripper(world):
+    cell, realtime = world
+    emulator = EmulatedRobotiq(cell.gripper, realtime.lock, lambda: cell.world.time, port=0)
+    yield emulator, Robotiq2F140(URCapConnection("127.0.0.1", emulator.port, timeout=0.3))
+    emulator.close()
+
+
+def wait_for(gripper: Robotiq2F140, seconds: float = 5.0) -> GripperStatus:
+    deadline = time.monotonic() + seconds
+    while gripper.status() is GripperStatus.MOVING and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return gripper.status()
+
+
+def test_the_backend_activates_and_moves_the_simulated_fingers(gripper):
+    emulator, backend = gripper
+    backend.move(0.05, 0.1, 40.0)  # before activation: nothing moves, the fault register says why
+    assert emulator.answer("GET FLT") == f"FLT {FAULT_NOT_ACTIVATED}" and backend.status() is GripperStatus.FAULT
+    backend.activate()
+    assert emulator.answer("GET STA") == "STA 3"
+    backend.move(0.06, 0.25, 40.0)
+    assert wait_for(backend) is GripperStatus.ARRIVED and backend.width() == pytest.approx(0.06, abs=0.002)
+    assert emulator.answer("GET PRE") == f"PRE {backend.position_of(0.06)}" and emulator.answer("GET FLT") == "FLT 0"
+    assert emulator.answer("SET POS 300") == "ack" and emulator.answer("GET NOPE") == "?" and emulator.answer("SET ACT x") == "?"
+
+
+def test_protocol_faults_reach_the_backend(gripper):
+    emulator, backend = gripper
+    backend.activate()
+    emulator.inject("stall")
+    backend.move(0.02, 0.1, 40.0)  # acknowledged, and ignored: the motor stalled
+    assert backend.status() is GripperStatus.FAULT and emulator.answer("GET FLT") == f"FLT {FAULT_OVERCURRENT}"
+    emulator.clear()
+    emulator.inject("no_response")
+    with pytest.raises(DeviceFault, match="gripper: .*got no reply"):
+        backend.width()
+    emulator.clear()
+    assert backend.width() == pytest.approx(0.14, abs=0.002)  # a new connection
+    emulator.inject("drop")
+    with pytest.raises(DeviceFault, match="gripper"):
+        backend.width()
+    assert backend.width() == pytest.approx(0.14, abs=0.002)
+    with pytest.raises(ValueError, match="unknown gripper protocol fault 'melt'"):
+        emulator.inject("melt")
+
+
+def test_the_camera_backend_reads_the_simulated_camera_through_the_software_device(world):
+    cell, realtime = world
+    copy = CellCopy("tabletop", "default", tuple(o.cls for o in cell.world.objects), 0)
+    emulator = EmulatedD435(cell.world, realtime.lock, copy, serial="000000000007", fps=30)
+
+    class Arm:
+        def tool0_pose(self) -> np.ndarray:
+            with realtime.lock:
+                return cell.arm.tool0_pose()
+
+    try:
+        with pytest.raises(DeviceFault, match="serial 000000000007, not the cell file's 123"):
+            RealSenseD435.open(RealSenseSettings("123"), Arm(), np.eye(4), WallClock(), device=emulator.device)
+        camera = RealSenseD435.open(RealSenseSettings("000000000007", timeout=2.0), Arm(), np.eye(4), WallClock(), device=emulator.device)
+        with realtime.lock:
+            reference = cell.camera.render(0)  # the arm stands still: the same view
+        frame = camera.capture()
+        i, k = frame.intrinsics, reference.intrinsics  # librealsense keeps them in single precision
+        assert (i.width, i.height) == (k.width, k.height) and np.allclose((i.fx, i.fy, i.cx, i.cy), (k.fx, k.fy, k.cx, k.cy), rtol=1e-6)
+        both = (frame.depth > 0) & (reference.depth > 0)
+        assert both.mean() > 0.9 and np.median(np.abs(frame.depth[both] - reference.depth[both])) < 0.003
+        assert np.abs(frame.rgb.astype(int) - reference.rgb.astype(int)).mean() < 5.0  # the sensor noise differs per frame
+        emulator.inject("invalid_depth")
+        time.sleep(0.5)
+        camera.capture()  # one frameset may wait from before
+        assert not (camera.capture().depth > 0).any()
+        emulator.clear()
+        emulator.inject("stop")
+        time.sleep(0.5)
+        with pytest.raises(DeviceFault, match="camera: no colour and depth frameset"):
+            camera.capture()
+            camera.capture()
+        emulator.clear()
+        assert (camera.capture().depth > 0).mean() > 0.9
+        camera.close()
+    finally:
+        emulator.close()
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "cell.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_twin_cell_files_are_checked_with_lines(tmp_path):
+    config = load_cell_config(TWIN_FILE)
+    assert config.twin is not None and config.twin.scene == "tabletop" and config.speed_scaling == 1.0
+    bad = write(tmp_path, "twin: {scene: nowhere.yaml, seed: -1, speed: 3}\narm: {host: 10.0.0.1}\nbins: []\n")
+    with pytest.raises(CellFileError) as caught:
+        load_cell_config(bad)
+    text = str(caught.value)
+    assert f"{bad}:1:" in text and "no scene 'nowhere.yaml'" in text and "twin.seed: must be a non-negative integer" in text
+    assert "twin.speed: must be from 0.1 to 1" in text
+    assert f"{bad}:2:" in text and "arm.host: a twin's emulators choose their own loopback address" in text
+    assert f"{bad}:3:" in text and "bins: a twin cell takes it from its simulated scene" in text
+
+
+def test_a_pick_through_the_twin_succeeds(capsys):
+    """The vase, picked through the URCap socket and the software device in real time (about 10 s)."""
+    from bt_grasp.tools.cli import main
+
+    code = main(["run", "pick_tabletop", "--cell", str(TWIN_FILE), "--target", "vase", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 0, err[-2000:]
+    assert "twin: success" in err
+
+
+def test_no_free_port_is_an_os_error_not_a_hang(world):
+    cell, realtime = world
+    taken = socket.create_server(("127.0.0.1", 0))
+    try:
+        with pytest.raises(OSError):
+            EmulatedRobotiq(cell.gripper, realtime.lock, lambda: cell.world.time, port=taken.getsockname()[1])
+    finally:
+        taken.close()
