@@ -29,7 +29,9 @@ def test_a_small_bench_on_two_workers_reports_what_its_records_say(tmp_path):
         rows = [rec for rec in records if rec["object"] == obj]
         assert r["per_object"][obj]["attempts"] == 2
         assert r["per_object"][obj]["success"] == sum(rec["outcome"] == "success" for rec in rows)
-    mean_total = sum(rec["sensing_s"] + rec["computation_s"] + rec["motion_s"] for rec in records) / 4
+    # the span the cell is busy: what ran during a motion (the motion leaves' own polling, here) is counted once
+    assert all(0 <= rec["hidden_s"] < rec["computation_s"] and rec["arm_s"] <= rec["motion_s"] for rec in records)
+    mean_total = sum(rec["sensing_s"] + rec["computation_s"] + rec["motion_s"] - rec["hidden_s"] for rec in records) / 4
     assert r["attempt_time_s"]["total"] == pytest.approx(mean_total)
     assert r["mpph"] == pytest.approx(r["success_rate"] * 3600 / mean_total)
     assert all(rec["frames"] >= 1 and rec["sensing_s"] == pytest.approx(rec["frames"] / 30, abs=1e-5) for rec in records)

@@ -28,10 +28,18 @@ attempt's scene is drawn again (:data:`TARGET_DRAWS` draws, seeded from the
 attempt), and an attempt whose target was in none is ``not_placed``, a
 skipped attempt the report counts apart, not a failure of the tree.
 
-Time is counted as a real cell would spend it: sensing is the camera's
-frame period for every frame used; computation is the measured wall time of
-the behaviours' own code (the motion behaviours' planning included, rendering
-excluded); motion is the simulated duration of arm and gripper actions.
+Time is counted as a real cell would spend it
+(:mod:`bt_grasp.tools.bench.timeline`): sensing is the camera's frame period
+for every frame used; computation is the measured wall time of the
+behaviours' own code (the motion behaviours' planning included, rendering
+excluded); motion is the simulated time the arm or the gripper moved (one
+that moved while the other did is counted once); the attempt's time is the
+span the cell is busy, sensing and computation that ran while a motion
+already under way went on not added again.  Beside it, the attempt's *limit*
+(:mod:`bt_grasp.tools.bench.limit`): the least time its arm and gripper
+could take at the hardware's published limits for the same joint positions
+with no stop between them, from what the arm and the gripper were sent
+(:class:`~bt_grasp.tools.bench.recording.MotionRecorder`).
 Workers import the libraries once before their first attempt
 (:func:`warm_up`), so that no attempt's computation counts an import.
 """
@@ -44,12 +52,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bt_grasp.specs import D435
+from bt_grasp.tools.bench.timeline import COMPUTE_STAGES, MOTION_STAGES, AttemptClock
 from hal.sim.objects import resolve_object_set  # noqa: F401  (where it lived before; the cell's own now)
 
-#: Stages whose busy time is computation.
-COMPUTE_STAGES = ("detect", "generate", "filter", "collision", "ik", "plan")
-#: Stages whose simulated duration is motion.
-MOTION_STAGES = ("motion", "gripper")
 #: Error codes that mean the object was found but not delivered.
 GRASP_FAILURE_CODES = ("slip", "no_grasp", "all_in_collision", "no_ik_solution", "none")
 #: How far an object other than the target must end from where it lay to count as moved, metres (its frame's origin).
@@ -127,40 +133,25 @@ class AttemptResult:
     """Of those, the ones that ended in a bin."""
     draws: int = 1
     """Scenes drawn until the target was placed (:data:`TARGET_DRAWS` at most; the last of a ``not_placed`` attempt)."""
+    arm_s: float = 0.0
+    """Of ``motion_s`` (the arm or the gripper moving), the time the arm moved; the rest is the gripper with the arm still."""
+    hidden_s: float = 0.0
+    """Sensing and computation that ran while a motion went on, counted in ``motion_s`` only."""
+    limit_s: float = 0.0
+    """The attempt's limit (:mod:`bt_grasp.tools.bench.limit`): ``limit_arm_s + limit_gripper_s``."""
+    limit_arm_s: float = 0.0
+    """The arm through the same joint positions at its published limits, stopping only where the attempt needed it still."""
+    limit_gripper_s: float = 0.0
+    """The gripper's travel with the arm still, at its rated speed."""
 
     @property
     def attempt_s(self) -> float:
-        """The attempt's duration as a real cell would spend it: sensing + computation + motion."""
-        return self.sensing_s + self.computation_s + self.motion_s
+        """The attempt's duration as a real cell would spend it: sensing + computation + motion, less what of the first
+        two ran while a motion went on (:mod:`bt_grasp.tools.bench.timeline`)."""
+        return self.sensing_s + self.computation_s + self.motion_s - self.hidden_s
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-class _StageClock:
-    """Listens to a run's events: frames used, and the simulated time each motion-stage node spends running."""
-
-    def __init__(self, stage_of: dict[str, str]):
-        self.stage_of = stage_of
-        self.started: dict[str, float] = {}
-        self.motion: dict[str, float] = {}
-        self.frames: set[int] = set()
-
-    def __call__(self, event: dict[str, Any]) -> None:
-        if event["event"] != "tick":
-            return
-        t = event["time"]
-        for path, status, _ in event["status"]:
-            stage = self.stage_of.get(path, "")
-            if stage not in MOTION_STAGES:
-                continue
-            if status == "RUNNING":
-                self.started.setdefault(path, t)
-            elif path in self.started:
-                self.motion[stage] = self.motion.get(stage, 0.0) + t - self.started.pop(path)
-        for _, value in event["writes"]:
-            if isinstance(value, dict) and value.get("type") == "RGBDFrame":
-                self.frames.add(int(value["index"]))
 
 
 def _held(truth: Any, name: str) -> bool:
@@ -278,6 +269,7 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     """Run one attempt in this process and judge it (the function the bench's workers call)."""
     from behaviours import default_registry
     from bt_grasp.tree import Runner, load_tree
+    from bt_grasp.tools.bench.recording import MotionRecorder
     from bt_grasp.tree.runlog import RunFolder
     from hal.sim.cell import make_sim_cell
 
@@ -293,12 +285,15 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
                              ticks=0, sim_time=0.0, frames=0, sensing_s=0.0, computation_s=0.0, motion_s=0.0,
                              wall_s=round(time.perf_counter() - start, 3), draws=draws)
     seed = spec.draw_seed(draws - 1)
-    clock = _StageClock(stage_of)
+    clock = AttemptClock(stage_of, [(n.path, obj) for n, obj in zip(tree.nodes, tree.objects) if n.kind == "behaviour"], D435.fps)
     try:
         truth = cell.ground_truth
         start_at = {n: truth.object_pose(n)[:3, 3] for n in truth.object_names() if truth.object_class(n) != spec.target}
+        recorder = MotionRecorder(cell.clock)
+        recorder.install(cell)
         result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=seed,
                         listeners=[clock], setup_kwargs={"cell": cell}, folder=RunFolder(spec.folder) if spec.folder else None).run()
+        recorder.finish(cell.gripper.width())
         outcome = judge(cell, spec.target, result.error.value)
         moved, binned = others_moved(cell, start_at)
     finally:
@@ -310,15 +305,17 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
             stage = "plan"  # a motion behaviour's own time is planning (IK, ruckig, collision checks); its motion is simulated
         if stage in COMPUTE_STAGES:
             stages[stage] = stages.get(stage, 0.0) + stats.busy_s
-    fps = 30.0
-    stages["observe"] = len(clock.frames) / fps
+    stages["observe"] = len(clock.frames) / D435.fps
     stages.update(clock.motion)
+    spent = clock.time(stages["observe"], sum(v for k, v in stages.items() if k in COMPUTE_STAGES),
+                       [(m.start, m.end) for m in recorder.motions], [(g.start, g.end) for g in recorder.gripper])
+    limit = recorder.limit(list(clock.frame_times.values()))
     return AttemptResult(
         tree=Path(spec.tree).stem, object=spec.target, index=spec.index, seed=seed, outcome=outcome,
         error=result.error.value, node=result.node, message=result.message, ticks=result.ticks, sim_time=round(result.time, 6),
-        frames=len(clock.frames), sensing_s=round(stages["observe"], 6),
-        computation_s=round(sum(v for k, v in stages.items() if k in COMPUTE_STAGES), 6),
-        motion_s=round(sum(v for k, v in stages.items() if k in MOTION_STAGES), 6),
-        stages={k: round(v, 6) for k, v in sorted(stages.items())}, wall_s=round(time.perf_counter() - start, 3),
-        others_moved=moved, others_binned=binned, draws=draws,
+        frames=len(clock.frames), sensing_s=round(spent.sensing_s, 6), computation_s=round(spent.computation_s, 6),
+        motion_s=round(spent.motion_s, 6), stages={k: round(v, 6) for k, v in sorted(stages.items())},
+        wall_s=round(time.perf_counter() - start, 3), others_moved=moved, others_binned=binned, draws=draws,
+        arm_s=round(spent.arm_s, 6), hidden_s=round(spent.hidden_s, 6), limit_s=round(limit.total_s, 6),
+        limit_arm_s=round(limit.arm_s, 6), limit_gripper_s=round(limit.gripper_s, 6),
     )

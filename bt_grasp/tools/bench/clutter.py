@@ -47,7 +47,9 @@ from typing import Any, TextIO
 import numpy as np
 
 from bt_grasp.files import write_text
-from bt_grasp.tools.bench.attempt import COMPUTE_STAGES, MOTION_STAGES, _StageClock, warm_up, worker_threads
+from bt_grasp.specs import D435
+from bt_grasp.tools.bench.attempt import warm_up, worker_threads
+from bt_grasp.tools.bench.timeline import COMPUTE_STAGES, MOTION_STAGES, AttemptClock
 from bt_grasp.tools.bench.report import _md, _pct
 
 #: Height below the table top under which an object has fallen off the table, metres.
@@ -196,7 +198,7 @@ def run_round(spec: RoundSpec) -> RoundResult:
     objects = resolve_object_set(spec.objects, spec.seed)
     classes = _round_classes(list(objects), spec) if spec.targets else None
     cell = make_sim_cell(scene, objects, classes=classes, seed=spec.round_seed)
-    clock, closings = _StageClock(stage_of), _Closings(close_paths)
+    clock, closings = AttemptClock(stage_of), _Closings(close_paths)
     try:
         placed = list(cell.ground_truth.object_names())
         result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=spec.round_seed,
@@ -213,7 +215,7 @@ def run_round(spec: RoundSpec) -> RoundResult:
     return RoundResult(
         tree=Path(spec.tree).stem, round=spec.index, seed=spec.round_seed, runs=_pick_history(tree), error=result.error.value,
         node=result.node, message=result.message, ticks=result.ticks, sim_time=round(result.time, 6),
-        sensing_s=round(len(clock.frames) / 30.0, 6), computation_s=round(sum(stages.values()), 6),
+        sensing_s=round(len(clock.frames) / D435.fps, 6), computation_s=round(sum(stages.values()), 6),
         motion_s=round(sum(clock.motion.values()), 6), wall_s=round(time.perf_counter() - start, 3), **counts)
 
 

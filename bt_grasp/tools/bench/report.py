@@ -4,7 +4,12 @@
   recognition failures, wrong objects, and other failures by error code;
 * overall success with a 95% Wilson interval, and MPPH (mean picks per hour
   = success rate x attempts per hour) with the split of an attempt's time
-  into sensing, computation and motion (Table 3.5's form);
+  into sensing, computation, arm motion and gripper, less what ran at the same
+  time as a motion (:mod:`~bt_grasp.tools.bench.timeline`; Table 3.5's form);
+* the limit (:mod:`~bt_grasp.tools.bench.limit`): the mean least time of the
+  same attempts' arm and gripper at the hardware's published limits, the MPPH
+  at it (the same success rate), and MPPH as a fraction of it (the mean limit
+  over the mean attempt);
 * time per stage: median and 95th percentile;
 * the other objects moved per attempt (in a bin, or 3 cm or more from where
   they lay: :func:`~bt_grasp.tools.bench.attempt.others_moved`), their mean
@@ -23,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.tools.bench.attempt import COMPUTE_STAGES, MOTION_STAGES, MOVED_DISTANCE, NOT_PLACED
+from bt_grasp.tools.bench.attempt import MOVED_DISTANCE, NOT_PLACED
+from bt_grasp.tools.bench.timeline import COMPUTE_STAGES, MOTION_STAGES
 
 #: The stages that decide the grasp (the thesis' computation: detection to IK, motion planning excluded).
 DECISION_STAGES = ("detect", "generate", "filter", "collision", "ik")
@@ -68,10 +74,14 @@ def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     n = len(records)
     successes = sum(1 for r in records if r["outcome"] == "success")
     lo, hi = wilson_interval(successes, n)
-    sensing = float(np.mean([r["sensing_s"] for r in records])) if n else 0.0
-    computation = float(np.mean([r["computation_s"] for r in records])) if n else 0.0
-    motion = float(np.mean([r["motion_s"] for r in records])) if n else 0.0
-    attempt = sensing + computation + motion
+    def mean(key: str) -> float:
+        return float(np.mean([r.get(key, 0.0) for r in records])) if n else 0.0
+
+    sensing, computation, motion, hidden = mean("sensing_s"), mean("computation_s"), mean("motion_s"), mean("hidden_s")
+    # records of a bench before the arm's share was recorded: all of their motion is the arm's
+    arm = float(np.mean([r.get("arm_s", r["motion_s"]) for r in records])) if n else 0.0
+    attempt = sensing + computation + motion - hidden
+    limit = {"arm": mean("limit_arm_s"), "gripper": mean("limit_gripper_s"), "total": mean("limit_s")}
     rate = successes / n if n else 0.0
     stages = {}
     for stage in STAGE_ORDER:
@@ -86,7 +96,11 @@ def _tree_report(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "success_rate": rate,
         "success_ci95": [lo, hi],
         "mpph": rate * 3600.0 / attempt if attempt > 0 else 0.0,
-        "attempt_time_s": {"sensing": sensing, "computation": computation, "motion": motion, "total": attempt},
+        "mpph_limit": rate * 3600.0 / limit["total"] if limit["total"] > 0 else 0.0,
+        "fraction_of_limit": limit["total"] / attempt if attempt > 0 and limit["total"] > 0 else 0.0,
+        "attempt_time_s": {"sensing": sensing, "computation": computation, "motion": motion, "arm": arm, "gripper": motion - arm,
+                           "hidden": hidden, "total": attempt},
+        "limit_s": limit,
         "median_computation_s": float(np.median(computation_per_attempt)) if n else 0.0,
         "median_decision_s": float(np.median(decision)) if n else 0.0,
         "stages": stages,
@@ -128,7 +142,7 @@ def to_markdown(report: dict[str, Any]) -> str:
         lines += [
             f"## {_md(tree)}", "",
             f"Success {r['successes']}/{r['attempts']} = {_pct(r['success_rate'])} (95% CI {_pct(lo)} to {_pct(hi)}); "
-            f"MPPH {r['mpph']:.0f}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms "
+            f"MPPH {r['mpph']:.0f}; {_limit_text(r)}; median computation per attempt {1000 * r['median_computation_s']:.1f} ms "
             f"(detection to IK: {1000 * r['median_decision_s']:.1f} ms; the rest is motion planning)", "",
             *_moved_lines(r),
             "| object | attempts | success | grasp failure | recognition failure | wrong object | other |",
@@ -137,9 +151,13 @@ def to_markdown(report: dict[str, Any]) -> str:
         for obj, o in r["per_object"].items():
             other = ", ".join(f"{_md(k)} {v}" for k, v in o["other"].items()) or "-"
             lines.append(f"| {_md(obj)} | {o['attempts']} | {o['success']} | {o['grasp_failure']} | {o['recognition_failure']} | {o['wrong_object']} | {other} |")
+        lim = r["limit_s"]
         lines += [
-            "", "| time per attempt | sensing | computation | motion | total |", "|---|---|---|---|---|",
-            f"| mean, s | {t['sensing']:.3f} | {t['computation']:.3f} | {t['motion']:.3f} | {t['total']:.3f} |",
+            "", "| time per attempt, mean s | sensing | computation | arm motion | gripper (arm still) | hidden (ran during a motion) | total |",
+            "|---|---|---|---|---|---|---|",
+            f"| measured | {t['sensing']:.3f} | {t['computation']:.3f} | {t['arm']:.3f} | {t['gripper']:.3f} | "
+            f"-{t['hidden']:.3f} | {t['total']:.3f} |",
+            f"| at the limit | - | - | {lim['arm']:.3f} | {lim['gripper']:.3f} | - | {lim['total']:.3f} |",
             "", "| stage | median, ms | 95th percentile, ms |", "|---|---|---|",
         ]
         for stage, v in r["stages"].items():
@@ -147,10 +165,20 @@ def to_markdown(report: dict[str, Any]) -> str:
             lines.append(f"| {_md(stage)} ({kind}) | {1000 * v['median_s']:.1f} | {1000 * v['p95_s']:.1f} |")
         lines.append("")
     if len(report["trees"]) > 1:
-        lines += ["## Comparison", "", "| tree | success | 95% CI | MPPH | median computation, ms |", "|---|---|---|---|---|"]
+        lines += ["## Comparison", "",
+                  "| tree | success | 95% CI | MPPH | MPPH at the limit | fraction of the limit | median computation, ms |",
+                  "|---|---|---|---|---|---|---|"]
         for tree, r in report["trees"].items():
             lo, hi = r["success_ci95"]
-            lines.append(f"| {_md(tree)} | {_pct(r['success_rate'])} | {_pct(lo)} to {_pct(hi)} | {r['mpph']:.0f} | {1000 * r['median_computation_s']:.1f} |")
+            lines.append(f"| {_md(tree)} | {_pct(r['success_rate'])} | {_pct(lo)} to {_pct(hi)} | {r['mpph']:.0f} | {_limit_mpph(r)} | "
+                         f"{_fraction(r)} | {1000 * r['median_computation_s']:.1f} |")
+        lines += ["", "| tree | sensing, s | computation, s | arm motion, s | gripper (arm still), s | hidden, s | total, s | "
+                  "limit: arm, s | limit: gripper, s | limit, s |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for tree, r in report["trees"].items():
+            t, lim = r["attempt_time_s"], r["limit_s"]
+            lines.append(f"| {_md(tree)} | {t['sensing']:.3f} | {t['computation']:.3f} | {t['arm']:.3f} | "
+                         f"{t['gripper']:.3f} | -{t['hidden']:.3f} | {t['total']:.3f} | {lim['arm']:.3f} | "
+                         f"{lim['gripper']:.3f} | {lim['total']:.3f} |")
         objects = sorted({o for r in report["trees"].values() for o in r["per_object"]})
         lines += ["", "| object | " + " | ".join(map(_md, report["trees"])) + " |", "|---|" + "---|" * len(report["trees"])]
         for obj in objects:
@@ -161,6 +189,24 @@ def to_markdown(report: dict[str, Any]) -> str:
             lines.append(f"| {_md(obj)} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _limit_mpph(r: dict[str, Any]) -> str:
+    """MPPH at the limit, or ``-`` for records that have none (a bench from before the limit was recorded)."""
+    return f"{r['mpph_limit']:.0f}" if r["mpph_limit"] else "-"
+
+
+def _fraction(r: dict[str, Any]) -> str:
+    """MPPH as a fraction of the MPPH at the limit, or ``-``."""
+    return _pct(r["fraction_of_limit"]) if r["fraction_of_limit"] else "-"
+
+
+def _limit_text(r: dict[str, Any]) -> str:
+    """The sentence's part on the limit: the MPPH at it and the fraction of it reached."""
+    if not r["mpph_limit"]:
+        return "no limit recorded"
+    return (f"MPPH at the limit {_limit_mpph(r)} (the arm and gripper at their published limits through the same poses, "
+            f"sensing and computation hidden), {_fraction(r)} of it")
 
 
 def _moved_lines(r: dict[str, Any]) -> list[str]:
