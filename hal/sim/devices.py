@@ -102,6 +102,17 @@ class SimArm(Arm):
             self._hold = self.joint_positions()
             self._status = MotionStatus.IDLE
 
+    def track(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Command the joint motors to ``q`` (rad) with feed-forward ``v`` (rad/s) for the coming physics step, as a
+        controller streaming servo targets does (an emulated UR controller: hal/emulated); the arm holds ``q`` after.
+
+        Call it from a world controller registered after the arm's own (that one commands the hold first; the last
+        command before the physics step wins).  No envelope check: the backend streaming the targets checked them.
+        """
+        self._trajectory = None
+        self._hold = np.asarray(q, dtype=np.float64).copy()
+        self._command(self._hold, np.asarray(v, dtype=np.float64))
+
     def _command(self, q: np.ndarray, v: np.ndarray) -> None:
         p.setJointMotorControlArray(
             self.world.robot, self.world.arm_joints, p.POSITION_CONTROL, targetPositions=q.tolist(), targetVelocities=v.tolist(),
