@@ -34,6 +34,9 @@ def test_a_small_bench_on_two_workers_reports_what_its_records_say(tmp_path):
     mean_total = sum(rec["sensing_s"] + rec["computation_s"] + rec["motion_s"] - rec["hidden_s"] for rec in records) / 4
     assert r["attempt_time_s"]["total"] == pytest.approx(mean_total)
     assert r["mpph"] == pytest.approx(r["success_rate"] * 3600 / mean_total)
+    # the limit is a lower bound of what the arm and the gripper really took, and the report's MPPH at it is higher
+    assert all(0 < rec["limit_arm_s"] <= rec["arm_s"] and 0 < rec["limit_s"] <= rec["motion_s"] for rec in records)
+    assert r["mpph_limit"] > r["mpph"] and r["fraction_of_limit"] == pytest.approx(r["limit_s"]["total"] / mean_total)
     assert all(rec["frames"] >= 1 and rec["sensing_s"] == pytest.approx(rec["frames"] / 30, abs=1e-5) for rec in records)
     assert all(rec["motion_s"] > 2.0 and 0 < rec["computation_s"] < rec["wall_s"] for rec in records)
     assert (tmp_path / "report.md").read_text().startswith("# bt-grasp bench: tabletop")
@@ -198,3 +201,144 @@ def test_a_target_that_rolled_off_is_drawn_again_then_skipped_and_reported_apart
     text = to_markdown(build_report(records, {"trees": ["a.yaml"], "scene": "pile", "objects": "default", "trials_per_object": 4, "seed": 0}))
     assert "Other objects moved per attempt (ended in a bin, or 3 cm or more from where they lay): mean 1.00 (attempts by objects moved: 0: 1, 1: 1, 2: 1)" in text
     assert "1 attempt(s) on a scene drawn again; 1 skipped, in no draw" in text and "| vase | 3 | 2 | 1 | 0 | 0 | - |" in text
+
+
+# ----------------------------------------------------------------------------- the limit and the attempt's span
+
+def _ruckig_time(start, goal, limits):
+    """ruckig's time-optimal rest-to-rest time for all joints at once, continuous (not rounded to the control period)."""
+    from ruckig import InputParameter, Ruckig, Trajectory
+
+    inp = InputParameter(len(start))
+    inp.current_position, inp.target_position = list(start), list(goal)
+    inp.max_velocity = [lim.max_velocity for lim in limits]
+    inp.max_acceleration = [lim.max_acceleration for lim in limits]
+    inp.max_jerk = [lim.max_jerk for lim in limits]
+    trajectory = Trajectory(len(start))
+    Ruckig(len(start)).calculate(inp, trajectory)
+    return trajectory.duration
+
+
+def test_the_limit_of_one_rest_to_rest_move_is_ruckigs_time_for_it():
+    import numpy as np
+    from bt_grasp.motion import plan_joint_motion
+    from bt_grasp.tools.bench.limit import arm_limits, leg_limit
+
+    limits = arm_limits()
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        a, b = rng.uniform(-2.5, 2.5, 6), rng.uniform(-2.5, 2.5, 6)
+        exact = _ruckig_time(a, b, limits)
+        assert leg_limit(np.stack([a, b])) == pytest.approx(exact, rel=1e-9)
+        executed = plan_joint_motion(np.stack([a, b]))  # its samples at 125 Hz: the same bound, below the executed time
+        assert leg_limit(executed.positions) == pytest.approx(exact, rel=1e-9) and exact <= executed.duration
+    short = np.zeros((2, 6))
+    short[1, 2] = 1e-3  # a millimetre-scale move of one joint: jerk-limited throughout
+    assert leg_limit(short) == pytest.approx(_ruckig_time(short[0], short[1], limits), rel=1e-9)
+
+
+def test_the_limit_of_a_sequence_is_never_slower_than_stopping_at_each_waypoint():
+    import numpy as np
+    from bt_grasp.motion import plan_joint_motion
+    from bt_grasp.tools.bench.limit import arm_limits, leg_limit
+
+    limits = arm_limits()
+    rng = np.random.default_rng(5)
+    for n in (3, 5, 8):
+        waypoints = rng.uniform(-2.0, 2.0, (n, 6))
+        stopping = sum(_ruckig_time(a, b, limits) for a, b in zip(waypoints[:-1], waypoints[1:]))
+        executed = plan_joint_motion(waypoints)
+        bound, dense = leg_limit(waypoints), leg_limit(executed.positions)
+        assert 0 < bound < stopping <= executed.duration and bound <= dense <= executed.duration
+        # and never less than the slowest joint's path at full speed
+        assert bound >= np.abs(np.diff(waypoints, axis=0)).sum(axis=0).max() / limits[0].max_velocity
+
+
+def test_a_joint_that_turns_back_is_bounded_below_every_motion_that_does_it():
+    """0 -> d -> 0 on one joint: the bound lets it turn with any acceleration, so it is below ruckig's stop-and-go, and
+    below every motion ruckig finds that turns with an acceleration of its own (each is a motion that does it)."""
+    import numpy as np
+    from ruckig import InputParameter, Ruckig, Trajectory
+    from bt_grasp.tools.bench.limit import JointLimits, joint_limit, rest_to_rest_time
+
+    lim = JointLimits(3.0, 8.0, 80.0)
+    for d in (0.02, 0.3, 2.0):
+        bound = joint_limit(np.array([0.0, d, 0.0]), lim)
+        assert bound < 2 * rest_to_rest_time(d, lim)
+        for turn in np.linspace(-lim.max_acceleration, 0.0, 9):  # at the top: v = 0, a <= 0
+            out = InputParameter(1)
+            out.current_position, out.target_position = [0.0], [d]
+            out.current_velocity, out.current_acceleration, out.target_velocity, out.target_acceleration = [0.0], [0.0], [0.0], [turn]
+            out.max_velocity, out.max_acceleration, out.max_jerk = [lim.max_velocity], [lim.max_acceleration], [lim.max_jerk]
+            back = InputParameter(1)
+            back.current_position, back.target_position = [d], [0.0]
+            back.current_velocity, back.current_acceleration, back.target_velocity, back.target_acceleration = [0.0], [turn], [0.0], [0.0]
+            back.max_velocity, back.max_acceleration, back.max_jerk = out.max_velocity, out.max_acceleration, out.max_jerk
+            there, again = Trajectory(1), Trajectory(1)
+            Ruckig(1).calculate(out, there)
+            Ruckig(1).calculate(back, again)
+            assert bound <= there.duration + again.duration + 1e-9
+
+
+def test_the_attempts_limit_stops_the_arm_only_where_the_attempt_needed_it_still():
+    import numpy as np
+    from bt_grasp.specs import ROBOTIQ_2F140
+    from bt_grasp.tools.bench.limit import ArmMotion, GripperAction, attempt_limit, leg_limit
+
+    q = np.zeros((4, 6))
+    q[1, 0], q[2, 0], q[3, 0] = 1.0, 2.0, 3.0
+    moves = [ArmMotion(0.0, q[0:2], 1.0), ArmMotion(2.0, q[1:3], 3.0), ArmMotion(4.0, q[2:4], 5.0)]
+    through = attempt_limit(moves, [])
+    assert through.legs == 1 and through.arm_s == pytest.approx(leg_limit(np.concatenate([m.positions for m in moves])))
+    # the gripper closing 0.1 m with the arm still, between the first two moves: a rest there, and its travel at the rated speed
+    closing = GripperAction(1.2, 1.8, 0.14, 0.04)
+    stopped = attempt_limit(moves, [closing])
+    assert stopped.legs == 2 and stopped.gripper_s == pytest.approx(0.1 / ROBOTIQ_2F140.speed_max)
+    assert stopped.arm_s == pytest.approx(leg_limit(q[0:2]) + leg_limit(np.concatenate([q[1:3], q[2:4]])))
+    assert stopped.arm_s > through.arm_s
+    # the gripper opening while the second move runs: hidden behind it, no rest; a frame taken with the arm still: a rest
+    assert attempt_limit(moves, [GripperAction(2.5, 3.5, 0.04, 0.14)]) == through
+    assert attempt_limit(moves, [], frames=[3.5]).legs == 2 and attempt_limit(moves, [], frames=[2.5]).legs == 1
+
+
+def test_computation_during_a_motion_under_way_is_counted_once():
+    from bt_grasp.tools.bench.timeline import hidden_time, union_length
+
+    assert union_length([(0.0, 2.0), (1.0, 3.0), (5.0, 6.0)]) == pytest.approx(4.0)
+    carry = [(1.0, 3.0)]
+    assert hidden_time(carry, [(0.5, 0.2)]) == 0.0  # before the motion: added
+    assert hidden_time(carry, [(1.0, 0.2)]) == 0.0  # at the tick that starts it (its own planning): added
+    assert hidden_time(carry, [(1.5, 0.3)]) == pytest.approx(0.3)  # during it: hidden
+    assert hidden_time(carry, [(2.5, 0.8)]) == pytest.approx(0.5)  # outlasts it: the rest is added
+    assert hidden_time(carry, [(1.5, 1.0), (1.6, 1.0)]) == pytest.approx(1.5)  # one worker: the second waits for the first
+
+
+class _Leaf:
+    busy_s = 0.0
+
+
+def test_an_attempt_whose_stages_overlap_spends_its_span_not_their_sum():
+    """A constructed run log: the arm carries the object from 1 s to 3 s while the gripper opens (2 s to 2.5 s) and the
+    next pick is detected (0.4 s of computation at 1.5 s) beside a watch; a frame at 0.2 s, a plan at 1.0 s."""
+    from bt_grasp.tools.bench.timeline import AttemptClock
+
+    detect, carry, watch, grip = _Leaf(), _Leaf(), _Leaf(), _Leaf()
+    stage_of = {"/detect": "detect", "/carry": "motion", "/watch": "gripper", "/grip": "gripper"}
+    clock = AttemptClock(stage_of, [("/detect", detect), ("/carry", carry), ("/watch", watch), ("/grip", grip)], fps=30.0)
+
+    def tick(t, status=(), writes=()):
+        clock({"event": "tick", "tick": int(t * 10), "time": t, "status": [list(s) for s in status], "writes": [list(w) for w in writes]})
+
+    tick(0.2, writes=[("frame", {"type": "RGBDFrame", "index": 6})])
+    carry.busy_s = 0.05  # its plan, in the tick that starts the motion
+    tick(1.0, [("/carry", "RUNNING", ""), ("/watch", "RUNNING", "")])
+    detect.busy_s = 0.4
+    tick(1.5, [("/detect", "SUCCESS", "")])
+    tick(2.0, [("/grip", "RUNNING", "")])
+    tick(2.5, [("/grip", "SUCCESS", "")])
+    tick(3.0, [("/carry", "SUCCESS", ""), ("/watch", "INVALID", "")])
+    assert clock.frames == {6} and clock.motion == pytest.approx({"motion": 2.0, "gripper": 2.5})  # the stages, summed
+    spent = clock.time(1 / 30, 0.45, arm=[(1.0, 3.0)], gripper=[(2.0, 2.5)])
+    assert spent.motion_s == pytest.approx(2.0) and spent.gripper_s == pytest.approx(0.0)
+    assert spent.hidden_s == pytest.approx(0.4)  # the detection, not the frame or the plan (nothing was moving yet)
+    assert spent.total_s == pytest.approx(1 / 30 + 0.05 + 2.0)
