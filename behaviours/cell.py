@@ -16,6 +16,7 @@ typed failures:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 from typing import Any, ClassVar
@@ -25,7 +26,7 @@ from py_trees.common import Status
 
 from bt_grasp.collision import ArmCheckers, HeldObject
 from bt_grasp.grasping import GraspSet
-from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_cartesian_path, plan_joint_motion
+from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_blended_motion, plan_cartesian_path, plan_joint_motion
 from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
 from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
@@ -209,13 +210,17 @@ class MotionLeaf(CellLeaf):
                 and self.cell.arm.status() is MotionStatus.MOVING):
             self.cell.arm.stop()
 
-    def line_to(self, q: np.ndarray, T_goal: np.ndarray) -> Callable[[], JointTrajectory]:
-        """The planner of a straight TCP line from ``q`` to ``T_goal`` (4, 4)."""
-        return partial(plan_cartesian_path, self.cell.kinematics, q, T_goal, limits=self.cell.limits)
+    def line_to(self, q: np.ndarray, T_goal: np.ndarray, tight: bool = False) -> Callable[[], JointTrajectory]:
+        """The planner of a straight TCP line from ``q`` to ``T_goal`` (4, 4); ``tight``: timed up to the joints' limits."""
+        return partial(plan_cartesian_path, self.cell.kinematics, q, T_goal, limits=self.cell.limits, tight=tight)
 
     def joints_to(self, q: np.ndarray, q_goal: np.ndarray) -> Callable[[], JointTrajectory]:
         """The planner of the quickest jerk-limited joint motion from ``q`` to ``q_goal`` (6,)."""
         return partial(plan_joint_motion, np.stack([q, np.asarray(q_goal, dtype=np.float64)]), self.cell.limits)
+
+
+#: The parameter of a straight-line motion that times it up to the joints' limits.
+TIGHT = Param("tight", bool, False, "time the line up to the joints' limits (false: the conservative timing of today's trees)")
 
 
 class MoveToJoints(MotionLeaf):
@@ -239,10 +244,11 @@ class MoveToPregrasp(MotionLeaf):
 class ApproachGrasp(MotionLeaf):
     """Move the TCP on a straight line from the pre-grasp to the chosen grasp."""
 
+    params = (TIGHT,)
     reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"), HELD)
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
-        return self.line_to(q, self.read("grasp").T_base_grasp)
+        return self.line_to(q, self.read("grasp").T_base_grasp, self.param["tight"])
 
 
 #: ``Retreat``'s ``min_x`` when the tree sets none: no bound.
@@ -262,6 +268,7 @@ class Retreat(MotionLeaf):
         Param("dy", float, 0.0, "offset along the base y axis, metres"),
         Param("dz", float, 0.15, "offset along the base z axis (up), metres"),
         Param("min_x", float, NO_BOUND, "the TCP's x after the move is at least this (or stays where it is if already less), metres"),
+        TIGHT,
     )
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
@@ -269,35 +276,72 @@ class Retreat(MotionLeaf):
         x = T[0, 3]
         T[:3, 3] += [self.param["dx"], self.param["dy"], self.param["dz"]]
         T[0, 3] = max(T[0, 3], min(x, self.param["min_x"]))
-        return self.line_to(q, T)
+        return self.line_to(q, T, self.param["tight"])
+
+
+def drop_bin(cell: Any, cls: str) -> Any:
+    """The bin ``cls`` is dropped in (``cell.bins.bin_for``).
+
+    Raises:
+        PlanningError: no bin takes it.
+    """
+    bins = cell.bins
+    drop_in = bins.bin_for(cls)
+    if drop_in is None:
+        raise PlanningError(f"no bin takes class '{cls}' (bins: {bins.describe()}){'; ' + bins.note if bins.note else ''}")
+    return drop_in
 
 
 class MoveToBin(MotionLeaf):
     """Move above the bin the cell's bin assignment gives the target's class (``cell.bins.bin_for``: its own bin, or an
-    ``any`` bin), keeping the tool's orientation."""
+    ``any`` bin), keeping the tool's orientation.
+
+    With ``then: observe`` the arm does not stop there: one blended joint motion
+    (:func:`bt_grasp.motion.plan_blended_motion`) passes the point above the
+    bin, then the point ``rise`` metres straight above it, and ends at the
+    cell's observation joints; a :class:`ReleaseOverBin` beside it lets go as
+    the hand passes over the bin.
+    """
 
     params = (
         Param("height", float, 0.05, "height above the bin's drop pose, metres", minimum=0.0),
         Param("path", str, "joint", "joint: the quickest joint motion; line: the TCP on a straight line", choices=("joint", "line")),
+        Param("then", str, "stop", "stop: at rest above the bin; observe: on through the bin's point and a point 'rise' above it "
+              "to the observation joints, without stopping (joint path only)", choices=("stop", "observe")),
+        Param("rise", float, 0.1, "with then: observe, how far above the bin's point the motion passes next, metres", minimum=0.0),
     )
     reads = (Port("target", "target", "the requested class"), HELD)
 
+    def __init__(self, name: str, params: Any = None, keys: Any = None):
+        super().__init__(name, params, keys)
+        if self.param["then"] != "stop" and self.param["path"] != "joint":
+            raise ValueError("then: observe blends joint motions: it needs path: joint")
+
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
-        bins = self.cell.bins
         cls = self.read("target")
-        drop_in = bins.bin_for(cls)
-        if drop_in is None:
-            raise PlanningError(f"no bin takes class '{cls}' (bins: {bins.describe()}){'; ' + bins.note if bins.note else ''}")
-        T = above_bin(self.cell.kinematics, q, drop_in.T_base_drop, self.param["height"])
+        T = above_bin(self.cell.kinematics, q, drop_bin(self.cell, cls).T_base_drop, self.param["height"])
         if self.param["path"] == "line":
             return self.line_to(q, T)
+        if self.param["then"] == "observe":
+            return partial(self._through, q, T, cls, self.cell.observe_joints)
         return partial(self._swing, q, T, cls)
 
-    def _swing(self, q: np.ndarray, T: np.ndarray, cls: str) -> JointTrajectory:
+    def _over_bin(self, q: np.ndarray, T: np.ndarray, cls: str) -> np.ndarray:
         solutions = self.cell.kinematics.ik(T, q_ref=q)
         if not solutions.reachable[0]:
             raise PlanningError(f"the bin of '{cls}' is out of reach")
-        return plan_joint_motion(np.stack([q, solutions.best()[0]]), self.cell.limits)
+        return solutions.best()[0]
+
+    def _swing(self, q: np.ndarray, T: np.ndarray, cls: str) -> JointTrajectory:
+        return plan_joint_motion(np.stack([q, self._over_bin(q, T, cls)]), self.cell.limits)
+
+    def _through(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray) -> tuple[JointTrajectory, str]:
+        q_bin = self._over_bin(q, T, cls)
+        T_rise = T.copy()
+        T_rise[2, 3] += self.param["rise"]
+        rise = self.cell.kinematics.ik(T_rise, q_ref=q_bin)
+        waypoints = [q, q_bin] + ([rise.best()[0]] if rise.reachable[0] and self.param["rise"] > 0 else []) + [q_observe]
+        return plan_blended_motion(np.stack(waypoints), self.cell.limits), f"through the bin to observe, {len(waypoints) - 2} waypoints blended"
 
 
 class WatchArm(CellLeaf):
@@ -333,10 +377,17 @@ class Grip(CellLeaf):
         Param("width", float, ROBOTIQ_2F140.stroke, "opening for 'open', metres", minimum=0.0, maximum=ROBOTIQ_2F140.stroke),
         Param("speed", float, DEFAULT_SPEED, "finger speed, m/s", minimum=ROBOTIQ_2F140.speed_min, maximum=ROBOTIQ_2F140.speed_max),
         Param("force", float, DEFAULT_FORCE, "grip force, newtons", minimum=ROBOTIQ_2F140.force_min, maximum=ROBOTIQ_2F140.force_max),
+        Param("wait", bool, True, "false: start the fingers and succeed at once, so that the arm moves while they do (an "
+              "AwaitGripper waits for them before it matters); a close is always waited for"),
     )
     reads = (Port("grasp", "grasp", "the chosen grasp, for 'pre_grasp'", optional=True),)
     writes = (Port("held", "held_object", "cleared: until a hold is verified the hand carries nothing in the checks"),)
     stage = "gripper"
+
+    def __init__(self, name: str, params: Any = None, keys: Any = None):
+        super().__init__(name, params, keys)
+        if self.param["action"] == "close" and not self.param["wait"]:
+            raise ValueError("a close must be waited for (wait: true): its end is the hold the next steps rely on")
 
     def initialise(self) -> None:
         action = self.param["action"]
@@ -357,6 +408,9 @@ class Grip(CellLeaf):
     def update(self) -> Status:
         if self._error is not None:
             return self.fail(ErrorCode.GRIPPER_FAULT, self._error)
+        if not self.param["wait"]:
+            self.feedback_message += " (started; not waited for)"
+            return Status.SUCCESS
         status, width = read_gripper(self.cell)
         if status is GripperStatus.MOVING:
             return Status.RUNNING
@@ -368,6 +422,81 @@ class Grip(CellLeaf):
                 return Status.SUCCESS
             return self.fail(ErrorCode.SLIP, f"closed on nothing ({width * 1000:.0f} mm)")
         self.feedback_message = f"open, {width * 1000:.0f} mm"
+        return Status.SUCCESS
+
+
+class AwaitGripper(CellLeaf):
+    """RUNNING while the fingers still move towards the last command's width (one a ``Grip`` with ``wait: false``
+    started); SUCCESS once they have stopped, FAILURE ``gripper_fault`` when the gripper reports a fault."""
+
+    stage = "gripper"
+
+    def update(self) -> Status:
+        status, width = read_gripper(self.cell)
+        if status is GripperStatus.MOVING:
+            self.feedback_message = f"fingers at {width * 1000:.0f} mm"
+            return Status.RUNNING
+        if status is GripperStatus.FAULT:
+            return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault or does not answer")
+        self.feedback_message = f"fingers stopped at {width * 1000:.0f} mm ({status.value})"
+        return Status.SUCCESS
+
+
+class ReleaseOverBin(CellLeaf):
+    """Beside the motion that carries the object over its class' bin (a ``parallel``): watch the hold on the way, and
+    open the fingers as soon as the TCP is within ``radius`` of the release point (``height`` above the bin's drop
+    pose), while the arm may still move; then succeed at once, the fingers still opening (an ``AwaitGripper`` waits for
+    them).
+
+    The fingers open only ``clearance`` wider than they held the object, at the gripper's full speed: enough to let
+    go, no wider.  FAILURE ``slip`` when the object is lost before the bin, ``motion_aborted`` when the arm stops
+    without having come within ``radius`` of the point, ``gripper_fault`` when the gripper does not answer.  The TCP's
+    position comes from the arm's measured joints and the cell's kinematics.
+    """
+
+    params = (
+        Param("height", float, 0.05, "height of the release point above the bin's drop pose, metres (MoveToBin's height)", minimum=0.0),
+        Param("radius", float, 0.03, "how near the release point the TCP must be for the fingers to open, metres", minimum=0.001),
+        Param("clearance", float, 0.03, "how much wider than the held object the fingers open, metres", minimum=0.005,
+              maximum=ROBOTIQ_2F140.stroke),
+        Param("min_width", float, 0.004, "least opening that counts as holding, metres", minimum=0.0),
+    )
+    reads = (Port("target", "target", "the requested class (its bin)"),)
+    writes = (Port("held", "held_object", "cleared once the fingers open: the hand carries nothing any more"),)
+
+    def initialise(self) -> None:
+        self._point: np.ndarray | None = None
+        self._nearest = float("inf")
+        try:
+            self._point = drop_bin(self.cell, self.read("target")).T_base_drop[:3, 3] + [0.0, 0.0, self.param["height"]]
+        except PlanningError as exc:
+            self._error = str(exc)
+
+    def update(self) -> Status:
+        if self._point is None:
+            return self.fail(ErrorCode.MOTION_ABORTED, self._error)
+        status, width = read_gripper(self.cell)
+        if status is GripperStatus.FAULT:
+            return self.fail(ErrorCode.GRIPPER_FAULT, "the gripper reports a fault or does not answer")
+        if status is not GripperStatus.OBJECT_DETECTED or width < self.param["min_width"]:
+            self.write("held", None)
+            return self.fail(ErrorCode.SLIP, f"the object is gone before the bin ({status.value}, {width * 1000:.0f} mm)")
+        tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
+        distance = float(np.linalg.norm(tcp - self._point))
+        self._nearest = min(self._nearest, distance)
+        if distance > self.param["radius"]:
+            if self.cell.arm.status() is not MotionStatus.MOVING:
+                return self.fail(ErrorCode.MOTION_ABORTED, f"the arm stopped {distance * 100:.1f} cm from the bin's release point "
+                                                           f"(nearest {self._nearest * 100:.1f} cm)")
+            self.feedback_message = f"holding, {width * 1000:.0f} mm; {distance * 100:.0f} cm to the bin"
+            return Status.RUNNING
+        opening = min(width + self.param["clearance"], ROBOTIQ_2F140.stroke)
+        try:
+            self.cell.gripper.move(opening, ROBOTIQ_2F140.speed_max, DEFAULT_FORCE)
+        except DeviceFault as exc:
+            return self.fail(ErrorCode.GRIPPER_FAULT, str(exc))
+        self.write("held", None)
+        self.feedback_message = f"letting go {distance * 100:.1f} cm from the release point: opening to {opening * 1000:.0f} mm"
         return Status.SUCCESS
 
 
@@ -476,6 +605,15 @@ class CloudCollisions(CellComputeLeaf):
         return Status.SUCCESS
 
 
+def nearer_turn(grasps: GraspSet, T_base_tcp: np.ndarray) -> GraspSet:
+    """The grasps, each turned half a turn about its approach (z) where that brings its closing direction (x) nearer the
+    TCP's at ``T_base_tcp`` (4, 4): the same grasps for symmetric fingers, reached with less turn of the wrist."""
+    flip = grasps.poses[:, :3, 0] @ np.asarray(T_base_tcp)[:3, 0] < 0.0
+    poses = grasps.poses.copy()
+    poses[flip, :3, :2] *= -1.0  # x and y reversed: a half turn about z
+    return replace(grasps, poses=poses)
+
+
 class SelectReachable(CellComputeLeaf):
     """Choose the best grasp whose grasp and pre-grasp the arm reaches, and whose approach clears the cell's obstacles
     (:class:`bt_grasp.planning.ReachSelector`).
@@ -488,6 +626,9 @@ class SelectReachable(CellComputeLeaf):
     params = (
         Param("pregrasp_distance", float, 0.12, "how far the pre-grasp backs off along the approach, metres", minimum=0.0),
         Param("approach_checks", int, 4, "poses checked along the approach for collisions (0: none)", minimum=0),
+        Param("nearer_turn", bool, False, "the 2F-140's fingers are symmetric, so a grasp turned half a turn about its approach is the "
+              "same grasp: take each in the turn nearer the hand's present orientation (the wrist then turns at most a quarter "
+              "turn to it; false: as the generator gave it)"),
     )
     reads = (Port("grasps", "grasps", "candidate grasps (GraspSet), best first"),)
     writes = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"),)
@@ -501,7 +642,10 @@ class SelectReachable(CellComputeLeaf):
     def request(self) -> Callable[[], ReachChoice]:
         grasps = self.read("grasps")
         self._count = len(grasps)
-        return partial(self.selector, grasps, self.cell.arm.joint_positions())
+        q = self.cell.arm.joint_positions()
+        if self.param["nearer_turn"]:
+            return lambda: self.selector(nearer_turn(grasps, self.cell.kinematics.fk(q)), q)
+        return partial(self.selector, grasps, q)
 
     def finish(self, result: ReachChoice) -> Status:
         self.write("grasp", result.grasp)
@@ -509,5 +653,5 @@ class SelectReachable(CellComputeLeaf):
         return Status.SUCCESS
 
 
-CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, WatchArm, Grip, VerifyHold, SelectReachable,
-                   CloudCollisions)
+CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, WatchArm, Grip, AwaitGripper, ReleaseOverBin,
+                   VerifyHold, SelectReachable, CloudCollisions)

@@ -317,6 +317,7 @@ def plan_cartesian_path(
     linear_step: float = 0.002,
     angular_step: float = math.radians(1.0),
     max_joint_step: float = 0.1,
+    tight: bool = False,
 ) -> JointTrajectory:
     """A straight-line TCP motion from the pose at ``q_start`` to ``T_base_tcp_goal``.
 
@@ -333,6 +334,9 @@ def plan_cartesian_path(
             limit; near a singularity the joints move fast but continuously, so
             halving the step halves the change, while a change of IK branch
             stays as large however short the step.
+        tight: time the line up to the joints' limits: the profile along the path is also sped up until its fastest
+            joint is within :data:`TIGHT_RATIO` of a limit (False: the conservative first guess, slowed only where it
+            is too fast).
 
     Raises:
         PlanningError: a pose on the line is unreachable, or the IK branch jumps.
@@ -391,11 +395,16 @@ def plan_cartesian_path(
             path += refine(s[k], s[k + 1], path[-1], 1)
         else:
             path.append(q)
-    return _time_parameterise(np.array(path), limits, dt)
+    return _time_parameterise(np.array(path), limits, dt, tight)
 
 
-def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float) -> JointTrajectory:
-    """Follow a dense joint path (P, 6) with a jerk-limited profile of its arc length, slowed until within limits."""
+#: How near its limits (the ratio of :func:`limit_ratio`) a ``tight`` Cartesian timing brings the fastest joint.
+TIGHT_RATIO = 0.97
+
+
+def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float, tight: bool = False) -> JointTrajectory:
+    """Follow a dense joint path (P, 6) with a jerk-limited profile of its arc length, slowed until within limits (and,
+    ``tight``, sped up until within :data:`TIGHT_RATIO` of them)."""
     from scipy.interpolate import CubicSpline
 
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
@@ -406,12 +415,17 @@ def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float) -> Joi
     vmax, amax, jmax = limits.scaled()
     # along the arc length every joint moves at most 1 rad per unit, so these are safe first guesses
     profile_limits = np.array([vmax.min(), amax.min(), jmax.min()])
+    within: JointTrajectory | None = None
     for _ in range(8):
         s_samples = _ruckig_segment(np.array([0.0]), np.array([u[-1]]), *profile_limits[:, None], dt)[:, 0]
         positions = spline(np.clip(s_samples, 0.0, u[-1]))
         positions[0], positions[-1] = path[0], path[-1]
         ratio = limit_ratio(positions, dt, limits)
         if ratio <= 1.0:
-            return JointTrajectory(positions, dt)
+            within = JointTrajectory(positions, dt)
+            if not tight or ratio >= TIGHT_RATIO:
+                return within
         profile_limits = profile_limits / np.array([ratio, ratio**2, ratio**3]) * 0.98
+    if within is not None:
+        return within
     raise PlanningError(f"could not time the Cartesian path within the joint limits (still {ratio:.2f} times too fast)")

@@ -1,0 +1,44 @@
+# Execute the chosen grasp on the table with the gripper acting while the arm
+# moves: the fingers start opening for the grasp as the arm leaves for the
+# pre-grasp (no wider than the opening the grasp's checks cleared), straight in,
+# close at the speed the object allows, lift straight up, then one blended joint
+# motion carries the object over its class' bin and ends at the
+# observation pose without stopping, while the fingers let go as the hand passes
+# the bin (only as wide as letting go needs) and the hold is watched until then.
+name: grasp_and_bin_flow
+description: Pick with the chosen grasp, the gripper acting while the arm moves; through the bin back to observe without stopping.
+params:
+  close_speed: {type: float, default: 0.25, minimum: 0.03, maximum: 0.25, doc: "finger speed of the close, m/s (the 2F-140's full speed: these parts are rigid and light)"}
+  lift: {type: float, default: 0.2, minimum: 0.0, doc: "how far the lift rises straight up from the grasp, metres"}
+  drop_height: {type: float, default: 0.05, minimum: 0.0, doc: "height of the release point above the bin's drop pose, metres"}
+  rise: {type: float, default: 0.0, minimum: 0.0, doc: "how far above the release point the motion passes before it turns back to observe, metres (0: straight back)"}
+ports:
+  grasp: {direction: in, type: PlannedGrasp, doc: "the chosen grasp"}
+  target: {direction: in, type: str, doc: "the requested class (its bin)"}
+root:
+  sequence: grasp_and_carry
+  children:
+    - behaviour: Grip
+      name: open_for_grasp
+      params: {action: pre_grasp, speed: 0.25, wait: false}   # no contact: the 2F-140's full speed, while the arm moves
+    - behaviour: MoveToPregrasp
+    - behaviour: AwaitGripper   # the fingers must be open before the hand goes in (they usually are by now)
+      name: opened
+    - behaviour: ApproachGrasp
+      params: {tight: true}
+    - behaviour: Grip
+      name: close
+      params: {action: close, force: 40.0, speed: $close_speed}
+    - behaviour: Retreat
+      name: lift
+      params: {dz: $lift, tight: true}
+    - behaviour: VerifyHold
+    - parallel: carry_and_drop
+      children:
+        - behaviour: MoveToBin
+          name: through_bin
+          params: {height: $drop_height, then: observe, rise: $rise}
+        - behaviour: ReleaseOverBin   # watches the hold, and lets go over the bin while the arm still moves
+          params: {height: $drop_height}
+    - behaviour: AwaitGripper
+      name: let_go
