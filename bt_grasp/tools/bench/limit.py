@@ -97,17 +97,10 @@ def arm_limits(spec: UR5Spec = UR5) -> tuple[JointLimits, ...]:
     return tuple(JointLimits(v, a, j) for v, a, j in zip(spec.max_velocity, spec.max_acceleration, spec.max_jerk))
 
 
-def _reach(t: np.ndarray, lim: JointLimits, rest: np.ndarray) -> np.ndarray:
-    """The fastest a joint can move ``t`` s (array) after an instant of zero velocity: from rest (zero acceleration too)
-    where ``rest``, else with any acceleration; capped at the velocity limit."""
-    v, a, j = lim.max_velocity, lim.max_acceleration, lim.max_jerk
-    t = np.maximum(t, 0.0)
-    from_rest = np.where(t <= a / j, j * t * t / 2, a * t - a * a / (2 * j))
-    return np.minimum(v, np.where(rest, from_rest, a * t))
-
-
 def _travel(t: np.ndarray, lim: JointLimits, rest: np.ndarray) -> np.ndarray:
-    """The area of :func:`_reach` over [0, t]: the farthest a joint travels in ``t`` s from zero velocity, radians."""
+    """The farthest a joint travels in ``t`` s (array) from an instant of zero velocity, radians: the area over [0, t] of the
+    fastest it can move ``s`` s after it, ``min(V, A s)`` with any acceleration, ``min(V, J s^2 / 2)`` up to ``A / J`` and
+    ``min(V, A s - A^2 / 2J)`` after from rest (zero acceleration too, where ``rest``)."""
     v, a, j = lim.max_velocity, lim.max_acceleration, lim.max_jerk
     t = np.maximum(t, 0.0)
     # free: A t^2 / 2 until it reaches V at V / A, then V per second
@@ -142,7 +135,8 @@ def _invert(f: Any, target: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _rise_time(c: np.ndarray, lim: JointLimits, rest: np.ndarray) -> np.ndarray:
-    """The inverse of :func:`_reach`: how soon a joint can reach the velocity ``c`` <= V (array) from zero velocity, s."""
+    """How soon a joint can be moving at ``c`` <= V (array) after an instant of zero velocity, from rest where ``rest``
+    (see :func:`_travel`), seconds."""
     v, a, j = lim.max_velocity, lim.max_acceleration, lim.max_jerk
     c = np.clip(c, 0.0, v)
     from_rest = np.where(c <= a * a / (2 * j), np.sqrt(2 * c / j), (c + a * a / (2 * j)) / a)
