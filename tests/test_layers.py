@@ -97,7 +97,7 @@ def test_importing_the_hal_loads_nothing_of_the_tree_engine():
     import subprocess
     import sys
 
-    code = ("import sys, hal.interfaces, hal.faults, hal.real.cell, hal.sim.cell, hal.sim.oracle, hal.sim.decompose;"
+    code = ("import sys, hal.interfaces, hal.faults, hal.real.cell, hal.sim.cell, hal.sim.oracle, hal.sim.decompose, hal.emulated.ur_host;"
             "bad = sorted(m for m in sys.modules if m.startswith(('bt_grasp.tree', 'py_trees', 'behaviours', 'bt_grasp.tools')));"
             "print(bad); sys.exit(1 if bad else 0)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

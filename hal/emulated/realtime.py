@@ -179,6 +179,7 @@ class RealTimeWorld:
                 with self._stepped:
                     self.world.step()
                     self._stepped.notify_all()
+                time.sleep(0)  # hand the lock over: a thread waiting for it gets it between two steps, even when behind
                 k += 1
                 steps += 1
                 self._overruns = Overruns(steps, late, max_lateness, reanchors, lost)

@@ -62,7 +62,7 @@ class Connection:
                 self.sock.settimeout(None)
                 return True
             except OSError as exc:
-                log.info("dropping %s: send failed (%s)", self.peer, exc)
+                log.warning("dropping client %s: a send failed (%s)", self.peer, exc)
                 self.close()
                 return False
 
