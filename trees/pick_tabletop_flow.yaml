@@ -28,6 +28,7 @@ params:   # those without type and default take them from the behaviour paramete
   attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take (the objects moved off the target included)"}
   max_moved: {type: int, default: 3, minimum: 1, doc: "most objects taken off the target, each to its own class' bin, before it is picked"}
   close_speed: {doc: "finger speed of the close, m/s"}
+  pregrasp_distance: {type: float, default: 0.12, minimum: 0.0, doc: "how far the pre-grasp backs off along the approach (the approach checked for collisions and then followed in a straight line), metres"}
   lift: {doc: "how far the lift rises straight up from the grasp, metres"}
 blackboard:
   target: vase
@@ -91,9 +92,9 @@ root:
                   name: ggcnn
                   params: {planner: ggcnn, options: {weights: $ggcnn, top_k: 24, min_quality: 0.02}}
                 - behaviour: FilterCollisions
-                  params: {opening_margins: $opening_margins}
+                  params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
                 - behaviour: SelectReachable
-                  params: {pregrasp_distance: 0.12, nearer_turn: true}
+                  params: {pregrasp_distance: $pregrasp_distance, nearer_turn: true}
                 - behaviour: SaveDecision
                   params: {out: $decisions}
                 - subtree: subtrees/grasp_and_bin_flow.yaml

@@ -1,0 +1,175 @@
+"""Picks that flow: the gripper acts while the arm moves, the release over the bin, the grasp in its nearer turn."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from behaviours import default_registry
+from behaviours.cell import nearer_turn
+from bt_grasp.geometry import pose
+from bt_grasp.grasping import GraspSet
+from bt_grasp.motion import plan_joint_motion
+from bt_grasp.tree import Runner, load_tree
+from bt_grasp.tree.errors import TreeError
+from hal.interfaces import GripperStatus, MotionStatus
+from hal.sim.cell import make_sim_cell
+from hal.sim.scripted import reference_grasp
+
+TREES = Path(__file__).resolve().parent.parent / "trees"
+
+
+@pytest.fixture
+def cell():
+    c = make_sim_cell("tabletop", seed=3, target="vase")
+    yield c
+    c.close()
+
+
+def _tree(tmp_path: Path, body: str, name: str = "t.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(body)
+    return path
+
+
+def test_the_simulated_cell_moves_the_arm_and_the_fingers_at_once(cell):
+    q0 = cell.arm.joint_positions()
+    cell.arm.execute(plan_joint_motion(np.stack([q0, q0 + [0.4, 0.0, 0.0, 0.0, 0.0, 0.4]])))
+    cell.gripper.move(0.03, 0.05, 40.0)  # 110 mm at 50 mm/s: about 2.2 s, longer than the motion
+    start, widths, both = cell.clock.now(), [cell.gripper.width()], 0
+    while cell.arm.status() is MotionStatus.MOVING:
+        cell.clock.advance_to(cell.clock.now() + 0.05)
+        widths.append(cell.gripper.width())
+        both += cell.gripper.status() is GripperStatus.MOVING
+    arm_done = cell.clock.now() - start
+    assert both >= 5 and widths[-1] < widths[0] - 0.02  # the fingers closed a good way while the arm moved
+    while cell.gripper.status() is GripperStatus.MOVING:
+        cell.clock.advance_to(cell.clock.now() + 0.05)
+    assert cell.gripper.status() is GripperStatus.ARRIVED and abs(cell.gripper.width() - 0.03) < 0.002
+    assert cell.clock.now() - start < arm_done + 2.3  # together, not one after the other
+    assert cell.arm.status() is MotionStatus.SUCCEEDED
+
+
+def test_a_grip_not_waited_for_succeeds_at_once_and_await_gripper_waits_for_the_fingers(tmp_path, cell):
+    path = _tree(tmp_path, """
+root:
+  sequence: s
+  children:
+    - behaviour: Grip
+      name: start_closing
+      params: {action: open, width: 0.04, speed: 0.05, wait: false}
+    - behaviour: MoveToJoints
+      params: {pose: home}
+    - behaviour: AwaitGripper
+""")
+    ticks = []
+    tree = load_tree(path, default_registry())
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=10, seed=0, setup_kwargs={"cell": cell},
+                    listeners=[lambda e: ticks.append(e) if e["event"] == "tick" else None]).run()
+    assert result.status == "SUCCESS", result.message
+    first = {node: status for node, status, _ in ticks[0]["status"]}
+    assert first["/s/start_closing"] == "SUCCESS" and first["/s/MoveToJoints"] == "RUNNING"  # the arm starts in the same tick
+    waited = [e["time"] for e in ticks for node, status, _ in e["status"] if node == "/s/AwaitGripper" and status == "RUNNING"]
+    assert waited  # the 100 mm at 50 mm/s outlast the move home
+    assert abs(cell.gripper.width() - 0.04) < 0.0035 and cell.gripper.status() is GripperStatus.ARRIVED
+
+
+def test_a_close_must_be_waited_for_and_then_observe_needs_a_joint_path(tmp_path):
+    bad = _tree(tmp_path, """
+blackboard:
+  target: vase
+root:
+  sequence: s
+  children:
+    - behaviour: Grip
+      params: {action: close, wait: false}
+    - behaviour: MoveToBin
+      params: {path: line, then: observe}
+""")
+    with pytest.raises(TreeError) as info:
+        load_tree(bad, default_registry())
+    text = str(info.value)
+    assert "t.yaml:7:" in text and "a close must be waited for" in text
+    assert "t.yaml:9:" in text and "needs path: joint" in text
+
+
+def test_the_nearer_turn_is_the_same_grasp_reached_with_at_most_a_quarter_turn_of_the_wrist():
+    rng = np.random.default_rng(4)
+    angles = rng.uniform(-np.pi, np.pi, 50)
+    down = np.diag([1.0, -1.0, -1.0])  # approach straight down
+    poses = np.stack([pose(down @ np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]), (0.5, 0.0, 0.05))
+                      for a in angles])
+    grasps = GraspSet(poses, np.full(50, 0.05), np.linspace(1, 0, 50), "test")
+    T_tcp = pose(down, (0.5, 0.0, 0.3))
+    turned = nearer_turn(grasps, T_tcp)
+    np.testing.assert_allclose(turned.poses[:, :3, 2], poses[:, :3, 2])  # the same approach, at the same point
+    np.testing.assert_allclose(turned.poses[:, :3, 3], poses[:, :3, 3])
+    same_line = np.abs(np.einsum("ni,ni->n", turned.poses[:, :3, 0], poses[:, :3, 0]))
+    np.testing.assert_allclose(same_line, 1.0)  # the closing direction on the same line
+    assert np.all(turned.poses[:, :3, 0] @ T_tcp[:3, 0] >= 0.0)  # never more than a quarter turn from the hand's
+    assert np.array_equal(turned.widths, grasps.widths) and np.array_equal(turned.scores, grasps.scores)
+    for T in turned.poses:
+        assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
+
+
+def test_release_over_the_bin_lets_go_on_the_way_and_the_object_lands_in_its_bin(tmp_path, cell):
+    T, width = reference_grasp(cell, "vase")
+    path = _tree(tmp_path, """
+blackboard:
+  target: vase
+root:
+  sequence: s
+  children:
+    - behaviour: ApproachGrasp
+      params: {tight: true}
+    - behaviour: Grip
+      name: close
+      params: {action: close, speed: 0.25}
+    - behaviour: Retreat
+      name: lift
+      params: {dz: 0.2, tight: true}
+    - parallel: carry
+      children:
+        - behaviour: MoveToBin
+          params: {then: observe}
+        - behaviour: ReleaseOverBin
+    - behaviour: AwaitGripper
+""")
+    from bt_grasp.grasping import PlannedGrasp
+    from hal.sim.scripted import move_joints
+
+    q_grasp = cell.kinematics.ik(T, q_ref=cell.arm.joint_positions()).best()[0]
+    q_pre = cell.kinematics.ik(T @ pose(t=(0.0, 0.0, -0.1)), q_ref=q_grasp).best()[0]
+    cell.gripper.move(min(width + 0.04, 0.14), 0.25, 40.0)
+    assert move_joints(cell, q_pre) is MotionStatus.SUCCEEDED
+    ticks = []
+    tree = load_tree(path, default_registry(), blackboard={"grasp": PlannedGrasp(T, width, q_pre, q_grasp, 0.1, min(width + 0.04, 0.14))})
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=20, seed=0, setup_kwargs={"cell": cell},
+                    listeners=[lambda e: ticks.append(e) if e["event"] == "tick" else None]).run()
+    assert result.status == "SUCCESS", result.message
+    let_go = next(e for e in ticks for node, status, _ in e["status"] if node == "/s/carry/ReleaseOverBin" and status == "SUCCESS")
+    arrived = next(e for e in ticks for node, status, _ in e["status"] if node == "/s/carry/MoveToBin" and status == "SUCCESS")
+    assert let_go["time"] < arrived["time"] - 0.3  # the fingers opened while the arm was on its way back to observe
+    assert cell.ground_truth.in_bin("vase", "vase")
+    np.testing.assert_allclose(cell.arm.joint_positions(), cell.observe_joints, atol=2e-3)  # no stop left to make: it is back to look
+
+
+def test_release_over_the_bin_reports_a_lost_object_as_a_slip(tmp_path, cell):
+    path = _tree(tmp_path, """
+blackboard:
+  target: vase
+root:
+  behaviour: ReleaseOverBin
+""")
+    result = Runner(load_tree(path, default_registry()), cell.clock, tick_rate=25, max_time=5, seed=0, setup_kwargs={"cell": cell}).run()
+    assert result.error.value == "slip" and "gone before the bin" in result.message
+
+
+def test_the_flow_trees_load_and_use_the_flowing_leaves():
+    registry = default_registry()
+    for name in ("pick_tabletop_flow.yaml",):
+        tree = load_tree(TREES / name, registry)
+        kinds = {n.type for n in tree.nodes if n.kind == "behaviour"}
+        assert {"AwaitGripper", "ReleaseOverBin"} <= kinds
