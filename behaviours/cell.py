@@ -296,16 +296,19 @@ class MoveToBin(MotionLeaf):
     """Move above the bin the cell's bin assignment gives the target's class (``cell.bins.bin_for``: its own bin, or an
     ``any`` bin), keeping the tool's orientation.
 
-    With ``then: observe`` the arm does not stop there: one blended joint motion
-    (:func:`bt_grasp.motion.plan_blended_motion`) passes the point above the
-    bin, then the point ``rise`` metres straight above it, and ends at the
-    cell's observation joints; a :class:`ReleaseOverBin` beside it lets go as
-    the hand passes over the bin.
+    A joint path may pass a point on the way (``via``: an offset of the TCP from where the motion starts, such as
+    sideways past a post) without stopping there, and with ``then: observe`` it does not stop above the bin either:
+    one blended joint motion (:func:`bt_grasp.motion.plan_blended_motion`) passes the point above the bin, then the
+    point ``rise`` metres straight above it, and ends at the cell's observation joints, while a :class:`ReleaseOverBin`
+    beside it lets go as the hand passes over the bin.  The whole motion is checked for collisions as any other (the
+    held object's box included).
     """
 
     params = (
         Param("height", float, 0.05, "height above the bin's drop pose, metres", minimum=0.0),
         Param("path", str, "joint", "joint: the quickest joint motion; line: the TCP on a straight line", choices=("joint", "line")),
+        Param("via", list, [], "a point the joint path passes first, without stopping: [dx, dy, dz], the TCP's offset from where the "
+              "motion starts, base frame, metres (empty: none)"),
         Param("then", str, "stop", "stop: at rest above the bin; observe: on through the bin's point and a point 'rise' above it "
               "to the observation joints, without stopping (joint path only)", choices=("stop", "observe")),
         Param("rise", float, 0.1, "with then: observe, how far above the bin's point the motion passes next, metres", minimum=0.0),
@@ -314,34 +317,45 @@ class MoveToBin(MotionLeaf):
 
     def __init__(self, name: str, params: Any = None, keys: Any = None):
         super().__init__(name, params, keys)
-        if self.param["then"] != "stop" and self.param["path"] != "joint":
-            raise ValueError("then: observe blends joint motions: it needs path: joint")
+        via = self.param["via"]
+        if via and (len(via) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in via)):
+            raise ValueError(f"via must be empty or three finite offsets [dx, dy, dz] in metres, got {via!r}")
+        if (self.param["then"] != "stop" or via) and self.param["path"] != "joint":
+            raise ValueError("via and then: observe blend joint motions: they need path: joint")
 
-    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory | tuple[JointTrajectory, str]]:
         cls = self.read("target")
         T = above_bin(self.cell.kinematics, q, drop_bin(self.cell, cls).T_base_drop, self.param["height"])
         if self.param["path"] == "line":
             return self.line_to(q, T)
-        if self.param["then"] == "observe":
-            return partial(self._through, q, T, cls, self.cell.observe_joints)
-        return partial(self._swing, q, T, cls)
+        return partial(self._joint_path, q, T, cls, self.cell.observe_joints if self.param["then"] == "observe" else None)
 
-    def _over_bin(self, q: np.ndarray, T: np.ndarray, cls: str) -> np.ndarray:
-        solutions = self.cell.kinematics.ik(T, q_ref=q)
-        if not solutions.reachable[0]:
+    def _joint_path(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray | None) -> tuple[JointTrajectory, str]:
+        """The joint motion from ``q`` over the bin (``T``), by the via point, and on to ``q_observe`` (None: stop over the bin)."""
+        kinematics = self.cell.kinematics
+        waypoints = [q]
+        if self.param["via"]:
+            T_via = kinematics.fk(q)
+            T_via[:3, 3] += self.param["via"]
+            via = kinematics.ik(T_via, q_ref=q)
+            if not via.reachable[0]:
+                raise PlanningError(f"the via point {np.round(T_via[:3, 3], 3).tolist()} m is out of reach")
+            waypoints.append(via.best()[0])
+        over_bin = kinematics.ik(T, q_ref=waypoints[-1])
+        if not over_bin.reachable[0]:
             raise PlanningError(f"the bin of '{cls}' is out of reach")
-        return solutions.best()[0]
-
-    def _swing(self, q: np.ndarray, T: np.ndarray, cls: str) -> JointTrajectory:
-        return plan_joint_motion(np.stack([q, self._over_bin(q, T, cls)]), self.cell.limits)
-
-    def _through(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray) -> tuple[JointTrajectory, str]:
-        q_bin = self._over_bin(q, T, cls)
-        T_rise = T.copy()
-        T_rise[2, 3] += self.param["rise"]
-        rise = self.cell.kinematics.ik(T_rise, q_ref=q_bin)
-        waypoints = [q, q_bin] + ([rise.best()[0]] if rise.reachable[0] and self.param["rise"] > 0 else []) + [q_observe]
-        return plan_blended_motion(np.stack(waypoints), self.cell.limits), f"through the bin to observe, {len(waypoints) - 2} waypoints blended"
+        waypoints.append(over_bin.best()[0])
+        if q_observe is not None:
+            T_rise = T.copy()
+            T_rise[2, 3] += self.param["rise"]
+            rise = kinematics.ik(T_rise, q_ref=waypoints[-1])
+            if rise.reachable[0] and self.param["rise"] > 0:
+                waypoints.append(rise.best()[0])
+            waypoints.append(q_observe)
+        if len(waypoints) == 2:
+            return plan_joint_motion(np.stack(waypoints), self.cell.limits), ""
+        end = "to observe" if q_observe is not None else "to the bin"
+        return plan_blended_motion(np.stack(waypoints), self.cell.limits), f"{end}, {len(waypoints) - 2} waypoints passed without stopping"
 
 
 class WatchArm(CellLeaf):

@@ -16,6 +16,7 @@ params:   # those without type and default take them from the behaviour paramete
   pregrasp_distance: {doc: "how far the pre-grasp backs off along the approach, metres"}
   candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
   shallow_hands: {type: float, default: 0.0, doc: "the wider search also tries hands this far short of the surface point (and half as far), metres (geometric planner; 0: none)"}
+  nearer_turn: {type: bool, default: false, doc: "take each grasp in the half turn about its approach nearer the hand's present orientation (the fingers are symmetric; false: as sampled)"}
 ports:
   frame: {direction: in, type: RGBDFrame, doc: "the frame the clouds are from (its camera position)"}
   object_cloud: {direction: in, type: "(M, 3) float", doc: "the object's points, base frame, metres"}
@@ -36,7 +37,7 @@ root:
         - behaviour: CloudCollisions
           params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
-          params: {pregrasp_distance: $pregrasp_distance}
+          params: {pregrasp_distance: $pregrasp_distance, nearer_turn: $nearer_turn}
     - sequence: wider_search
       children:
         - behaviour: GenerateGrasps
@@ -50,4 +51,4 @@ root:
           params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
           name: select_wider
-          params: {pregrasp_distance: $pregrasp_distance}
+          params: {pregrasp_distance: $pregrasp_distance, nearer_turn: $nearer_turn}
