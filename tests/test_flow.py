@@ -17,6 +17,7 @@ from bt_grasp.tree.errors import TreeError
 from hal.interfaces import GripperStatus, MotionStatus
 from hal.sim.cell import make_sim_cell
 from hal.sim.scripted import reference_grasp
+from hal.sim.world import TIME_STEP
 
 TREES = Path(__file__).resolve().parent.parent / "trees"
 
@@ -87,12 +88,16 @@ root:
       params: {action: close, wait: false}
     - behaviour: MoveToBin
       params: {path: line, then: observe}
+    - behaviour: MoveToBin
+      name: bad_via
+      params: {via: [0.1, 0.2]}
 """)
     with pytest.raises(TreeError) as info:
         load_tree(bad, default_registry())
     text = str(info.value)
     assert "t.yaml:7:" in text and "a close must be waited for" in text
-    assert "t.yaml:9:" in text and "needs path: joint" in text
+    assert "t.yaml:9:" in text and "they need path: joint" in text
+    assert "t.yaml:11:" in text and "three finite offsets" in text
 
 
 def test_the_nearer_turn_is_the_same_grasp_reached_with_at_most_a_quarter_turn_of_the_wrist():
@@ -154,6 +159,29 @@ root:
     assert let_go["time"] < arrived["time"] - 0.3  # the fingers opened while the arm was on its way back to observe
     assert cell.ground_truth.in_bin("vase", "vase")
     np.testing.assert_allclose(cell.arm.joint_positions(), cell.observe_joints, atol=2e-3)  # no stop left to make: it is back to look
+
+
+def test_a_via_point_is_passed_on_the_way_to_the_bin_without_stopping(tmp_path, cell):
+    path = _tree(tmp_path, """
+blackboard:
+  target: vase
+root:
+  behaviour: MoveToBin
+  params: {via: [0.0, 0.1, 0.1]}
+""")
+    q0 = cell.arm.joint_positions()
+    samples = []
+    cell.world.controllers.append(lambda t: samples.append(cell.arm.joint_positions()))
+    result = Runner(load_tree(path, default_registry()), cell.clock, tick_rate=25, max_time=10, seed=0, setup_kwargs={"cell": cell}).run()
+    assert result.status == "SUCCESS", result.message
+    via = cell.kinematics.fk(q0)[:3, 3] + [0.0, 0.1, 0.1]
+    tcp = cell.kinematics.fk(np.array(samples))[:, :3, 3]
+    nearest = int(np.argmin(np.linalg.norm(tcp - via, axis=1)))
+    assert np.linalg.norm(tcp[nearest] - via) < 0.005  # it passes the via point (as the simulated arm tracks it)
+    speed = np.linalg.norm(np.diff(tcp, axis=0), axis=1) / TIME_STEP  # one sample per physics step
+    assert speed[nearest - 1] > 0.1  # moving, not at rest there
+    drop = cell.bins.bin_for("vase").T_base_drop[:3, 3] + [0.0, 0.0, 0.05]
+    assert np.linalg.norm(tcp[-1] - drop) < 0.003
 
 
 def test_release_over_the_bin_reports_a_lost_object_as_a_slip(tmp_path, cell):
