@@ -275,3 +275,59 @@ def test_folding_batch_norm_keeps_the_outputs():
     x = torch.randn(2, 4, 30, 40)
     with torch.inference_mode():
         torch.testing.assert_close(fused(x), net(x), rtol=1e-4, atol=1e-4)
+
+
+def _covering_on_the_whole_image(detections, target, depth, K, T, border_px=4, min_contact_px=25, min_rise=0.01, same_object_iou=0.5):
+    """The covering test's definition, every step on the whole image: the oracle of the windowed computation."""
+    from scipy import ndimage
+
+    from bt_grasp.detection.occlusion import Cover, pixel_heights
+
+    def within(mask):
+        return ndimage.binary_dilation(mask, structure=np.ones((3, 3), dtype=bool), iterations=border_px)
+
+    heights = pixel_heights(depth, K, T)
+    covers = []
+    for i, d in enumerate(detections):
+        if np.count_nonzero(d.mask & target) / np.count_nonzero(d.mask | target) >= same_object_iou:
+            continue
+        contact = heights[d.mask & within(target)]
+        contact = contact[np.isfinite(contact)]
+        edge = heights[target & ~d.mask & within(d.mask)]
+        edge = edge[np.isfinite(edge)]
+        if len(contact) >= min_contact_px and len(edge) and np.median(contact) - np.median(edge) >= min_rise:
+            covers.append(Cover(i, d.cls, len(contact), float(np.median(contact) - np.median(edge))))
+    return sorted(covers, key=lambda c: (-c.rise * c.contact_px, c.index))
+
+
+def test_covering_on_the_targets_window_equals_the_whole_images_computation():
+    """Random piles of boxes (some at the image's edges, some with holes in their depth): the covers, their contact and
+    rise, are those of the computation on the whole image, to the bit; and a window's heights are the whole image's."""
+    from bt_grasp.detection.occlusion import covering, pixel_heights
+    from bt_grasp.geometry import look_at
+
+    h, w = 120, 160
+    K = np.array([[150.0, 0.0, 80.3], [0.0, 151.0, 59.7], [0.0, 0.0, 1.0]])
+    T = look_at(np.array([0.45, 0.05, 0.6]), np.array([0.5, 0.0, 0.0]))
+    rng = np.random.default_rng(4)
+    found = 0
+    for _ in range(30):
+        depth = np.full((h, w), 0.6, dtype=np.float32)
+        masks = []
+        for _ in range(4):
+            r, c = rng.integers(-10, h - 10), rng.integers(-10, w - 10)
+            mask = np.zeros((h, w), dtype=bool)
+            mask[max(r, 0):r + rng.integers(15, 50), max(c, 0):c + rng.integers(15, 50)] = True
+            for m in masks:
+                m &= ~mask  # a later box lies on the earlier ones
+            masks.append(mask)
+            depth[mask] = 0.6 - rng.uniform(0.01, 0.1)
+        depth[rng.random((h, w)) < 0.02] = 0.0
+        detections = [Detection(f"c{i}", 0.9, (0, 0, w, h), m) for i, m in enumerate(masks) if m.any()]
+        for target in detections:
+            got = covering(detections, target.mask, depth, K, T)
+            assert got == _covering_on_the_whole_image(detections, target.mask, depth, K, T)
+            found += len(got)
+    assert found > 10  # the piles do cover their targets
+    window = (slice(7, 50), slice(90, 160))
+    np.testing.assert_array_equal(pixel_heights(depth, K, T, window), pixel_heights(depth, K, T)[window])

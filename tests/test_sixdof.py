@@ -319,3 +319,55 @@ def test_a_detection_too_small_to_plan_on_is_a_miss_and_unmeasured_depth_a_camer
         object_cloud(unmeasured, block)
     assert fault.value.code is ErrorCode.CAMERA_FAULT
     assert len(object_cloud(frame, block).points) >= 30
+
+
+def test_the_samplers_cross_products_are_numpys_to_the_bit():
+    from bt_grasp.grasping.sixdof import cross
+
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(500, 3)), rng.normal(size=(500, 3))
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(cross(a, b[:1]), np.cross(a, b[:1]))  # broadcast
+
+
+def test_nearest_distances_are_the_kd_trees_to_the_bit():
+    """On a dense surface with strays, on duplicated points and on a sparse random cloud (where most points fall back to
+    the k-d tree), the distances to the k nearest points are cKDTree's, to the bit."""
+    from scipy.spatial import cKDTree
+
+    from bt_grasp.perception.cloud import nearest_distances
+
+    rng = np.random.default_rng(2)
+    surface = np.column_stack([rng.uniform(0, 0.1, (3000, 2)), 0.02 * np.sin(40 * rng.uniform(0, 0.1, 3000))])
+    clouds = [np.vstack([surface, rng.uniform(-0.2, 0.3, (40, 3))]), np.repeat(surface[:400], 3, axis=0), rng.uniform(0, 1, (300, 3)),
+              surface[:25]]
+    for cloud in clouds:
+        for k in (1, 5, 21):
+            np.testing.assert_array_equal(nearest_distances(cloud, k), cKDTree(cloud).query(cloud, k=k)[0].reshape(-1, k))
+    with pytest.raises(ValueError, match="k must lie"):
+        nearest_distances(surface[:3], 4)
+
+
+def test_grasp_sets_made_from_a_set_keep_its_grasps_in_order():
+    """keep, sorted_by, with_openings and of_object: the right grasps, widths, scores and openings (made without checking the
+    poses again); a sort key or openings of another length, and poses that are not rotations, are refused."""
+    rng = np.random.default_rng(3)
+    poses = np.repeat(np.eye(4)[None], 6, axis=0)
+    poses[:, :3, 3] = rng.normal(size=(6, 3))
+    grasps = GraspSet.of(poses, np.linspace(0.01, 0.06, 6), rng.random(6), source="test")
+    kept = grasps.keep(grasps.scores > 0.3, "filter", "low").sorted_by(-grasps.scores[grasps.scores > 0.3])
+    order = np.flatnonzero(grasps.scores > 0.3)[np.argsort(-grasps.scores[grasps.scores > 0.3], kind="stable")]
+    np.testing.assert_array_equal(kept.poses, poses[order])
+    np.testing.assert_array_equal(kept.widths, grasps.widths[order])
+    np.testing.assert_array_equal(kept.openings, grasps.openings[order])
+    assert kept.source == "test" and [r.stage for r in kept.rejections] == ["filter"] and kept.rejections[0].count == 6 - len(order)
+    opened = kept.with_openings(0.01).of_object(np.zeros((4, 3)))
+    np.testing.assert_allclose(opened.openings, kept.widths + 0.01)
+    assert opened.object_points.shape == (4, 3) and kept.object_points is None  # the set it was made from is unchanged
+    with pytest.raises(ValueError, match="sort key"):
+        grasps.sorted_by(np.zeros(5))
+    with pytest.raises(ValueError, match="opening margins"):
+        grasps.with_openings(np.zeros(5))
+    poses[0, :3, :3] *= 2.0
+    with pytest.raises(ValueError, match="proper rotation"):
+        GraspSet.of(poses, np.full(6, 0.02))

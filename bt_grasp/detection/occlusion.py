@@ -59,19 +59,22 @@ class Cover:
     rise: float
 
 
-def pixel_heights(depth: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray) -> np.ndarray:
+def pixel_heights(depth: np.ndarray, K: np.ndarray, T_base_cam: np.ndarray, window: tuple[slice, slice] | None = None) -> np.ndarray:
     """(H, W) float64 height of each pixel's surface point in the base frame (its z, metres); NaN where depth is invalid.
 
     Args:
         depth: (H, W) depth along the optical axis, metres; 0 (or non-finite) invalid.
         K: (3, 3) camera matrix.
         T_base_cam: (4, 4) the camera's pose in the base frame.
+        window: (rows, columns) slices of the image, each with a start and a stop: the heights of those pixels only
+            (the same values as the whole image's there).
     """
     depth = np.asarray(depth, dtype=np.float64)
     if depth.ndim != 2:
         raise ValueError(f"depth must be an (H, W) image, got shape {depth.shape}")
-    h, w = depth.shape
-    v, u = np.mgrid[0:h, 0:w]
+    rows, cols = window or (slice(0, depth.shape[0]), slice(0, depth.shape[1]))
+    depth = depth[rows, cols]
+    v, u = np.mgrid[rows.start:rows.start + depth.shape[0], cols.start:cols.start + depth.shape[1]]
     x = (u - K[0, 2]) / K[0, 0]
     y = (v - K[1, 2]) / K[1, 1]
     R, t = np.asarray(T_base_cam, dtype=np.float64)[:3, :3], np.asarray(T_base_cam, dtype=np.float64)[2, 3]
@@ -112,15 +115,23 @@ def covering(detections: Sequence[Any], target_mask: np.ndarray, depth: np.ndarr
         raise ValueError(f"the target's mask is {target.shape}, the depth image {np.shape(depth)}")
     if not target.any():
         raise ValueError("the target's mask is empty")
-    heights = pixel_heights(depth, K, T_base_cam)
+    # Everything that follows lies within border_px of the target's pixels, and depends on pixels within border_px of
+    # those: it is computed on the target's box grown by twice that (the same values as on the whole image, a fraction of the time).
+    rows, cols = (np.flatnonzero(target.any(axis=a)) for a in (1, 0))
+    grow = 2 * border_px
+    window = (slice(max(rows[0] - grow, 0), rows[-1] + grow + 1), slice(max(cols[0] - grow, 0), cols[-1] + grow + 1))
+    heights = pixel_heights(depth, K, T_base_cam, window)
+    target_count, target = np.count_nonzero(target), target[window]
     near_target = _within(target, border_px)
     covers = []
     for i, d in enumerate(detections):
         mask = np.asarray(d.mask, dtype=bool)
-        if mask.shape != target.shape:
-            raise ValueError(f"detection {i} ({d.cls}): its mask is {mask.shape}, the depth image {target.shape}")
-        union = np.count_nonzero(mask | target)
-        if union and np.count_nonzero(mask & target) / union >= same_object_iou:
+        if mask.shape != np.shape(depth):
+            raise ValueError(f"detection {i} ({d.cls}): its mask is {mask.shape}, the depth image {np.shape(depth)}")
+        mask_count, mask = np.count_nonzero(mask), mask[window]
+        overlap = np.count_nonzero(mask & target)
+        union = mask_count + target_count - overlap
+        if union and overlap / union >= same_object_iou:
             continue  # the target itself
         contact = mask & near_target
         contact_heights = heights[contact]

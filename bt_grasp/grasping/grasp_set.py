@@ -15,7 +15,8 @@ stage rejected and why.  Stages never invent their own format: they call
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import copy
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -87,14 +88,24 @@ class GraspSet:
         elif self.openings.shape != (n,):
             raise ValueError(f"GraspSet.openings of shape {self.openings.shape} for {n} grasps")
 
+    def _derived(self, **changes: object) -> "GraspSet":
+        """This set with ``changes`` to its fields, made from its own checked arrays (a subset, an order, other openings or
+        object points): the poses are not checked again (a check of thousands of rotations per stage costs milliseconds)."""
+        out = copy.copy(self)
+        for name, value in changes.items():
+            object.__setattr__(out, name, value)
+        return out
+
     def with_openings(self, margin: float | np.ndarray) -> "GraspSet":
         """The same grasps, opening ``margin`` metres (one for all, or (N,) one each) wider than each width on the approach
         (at most the stroke)."""
-        return replace(self, openings=approach_openings(self.widths, margin))
+        if np.ndim(margin) and np.shape(margin) != (len(self),):
+            raise ValueError(f"opening margins of shape {np.shape(margin)} for {len(self)} grasps")
+        return self._derived(openings=approach_openings(self.widths, margin))
 
     def of_object(self, points_base: np.ndarray | None) -> "GraspSet":
         """The same grasps, with the (M, 3) points of the object they are of, base frame."""
-        return replace(self, object_points=None if points_base is None else np.asarray(points_base, dtype=np.float64).reshape(-1, 3))
+        return self._derived(object_points=None if points_base is None else np.asarray(points_base, dtype=np.float64).reshape(-1, 3))
 
     @classmethod
     def empty(cls, source: str = "") -> "GraspSet":
@@ -117,14 +128,16 @@ class GraspSet:
         if mask.shape != (len(self),):
             raise ValueError(f"stage '{stage}': mask of shape {mask.shape} for {len(self)} grasps")
         rejected = Rejection(stage, int((~mask).sum()), reason, self.poses[~mask], self.widths[~mask])
-        return GraspSet(self.poses[mask], self.widths[mask], self.scores[mask], self.source, (*self.rejections, rejected), self.openings[mask],
-                        self.object_points)
+        return self._derived(poses=self.poses[mask], widths=self.widths[mask], scores=self.scores[mask], rejections=(*self.rejections, rejected),
+                             openings=self.openings[mask])
 
     def sorted_by(self, key: np.ndarray) -> "GraspSet":
         """The grasps ordered by ascending ``key`` (N,)."""
-        order = np.argsort(np.asarray(key), kind="stable")
-        return GraspSet(self.poses[order], self.widths[order], self.scores[order], self.source, self.rejections, self.openings[order],
-                        self.object_points)
+        key = np.asarray(key)
+        if key.shape != (len(self),):
+            raise ValueError(f"sort key of shape {key.shape} for {len(self)} grasps")
+        order = np.argsort(key, kind="stable")
+        return self._derived(poses=self.poses[order], widths=self.widths[order], scores=self.scores[order], openings=self.openings[order])
 
     def summary(self) -> dict[str, object]:
         """A small description for logs: count, source, best score, and the rejections."""

@@ -77,12 +77,22 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of (..., 3) vectors, broadcast: the very operations of ``np.cross`` (equal to the bit), without its
+    per-call overhead (a tenth of the time on the sampler's few thousand rows)."""
+    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents (M, 3) each, perpendicular to the normals and to each other (the first one horizontal when it can be)."""
     up = np.where(np.abs(normals[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
-    t1 = np.cross(normals, up)
+    t1 = cross(normals, up)
     t1 = _unit(t1)
-    return t1, np.cross(normals, t1)
+    return t1, cross(normals, t1)
 
 
 def hand_rotations(normals: np.ndarray, t1: np.ndarray, t2: np.ndarray, params: SamplerParams) -> np.ndarray:
@@ -96,15 +106,15 @@ def hand_rotations(normals: np.ndarray, t1: np.ndarray, t2: np.ndarray, params: 
             continue
         for axis in (t1, t2):
             for sign in (1.0, -1.0):  # about an axis perpendicular to the vector: v cos + (k x v) sin
-                approaches.append(inward * np.cos(tilt) + np.cross(axis, inward) * np.sin(sign * tilt))
+                approaches.append(inward * np.cos(tilt) + cross(axis, inward) * np.sin(sign * tilt))
     rotations = []
     for a in approaches:
         ref = np.where(np.abs(np.einsum("ij,ij->i", a, t1))[:, None] < 0.9, t1, t2)
-        b0 = _unit(np.cross(ref, a))
-        a_x_b0 = np.cross(a, b0)
+        b0 = _unit(cross(ref, a))
+        a_x_b0 = cross(a, b0)
         for roll in params.rolls:
             b = b0 * np.cos(roll) + a_x_b0 * np.sin(roll)
-            rotations.append(np.stack([b, np.cross(a, b), a], axis=-1))  # columns: closing, y, approach
+            rotations.append(np.stack([b, cross(a, b), a], axis=-1))  # columns: closing, y, approach
     return np.stack(rotations, axis=1)
 
 
@@ -116,21 +126,26 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
     m = points.shape[0]
     for s in prange(n_samples):
         c = centres[s]
+        vx, vy, vz = np.empty(m), np.empty(m), np.empty(m)  # the points from the centre, one array per axis (vector loops)
+        for k in range(m):
+            vx[k], vy[k], vz[k] = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
+        ly = np.empty(m)
         inside = np.empty(m, dtype=np.int64)  # the closing region's points, and their x in the hand's frame
         xs = np.empty(m)
         slab = np.empty(m, dtype=np.int64)  # the points within the pads' width (|y| <= half_w), in order, with x and z
         slab_x, slab_z = np.empty(m), np.empty(m)
         for h in range(n_hands):
             R = rotations[s, h]
+            r01, r11, r21 = R[0, 1], R[1, 1], R[2, 1]
+            for k in range(m):  # y of every point first (a loop without branches, which the compiler vectorises)
+                ly[k] = vx[k] * r01 + vy[k] * r11 + vz[k] * r21
             n_slab = 0
             for k in range(m):  # the hand's frame once for all depths: a depth only shifts z
-                vx, vy, vz = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
-                ly = vx * R[0, 1] + vy * R[1, 1] + vz * R[2, 1]
-                if abs(ly) > half_w:
+                if abs(ly[k]) > half_w:
                     continue
                 slab[n_slab] = k
-                slab_x[n_slab] = vx * R[0, 0] + vy * R[1, 0] + vz * R[2, 0]
-                slab_z[n_slab] = vx * R[0, 2] + vy * R[1, 2] + vz * R[2, 2]
+                slab_x[n_slab] = vx[k] * R[0, 0] + vy[k] * R[1, 0] + vz[k] * R[2, 0]
+                slab_z[n_slab] = vx[k] * R[0, 2] + vy[k] * R[1, 2] + vz[k] * R[2, 2]
                 n_slab += 1
             for d in range(depths.shape[0]):
                 count = 0
@@ -186,6 +201,7 @@ def sample_grasps(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
     start = clock()
     chosen = rng.choice(len(points), size=min(params.samples, len(points)), replace=False)
     t1, t2 = tangent_frames(normals[chosen])
+    R_all = hand_rotations(normals[chosen], t1, t2, params)  # (S, H, 3, 3): row by row as a batch's would be, in one call
     depths = np.asarray(params.depths, dtype=np.float64)
     viewpoint = np.asarray(viewpoint, dtype=np.float64)
     poses, widths, scores = [], [], []
@@ -193,8 +209,7 @@ def sample_grasps(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray
         if params.budget is not None and lo > 0 and clock() - start > params.budget:
             break
         batch = chosen[lo:lo + params.chunk]
-        R = hand_rotations(normals[batch], t1[lo:lo + len(batch)], t2[lo:lo + len(batch)], params)  # (B, H, 3, 3)
-        T, width, score = _hands(points, normals, viewpoint, points[batch], R, depths, params)
+        T, width, score = _hands(points, normals, viewpoint, points[batch], R_all[lo:lo + len(batch)], depths, params)
         poses.append(T)
         widths.append(width)
         scores.append(score)

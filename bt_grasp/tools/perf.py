@@ -1,21 +1,51 @@
 """``bt-grasp perf``: benchmarks that print their figures beside a baseline measured in the same run.
 
-Each section is a function ``(quick) -> dict`` of figures, registered with
+Each section is a function ``(settings) -> dict`` of figures, registered with
 :func:`section`; ``bt-grasp perf`` runs them all (or ``--only NAME``) and
 prints them as text, or as one JSON object with ``--json``.  Timings are the
 best of a few repetitions, alternating the measured code and its baseline, so
 that a busy machine disturbs both alike.
+
+The ``decisions`` section's baseline is the same measurement run on another
+commit's code (``--baseline REF``, by default :data:`DECISIONS_BASELINE`):
+that commit's files, taken from git into a temporary folder, imported by a
+worker process of their own beside one of this checkout, the attempts
+alternating between the two.
 """
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
-Section = Callable[[bool], dict[str, Any]]
+#: The checkout this module belongs to (its trees, and the git history the decisions' baseline is taken from).
+ROOT = Path(__file__).resolve().parents[2]
+#: The decisions' baseline by default: the commit before the decision-time work of issue 22.
+DECISIONS_BASELINE = "0b901dd512507eb0450573b0f407d91082f69829"
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What a run of the sections asks.
+
+    Attributes:
+        quick: smaller workloads (for smoke tests).
+        baseline: the git commit (any name git resolves) whose code the ``decisions`` section also measures; None: none
+            (the default in quick runs).
+    """
+
+    quick: bool = False
+    baseline: str | None = DECISIONS_BASELINE
+
+
+Section = Callable[[Settings], dict[str, Any]]
 SECTIONS: dict[str, Section] = {}
 
 
@@ -69,7 +99,7 @@ def bare_py_trees_tree() -> Any:
 
 
 @section("executive")
-def executive(quick: bool) -> dict[str, Any]:
+def executive(settings: Settings) -> dict[str, Any]:
     """Ticks per second of a 50-node tree through the executive (run log on, text off) and through bare py_trees.
 
     Two baselines: the very nodes the loader built, ticked by bare
@@ -79,7 +109,7 @@ def executive(quick: bool) -> dict[str, Any]:
     from behaviours import default_registry
     from bt_grasp.tree import RunLog, Runner, load_tree
 
-    ticks = 500 if quick else 5000
+    ticks = 500 if settings.quick else 5000
     registry = default_registry()
     with tempfile.TemporaryDirectory() as tmp:
         tree_file = Path(tmp) / "perf50.yaml"
@@ -114,12 +144,12 @@ def executive(quick: bool) -> dict[str, Any]:
     }
 
 
-def run_all(quick: bool = False, only: list[str] | None = None) -> dict[str, dict[str, Any]]:
+def run_all(settings: Settings = Settings(), only: list[str] | None = None) -> dict[str, dict[str, Any]]:
     """Run the sections (all, or those named in ``only``) and return their figures by section."""
     unknown = [name for name in (only or []) if name not in SECTIONS]
     if unknown:
         raise ValueError(f"unknown perf section(s) {', '.join(unknown)}; known: {', '.join(SECTIONS)}")
-    return {name: fn(quick) for name, fn in SECTIONS.items() if not only or name in only}
+    return {name: fn(settings) for name, fn in SECTIONS.items() if not only or name in only}
 
 
 def format_figures(figures: dict[str, dict[str, Any]]) -> str:
@@ -186,7 +216,7 @@ def grasps_around_vase(rng: Any, n: int) -> Any:
 
 
 @section("collision")
-def collision(quick: bool) -> dict[str, Any]:
+def collision(settings: Settings) -> dict[str, Any]:
     """256 grasps against a 10,000-point cloud: the batched check against trimesh signed distance per grasp."""
     import numpy as np
     import trimesh
@@ -202,7 +232,7 @@ def collision(quick: bool) -> dict[str, Any]:
     (t_batch,) = best_of(5, lambda: check_grasps(grasps, points, model))
     result = check_grasps(grasps, points, model)
     mesh = model.to_trimesh()
-    n_ref = 1 if quick else 4
+    n_ref = 1 if settings.quick else 4
     ref_collides = []
 
     def signed_distance_baseline() -> None:
@@ -232,7 +262,7 @@ def collision(quick: bool) -> dict[str, Any]:
 
 # --------------------------------------------------------------------- IK
 @section("ik")
-def inverse_kinematics(quick: bool) -> dict[str, Any]:
+def inverse_kinematics(settings: Settings) -> dict[str, Any]:
     """Batched analytic IK against ikpy's numeric IK on the same reachable poses."""
     import numpy as np
 
@@ -259,7 +289,7 @@ def inverse_kinematics(quick: bool) -> dict[str, Any]:
         figures["ikpy"] = "not installed (pip install 'bt-grasp[dev]')"
         return figures
     reference = IkpyReference()
-    n_ref = 10 if quick else 100
+    n_ref = 10 if settings.quick else 100
     successes = 0
     start = time.perf_counter()
     for T in poses[:n_ref]:
@@ -277,7 +307,7 @@ def inverse_kinematics(quick: bool) -> dict[str, Any]:
 
 # ----------------------------------------------------------------- ruckig
 @section("ruckig")
-def ruckig_planning(quick: bool) -> dict[str, Any]:
+def ruckig_planning(settings: Settings) -> dict[str, Any]:
     """Planning time per time-optimal jerk-limited joint segment (ruckig), and per Cartesian approach."""
     import numpy as np
 
@@ -289,7 +319,7 @@ def ruckig_planning(quick: bool) -> dict[str, Any]:
     rng = np.random.default_rng(5)
     limits = MotionLimits()
     vmax, amax, jmax = limits.scaled()
-    n = 50 if quick else 500
+    n = 50 if settings.quick else 500
     pairs = rng.uniform(-np.pi, np.pi, size=(n, 2, 6))
     start = time.perf_counter()
     for a, b in pairs:
@@ -315,14 +345,14 @@ def ruckig_planning(quick: bool) -> dict[str, Any]:
 
 # -------------------------------------------------------------- simulator
 @section("sim")
-def simulator(quick: bool) -> dict[str, Any]:
+def simulator(settings: Settings) -> dict[str, Any]:
     """Simulated seconds per wall second over scripted pick cycles with camera frames, and the time of one RGB-D frame."""
     from bt_grasp.specs import ROBOTIQ_2F140
     from hal.sim.cell import make_sim_cell
     from hal.sim.objects import DEFAULT_CLASSES
     from hal.sim.scripted import grip, move_joints, pick, reference_grasp
 
-    classes = DEFAULT_CLASSES[:2] if quick else DEFAULT_CLASSES
+    classes = DEFAULT_CLASSES[:2] if settings.quick else DEFAULT_CLASSES
     sim_seconds = wall = render = 0.0
     frames = 0
     for i, cls in enumerate(classes):
@@ -367,11 +397,11 @@ def _over(T_bin: Any, T_grasp: Any) -> Any:
 
 
 #: The tree of the tick-duration benchmark: the 6-DoF pick (a decision takes a quarter of a second and more).
-TICK_TREE = Path(__file__).resolve().parents[2] / "trees" / "pick_printer.yaml"
+TICK_TREE = ROOT / "trees" / "pick_printer.yaml"
 
 
 @section("ticks")
-def tick_durations(quick: bool) -> dict[str, Any]:
+def tick_durations(settings: Settings) -> dict[str, Any]:
     """Tick durations on the wall clock at 25 Hz while the 6-DoF tree picks in the printer (the simulated cell held to the
     wall clock): the computations in the tick (as every leaf ran before it handed its work to a worker) against the
     computations on a worker thread (the default on the wall clock).  p50, p99 and max of the time one tick of the tree
@@ -393,7 +423,7 @@ def tick_durations(quick: bool) -> dict[str, Any]:
     for label, make_work in (("in_tick", lambda clock: InlineWork()), ("worker_thread", lambda clock: ThreadWork())):
         durations: list[float] = []
         intervals: list[float] = []
-        for seed in ((3,) if quick else (3, 4)):
+        for seed in ((3,) if settings.quick else (3, 4)):
             starts: list[float] = []
 
             def on_tick(duration: float, starts: list[float] = starts) -> None:
@@ -404,7 +434,7 @@ def tick_durations(quick: bool) -> dict[str, Any]:
             cell = make_sim_cell("printer", target="vase", seed=seed)
             clock = PacedClock(cell.clock)
             try:
-                result = Runner(tree, clock, tick_rate=25.0, max_time=30.0 if quick else 60.0, seed=seed, setup_kwargs={"cell": cell},
+                result = Runner(tree, clock, tick_rate=25.0, max_time=30.0 if settings.quick else 60.0, seed=seed, setup_kwargs={"cell": cell},
                                 work=make_work(clock), on_tick=on_tick).run()
             finally:
                 cell.close()
@@ -423,7 +453,7 @@ def tick_durations(quick: bool) -> dict[str, Any]:
 
 
 @section("decompose")
-def decomposition(quick: bool) -> dict[str, Any]:
+def decomposition(settings: Settings) -> dict[str, Any]:
     """The convex decomposition of a user's mesh (V-HACD, :mod:`hal.sim.decompose`) on the generated concave parts: seconds
     per mesh into an empty cache, and again from the cache (what every later attempt, worker and run pays)."""
     import os
@@ -431,7 +461,7 @@ def decomposition(quick: bool) -> dict[str, Any]:
     from hal.sim.decompose import physical_mesh
     from hal.sim.parts import FAMILIES, write_concave_parts
 
-    families = FAMILIES[:2] if quick else FAMILIES
+    families = FAMILIES[:2] if settings.quick else FAMILIES
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         old = os.environ.get("BT_GRASP_CACHE")
@@ -450,4 +480,191 @@ def decomposition(quick: bool) -> dict[str, Any]:
                 os.environ.pop("BT_GRASP_CACHE", None)
             else:
                 os.environ["BT_GRASP_CACHE"] = old
+    return out
+
+
+# -------------------------------------------------------------- decisions
+#: The trees whose decisions are timed: (label, tree file under trees/, scene).
+DECISION_TREES = (("planar", "pick_tabletop.yaml", "tabletop"), ("6dof_tabletop", "pick_tabletop_6dof.yaml", "tabletop"),
+                  ("6dof_printer", "pick_printer.yaml", "printer"))
+#: The aims of issue 22, median detection to IK per attempt, milliseconds (6-DoF: both 6-DoF trees).
+DECISION_TARGETS_MS = {"planar": 25.0, "6dof_tabletop": 120.0, "6dof_printer": 120.0}
+#: Attempts per object of each tree (all of the scene's default classes), and in quick runs (the first class only).
+DECISION_ATTEMPTS, DECISION_ATTEMPTS_QUICK = 2, 1
+#: The reply line of a decision worker (its other output, pybullet's banner for one, is passed over).
+REPLY = "bt-grasp-perf-decision "
+#: What a decision worker runs: the measurement of this module, on the code of the checkout given (first on the path).
+WORKER_BOOT = """import importlib.util, sys
+root, harness, threads = sys.argv[1], sys.argv[2], int(sys.argv[3])
+sys.path.insert(0, root)
+spec = importlib.util.spec_from_file_location("bt_grasp_perf_harness", harness)
+module = sys.modules[spec.name] = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+module.serve_decisions(threads)
+"""
+
+
+def measure_attempt(request: dict[str, Any]) -> dict[str, Any]:
+    """One bench attempt (:func:`bt_grasp.tools.bench.attempt.run_attempt`) of ``request`` (tree, scene, target, index,
+    seed): its decision time (the bench's detection to IK, the sum of its decision stages' computation, seconds), those
+    stages' times, and what it did (outcome, ticks, simulated seconds: equal on two commits that decide alike)."""
+    from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt
+    from bt_grasp.tools.bench.report import DECISION_STAGES
+
+    result = run_attempt(AttemptSpec(tree=request["tree"], scene=request["scene"], objects="default", target=request["target"],
+                                     index=request["index"], seed=request["seed"]))
+    stages = {k: result.stages.get(k, 0.0) for k in DECISION_STAGES}
+    return {"decision_s": sum(stages.values()), "stages": stages, "outcome": result.outcome, "ticks": result.ticks, "sim_time": result.sim_time}
+
+
+def serve_decisions(threads: int, requests: IO[str] = sys.stdin, replies: IO[str] = sys.stdout) -> None:
+    """A decision worker: the bench's one-worker set-up (``threads`` torch threads, the libraries and kernels warmed up),
+    then one :func:`measure_attempt` per JSON line of ``requests``, each answered by one :data:`REPLY` line of JSON
+    (``{"error": ...}`` when the attempt raised)."""
+    import traceback
+
+    from bt_grasp.tools.bench.attempt import warm_up
+
+    warm_up(threads)
+    replies.write(REPLY + json.dumps({"ready": True}) + "\n")
+    replies.flush()
+    for line in requests:
+        try:
+            answer = measure_attempt(json.loads(line))
+        except Exception:  # noqa: BLE001 - the driver reports it, naming the commit
+            answer = {"error": traceback.format_exc(limit=4)}
+        replies.write(REPLY + json.dumps(answer) + "\n")
+        replies.flush()
+
+
+class DecisionWorker:
+    """A worker process measuring decisions on the code of the checkout at ``root`` (:func:`serve_decisions`)."""
+
+    def __init__(self, root: Path, threads: int, label: str):
+        self.label = label
+        self.log = tempfile.TemporaryFile(mode="w+")
+        self.process = subprocess.Popen([sys.executable, "-c", WORKER_BOOT, str(root), str(Path(__file__).resolve()), str(threads)],
+                                        cwd=root, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, text=True)
+        self._reply()  # warmed up
+
+    def _reply(self) -> dict[str, Any]:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            if line.startswith(REPLY):
+                answer = json.loads(line[len(REPLY):])
+                if "error" in answer:
+                    raise RuntimeError(f"the decision worker on {self.label} failed:\n{answer['error']}")
+                return answer
+        self.log.seek(0)
+        raise RuntimeError(f"the decision worker on {self.label} ended (exit code {self.process.wait()}):\n{self.log.read()[-2000:]}")
+
+    def measure(self, request: dict[str, Any]) -> dict[str, Any]:
+        """:func:`measure_attempt` of ``request`` in the worker."""
+        assert self.process.stdin is not None
+        self.process.stdin.write(json.dumps(request) + "\n")
+        self.process.stdin.flush()
+        return self._reply()
+
+    def close(self) -> None:
+        if self.process.stdin is not None:
+            self.process.stdin.close()
+        try:
+            self.process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self.log.close()
+
+
+def resolve_commit(ref: str, root: Path = ROOT) -> str:
+    """The full hash of the commit ``ref`` names in the checkout at ``root``.
+
+    Raises:
+        ValueError: ``root`` is not a git checkout, or ``ref`` names no commit there.
+    """
+    if not (root / ".git").exists():
+        raise ValueError(f"a baseline commit needs the project's git checkout; {root} is not one")
+    done = subprocess.run(["git", "-C", str(root), "rev-parse", "--verify", "--quiet", f"{ref}^{{commit}}"], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise ValueError(f"'{ref}' names no commit of {root}")
+    return done.stdout.strip()
+
+
+def export_commit(commit: str, folder: Path, root: Path = ROOT) -> Path:
+    """The files of ``commit`` (``git archive``) written under ``folder``; returns the folder."""
+    import io
+    import tarfile
+
+    tar = subprocess.run(["git", "-C", str(root), "archive", "--format=tar", commit], capture_output=True, check=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(tar)) as archive:
+        archive.extractall(folder, filter="data")
+    return folder
+
+
+@section("decisions")
+def decisions(settings: Settings) -> dict[str, Any]:
+    """Detection to IK per attempt, the bench's figure (the decision stages' computation), on bench attempts of the planar
+    and the 6-DoF trees (the scenes' default objects, seed 0), with one worker as the bench runs it; beside the same
+    attempts on the code of ``settings.baseline``, each attempt run by both workers in turn.  Medians over the attempts,
+    milliseconds, in all and per stage; ``same_runs``: the attempts whose outcome, ticks and simulated time the two
+    commits share (decided alike)."""
+    from bt_grasp.tools.bench.attempt import worker_threads
+    from hal.sim.objects import DEFAULT_CLASSES
+
+    if not (ROOT / "trees").is_dir():
+        raise FileNotFoundError(f"the decision benchmark needs the project's trees: no {ROOT / 'trees'} (run it from a checkout)")
+    threads = worker_threads(1)
+    classes = DEFAULT_CLASSES[:1] if settings.quick else DEFAULT_CLASSES
+    attempts = DECISION_ATTEMPTS_QUICK if settings.quick else DECISION_ATTEMPTS
+    trees = DECISION_TREES[:2] if settings.quick else DECISION_TREES
+    out: dict[str, Any] = {"torch_threads": threads, "attempts_per_tree": len(classes) * attempts}
+    with tempfile.TemporaryDirectory() as tmp:
+        roots = {"now": ROOT}
+        workers: dict[str, DecisionWorker] = {}
+        try:
+            workers["now"] = DecisionWorker(ROOT, threads, "this checkout")
+            if settings.baseline is not None:
+                commit = resolve_commit(settings.baseline)
+                out["baseline"] = commit[:12]
+                roots["baseline"] = export_commit(commit, Path(tmp) / "baseline")
+                workers["baseline"] = DecisionWorker(roots["baseline"], threads, f"commit {commit[:12]}")
+            for label, tree, scene in trees:
+                def request(side: str, target: str, index: int) -> dict[str, Any]:
+                    return {"tree": str(roots[side] / "trees" / tree), "scene": scene, "target": target, "index": index, "seed": 0}
+
+                for side, worker in workers.items():  # first calls (kernels compiled or loaded, caches filled): not counted
+                    worker.measure(request(side, classes[0], attempts))
+                runs: dict[str, list[dict[str, Any]]] = {side: [] for side in workers}
+                for i, (target, index) in enumerate([(c, k) for k in range(attempts) for c in classes]):
+                    for side in (list(workers) if i % 2 == 0 else list(reversed(workers))):  # who goes first alternates
+                        runs[side].append(workers[side].measure(request(side, target, index)))
+                out.update(_decision_figures(label, runs))
+        finally:
+            for worker in workers.values():
+                worker.close()
+    return out
+
+
+def _decision_figures(label: str, runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """The figures of one tree's attempts (``runs``: the measurements of each side, ``now`` and maybe ``baseline``), each
+    figure of this checkout beside the baseline's."""
+    import numpy as np
+
+    def median_ms(side: str, of: Callable[[dict[str, Any]], float]) -> float:
+        return round(1000 * float(np.median([of(r) for r in runs[side]])), 1)
+
+    out: dict[str, Any] = {}
+    figures: list[tuple[str, Callable[[dict[str, Any]], float]]] = [("median_ms", lambda r: r["decision_s"])]
+    figures += [(f"{stage}_median_ms", lambda r, stage=stage: r["stages"][stage]) for stage in runs["now"][0]["stages"]]
+    for name, of in figures:
+        for side in runs:
+            out[f"{label}_{name}" if side == "now" else f"{label}_{name}_baseline"] = median_ms(side, of)
+    for side in runs:
+        out[f"{label}_successes" if side == "now" else f"{label}_successes_baseline"] = sum(r["outcome"] == "success" for r in runs[side])
+    if "baseline" in runs:
+        out[f"{label}_speedup"] = round(out[f"{label}_median_ms_baseline"] / max(out[f"{label}_median_ms"], 1e-9), 2)
+        same = sum((a["outcome"], a["ticks"], a["sim_time"]) == (b["outcome"], b["ticks"], b["sim_time"])
+                   for a, b in zip(runs["now"], runs["baseline"]))
+        out[f"{label}_same_runs"] = f"{same}/{len(runs['now'])}"
+    out[f"{label}_target_ms"] = DECISION_TARGETS_MS[label]
     return out

@@ -14,6 +14,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quick", action="store_true", help="smaller workloads (for smoke tests)")
     p.add_argument("--only", action="append", default=None, help="run only this section (repeatable)")
+    p.add_argument("--baseline", metavar="REF", default=None,
+                   help="the git commit whose code the decisions section measures beside this checkout's ('none': no baseline; "
+                        "default: the commit before the decision-time work, none with --quick)")
     p.set_defaults(func=cmd_perf)
 
 
@@ -25,6 +28,14 @@ def cmd_perf(args: argparse.Namespace) -> int:
         raise BadInput(f"--only: unknown section(s) {', '.join(map(repr, unknown))} (known: {', '.join(perf.SECTIONS)})")
     if args.only and len(set(args.only)) != len(args.only):
         raise BadInput("--only: a section given twice")
-    figures = perf.run_all(quick=args.quick, only=args.only)
+    baseline = args.baseline if args.baseline is not None else None if args.quick else perf.DECISIONS_BASELINE
+    if baseline == "none":
+        baseline = None
+    if baseline is not None and (not args.only or "decisions" in args.only):
+        try:
+            baseline = perf.resolve_commit(baseline)
+        except ValueError as exc:
+            raise BadInput(f"--baseline: {exc}") from None
+    figures = perf.run_all(perf.Settings(quick=args.quick, baseline=baseline), only=args.only)
     print(json.dumps(figures) if args.json else perf.format_figures(figures))
     return EXIT_OK
