@@ -36,9 +36,10 @@ process and forwards the faults and measurements below to it.
 What it models: the controller's robot mode (power off, idle, running: the dashboard's power on, brake
 release), safety mode (normal, protective stop, robot emergency stop) and the runtime state of the one
 program it runs, ur_rtde's control script (:mod:`hal.emulated.ur_script`).  ``servoJ`` moves the commanded
-joints linearly from where they were commanded to the new target over the command's time (at the
-controller's cycle), which the arm's joint motors track (:meth:`~hal.sim.devices.SimArm.track`); the
-look-ahead time and gain are accepted and not modelled.  A protective stop is caused by the simulated
+joints linearly from the previous target to the new one over the command's time (taken at the
+controller's cycle; targets that arrive while the simulation is behind wait in a queue of at most the
+look-ahead time), which the arm's joint motors track (:meth:`~hal.sim.devices.SimArm.track`); the gain
+is accepted and not modelled.  A protective stop is caused by the simulated
 arm: a commanded-to-measured joint error beyond ``tracking_limit`` (the arm is blocked), or contact of a
 robot link with anything but the arm itself beyond ``force_limit`` newtons (summed normal force per link
 and body; the fingers' contacts with objects are the grasp and never count).  A stop ends the program, holds
@@ -56,6 +57,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -174,6 +176,7 @@ class EmulatedURController:
         self._target = q.copy()            # the commanded joints now, rad
         self._target_velocity = np.zeros(6)
         self._servo: tuple[np.ndarray, np.ndarray, float, float] | None = None    # from, to, start (sim s), duration
+        self._servo_queue: deque[tuple[np.ndarray, float]] = deque()               # targets not yet started, their times
         self._stopping: tuple[np.ndarray, np.ndarray, float, float] | None = None  # from, velocity, deceleration, start
         self._servoing = False
         self._previous_tcp: tuple[float, np.ndarray] | None = None
@@ -348,12 +351,20 @@ class EmulatedURController:
 
     # ================================================================ the control script's commands
     def servo_joints(self, q: list[float], duration: float, lookahead_time: float, gain: float) -> None:
-        """servoJ: move the commanded joints from where they are now to ``q`` (rad) over ``duration`` seconds."""
+        """servoJ: the commanded joints move to ``q`` (rad) over ``duration`` seconds once they reached the targets before.
+
+        Targets wait in a queue of at most ``lookahead_time`` seconds of motion (older ones are skipped): when the
+        simulation falls behind the wall clock for a moment, the targets that arrived meanwhile are played out in
+        order, at their own pace, instead of in one jump.
+        """
         if not self._motion_enabled():
             return
         now = self.world.time
-        start = self._commanded(now)[0]
-        self._servo = (start, np.asarray(q, dtype=np.float64), now, max(float(duration), 1.0 / self.version.rate))
+        if self._servo is None:
+            self._servo = (self._commanded(now)[0], self._commanded(now)[0], now, 0.0)
+        self._servo_queue.append((np.asarray(q, dtype=np.float64), max(float(duration), 1.0 / self.version.rate)))
+        while len(self._servo_queue) > 1 and sum(d for _, d in self._servo_queue) > max(float(lookahead_time), 1.0 / self.version.rate):
+            self._servo_queue.popleft()
         self._stopping, self._servoing = None, True
 
     def stop_motion(self, deceleration: float) -> None:
@@ -362,6 +373,7 @@ class EmulatedURController:
         q, v = self._commanded(now)
         self._stopping = (q, v, max(float(deceleration), 1e-3), now)
         self._servo, self._servoing = None, False
+        self._servo_queue.clear()
 
     def set_payload(self, mass: float, cog: list[float]) -> bool:
         """set_payload: False (the script stops with a runtime error) for a mass beyond the arm's payload."""
@@ -475,6 +487,7 @@ class EmulatedURController:
         q = self.arm.joint_positions()
         self._target, self._target_velocity = q, np.zeros(6)
         self._servo, self._stopping, self._servoing = None, None, False
+        self._servo_queue.clear()
         self.arm.track(q, np.zeros(6))
 
     def _safety_stop(self, mode: int, reason: str) -> None:
@@ -492,7 +505,11 @@ class EmulatedURController:
             return q0 + v0 * dt - 0.5 * a * np.sign(v0) * dt**2, v0 - a * np.sign(v0) * dt
         if self._servo is not None:
             start, end, t0, duration = self._servo
-            s = min(max((t - t0) / duration, 0.0), 1.0)
+            while t >= t0 + duration and self._servo_queue:  # the next target: from where this one ended
+                q, d = self._servo_queue.popleft()
+                start, end, t0, duration = end, q, (t0 + duration if t0 + duration >= t - d else t), d
+            self._servo = (start, end, t0, duration)
+            s = min(max((t - t0) / duration, 0.0), 1.0) if duration > 0.0 else 1.0
             return start + s * (end - start), (end - start) / duration if s < 1.0 else np.zeros(6)
         return self._target, np.zeros(6)
 

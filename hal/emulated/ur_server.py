@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import struct
 import threading
 from collections.abc import Callable
 
@@ -34,6 +35,8 @@ class Connection:
         self.closed = threading.Event()
         self._send_lock = threading.Lock()
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        # a send blocks at most SEND_TIMEOUT (the kernel's timer: a Python timeout would bound the reader's recv too)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, struct.pack("ll", int(SEND_TIMEOUT), int(SEND_TIMEOUT % 1 * 1e6)))
 
     def serve(self) -> None:
         """Handle the client until it disconnects (run in the connection's thread)."""
@@ -57,9 +60,7 @@ class Connection:
             return False
         with self._send_lock:
             try:
-                self.sock.settimeout(SEND_TIMEOUT)
                 self.sock.sendall(data)
-                self.sock.settimeout(None)
                 return True
             except OSError as exc:
                 log.warning("dropping client %s: a send failed (%s)", self.peer, exc)

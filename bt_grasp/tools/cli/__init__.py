@@ -2,7 +2,7 @@
 
 Each command module (``run``, ``calibrate``, ``replay``, ``validate``, ``show``,
 ``behaviours``, ``sim``, ``objects``, ``bench``, ``scenario``, ``dataset``, ``train``,
-``perf``) adds its own subparser (``add_parser``) and holds its handler;
+``perf``, ``twin``) adds its own subparser (``add_parser``) and holds its handler;
 :mod:`bt_grasp.tools.cli.common` holds what they share.
 
 Exit codes: 0 success; 1 the tree ran and failed (or hit a limit); 2 bad
@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import bt_grasp
 from bt_grasp.tools.cli import (
-    behaviours, bench, calibrate, dataset, interop, objects, perf, replay, run, scenario, show, sim, train, validate, view,
+    behaviours, bench, calibrate, dataset, interop, objects, perf, replay, run, scenario, show, sim, train, twin, validate, view,
 )
 from bt_grasp.tools.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, SIM_TICK_RATE, BadInput, closed_output, internal_error
 from bt_grasp.tools.cli.common import plugin_options, plugins_named, registry
@@ -31,7 +31,7 @@ from bt_grasp.tools.cli.show import to_dot
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_TERMINATED", "SIM_TICK_RATE", "BadInput", "build_parser", "main", "to_dot"]
 
 #: The commands, in the order ``bt-grasp --help`` lists them.
-COMMANDS = (run, calibrate, replay, view, validate, show, interop.EXPORT, interop.IMPORT, behaviours, sim, objects, bench, scenario, dataset, train, perf)
+COMMANDS = (run, calibrate, replay, view, validate, show, interop.EXPORT, interop.IMPORT, behaviours, sim, objects, bench, scenario, dataset, train, perf, twin)
 
 
 def build_parser() -> argparse.ArgumentParser:
