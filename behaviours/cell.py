@@ -459,8 +459,9 @@ class AwaitGripper(CellLeaf):
 class ReleaseOverBin(CellLeaf):
     """Beside the motion that carries the object over its class' bin (a ``parallel``): watch the hold on the way, and
     open the fingers as soon as the TCP is within ``radius`` of the release point (``height`` above the bin's drop
-    pose), while the arm may still move; then succeed at once, the fingers still opening (an ``AwaitGripper`` waits for
-    them).
+    pose) and slower than ``max_speed`` (a faster hand throws the object past the bin), while the arm may still move;
+    then succeed at once, the fingers still opening (an ``AwaitGripper`` waits for them).  The TCP's speed is its
+    displacement since the previous tick over the time between them.
 
     The fingers open only ``clearance`` wider than they held the object, at the gripper's full speed: enough to let
     go, no wider.  FAILURE ``slip`` when the object is lost before the bin, ``motion_aborted`` when the arm stops
@@ -471,6 +472,7 @@ class ReleaseOverBin(CellLeaf):
     params = (
         Param("height", float, 0.05, "height of the release point above the bin's drop pose, metres (MoveToBin's height)", minimum=0.0),
         Param("radius", float, 0.03, "how near the release point the TCP must be for the fingers to open, metres", minimum=0.001),
+        Param("max_speed", float, 0.1, "how slow the TCP must be for the fingers to open, m/s", minimum=0.0),
         Param("clearance", float, 0.03, "how much wider than the held object the fingers open, metres", minimum=0.005,
               maximum=ROBOTIQ_2F140.stroke),
         Param("min_width", float, 0.004, "least opening that counts as holding, metres", minimum=0.0),
@@ -481,6 +483,7 @@ class ReleaseOverBin(CellLeaf):
     def initialise(self) -> None:
         self._point: np.ndarray | None = None
         self._nearest = float("inf")
+        self._last: tuple[float, np.ndarray] | None = None
         try:
             self._point = drop_bin(self.cell, self.read("target")).T_base_drop[:3, 3] + [0.0, 0.0, self.param["height"]]
         except PlanningError as exc:
@@ -495,14 +498,19 @@ class ReleaseOverBin(CellLeaf):
         if status is not GripperStatus.OBJECT_DETECTED or width < self.param["min_width"]:
             self.write("held", None)
             return self.fail(ErrorCode.SLIP, f"the object is gone before the bin ({status.value}, {width * 1000:.0f} mm)")
-        tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
+        tcp, now = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3], self.now()
+        moving = self.cell.arm.status() is MotionStatus.MOVING
+        last, self._last = self._last, (now, tcp)
+        speed = float(np.linalg.norm(tcp - last[1]) / (now - last[0])) if last is not None and now > last[0] else float("inf")
+        speed = speed if moving else 0.0
         distance = float(np.linalg.norm(tcp - self._point))
         self._nearest = min(self._nearest, distance)
-        if distance > self.param["radius"]:
-            if self.cell.arm.status() is not MotionStatus.MOVING:
+        if distance > self.param["radius"] or speed > self.param["max_speed"]:
+            if not moving:
                 return self.fail(ErrorCode.MOTION_ABORTED, f"the arm stopped {distance * 100:.1f} cm from the bin's release point "
                                                            f"(nearest {self._nearest * 100:.1f} cm)")
-            self.feedback_message = f"holding, {width * 1000:.0f} mm; {distance * 100:.0f} cm to the bin"
+            pace = f" at {speed:.2f} m/s" if np.isfinite(speed) else ""
+            self.feedback_message = f"holding, {width * 1000:.0f} mm; {distance * 100:.0f} cm to the bin{pace}"
             return Status.RUNNING
         opening = min(width + self.param["clearance"], ROBOTIQ_2F140.stroke)
         try:
@@ -510,7 +518,7 @@ class ReleaseOverBin(CellLeaf):
         except DeviceFault as exc:
             return self.fail(ErrorCode.GRIPPER_FAULT, str(exc))
         self.write("held", None)
-        self.feedback_message = f"letting go {distance * 100:.1f} cm from the release point: opening to {opening * 1000:.0f} mm"
+        self.feedback_message = f"letting go {distance * 100:.1f} cm from the release point at {speed:.2f} m/s: opening to {opening * 1000:.0f} mm"
         return Status.SUCCESS
 
 

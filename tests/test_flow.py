@@ -197,7 +197,7 @@ root:
 
 def test_the_flow_trees_load_and_use_the_flowing_leaves():
     registry = default_registry()
-    for name in ("pick_tabletop_flow.yaml",):
+    for name in ("pick_tabletop_flow.yaml", "pick_tabletop_6dof_flow.yaml", "pick_printer_flow.yaml"):
         tree = load_tree(TREES / name, registry)
         kinds = {n.type for n in tree.nodes if n.kind == "behaviour"}
         assert {"AwaitGripper", "ReleaseOverBin"} <= kinds
