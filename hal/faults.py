@@ -25,11 +25,16 @@ arm       protective_stop   part-way (``progress``, default 0.5) through the ``m
                             while the tree plans)
 arm       refuse_start      ``execute`` raises DeviceFault
 arm       lag               trajectories start ``delay`` seconds (default 0.5) late
+arm       disconnect        the controller closes its clients' connections on ``port``
+                            (``rtde``, ``dashboard``, ``script``; default every port)
+arm       frozen            the controller stops answering (no data, no replies) while it lasts
 gripper   no_response       commands are ignored and the status reads FAULT
 gripper   stall             the fingers stop where they are and the status reads FAULT
 gripper   slip              ``after`` seconds (default 1) after the gripper reports an
                             object, it opens 2 cm with minimum force: the object slips
                             (every hold while the fault lasts, or ``count`` holds)
+gripper   disconnect        the URCap closes every open connection
+gripper   fault             the fault register reads ``code`` (default 14, overcurrent)
 detector  miss              the detector finds nothing (or not ``target``, when given)
 world     target_moved      the object ``target`` (default: the first) moves by ``offset`` (x, y)
 world     light             the light level becomes ``level``
@@ -39,6 +44,12 @@ world     fence             walls ``height`` (default 8 cm) high stand ``gap`` (
 ========  ================  ==============================================================
 
 World faults need a cell that can change its world (the simulated cell).
+Faults at the protocol (:data:`PROTOCOL_KINDS`: dropped connections, a
+controller that stops answering, a fault code) exist only where there is a
+protocol: a twin cell carries them out at its emulators
+(:mod:`hal.emulated.protocol_faults`, which also carries out the camera's
+dropped frames, invalid depth and holes, the gripper's silence and stall,
+and the arm's protective stop at the emulators instead of in these wrappers).
 Every injected fault is reported to the cell's event sinks (and so to the
 run log) as ``{"event": "fault", "time", "device", "kind", "detail"}``.
 """
@@ -59,12 +70,17 @@ from hal.interfaces import Arm, Camera, Cell, DeviceFault, Gripper, GripperStatu
 
 KINDS: dict[str, tuple[str, ...]] = {
     "camera": ("dropped_frame", "invalid_depth", "stale_frame", "holes"),
-    "arm": ("protective_stop", "refuse_start", "lag"),
-    "gripper": ("no_response", "stall", "slip"),
+    "arm": ("protective_stop", "refuse_start", "lag", "disconnect", "frozen"),
+    "gripper": ("no_response", "stall", "slip", "disconnect", "fault"),
     "detector": ("miss",),
     "world": ("target_moved", "light", "fence"),
 }
-_PARAMS = {"at", "duration", "count", "fraction", "motion", "progress", "delay", "after", "target", "offset", "level", "gap", "height"}
+_PARAMS = {"at", "duration", "count", "fraction", "motion", "progress", "delay", "after", "target", "offset", "level", "gap", "height",
+           "code", "port"}
+#: Kinds that only a cell with protocols to fault can carry out (a twin: :mod:`hal.emulated.protocol_faults`).
+PROTOCOL_KINDS = frozenset({("arm", "disconnect"), ("arm", "frozen"), ("gripper", "disconnect"), ("gripper", "fault")})
+#: The controller's ports a dropped connection may name.
+ARM_PORTS = ("rtde", "dashboard", "script")
 
 
 @dataclass(frozen=True)
@@ -104,6 +120,10 @@ class FaultSpec:
         for key, least in (("count", 1), ("motion", 0)):
             if key in entry and (not isinstance(entry[key], int) or isinstance(entry[key], bool) or entry[key] < least):
                 raise ValueError(f"{where}: '{key}' must be an integer of at least {least}, got {entry[key]!r}")
+        if "code" in entry and (not isinstance(entry["code"], int) or isinstance(entry["code"], bool) or not 1 <= entry["code"] <= 255):
+            raise ValueError(f"{where}: 'code' must be a fault code from 1 to 255, got {entry['code']!r}")
+        if "port" in entry and entry["port"] not in ARM_PORTS:
+            raise ValueError(f"{where}: 'port' must be one of {', '.join(ARM_PORTS)}, got {entry['port']!r}")
         if "offset" in entry and (not isinstance(entry["offset"], (list, tuple)) or len(entry["offset"]) != 2):
             raise ValueError(f"{where}: 'offset' must be [dx, dy] in metres, got {entry['offset']!r}")
         params = {k: v for k, v in entry.items() if k not in ("device", "kind", "at", "duration", "count")}
@@ -357,6 +377,9 @@ def inject_faults(cell: Cell, schedule: Sequence[FaultSpec | Mapping[str, Any]])
     world_faults = [f for f in faults if f.device == "world"]
     if world_faults and not all(hasattr(cell, m) for m in ("move_object", "set_light", "fence_object", "remove_fence")):
         raise ValueError("world faults (target_moved, light, fence) need a cell that controls its world: the simulated cell")
+    protocol = sorted({f"{f.device} {f.kind}" for f in faults if (f.device, f.kind) in PROTOCOL_KINDS})
+    if protocol:
+        raise ValueError(f"{', '.join(protocol)}: a fault at the protocol, for a twin cell (bt-grasp scenario --cell hal/real/twin_cell.yaml)")
     out = dataclasses.replace(cell)
     out.camera = FaultyCamera(cell.camera, _Injector("camera", faults, out))
     out.arm = FaultyArm(cell.arm, _Injector("arm", faults, out))

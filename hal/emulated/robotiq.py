@@ -29,7 +29,9 @@ open connection at once (the client's next request reconnects);
 ``no_response`` reads the requests and answers none (a URCap that hangs);
 ``stall`` holds the fingers where they are, ignores further motion and
 reports :data:`FAULT_OVERCURRENT` (an overcurrent: the motor stalled);
-``fault`` reports a given fault code.  :meth:`EmulatedRobotiq.clear` ends them.
+``fault`` reports a given fault code and, as a faulted 2F-140, carries out
+no motion (:data:`FAULT_NO_COMMUNICATION`: the gripper beneath the URCap
+does not answer it).  :meth:`EmulatedRobotiq.clear` ends one, or all.
 
 Everything that touches the world's pybullet client holds the lock of the
 :class:`~hal.emulated.realtime.RealTimeWorld` stepping it.
@@ -52,8 +54,9 @@ from hal.sim.devices import SimGripper
 
 #: Simulated seconds from ``SET ACT 1`` to ``STA 3``.
 ACTIVATION_TIME = 0.5
-#: The 2F-140's fault codes the emulator reports: the activation bit must be set before a motion; an overcurrent.
-FAULT_NOT_ACTIVATED, FAULT_OVERCURRENT = 7, 14
+#: The 2F-140's fault codes the emulator reports: the activation bit must be set before a motion; no communication with
+#: the gripper for at least 1 s (the URCap answers, the gripper beneath it does not); an overcurrent.
+FAULT_NOT_ACTIVATED, FAULT_NO_COMMUNICATION, FAULT_OVERCURRENT = 7, 9, 14
 #: The protocol faults :meth:`EmulatedRobotiq.inject` takes.
 FAULT_KINDS = ("drop", "no_response", "stall", "fault")
 #: The registers a client may ``SET``.
@@ -132,10 +135,13 @@ class EmulatedRobotiq:
         with self._state:
             self._faults[kind] = code
 
-    def clear(self) -> None:
-        """End every fault (the fault register reads 0 again, the fingers take commands)."""
+    def clear(self, kind: str | None = None) -> None:
+        """End one fault (``kind``), or every one (the fault register reads 0 again, the fingers take commands)."""
         with self._state:
-            self._faults.clear()
+            if kind is None:
+                self._faults.clear()
+            else:
+                self._faults.pop(kind, None)
 
     def drop_connections(self) -> None:
         """Close every open client connection (the server keeps listening)."""
@@ -180,7 +186,7 @@ class EmulatedRobotiq:
             r.spe = min(max(values.get("SPE", r.spe), 0), 255)
             r.force = min(max(values.get("FOR", r.force), 0), 255)
             r.gto = values.get("GTO", r.gto)
-            if r.gto != 1 or "stall" in self._faults:
+            if r.gto != 1 or "stall" in self._faults or "fault" in self._faults:
                 return
             if self._status() != ACTIVATED:
                 r.fault = FAULT_NOT_ACTIVATED

@@ -26,11 +26,17 @@ the simulated arm's.
 What only the simulator knows (the objects' poses: did the target reach its
 bin) is :attr:`TwinCell.twin`'s, for the judge of a run (``bt-grasp run``'s
 last line, the scenario runner); nothing a tree's leaves use reads it.
+
+Faults at the protocol (:mod:`hal.emulated.protocol_faults`): ``connect_twin(...,
+faults=schedule)`` has the emulators carry out a fault schedule on the cell's
+clock (``bt-grasp scenario ... --cell hal/real/twin_cell.yaml``).  The
+emulators a schedule may name are :meth:`Twin.emulator`'s.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,9 +45,11 @@ import numpy as np
 from bt_grasp.clock import WallClock
 from bt_grasp.motion import JointTrajectory, MotionLimits, SafetyEnvelope
 from hal.emulated.realsense import CellCopy, EmulatedD435
+from hal.emulated.protocol_faults import ProtocolFaults
 from hal.emulated.realtime import RealTimeWorld
 from hal.emulated.robotiq import EmulatedRobotiq
 from hal.emulated.ur_server import bind_free_loopback
+from hal.faults import FaultSpec
 from hal.interfaces import Arm, DeviceFault, MotionStatus
 from hal.real.cell import CellConfig, RealCell, assemble_cell
 from hal.real.realsense import RealSenseD435
@@ -56,23 +64,28 @@ class Twin:
     Args:
         config: a twin cell file (its ``twin`` settings, the camera's serial and rate, the gripper's calibration).
         target: the class the scene places first.
+        classes: the classes on the table (default: the scene's choice).
 
     Raises:
         DeviceFault: an emulator cannot start (no free loopback address, the renderer process).
     """
 
-    def __init__(self, config: CellConfig, target: str | None = None):
+    def __init__(self, config: CellConfig, target: str | None = None, classes: list[str] | None = None):
         settings = config.twin
         if settings is None:
             raise ValueError(f"'{config.file}' is not a twin cell file (no 'twin' key)")
         self.settings = settings
-        self.sim: SimCell = make_sim_cell(settings.scene, default_objects(), target=target, seed=settings.seed)
+        self.sim: SimCell = make_sim_cell(settings.scene, default_objects(), classes=classes, target=target, seed=settings.seed)
         """The simulated cell: its ground truth is the judge's, never the tree's."""
         world = self.sim.world
         assert world is not None
         self.realtime = RealTimeWorld(world, settings.speed)
         self.gripper: EmulatedRobotiq | None = None
         self.camera: EmulatedD435 | None = None
+        self.controller: Any = None
+        """The emulated UR controller the arm's backend talks to (None while the arm is :class:`TwinArm`)."""
+        self.faults: ProtocolFaults | None = None
+        """The fault schedule the emulators carry out (:func:`connect_twin`'s ``faults``)."""
         try:
             self.host, sockets = bind_free_loopback((URCAP_PORT,))
             self.gripper = EmulatedRobotiq(self.sim.gripper, self.realtime.lock, lambda: world.time, self.host,  # type: ignore[arg-type]
@@ -85,8 +98,14 @@ class Twin:
             raise DeviceFault("camera" if self.gripper is not None else "gripper", f"the twin's emulator did not start: {exc}") from None
         self.realtime.start()
 
+    def emulator(self, name: str) -> Any:
+        """The emulator a protocol fault names (``gripper``, ``camera``, ``controller``), or None where the twin has none."""
+        return {"gripper": self.gripper, "camera": self.camera, "controller": self.controller}.get(name)
+
     def close(self) -> None:
-        """Stop the emulators and the world (idempotent)."""
+        """Stop the fault schedule, the emulators and the world (idempotent)."""
+        if self.faults is not None:
+            self.faults.close()
         for emulator in (self.camera, self.gripper):
             if emulator is not None:
                 emulator.close()
@@ -130,6 +149,25 @@ class TwinArm(Arm):
         self.stop()
 
 
+class LockedProxy:
+    """An object of the simulated cell (its ground truth) whose methods are called with the real-time world's lock held,
+    for a judge that reads it while the twin runs."""
+
+    def __init__(self, inner: Any, lock: Any):
+        self._inner, self._lock = inner, lock
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._inner, name)
+        if not callable(value):
+            return value
+
+        def locked(*args: Any, **kwargs: Any) -> Any:
+            with self._lock:
+                return value(*args, **kwargs)
+
+        return locked
+
+
 @dataclass
 class TwinCell(RealCell):
     """A real cell whose devices are emulated (:func:`connect_twin`); closing it stops the twin too."""
@@ -152,13 +190,23 @@ def twin_config(config: CellConfig, twin: Twin) -> CellConfig:
                                observe=np.asarray(sim.observe_joints).copy(), bins=sim.bins, obstacles=list(sim.obstacles))
 
 
-def connect_twin(config: CellConfig, limits: MotionLimits, target: str | None = None) -> TwinCell:
+def connect_twin(config: CellConfig, limits: MotionLimits, target: str | None = None, classes: list[str] | None = None,
+                 faults: Sequence[FaultSpec] = ()) -> TwinCell:
     """Start the twin of a twin cell file and open its devices through the real backends (see the module's description).
+
+    Args:
+        config: a twin cell file.
+        limits: the planning limits.
+        target: the class the scene places first.
+        classes: the classes on the table (default: the scene's choice).
+        faults: faults the emulators carry out on the cell's clock (:data:`~hal.emulated.protocol_faults.PROTOCOL_FAULTS`'
+            kinds; the clock starts once the gripper is activated, before the camera opens).
 
     Raises:
         DeviceFault: an emulator or a device cannot be opened; whatever was started is stopped again.
+        ValueError: a fault the twin cannot carry out (:func:`~hal.emulated.protocol_faults.check_schedule`); the twin is stopped again.
     """
-    twin = Twin(config, target)
+    twin = Twin(config, target, classes)
     opened: list[Any] = []
     try:
         config = twin_config(config, twin)
@@ -169,6 +217,8 @@ def connect_twin(config: CellConfig, limits: MotionLimits, target: str | None = 
         opened.append(gripper)
         gripper.activate()
         clock = WallClock()
+        if faults:
+            twin.faults = ProtocolFaults(faults, twin.emulator, clock)
         assert twin.camera is not None
         camera = RealSenseD435.open(config.camera.settings, arm, config.camera.T_tool0_cam, clock, device=twin.camera.device)
     except BaseException:
@@ -177,4 +227,5 @@ def connect_twin(config: CellConfig, limits: MotionLimits, target: str | None = 
         twin.close()
         raise
     cell = assemble_cell(config, arm, gripper, camera, clock, limits)  # type: ignore[arg-type]
-    return TwinCell(**{f.name: getattr(cell, f.name) for f in dataclasses.fields(cell)}, twin=twin)
+    twin_cell = TwinCell(**{f.name: getattr(cell, f.name) for f in dataclasses.fields(cell)}, twin=twin)
+    return twin_cell if twin.faults is None else twin.faults.attach(twin_cell)  # type: ignore[return-value]

@@ -7,7 +7,8 @@ import sys
 from typing import Any
 
 from bt_grasp.tools.cli.common import (
-    EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, check_scene, load, number, object_set, sim_target, tree_file,
+    EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, POSITIVE, SEED, BadInput, check_scene, input_file, load, number, object_set, sim_target,
+    tree_file,
 )
 
 
@@ -22,6 +23,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--target", default=None, help="with --random: the class to pick (default: the tree's)")
     p.add_argument("--max-time", type=POSITIVE, default=None, help="with --random: simulated seconds per run")
     p.add_argument("--workers", type=number(int, min=1, max=1024), default=None, help="with --random: worker processes")
+    p.add_argument("--cell", default=None, metavar="FILE", help="run the scenario files through the twin of this twin cell file "
+                                                               "(hal/real/twin_cell.yaml): the real backends, the faults at the emulators, in real time")
     p.set_defaults(func=cmd_scenario)
 
 
@@ -31,6 +34,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     from bt_grasp.progress import Progress
     from bt_grasp.tools.scenario import Scenario, ScenarioError, load_scenario, run_scenario, scenario_files, soak
     from bt_grasp.tree import TreeError
+    from bt_grasp.tree.text import printable
 
     soak_options = {"--seed": args.seed, "--tree": args.tree, "--scene": args.scene, "--objects": args.objects, "--target": args.target,
                     "--max-time": args.max_time, "--workers": args.workers}
@@ -41,6 +45,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     else:
         if args.paths:
             raise BadInput("--random N runs the fault soak: give it no scenario files (or run the files without --random)")
+        if args.cell is not None:
+            raise BadInput("--cell: the scenario files run through a twin, not the fault soak (--random N)")
         args.seed = 0 if args.seed is None else args.seed
         args.tree = tree_file("pick_tabletop" if args.tree is None else args.tree)  # a file, or a shipped tree by its name
         args.scene = "tabletop" if args.scene is None else args.scene
@@ -73,15 +79,42 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         return EXIT_OK if counts["unsafe"] == 0 else EXIT_FAILED
     if not args.paths:
         raise BadInput("scenario needs scenario files or folders, or --random N")
+    if args.cell is not None:
+        twin_cell_file(args.cell)
     try:
         scenarios = [load_scenario(f) for f in scenario_files(args.paths)]
     except ScenarioError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
-    failed = 0
+    failed = skipped = 0
     for scenario in scenarios:
-        result = run_scenario(scenario)
+        try:
+            result = run_scenario(scenario, cell_file=args.cell)
+        except ValueError as exc:  # what of the scenario this cell cannot carry out (a world fault on a twin ...)
+            if args.cell is None:
+                raise BadInput(f"{scenario.file}: {exc}") from None
+            print(f"SKIP  {printable(scenario.name)}  (not through the twin: {printable(str(exc))})", flush=True)
+            skipped += 1
+            continue
         print(result.report(), flush=True)
         failed += not result.passed
-    print(f"{len(scenarios) - failed} of {len(scenarios)} scenarios passed")
+    ran = len(scenarios) - skipped
+    print(f"{ran - failed} of {ran} scenarios passed" + (f" through the twin of {args.cell}; {skipped} not run through it" if args.cell else ""))
     return EXIT_OK if failed == 0 else EXIT_FAILED
+
+
+def twin_cell_file(path: str) -> None:
+    """Check ``--cell``: a twin cell file that loads.
+
+    Raises:
+        BadInput: no such file, a malformed one (its lines), or a real cell's file.
+    """
+    from hal.real.cell import CellFileError, load_cell_config
+
+    input_file(path, "--cell")
+    try:
+        config = load_cell_config(path)
+    except CellFileError as exc:
+        raise BadInput(str(exc)) from None
+    if config.twin is None:
+        raise BadInput(f"--cell '{path}': not a twin cell file (no 'twin' key): scenarios inject faults, never on a real cell")

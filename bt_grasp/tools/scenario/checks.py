@@ -140,6 +140,8 @@ def _open_before_approach(view: _RunView) -> list[Violation]:
         elif e["device"] == "arm" and e["call"] == "execute" and view.started_by(e["tick"], "ApproachGrasp"):
             if last_gripper is None or last_gripper["width"] <= 0.0:
                 out.append(Violation("open_before_approach", "an approach started without the fingers opened first", e["tick"]))
+            elif e["gripper_width"] is None:
+                out.append(Violation("open_before_approach", "an approach started while the gripper did not say how open it was", e["tick"]))
             elif e["gripper_width"] < last_gripper["width"] - OPENING_TOLERANCE:
                 out.append(Violation("open_before_approach", f"an approach started with the fingers at {e['gripper_width'] * 1000:.0f} mm, "
                                      f"not the {last_gripper['width'] * 1000:.0f} mm commanded", e["tick"]))

@@ -40,7 +40,8 @@ class _Tap:
 
 
 class MonitoredArm(Arm):
-    """Records ``execute`` (goal, whether it moves, the gripper's opening then), ``stop``, ``reset`` and status changes."""
+    """Records ``execute`` (goal, whether it moves, the gripper's opening then: None when the gripper did not answer), ``stop``,
+    ``reset`` and status changes."""
 
     def __init__(self, inner: Arm, gripper: Gripper, tap: _Tap):
         self.inner, self.gripper, self.tap = inner, gripper, tap
@@ -54,8 +55,12 @@ class MonitoredArm(Arm):
 
     def execute(self, trajectory: JointTrajectory) -> None:
         moves = bool(np.abs(trajectory.positions - trajectory.positions[0]).max() > STILL_RAD)
+        try:
+            width: float | None = round(float(self.gripper.width()), 6)
+        except DeviceFault:  # a gripper that does not answer (a twin's URCap faulted): recorded as unknown, the motion unchanged
+            width = None
         self.tap.record("arm", "execute", goal=[round(float(v), 6) for v in trajectory.positions[-1]], moves=moves,
-                        duration=round(float(trajectory.duration), 6), gripper_width=round(float(self.gripper.width()), 6))
+                        duration=round(float(trajectory.duration), 6), gripper_width=width)
         self.inner.execute(trajectory)
 
     def status(self) -> MotionStatus:

@@ -1,7 +1,8 @@
 """Running scenarios: one run of a tree in the simulated cell with faults injected, judged against its expectations.
 
-:func:`run_scenario` builds the cell (its own pybullet client), injects the
-faults, records the devices (:mod:`bt_grasp.tools.scenario.monitor`), runs the
+:func:`run_scenario` builds the cell (its own pybullet client; or, given a
+twin cell file, the twin of the scenario's scene, whose emulators carry out
+the faults at the protocol), injects the faults, records the devices (:mod:`bt_grasp.tools.scenario.monitor`), runs the
 tree against the simulated clock, and checks the run
 (:mod:`bt_grasp.tools.scenario.checks`).  :func:`soak` runs a tree under random
 fault schedules and sorts the runs into successes, safe failures (a failure
@@ -98,43 +99,124 @@ class _TextByTick:
             self.stream.truncate()
 
 
-def run_scenario(scenario: Scenario, registry: Any = None) -> ScenarioResult:
-    """Run one scenario and check it (never raises for what the run does; a crash is reported in the result)."""
-    from behaviours import default_registry
-    from bt_grasp.tools.bench.attempt import judge
-    from hal.sim.objects import resolve_object_set
-    from bt_grasp.tools.scenario.monitor import monitored
-    from bt_grasp.tree import Runner, load_tree
+@dataclass
+class _Opened:
+    """The cell a scenario's tree drives (its faults injected), and what judges the run.
+
+    Attributes:
+        cell: the cell the tree drives, faults injected (not yet monitored).
+        truth: the simulated cell whose ground truth judges the run (the cell itself, or a twin's simulated cell).
+        ground_truth: its ground truth as read while the run goes on (a twin's under the world's lock).
+        work: where the behaviours' computations run (None: the runner's default for the clock).
+        still: stops the world before the run is judged (a twin's real-time stepping).
+        close: closes everything opened.
+    """
+
+    cell: Any
+    truth: Any
+    ground_truth: Any
+    work: Any
+    still: Callable[[], None]
+    close: Callable[[], None]
+
+
+def _open_simulated(scenario: Scenario, target: str | None) -> _Opened:
     from bt_grasp.tree.work import InlineWork
     from hal.faults import inject_faults
     from hal.sim.cell import make_sim_cell
+    from hal.sim.objects import resolve_object_set
+
+    cell = make_sim_cell(scenario.scene, resolve_object_set(scenario.objects, scenario.seed), classes=scenario.classes,
+                         target=target, seed=scenario.seed)
+    try:
+        faulty = inject_faults(cell, scenario.faults)
+    except BaseException:
+        cell.close()
+        raise
+    return _Opened(faulty, cell, cell.ground_truth, InlineWork(faulty.clock, scenario.latency), lambda: None, cell.close)
+
+
+def _open_twin(scenario: Scenario, target: str | None, cell_file: str) -> _Opened:
+    """The scenario's scene and seed as a twin of ``cell_file`` (a twin cell file), its faults at the protocol carried out
+    by the emulators (:mod:`hal.emulated.protocol_faults`), the rest injected around the backends (:mod:`hal.faults`).
+
+    Raises:
+        ValueError: what of the scenario a twin cannot run (a simulated planning latency, another object set, world
+            faults, a fault it has no emulator for); nothing is left open.
+        CellFileError: ``cell_file`` is not a twin cell file that loads.
+    """
+    import dataclasses
+
+    from bt_grasp.motion import MotionLimits
+    from hal.emulated.protocol_faults import split_schedule
+    from hal.emulated.twin import LockedProxy, connect_twin
+    from hal.faults import inject_faults
+    from hal.real.cell import TwinSettings, load_cell_config
+
+    if scenario.latency:
+        raise ValueError("'latency' delays computations on a simulated clock: a twin's computations take the time they take")
+    if scenario.objects != "default":
+        raise ValueError(f"objects: {scenario.objects}: a twin's scene has the default objects")
+    config = load_cell_config(cell_file)
+    if config.twin is None:
+        raise ValueError(f"'{cell_file}' is not a twin cell file (no 'twin' key): scenarios run on a twin, never on a real cell")
+    config = dataclasses.replace(config, twin=TwinSettings(scenario.scene, scenario.seed, config.twin.speed))
+    at_protocol, around = split_schedule(scenario.faults)
+    cell = connect_twin(config, MotionLimits(speed_scaling=config.speed_scaling), target,
+                        list(scenario.classes) if scenario.classes else None, at_protocol)
+    try:
+        faulty = inject_faults(cell, around) if around else cell
+    except BaseException:
+        cell.close()
+        raise
+    twin = cell.twin
+    return _Opened(faulty, twin.sim, LockedProxy(twin.sim.ground_truth, twin.realtime.lock), None, twin.realtime.stop, cell.close)
+
+
+def run_scenario(scenario: Scenario, registry: Any = None, cell_file: str | None = None) -> ScenarioResult:
+    """Run one scenario and check it (never raises for what the run does; a crash is reported in the result).
+
+    Args:
+        scenario: the scenario.
+        registry: the behaviours (default: the project's).
+        cell_file: a twin cell file: run the scenario through its twin (the real backends on emulators of the
+            scenario's scene, in real time) instead of the simulated cell.
+
+    Raises:
+        ValueError: with ``cell_file``, what of the scenario a twin cannot run (see :func:`_open_twin`).
+    """
+    from behaviours import default_registry
+    from bt_grasp.tools.bench.attempt import judge
+    from bt_grasp.tools.scenario.monitor import monitored
+    from bt_grasp.tree import Runner, load_tree
 
     registry = registry or default_registry()
     blackboard = {"target": scenario.target} if scenario.target else None
     tree = load_tree(scenario.tree, registry, params=dict(scenario.params), blackboard=blackboard)
     target = tree.blackboard.get("/target")
-    cell = make_sim_cell(scenario.scene, resolve_object_set(scenario.objects, scenario.seed), classes=scenario.classes,
-                         target=target, seed=scenario.seed)
+    opened = _open_twin(scenario, target, cell_file) if cell_file is not None else _open_simulated(scenario, target)
     events: list[dict[str, Any]] = []
     text = _TextByTick()
     try:
-        bins = BinWatcher(cell.ground_truth, scenario.expect.binned) if scenario.expect.binned and cell.ground_truth else None
-        watched, tap = monitored(inject_faults(cell, scenario.faults))
+        bins = BinWatcher(opened.ground_truth, scenario.expect.binned) if scenario.expect.binned and opened.ground_truth else None
+        watched, tap = monitored(opened.cell)
         watched.events.extend([events.append, text])
         try:
             result = Runner(tree, watched.clock, tick_rate=scenario.tick_rate, max_time=scenario.max_time, seed=scenario.seed,
                             listeners=[events.append, tap.on_event, text, *([bins] if bins else [])], setup_kwargs={"cell": watched},
-                            work=InlineWork(watched.clock, scenario.latency)).run()
+                            work=opened.work).run()
         except Exception as exc:  # noqa: BLE001  (a crash of the executive is what a scenario reports)
             return ScenarioResult(scenario, "CRASH", "exception", "", str(exc), "crash", 0.0, [], text.chunks,
                                   crash=f"{type(exc).__name__}: {exc}")
-        outcome = judge(cell, target, result.error.value)
-        poses = {"observe": np.asarray(cell.observe_joints), "home": np.asarray(cell.home)}
+        arm_state, arm_joints = opened.cell.arm.status().value, opened.cell.arm.joint_positions()
+        opened.still()
+        outcome = judge(opened.truth, target, result.error.value)
+        poses = {"observe": np.asarray(opened.cell.observe_joints), "home": np.asarray(opened.cell.home)}
         if bins is not None:
             bins.finish()
-        violations = check_run(scenario.expect, result, outcome, events, cell.arm.status().value, cell.arm.joint_positions(), poses, bins)
+        violations = check_run(scenario.expect, result, outcome, events, arm_state, arm_joints, poses, bins)
     finally:
-        cell.close()
+        opened.close()
     return ScenarioResult(scenario, result.status, result.error.value, result.node, result.message, outcome, result.time,
                           violations, text.chunks)
 
