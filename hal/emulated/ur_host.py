@@ -121,7 +121,8 @@ class URControllerProcess:
         return self.host
 
     def call(self, name: str, *args: Any) -> Any:
-        """Call a method of the child's controller (or one of :data:`_REQUESTS`); its result.
+        """One request to the child: a fault method of its controller (``protective_stop``, ``drop_connections``...) or
+        ``measurements`` / ``arm_joints``; its result.
 
         Raises:
             RuntimeError: the child is not running, does not answer, or the call raised there.
