@@ -157,6 +157,8 @@ root:
     let_go = next(e for e in ticks for node, status, _ in e["status"] if node == "/s/carry/ReleaseOverBin" and status == "SUCCESS")
     arrived = next(e for e in ticks for node, status, _ in e["status"] if node == "/s/carry/MoveToBin" and status == "SUCCESS")
     assert let_go["time"] < arrived["time"] - 0.3  # the fingers opened while the arm was on its way back to observe
+    feedback = next(fb for node, status, fb in let_go["status"] if node == "/s/carry/ReleaseOverBin")
+    assert float(feedback.split(" at ")[1].split(" m/s")[0]) <= 0.1  # only a slow hand lets go
     assert cell.ground_truth.in_bin("vase", "vase")
     np.testing.assert_allclose(cell.arm.joint_positions(), cell.observe_joints, atol=2e-3)  # no stop left to make: it is back to look
 

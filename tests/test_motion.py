@@ -82,6 +82,19 @@ def test_cartesian_segment_is_a_straight_line_within_limits():
     ENVELOPE.check(traj, current=HOME)
 
 
+def test_a_tight_cartesian_segment_is_as_straight_within_the_limits_and_no_slower():
+    start = KIN.fk(HOME)
+    goal = start.copy()
+    goal[:3, 3] += [0.0, 0.05, -0.2]
+    conservative, tight = plan_cartesian_path(KIN, HOME, goal), plan_cartesian_path(KIN, HOME, goal, tight=True)
+    assert tight.duration <= conservative.duration
+    assert 0.97 <= limit_ratio(tight.positions, tight.dt, MotionLimits()) <= 1.0  # brought up to the limits
+    tcp = KIN.fk(tight.positions)[:, :3, 3]
+    direction = (goal[:3, 3] - start[:3, 3]) / np.linalg.norm(goal[:3, 3] - start[:3, 3])
+    assert np.linalg.norm(np.cross(tcp - start[:3, 3], direction), axis=1).max() < 1e-6
+    ENVELOPE.check(tight, current=HOME)
+
+
 def test_cartesian_segment_to_an_unreachable_pose_fails():
     goal = KIN.fk(HOME)
     goal[:3, 3] = [1.5, 0.0, 0.3]
