@@ -93,6 +93,16 @@ def test_an_approach_with_closed_fingers_is_caught():
     assert checks(_events(opened, _execute(5, width=0.05)), ("open_before_approach",))[0].tick == 5
     assert checks(_events(opened, closed, _execute(5)), ("open_before_approach",))[0].check == "open_before_approach"
     assert checks(_events(closed, _execute(6)), ("open_before_approach",)) == []  # not an approach
+    unknown = checks(_events(opened, _execute(5, width=None)), ("open_before_approach",))  # a gripper that did not answer
+    assert unknown[0].tick == 5 and "did not say how open" in unknown[0].message
+
+
+def test_a_fault_at_the_protocol_in_the_simulated_cell_is_bad_input_naming_the_file(tmp_path, capsys):
+    from bt_grasp.tools.cli import main
+
+    path = write(tmp_path, f"tree: {TREE}\ntarget: vase\nfaults:\n  - {{device: gripper, kind: disconnect}}\nexpect: {{status: SUCCESS}}\n")
+    assert main(["scenario", str(path)]) == 2
+    assert f"{path}: gripper disconnect: a fault at the protocol, for a twin cell" in capsys.readouterr().err
 
 
 def test_motion_into_the_workspace_while_the_camera_is_faulted_is_caught():

@@ -159,3 +159,160 @@ def test_no_free_port_is_an_os_error_not_a_hang(world):
             EmulatedRobotiq(cell.gripper, realtime.lock, lambda: cell.world.time, port=taken.getsockname()[1])
     finally:
         taken.close()
+
+
+# ------------------------------------------------------------------ faults at the protocol
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def advance_to(self, t: float) -> None:
+        self.t = max(self.t, t)
+
+
+class Recorder:
+    """An emulator that records what it was asked (the methods the schedule calls)."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+
+    def __getattr__(self, name: str):
+        return lambda *args: self.calls.append((name, *args))
+
+
+def schedule(*entries: dict):
+    from hal.faults import parse_schedule
+
+    return parse_schedule(list(entries))
+
+
+def frame(depth_value: float):
+    from hal.interfaces import CameraIntrinsics, RGBDFrame
+
+    return RGBDFrame(np.zeros((2, 2, 3), np.uint8), np.full((2, 2), depth_value, np.float32), CameraIntrinsics(2, 2, 1, 1, 1, 1),
+                     np.eye(4), 0.0, 0)
+
+
+def test_the_schedule_starts_and_ends_faults_at_the_emulators_on_the_clock():
+    from hal.emulated.protocol_faults import ProtocolFaults
+
+    gripper, camera, clock = Recorder(), Recorder(), FakeClock()
+    emulators = {"gripper": gripper, "camera": camera}.get
+    faults = ProtocolFaults(schedule({"device": "camera", "kind": "dropped_frame", "count": 2},
+                                     {"device": "gripper", "kind": "stall", "at": 1.0, "duration": 0.5},
+                                     {"device": "gripper", "kind": "disconnect", "at": 2.0},
+                                     {"device": "camera", "kind": "holes", "at": 2.0, "fraction": 0.2}), emulators, clock)
+    try:
+        assert camera.calls == [("inject", "stop")] and gripper.calls == []  # due at once: in effect before anything opens
+        faults.captured(frame(0.5), None)  # a good frameset that waited in the syncer: it does not count
+        faults.captured(None, DeviceFault("camera", "no frameset"))
+        assert camera.calls == [("inject", "stop")]
+        faults.captured(None, DeviceFault("camera", "no frameset"))  # the second real failure ends it
+        assert camera.calls == [("inject", "stop"), ("clear", "stop")]
+        clock.t = 1.2
+        faults.step()
+        assert gripper.calls == [("inject", "stall")]
+        clock.t = 1.6
+        faults.step()
+        assert gripper.calls == [("inject", "stall"), ("clear", "stall")]
+        clock.t = 2.0
+        faults.step()
+        assert gripper.calls[-1] == ("drop_connections",) and camera.calls[-1] == ("inject", "holes", 0.2)
+    finally:
+        faults.close()
+
+
+def test_a_protective_stop_part_way_through_a_motion_and_the_reports_on_the_ticking_thread():
+    from bt_grasp.motion import JointTrajectory
+    from hal.emulated.protocol_faults import ProtocolFaults
+
+    controller, clock = Recorder(), FakeClock()
+    faults = ProtocolFaults(schedule({"device": "arm", "kind": "protective_stop", "motion": 2, "progress": 0.5}),
+                            {"controller": controller}.get, clock)
+    sent = JointTrajectory(np.zeros((11, 6)), 0.1)  # 1 s
+    try:
+        faults.executed(sent)
+        clock.t = 0.9
+        faults.step()
+        assert controller.calls == []  # the first motion: not the one named
+        faults.executed(sent)
+        clock.t = 1.3
+        faults.step()
+        assert controller.calls == []
+        clock.t = 1.41
+        faults.step()
+        assert controller.calls == [("protective_stop", "injected by the fault schedule")]
+        cell = make_sim_cell("tabletop", target="vase", seed=0)
+        try:
+            events: list[dict] = []
+            cell.events.append(events.append)
+            faults.attach(cell)  # the reports waiting are handed on now, on this thread
+            assert events == [{"event": "fault", "time": 1.41, "device": "arm", "kind": "protective_stop",
+                               "detail": "at the controller emulator: motion 2, 0.510 s in"}]
+        finally:
+            cell.close()
+    finally:
+        faults.close()
+
+
+def test_a_schedule_the_twin_cannot_carry_out_is_refused_by_name():
+    from hal.emulated.protocol_faults import check_schedule, split_schedule
+    from hal.faults import inject_faults
+
+    gripper_only = {"gripper": Recorder()}.get
+    with pytest.raises(ValueError, match="arm frozen: the twin has no emulated controller .*not URArm"):
+        check_schedule(schedule({"device": "arm", "kind": "frozen"}), gripper_only)
+    with pytest.raises(ValueError, match="gripper stall: 'count' is for the camera's faults"):
+        check_schedule(schedule({"device": "gripper", "kind": "stall", "count": 1}), gripper_only)
+    at_protocol, around = split_schedule(schedule({"device": "gripper", "kind": "slip"}, {"device": "camera", "kind": "invalid_depth"}))
+    assert [f.kind for f in at_protocol] == ["invalid_depth"] and [f.kind for f in around] == ["slip"]
+    with pytest.raises(ValueError, match="faults\\[0\\]: 'port' must be one of rtde, dashboard, script"):
+        schedule({"device": "arm", "kind": "disconnect", "port": "serial"})
+    with pytest.raises(ValueError, match="'code' must be a fault code from 1 to 255"):
+        schedule({"device": "gripper", "kind": "fault", "code": 0})
+    cell = make_sim_cell("tabletop", target="vase", seed=0)
+    try:
+        with pytest.raises(ValueError, match="gripper disconnect: a fault at the protocol, for a twin cell"):
+            inject_faults(cell, schedule({"device": "gripper", "kind": "disconnect"}))
+    finally:
+        cell.close()
+
+
+def test_a_faulted_gripper_carries_out_no_motion(gripper):
+    from hal.emulated.robotiq import FAULT_NO_COMMUNICATION
+
+    emulator, backend = gripper
+    backend.activate()
+    emulator.inject("fault", FAULT_NO_COMMUNICATION)
+    emulator.inject("stall")
+    backend.move(0.02, 0.1, 40.0)
+    assert backend.status() is GripperStatus.FAULT and backend.width() == pytest.approx(0.14, abs=0.002)
+    emulator.clear("stall")
+    assert emulator.answer("GET FLT") == f"FLT {FAULT_NO_COMMUNICATION}"  # one fault ended, the other stands
+    emulator.clear("fault")
+    backend.move(0.10, 0.25, 40.0)
+    assert wait_for(backend) is GripperStatus.ARRIVED and backend.width() == pytest.approx(0.10, abs=0.002)
+
+
+def test_gripper_and_camera_scenarios_through_the_twin(capsys):
+    """The matrix's gripper stall, and one dropped frame the tree looks past, through the emulators (about 15 s)."""
+    from bt_grasp.tools.cli import main
+
+    scenarios = ROOT / "tests" / "scenarios"
+    code = main(["scenario", str(scenarios / "10_gripper_stalls.yaml"), str(scenarios / "12_camera_drops_a_frame.yaml"), "--cell", str(TWIN_FILE)])
+    out = capsys.readouterr().out
+    assert code == 0, out[-3000:]
+    assert "PASS  gripper_stalls  (FAILURE, gripper_fault" in out and "PASS  camera_drops_a_frame  (SUCCESS" in out
+
+
+def test_scenario_cell_options_are_checked(capsys):
+    from bt_grasp.tools.cli import main
+
+    scenario = str(ROOT / "tests" / "scenarios" / "10_gripper_stalls.yaml")
+    assert main(["scenario", scenario, "--cell", str(ROOT / "hal" / "real" / "example_cell.yaml")]) == 2
+    assert "not a twin cell file" in capsys.readouterr().err
+    assert main(["scenario", "--random", "2", "--cell", str(TWIN_FILE)]) == 2
+    assert "--cell: the scenario files run through a twin, not the fault soak" in capsys.readouterr().err

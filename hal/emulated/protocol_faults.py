@@ -181,7 +181,7 @@ class ProtocolFaults:
             for a in self.faults:
                 if a.started_at is None and now >= a.spec.at and self._due(a, now):
                     self._start(a, now)
-                elif a.started_at is not None and not a.ended and a.entry.end is not None and now >= a.started_at + a.spec.duration:
+                elif a.started_at is not None and not a.ended and now >= (a.spec.at if a.timed else a.started_at) + a.spec.duration:
                     self._end(a)
 
     def _due(self, a: _Active, now: float) -> bool:
