@@ -69,6 +69,8 @@ def test_the_receive_interface_reads_the_simulated_arm(ur, arm):
         receive.disconnect()
     with pytest.raises(RuntimeError, match="no_such_variable"):  # the controller answers NOT_FOUND
         rtde_receive.RTDEReceiveInterface(ur.host, FREQUENCY, ["actual_q", "no_such_variable"])
+    with pytest.raises(RuntimeError, match="ft_raw_wrench"):  # an e-Series variable: a CB3 does not have it
+        rtde_receive.RTDEReceiveInterface(ur.host, FREQUENCY, ["actual_q", "ft_raw_wrench"])
 
 
 def test_the_control_script_was_uploaded_and_the_tool_set(ur, arm):
@@ -127,16 +129,19 @@ def test_contact_with_the_table_is_a_protective_stop_that_the_dashboard_unlocks(
         arm = URArm.connect(ur.host, envelope(), 1.1, (0.0, 0.0, 0.06))
         try:
             q = arm.joint_positions()
-            # stream servoJ straight down into the table (what the envelope would refuse: the controller's own safety acts)
+            kinematics = arm.envelope.kinematics
+            T_base_tcp = kinematics.fk(q)
+            T_base_tcp[2, 3] -= 0.45  # straight down, under the table's top: what the envelope refuses, the controller's safety acts
+            down = kinematics.ik(T_base_tcp, q_ref=q).best()[0]
             for k in range(1, 1000):
                 t = arm.control.initPeriod()
-                target = q + np.array([0.0, 0.4, 0.3, 0.0, 0.0, 0.0]) * min(k / 375, 1.0)  # 0.13 rad/s
+                target = q + (down - q) * min(k / 375, 1.0)  # 3 s to get there
                 if not arm.control.servoJ([float(x) for x in target], 0.0, 0.0, 0.008, 0.1, 300.0):
                     break  # the script ended: the controller stopped
                 arm.control.waitPeriod(t)
             events = ur.measurements().safety_events
-            assert events and events[0].mode == 3 and events[0].reason.startswith(("contact", "tracking error")), events
-            assert "table" in events[0].reason or "tracking" in events[0].reason
+            assert len(events) == 1 and events[0].mode == 3, events
+            assert events[0].reason.startswith("contact: finger") and "against table" in events[0].reason, events
             assert arm.status() is MotionStatus.PROTECTIVE_STOP and "protective stop" in arm.last_error
             assert arm.receive.isProtectiveStopped()
             dashboard = dashboard_client.DashboardClient(ur.host)
@@ -156,6 +161,23 @@ def test_contact_with_the_table_is_a_protective_stop_that_the_dashboard_unlocks(
             dashboard.disconnect()
         finally:
             arm.close()
+
+
+def test_an_e_series_controller_streams_at_500_hz_and_is_in_remote_control():
+    with URControllerProcess(version="e-Series") as ur:
+        receive = rtde_receive.RTDEReceiveInterface(ur.host)  # no frequency: ur_rtde takes the e-Series' 500 Hz
+        control = rtde_control.RTDEControlInterface(ur.host)  # on 5.6 and later it asks the serial number and remote control
+        try:
+            assert control.isProgramRunning() and control.setTcp([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+            stamp = receive.getTimestamp()
+            assert wait_for(lambda: receive.getTimestamp() > stamp + 0.1)
+            dashboard = dashboard_client.DashboardClient(ur.host)
+            dashboard.connect()
+            assert dashboard.isInRemoteControl() and dashboard.polyscopeVersion().startswith("5.11")
+            dashboard.disconnect()
+        finally:
+            control.disconnect()
+            receive.disconnect()
 
 
 def test_the_real_time_world_steps_paced_and_reports_a_failing_step():

@@ -524,7 +524,9 @@ class EmulatedURController:
                 self.arm.track(q, v)
                 error = float(np.abs(self.arm.joint_positions() - q).max())
                 if error > self.tracking_limit:
-                    self._safety_stop(PROTECTIVE_STOP, f"tracking error {error:.3f} rad beyond {self.tracking_limit:.3f} rad (the arm is blocked)")
+                    touching = self._strongest_contact()
+                    self._safety_stop(PROTECTIVE_STOP, f"tracking error {error:.3f} rad beyond {self.tracking_limit:.3f} rad: the arm is "
+                                                       f"blocked{f' (contact: {touching[0]})' if touching else ''}")
                     return
             contact = self._contact()
             if contact is not None:
@@ -540,8 +542,10 @@ class EmulatedURController:
                 return obj.name
         return p.getBodyInfo(body, physicsClientId=w.client)[1].decode() or f"body {body}"
 
-    def _contact(self) -> str | None:
-        """Why contact stops the arm now (a robot link pressing on something beyond the force limit), or None."""
+    def _strongest_contact(self) -> tuple[str, float] | None:
+        """The robot link pressing hardest on something (a description and its summed normal force, N), or None.
+
+        The arm's own links and the fingers' contacts with objects (the grasp) do not count."""
         w = self.world
         objects = {o.body for o in w.objects}
         forces: dict[tuple[int, int], float] = {}
@@ -553,10 +557,14 @@ class EmulatedURController:
         if not forces:
             return None
         (link, other), force = max(forces.items(), key=lambda kv: kv[1])
-        if force <= self.force_limit:
+        return f"{self._robot_links.get(link, f'link {link}')} against {self._body_name(other)} with {force:.0f} N", force
+
+    def _contact(self) -> str | None:
+        """Why contact stops the arm now (a robot link pressing on something beyond the force limit), or None."""
+        strongest = self._strongest_contact()
+        if strongest is None or strongest[1] <= self.force_limit:
             return None
-        return (f"contact: {self._robot_links.get(link, f'link {link}')} against {self._body_name(other)} with {force:.0f} N "
-                f"(limit {self.force_limit:.0f} N)")
+        return f"contact: {strongest[0]} (limit {self.force_limit:.0f} N)"
 
     # ---------------------------------------------------------------- the controller's cycle
     def _cycles(self) -> None:
@@ -651,7 +659,7 @@ class EmulatedURController:
             "standard_analog_output1": 0.0, "io_current": 0.0, "tool_mode": 0, "tool_analog_input_types": 0,
             "tool_analog_input0": 0.0, "tool_analog_input1": 0.0, "tool_output_voltage": 24, "tool_output_current": 0.0,
             "tool_temperature": 35.0, "tcp_force_scalar": float(np.linalg.norm(force[:3])), "payload": self.payload_mass,
-            "payload_cog": list(self.payload_cog), "payload_inertia": [0.0] * 6, "script_control_line": 0,
+            "payload_cog": list(self.payload_cog), "payload_inertia": [0.0] * 6, "script_control_line": 0, "ft_raw_wrench": force,
         }
 
     def _tcp_wrench(self, p_tcp: np.ndarray) -> list[float]:

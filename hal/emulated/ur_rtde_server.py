@@ -52,8 +52,8 @@ TYPE_FORMATS = {
     "VECTOR3D": "3d", "VECTOR6D": "6d", "VECTOR6INT32": "6i", "VECTOR6UINT32": "6I",
 }
 
-#: Warning levels of a text message (the guide's).
-WARNING, INFO = 1, 2
+#: The warning level of the text messages the emulator sends (the guide's levels: 0 exception, 1 error, 2 warning, 3 info).
+WARNING = 2
 
 
 def _registers(prefix: str) -> dict[str, str]:
@@ -86,6 +86,9 @@ OUTPUTS: dict[str, str] = {
     **_registers("output"), **_registers("input"),
 }
 
+#: The outputs an e-Series controller (5.9 and later) has besides (a CB3 answers them NOT_FOUND).
+E_SERIES_OUTPUTS: dict[str, str] = {"ft_raw_wrench": "VECTOR6D"}
+
 #: The inputs a client may write, by name: their RTDE type.
 INPUTS: dict[str, str] = {
     "speed_slider_mask": "UINT32", "speed_slider_new_fraction": "DOUBLE", "standard_digital_output_mask": "UINT8",
@@ -117,7 +120,7 @@ class OutputRecipe:
     packer: struct.Struct = field(init=False)
 
     def __post_init__(self) -> None:
-        self.packer = struct.Struct(">B" + "".join(TYPE_FORMATS[OUTPUTS[n]] for n in self.names))
+        self.packer = struct.Struct(">B" + "".join(TYPE_FORMATS[{**OUTPUTS, **E_SERIES_OUTPUTS}[n]] for n in self.names))
 
 
 @dataclass
@@ -203,7 +206,8 @@ class RTDEConnection(Connection):
     def _setup_outputs(self, payload: bytes) -> None:
         (frequency,) = struct.unpack(">d", payload[:8])
         names = [n for n in payload[8:].decode(errors="replace").split(",") if n]
-        types = [OUTPUTS.get(n, "NOT_FOUND") for n in names]
+        known = {**OUTPUTS, **E_SERIES_OUTPUTS} if self.controller.version.major >= 5 else OUTPUTS
+        types = [known.get(n, "NOT_FOUND") for n in names]
         rate = self.controller.version.rate
         valid = names and "NOT_FOUND" not in types and 0.0 < frequency <= rate
         with self.lock:

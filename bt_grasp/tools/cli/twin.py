@@ -175,10 +175,10 @@ def _wait(condition: Any, what: str, timeout: float = 5.0) -> None:
 
 
 def cmd_twin_jitter(args: argparse.Namespace) -> int:
-    try:
-        import rtde_control  # noqa: F401
-    except ImportError:
-        raise BadInput("bt-grasp twin needs ur_rtde: pip install 'bt-grasp[hardware]'") from None
+    import importlib.util
+
+    if importlib.util.find_spec("rtde_control") is None:
+        raise BadInput("bt-grasp twin needs ur_rtde: pip install 'bt-grasp[hardware]'")
     check_scene(args.scene)  # a bad scene is said here, not by the controller's process
     out = output_file(args.json) if args.json else None
     report = measure(args.seconds, args.stops, args.scene, args.seed, args.version)
