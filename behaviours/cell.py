@@ -146,6 +146,11 @@ class MotionLeaf(CellLeaf):
         """
         raise NotImplementedError
 
+    def opening(self, width: float) -> float:
+        """The widest the fingers may be during the motion, metres, from their opening ``width`` now: the width the
+        trajectory is checked with (a gripper started without waiting may still be opening)."""
+        return width
+
     def _planned(self, plan: Callable[[], Any], opening: float, held: HeldObject | None) -> tuple[JointTrajectory, str]:
         planned = plan()
         trajectory, note = planned if isinstance(planned, tuple) else (planned, "")
@@ -165,7 +170,7 @@ class MotionLeaf(CellLeaf):
             return
         try:
             q = self.cell.arm.joint_positions()
-            opening = self.cell.gripper.width()
+            opening = self.opening(self.cell.gripper.width())
             held = self.read("held", None) if "held" in self._keys else None
             self.job = self.work.submit(partial(self._planned, self.motion(q), opening, held), self.stage)
         except (PlanningError, PlanningFailed, DeviceFault) as exc:
@@ -239,6 +244,10 @@ class MoveToPregrasp(MotionLeaf):
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         return self.joints_to(q, self.read("grasp").q_pregrasp)
+
+    def opening(self, width: float) -> float:
+        # the fingers may still be opening for the grasp (a Grip not waited for): checked as wide as they will be
+        return max(width, float(self.read("grasp").opening))
 
 
 class ApproachGrasp(MotionLeaf):
