@@ -246,3 +246,44 @@ def test_the_self_filter_removes_the_gripper_at_any_opening_and_keeps_the_scene(
     table = np.column_stack([np.random.default_rng(0).uniform(0.2, 0.6, (500, 2)), np.zeros(500)])
     kept = without_own_gripper(np.vstack([fingertips, table]), T_base_cam)
     assert len(kept) == 500 and np.all(kept[:, 2] == 0.0)
+
+
+def _brute_force(T: np.ndarray, points: np.ndarray, model, max_clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """The batched check's definition over every point and box, without the sphere, the grid or the bounding box."""
+    collides, clearance = np.zeros(len(T), dtype=bool), np.zeros(len(T))
+    for i, pose_i in enumerate(T):
+        local = (points - pose_i[:3, 3]) @ pose_i[:3, :3]
+        gap = np.maximum(np.maximum(model.lo[None] - local[:, None], local[:, None] - model.hi[None]), 0.0)  # (M, B, 3)
+        d2 = (gap**2).sum(axis=2).min()
+        collides[i] = d2 <= RESOLUTION**2
+        clearance[i] = 0.0 if collides[i] else min(np.sqrt(d2), max_clearance)
+    return collides, clearance
+
+
+@pytest.mark.parametrize("cubes", [2_000_000, 50])
+def test_the_grid_of_the_grasp_check_changes_no_result(monkeypatch, cubes):
+    """A table with objects and grasps above, on and beside them (some backed off, some far out): collisions and clearances
+    are those of every point against every box; with a grid held to a few cubes too (larger cubes)."""
+    from bt_grasp.collision import grasp_check
+
+    monkeypatch.setattr(grasp_check, "GRID_CUBES", cubes)
+    rng = np.random.default_rng(11)
+    table = np.column_stack([rng.uniform(0.2, 0.9, (6000, 2)) - [0, 0.35], rng.normal(0.0, 0.001, 6000)])
+    objects = rng.uniform(-0.04, 0.04, (1500, 3)) + rng.choice([[0.5, 0.0, 0.04], [0.6, 0.2, 0.05], [0.3, -0.2, 0.03]], 1500)
+    points = np.vstack([table, objects])
+    T = np.repeat(np.eye(4)[None], 300, axis=0)
+    T[:, :3, :3] = random_rotations(300, rng)
+    T[:, :3, 3] = rng.uniform([0.1, -0.5, -0.05], [1.0, 0.5, 0.4], (300, 3))
+    model = robotiq_2f140(0.08)
+    result = check_grasps(T, points, model, max_clearance=0.03)
+    collides, clearance = _brute_force(T, points, model, 0.03)
+    np.testing.assert_array_equal(result.collides, collides)
+    np.testing.assert_allclose(result.clearance, clearance, rtol=0, atol=1e-12)
+    assert 0.1 < collides.mean() < 0.9 and (clearance[~collides] < 0.03).any()  # both kinds, and clearances below the cap
+
+
+def test_a_cloud_with_a_non_finite_point_is_refused_by_the_unchecked_approach_test():
+    from bt_grasp.collision import clear_along_approach
+
+    with pytest.raises(ValueError, match="non-finite"):
+        clear_along_approach(np.eye(4)[None], np.array([0.05]), np.array([[0.0, 0.0, np.nan], [0.1, 0.0, 0.0]]))

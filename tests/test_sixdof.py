@@ -371,3 +371,35 @@ def test_grasp_sets_made_from_a_set_keep_its_grasps_in_order():
     poses[0, :3, :3] *= 2.0
     with pytest.raises(ValueError, match="proper rotation"):
         GraspSet.of(poses, np.full(6, 0.02))
+
+
+def test_voxel_downsampling_by_bins_is_the_sorted_ones_to_the_bit(monkeypatch):
+    """The bin per voxel of the box (small boxes) and the sort of the occupied voxels (large ones) give the same centroids."""
+    from bt_grasp.perception import cloud
+
+    rng = np.random.default_rng(5)
+    points = np.vstack([rng.uniform(-0.3, 0.4, (20000, 3)), rng.normal(0.1, 0.01, (5000, 3))])
+    by_bins = [voxel_downsample(points, v) for v in (0.003, 0.008, 0.05)]
+    monkeypatch.setattr(cloud, "VOXEL_BINS", 0)
+    for v, got in zip((0.003, 0.008, 0.05), by_bins):
+        np.testing.assert_array_equal(got, voxel_downsample(points, v))
+
+
+def test_a_frames_cloud_is_its_depth_back_projected_into_the_base_frame():
+    """frame_cloud (strided, windowed, masked) is depth_to_points moved by T_base_cam, to float rounding (1e-12 m)."""
+    from types import SimpleNamespace
+
+    from bt_grasp.geometry import look_at
+    from bt_grasp.perception import frame_cloud
+
+    rng = np.random.default_rng(6)
+    depth = rng.uniform(0.3, 0.9, (48, 64)).astype(np.float32)
+    depth[rng.random((48, 64)) < 0.1] = 0.0
+    K = np.array([[60.0, 0.0, 31.7], [0.0, 61.0, 23.2], [0.0, 0.0, 1.0]])
+    T = look_at(np.array([0.4, 0.1, 0.6]), np.array([0.5, 0.0, 0.0]))
+    frame = SimpleNamespace(depth=depth, intrinsics=SimpleNamespace(matrix=K), T_base_cam=T)
+    mask = rng.random((48, 64)) < 0.5
+    np.testing.assert_allclose(frame_cloud(frame), depth_to_points(depth, K) @ T[:3, :3].T + T[:3, 3], rtol=0, atol=1e-12)
+    K2 = np.array([[30.0, 0.0, (31.7 - 8) / 2], [0.0, 30.5, (23.2 - 4) / 2], [0.0, 0.0, 1.0]])
+    expected = depth_to_points(depth[4:40:2, 8:60:2], K2, mask[4:40:2, 8:60:2]) @ T[:3, :3].T + T[:3, 3]
+    np.testing.assert_allclose(frame_cloud(frame, mask, stride=2, window=(4, 40, 8, 60)), expected, rtol=0, atol=1e-12)

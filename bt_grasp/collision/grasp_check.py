@@ -14,7 +14,9 @@ grasp collides).
 The kernel is compiled with numba and runs the grasps in parallel; per grasp
 it first rejects points outside the model's bounding sphere (grown by
 ``max_clearance``) with a cheap test in the base frame, then transforms the
-rest into the grasp frame and measures their distance to each box.
+rest into the grasp frame and measures their distance to each box.  The
+points are binned in a grid first (:func:`point_grid`), and each grasp visits
+only the cubes its sphere overlaps: a few percent of a workspace cloud.
 """
 
 from __future__ import annotations
@@ -30,6 +32,10 @@ from bt_grasp.specs import ROBOTIQ_2F140
 
 #: Points within this distance outside a box count as inside (float rounding).
 RESOLUTION = 1e-9
+#: How far beyond a bounding sphere the grid's cubes are visited, metres (far beyond float rounding of the sphere's test).
+GRID_MARGIN = 1e-9
+#: The most cubes of the grid the points are binned in (a larger cloud gets larger cubes).
+GRID_CUBES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -51,11 +57,14 @@ class GraspCollisions:
 
 
 @njit(parallel=True, cache=True)
-def _check_kernel(R, t, points, model, lo, hi, centre, cull_radius, max_clearance, resolution, collides, clearance):  # pragma: no cover - compiled
-    """Grasp i is checked against model ``model[i]``: its boxes ``lo[model[i]]``, ``hi[model[i]]`` (B, 3), its bounding
-    sphere's ``centre[model[i]]`` and ``cull_radius[model[i]]``."""
+def _check_kernel(R, t, points, starts, origin, dims, edge, model, lo, hi, box_lo, box_hi, centre, cull_radius, max_clearance, resolution,
+                  collides, clearance):  # pragma: no cover - compiled
+    """Grasp i is checked against model ``model[i]``: its boxes ``lo[model[i]]``, ``hi[model[i]]`` (B, 3), their bounding
+    box ``box_lo[model[i]]``, ``box_hi[model[i]]`` (3,), its bounding sphere's ``centre[model[i]]`` and
+    ``cull_radius[model[i]]``.  The points are binned in a grid of cubes of ``edge``
+    metres from ``origin``, ``dims`` cubes along each axis, in the order of their cubes' keys (the points of cube ``key``
+    from ``starts[key]`` on): only the cubes the sphere's bounding box overlaps are visited."""
     n = R.shape[0]
-    m = points.shape[0]
     nb = lo.shape[1]
     res2 = resolution * resolution
     for i in prange(n):
@@ -65,34 +74,76 @@ def _check_kernel(R, t, points, model, lo, hi, centre, cull_radius, max_clearanc
         cx = R[i, 0, 0] * centre[g, 0] + R[i, 0, 1] * centre[g, 1] + R[i, 0, 2] * centre[g, 2] + t[i, 0]
         cy = R[i, 1, 0] * centre[g, 0] + R[i, 1, 1] * centre[g, 1] + R[i, 1, 2] * centre[g, 2] + t[i, 1]
         cz = R[i, 2, 0] * centre[g, 0] + R[i, 2, 1] * centre[g, 1] + R[i, 2, 2] * centre[g, 2] + t[i, 2]
+        reach = cull_radius[g] + GRID_MARGIN  # every point that passes the sphere's test lies in this box (float rounding aside)
+        span = np.empty((3, 2), dtype=np.int64)
+        c = (cx, cy, cz)
+        for a in range(3):
+            span[a, 0] = max(np.int64(np.floor((c[a] - reach - origin[a]) / edge)), 0)
+            span[a, 1] = min(np.int64(np.floor((c[a] + reach - origin[a]) / edge)), dims[a] - 1)
         best2 = max_clearance * max_clearance
         hit = False
-        for j in range(m):
-            dx = points[j, 0] - cx
-            dy = points[j, 1] - cy
-            dz = points[j, 2] - cz
-            if dx * dx + dy * dy + dz * dz > cull2:
-                continue
-            px = points[j, 0] - t[i, 0]
-            py = points[j, 1] - t[i, 1]
-            pz = points[j, 2] - t[i, 2]
-            gx = R[i, 0, 0] * px + R[i, 1, 0] * py + R[i, 2, 0] * pz
-            gy = R[i, 0, 1] * px + R[i, 1, 1] * py + R[i, 2, 1] * pz
-            gz = R[i, 0, 2] * px + R[i, 1, 2] * py + R[i, 2, 2] * pz
-            for b in range(nb):
-                ex = max(lo[g, b, 0] - gx, gx - hi[g, b, 0], 0.0)
-                ey = max(lo[g, b, 1] - gy, gy - hi[g, b, 1], 0.0)
-                ez = max(lo[g, b, 2] - gz, gz - hi[g, b, 2], 0.0)
-                d2 = ex * ex + ey * ey + ez * ez
-                if d2 <= res2:
-                    hit = True
+        for ix in range(span[0, 0], span[0, 1] + 1):
+            for iy in range(span[1, 0], span[1, 1] + 1):
+                if hit or span[2, 0] > span[2, 1]:
                     break
-                if d2 < best2:
-                    best2 = d2
+                row = (ix * dims[1] + iy) * dims[2]  # the cubes along z are consecutive keys
+                for j in range(starts[row + span[2, 0]], starts[row + span[2, 1] + 1]):
+                    dx = points[j, 0] - cx
+                    dy = points[j, 1] - cy
+                    dz = points[j, 2] - cz
+                    if dx * dx + dy * dy + dz * dz > cull2:
+                        continue
+                    px = points[j, 0] - t[i, 0]
+                    py = points[j, 1] - t[i, 1]
+                    pz = points[j, 2] - t[i, 2]
+                    gx = R[i, 0, 0] * px + R[i, 1, 0] * py + R[i, 2, 0] * pz
+                    gy = R[i, 0, 1] * px + R[i, 1, 1] * py + R[i, 2, 1] * pz
+                    gz = R[i, 0, 2] * px + R[i, 1, 2] * py + R[i, 2, 2] * pz
+                    # the model's bounding box first: no box is nearer to the point than it (to the bit: rounding is monotone)
+                    ex = max(box_lo[g, 0] - gx, gx - box_hi[g, 0], 0.0)
+                    ey = max(box_lo[g, 1] - gy, gy - box_hi[g, 1], 0.0)
+                    ez = max(box_lo[g, 2] - gz, gz - box_hi[g, 2], 0.0)
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 > res2 and d2 >= best2:
+                        continue
+                    for b in range(nb):
+                        ex = max(lo[g, b, 0] - gx, gx - hi[g, b, 0], 0.0)
+                        ey = max(lo[g, b, 1] - gy, gy - hi[g, b, 1], 0.0)
+                        ez = max(lo[g, b, 2] - gz, gz - hi[g, b, 2], 0.0)
+                        d2 = ex * ex + ey * ey + ez * ez
+                        if d2 <= res2:
+                            hit = True
+                            break
+                        if d2 < best2:
+                            best2 = d2
+                    if hit:
+                        break
             if hit:
                 break
         collides[i] = hit
         clearance[i] = 0.0 if hit else np.sqrt(best2)
+
+
+def point_grid(points: np.ndarray, edge: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """The points (M, 3) binned in a grid of cubes: the points in the order of their cubes' keys, where each cube's
+    points start (``starts[key]``, with one more entry at the end), the grid's origin (the points' least coordinates),
+    its cubes along each axis, and their edge: ``edge`` metres, or as much more as keeps the grid to about
+    :data:`GRID_CUBES` cubes.
+
+    Raises:
+        ValueError: a point with a non-finite coordinate.
+    """
+    if not np.isfinite(points).all():
+        raise ValueError("the cloud has non-finite coordinates")
+    origin = points.min(axis=0)
+    extent = points.max(axis=0) - origin
+    edge = max(float(edge), float(np.cbrt(np.prod(extent + edge) / GRID_CUBES)))
+    cells = np.floor((points - origin) / edge).astype(np.int64)
+    dims = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    order = np.argsort(keys, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(keys, minlength=int(np.prod(dims))))])
+    return np.ascontiguousarray(points[order]), starts, origin, dims, edge
 
 
 def check_grasps(
@@ -140,8 +191,9 @@ def _check_models(T: np.ndarray, points_base: np.ndarray, models: list[GripperMo
     cull = np.array([r for _, r in spheres]) + max_clearance + RESOLUTION
     R = np.ascontiguousarray(T[:, :3, :3])
     t = np.ascontiguousarray(T[:, :3, 3])
-    pts = np.ascontiguousarray(points_base, dtype=np.float64)
-    _check_kernel(R, t, pts, np.ascontiguousarray(index, dtype=np.int64), lo, hi, centre, cull, float(max_clearance), RESOLUTION, collides, clearance)
+    binned, starts, origin, dims, edge = point_grid(np.asarray(points_base, dtype=np.float64), float(cull.min()) / 16)
+    _check_kernel(R, t, binned, starts, origin, dims, edge, np.ascontiguousarray(index, dtype=np.int64), lo, hi, lo.min(axis=1), hi.max(axis=1),
+                  centre, cull, float(max_clearance), RESOLUTION, collides, clearance)
     return GraspCollisions(collides, clearance)
 
 

@@ -13,6 +13,9 @@ from bt_grasp.geometry import check_points
 #: Points sampled (every n-th) to size the grid of :func:`nearest_distances`, and the most cubes of its grid (more: a
 #: k-d tree alone).
 GRID_SAMPLE, GRID_CUBES = 256, 4_000_000
+#: The most voxels of the points' bounding box for which :func:`voxel_downsample` counts into one bin per voxel (more: it
+#: sorts the occupied ones).
+VOXEL_BINS = 4_000_000
 
 
 def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -34,6 +37,11 @@ def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     extent = keys.max(axis=0) + 1
     # one integer per voxel, ordered as the voxels' (x, y, z) indices are: a 1-D unique instead of a row-wise one
     packed = (keys[:, 0] * extent[1] + keys[:, 1]) * extent[2] + keys[:, 2]
+    if np.prod(extent.astype(np.float64)) <= VOXEL_BINS:  # a bin per voxel of the box, without sorting; the same sums
+        counts = np.bincount(packed, minlength=int(np.prod(extent)))
+        occupied = np.flatnonzero(counts)
+        sums = np.stack([np.bincount(packed, weights=points[:, k], minlength=len(counts))[occupied] for k in range(3)], axis=1)
+        return sums / counts[occupied, None]
     _, inverse, counts = np.unique(packed, return_inverse=True, return_counts=True)
     sums = np.stack([np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)], axis=1)
     return sums / counts[:, None]
@@ -212,8 +220,8 @@ def frame_cloud(frame: Any, mask: np.ndarray | None = None, stride: int = 1, win
         depth = depth[::stride, ::stride]
         mask = None if mask is None else mask[::stride, ::stride]
         K = np.array([[K[0, 0] / stride, 0.0, K[0, 2] / stride], [0.0, K[1, 1] / stride, K[1, 2] / stride], [0.0, 0.0, 1.0]])
-    T = frame.T_base_cam
-    return depth_to_points(depth, K, mask) @ T[:3, :3].T + T[:3, 3]
+    T = np.asarray(frame.T_base_cam, dtype=np.float64)
+    return depth_to_points(depth, K, mask) @ np.ascontiguousarray(T[:3, :3].T) + T[:3, 3]  # (a strided operand takes numpy's slow loop)
 
 
 @dataclass(frozen=True)
