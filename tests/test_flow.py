@@ -186,6 +186,23 @@ root:
     assert np.linalg.norm(tcp[-1] - drop) < 0.003
 
 
+def test_the_move_to_the_pregrasp_is_checked_with_the_fingers_as_wide_as_they_are_opening_to(tmp_path, cell):
+    from bt_grasp.grasping import PlannedGrasp
+    from bt_grasp.tree import Blackboard
+
+    path = _tree(tmp_path, """
+root:
+  behaviour: MoveToPregrasp
+""")
+    tree = load_tree(path, default_registry(), blackboard={"grasp": None})
+    leaf = next(node for node in tree.objects if type(node).__name__ == "MoveToPregrasp")
+    q = cell.arm.joint_positions()
+    blackboard = Blackboard()
+    blackboard.set("/grasp", PlannedGrasp(np.eye(4), 0.05, q, q, 0.1, 0.12))
+    leaf.setup(blackboard=blackboard, cell=cell)
+    assert leaf.opening(0.06) == 0.12 and leaf.opening(0.14) == 0.14  # opening still, or already wider
+
+
 def test_release_over_the_bin_reports_a_lost_object_as_a_slip(tmp_path, cell):
     path = _tree(tmp_path, """
 blackboard:
