@@ -108,13 +108,22 @@ def test_a_program_that_is_not_ur_rtdes_is_refused_and_the_script_runs_on(ur, ar
     assert arm.control.isProgramRunning()
 
 
-def test_a_dropped_rtde_connection_is_seen_and_reconnected():
+def test_a_frozen_controller_and_a_dropped_rtde_connection():
     """ur_rtde 1.6.5's receive interface sees the drop (not connected, its data no longer fresh) and reconnects on
     request.  (Its control interface reconnects by itself from its receive thread, which starts a second receive
     thread on the same socket: it crashes the process, so it is not dropped here.)"""
     with URControllerProcess() as ur:
         receive = rtde_receive.RTDEReceiveInterface(ur.host, FREQUENCY)
         try:
+            ur.freeze()  # the controller stops answering: no data packages, the dashboard silent
+            time.sleep(0.05)
+            frozen = receive.getTimestamp()
+            time.sleep(0.3)
+            assert receive.getTimestamp() == frozen
+            with socket.create_connection((ur.host, 29999), timeout=0.2) as s, pytest.raises(socket.timeout):
+                s.recv(100)  # no greeting (ur_rtde's reads give up after 2.5 s: a longer freeze disconnects its clients)
+            ur.thaw()
+            assert wait_for(lambda: receive.getTimestamp() > frozen)
             assert ur.drop_connections(30004) == 1
             assert wait_for(lambda: not receive.isConnected())
             assert receive.reconnect() and receive.isConnected()
@@ -206,3 +215,10 @@ def test_the_real_time_world_steps_paced_and_reports_a_failing_step():
         assert isinstance(info.value.__cause__, ZeroDivisionError)
     finally:
         cell.close()
+
+
+def test_the_measurement_command_refuses_a_nonsensical_option(capsys):
+    from bt_grasp.tools.cli import main
+
+    assert main(["twin", "jitter", "--seconds", "0"]) == 2
+    assert "--seconds: must be a finite number above 0" in capsys.readouterr().err
