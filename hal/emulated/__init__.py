@@ -6,5 +6,8 @@ A device layer: it uses :mod:`hal.sim`, never the tree engine or the leaves.
 * :mod:`hal.emulated.realtime`: :class:`~hal.emulated.realtime.RealTimeWorld` steps a
   :class:`~hal.sim.world.SimWorld` paced to the wall clock; its ``lock`` guards pybullet across threads.
 * :mod:`hal.emulated.ur_controller`: an emulated UR CB3 controller (RTDE on 30004, the dashboard on 29999, the
-  script interfaces on 30001-30003) driving the simulated arm; what ur_rtde 1.6 needs of it.
+  script interfaces on 30001-30003) driving the simulated arm; what ur_rtde 1.6 needs of it (its protocols in
+  :mod:`~hal.emulated.ur_rtde_server`, :mod:`~hal.emulated.ur_dashboard`, :mod:`~hal.emulated.ur_script`, the
+  sockets in :mod:`~hal.emulated.ur_server`).  ur_rtde holds the GIL while it waits for the controller: serve the
+  controller from another process than ur_rtde's clients, as :mod:`hal.emulated.ur_host` does.
 """

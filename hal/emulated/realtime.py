@@ -20,7 +20,8 @@ pybullet is not thread safe: every thread other than the stepping one that
 touches the world's client (reads joint states, renders, moves a body) holds
 :attr:`RealTimeWorld.lock` while it does; the stepping thread holds it during
 each step.  It is re-entrant, so a caller that holds it may call into code that
-takes it again.
+takes it again; the stepping thread yields between steps, so a waiting thread gets it
+even while the world is behind its schedule.
 """
 
 from __future__ import annotations
