@@ -172,7 +172,7 @@ def test_contact_with_the_table_is_a_protective_stop_that_the_dashboard_unlocks(
             arm.close()
 
 
-def test_an_e_series_controller_streams_at_500_hz_and_is_in_remote_control():
+def test_an_e_series_controller_at_500_hz_and_the_commands_it_refuses():
     with URControllerProcess(version="e-Series") as ur:
         receive = rtde_receive.RTDEReceiveInterface(ur.host)  # no frequency: ur_rtde takes the e-Series' 500 Hz
         control = rtde_control.RTDEControlInterface(ur.host)  # on 5.6 and later it asks the serial number and remote control
@@ -184,6 +184,11 @@ def test_an_e_series_controller_streams_at_500_hz_and_is_in_remote_control():
             dashboard.connect()
             assert dashboard.isInRemoteControl() and dashboard.polyscopeVersion().startswith("5.11")
             dashboard.disconnect()
+            assert not control.setPayload(7.0, [0.0, 0.0, 0.05])  # beyond the UR5's 5 kg: the script's runtime error
+            assert control.reuploadScript() and wait_for(control.isProgramRunning)
+            assert not control.moveJ(receive.getActualQ())  # not implemented: refused, the script stops
+            refusals = ur.measurements().refusals
+            assert any("set_payload(7.0 kg)" in r for r in refusals) and any("moveJ (code 1)" in r for r in refusals)
         finally:
             control.disconnect()
             receive.disconnect()
