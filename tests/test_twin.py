@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import socket
 import time
 from pathlib import Path
@@ -316,3 +317,29 @@ def test_scenario_cell_options_are_checked(capsys):
     assert "not a twin cell file" in capsys.readouterr().err
     assert main(["scenario", "--random", "2", "--cell", str(TWIN_FILE)]) == 2
     assert "--cell: the scenario files run through a twin, not the fault soak" in capsys.readouterr().err
+
+
+def test_a_bench_attempt_through_the_twin_is_judged_from_its_simulator(tmp_path):
+    """One attempt of the tabletop tree on the vase through the twin, on the bench's attempt seed (about 15 s)."""
+    from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt
+    from bt_grasp.tools.bench.runner import BenchSettings
+
+    spec = AttemptSpec(str(ROOT / "trees" / "pick_tabletop.yaml"), "tabletop", "default", "vase", 0, 0, cell=str(TWIN_FILE))
+    plain = BenchSettings((spec.tree,), "tabletop", "default", ("vase",), 1, 0)
+    assert "cell" not in plain.to_dict()  # a plain bench's settings, and so its folders, are as before
+    assert dataclasses.replace(plain, cell=spec.cell).specs()[0] == spec
+    result = run_attempt(spec)
+    assert result.seed == spec.attempt_seed and result.outcome == "success", result.message
+    assert result.frames >= 1 and result.motion_s > 0
+
+
+def test_bench_cell_options_are_checked(tmp_path, capsys):
+    from bt_grasp.tools.cli import main
+
+    base = ["bench", "--tree", "pick_tabletop", "--out", str(tmp_path / "b")]
+    assert main([*base, "--cell", str(ROOT / "hal" / "real" / "example_cell.yaml")]) == 2
+    assert "not a twin cell file" in capsys.readouterr().err
+    assert main([*base, "--cell", str(TWIN_FILE), "--objects", "random:3"]) == 2
+    assert "a twin's scene has the default objects" in capsys.readouterr().err
+    assert main([*base, "--cell", str(TWIN_FILE), "--protocol", "clutter"]) == 2
+    assert "not clutter rounds" in capsys.readouterr().err

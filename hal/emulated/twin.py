@@ -190,6 +190,25 @@ def twin_config(config: CellConfig, twin: Twin) -> CellConfig:
                                observe=np.asarray(sim.observe_joints).copy(), bins=sim.bins, obstacles=list(sim.obstacles))
 
 
+def twin_of(cell_file: str, scene: str, seed: int, target: str | None = None, classes: list[str] | None = None,
+            faults: Sequence[FaultSpec] = ()) -> TwinCell:
+    """The twin of a twin cell file on another scene and seed (a scenario's, a bench attempt's), at the file's speed and
+    speed scaling (:func:`connect_twin`'s ``target``, ``classes`` and ``faults``).
+
+    Raises:
+        CellFileError: the file is missing or malformed.
+        ValueError: it is not a twin cell file, or a fault the twin cannot carry out.
+        DeviceFault: an emulator or a device cannot be opened.
+    """
+    from hal.real.cell import TwinSettings, load_cell_config
+
+    config = load_cell_config(cell_file)
+    if config.twin is None:
+        raise ValueError(f"'{cell_file}' is not a twin cell file (no 'twin' key)")
+    config = dataclasses.replace(config, twin=TwinSettings(scene, seed, config.twin.speed))
+    return connect_twin(config, MotionLimits(speed_scaling=config.speed_scaling), target, classes, faults)
+
+
 def connect_twin(config: CellConfig, limits: MotionLimits, target: str | None = None, classes: list[str] | None = None,
                  faults: Sequence[FaultSpec] = ()) -> TwinCell:
     """Start the twin of a twin cell file and open its devices through the real backends (see the module's description).

@@ -83,6 +83,9 @@ class AttemptSpec:
         tick_rate: ticks per simulated second.
         params: (name, value) of parameters the tree declares.
         folder: the attempt's own folder, where its leaves draw their decision pictures (``""``: none are drawn).
+        cell: a twin cell file: the attempt runs through the twin of its scene and seed (the real backends on
+            emulators, in real time: :func:`hal.emulated.twin.twin_of`), judged from the twin's simulated cell
+            (``""``: the simulated cell, on its simulated clock).
     """
 
     tree: str
@@ -95,6 +98,7 @@ class AttemptSpec:
     tick_rate: float = 25.0
     params: tuple[tuple[str, Any], ...] = ()
     folder: str = ""
+    cell: str = ""
 
     @property
     def attempt_seed(self) -> int:
@@ -211,13 +215,33 @@ def others_moved(cell: Any, start: dict[str, Any]) -> tuple[int, int]:
     return moved, binned
 
 
+def ground_truth_of(cell: Any) -> Any:
+    """The ground truth of a simulated cell, or of a twin cell's simulated cell (read under its world's lock while it runs)."""
+    twin = getattr(cell, "twin", None)
+    if twin is None:
+        return cell.ground_truth
+    from hal.emulated.twin import LockedProxy
+
+    return LockedProxy(twin.sim.ground_truth, twin.realtime.lock)
+
+
+def judged_cell(cell: Any) -> Any:
+    """The simulated cell whose ground truth judges an attempt: the cell, or a twin cell's simulated cell, its world
+    stopped first (it stands still while it is judged)."""
+    twin = getattr(cell, "twin", None)
+    if twin is None:
+        return cell
+    twin.realtime.stop()
+    return twin.sim
+
+
 def placed_with_target(make_cell: Any, spec: "AttemptSpec") -> tuple[Any, int]:
     """The attempt's cell, built by ``make_cell(seed)``, with its target among the objects placed
     (:meth:`hal.sim.world.GroundTruth.placement`), and how many draws that took; (None, draws) when no draw of
     :data:`TARGET_DRAWS` placed it (every cell built is closed but the one returned)."""
     for draw in range(TARGET_DRAWS):
         cell = make_cell(spec.draw_seed(draw))
-        truth = cell.ground_truth
+        truth = ground_truth_of(cell)
         if any(truth.object_class(n) == spec.target for n in truth.placement().placed):
             return cell, draw + 1
         cell.close()
@@ -278,7 +302,15 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     tree = load_tree(spec.tree, registry, params=dict(spec.params), blackboard={"target": spec.target})
     stage_of = {n.path: getattr(registry.get(n.type).cls, "stage", "") for n in tree.nodes if n.kind == "behaviour"}
     objects = resolve_object_set(spec.objects, spec.seed)
-    cell, draws = placed_with_target(lambda seed: make_sim_cell(spec.scene, objects, target=spec.target, seed=seed), spec)
+
+    def make_cell(seed: int) -> Any:
+        if not spec.cell:
+            return make_sim_cell(spec.scene, objects, target=spec.target, seed=seed)
+        from hal.emulated.twin import twin_of
+
+        return twin_of(spec.cell, spec.scene, seed, spec.target)
+
+    cell, draws = placed_with_target(make_cell, spec)
     if cell is None:
         return AttemptResult(tree=Path(spec.tree).stem, object=spec.target, index=spec.index, seed=spec.draw_seed(draws - 1), outcome=NOT_PLACED,
                              error="none", node="", message=f"the {spec.target} left the workspace while the scene settled, in {draws} draws",
@@ -287,15 +319,16 @@ def run_attempt(spec: AttemptSpec) -> AttemptResult:
     seed = spec.draw_seed(draws - 1)
     clock = AttemptClock(stage_of, [(n.path, obj) for n, obj in zip(tree.nodes, tree.objects) if n.kind == "behaviour"], D435.fps)
     try:
-        truth = cell.ground_truth
+        truth = ground_truth_of(cell)
         start_at = {n: truth.object_pose(n)[:3, 3] for n in truth.object_names() if truth.object_class(n) != spec.target}
         recorder = MotionRecorder(cell.clock)
         recorder.install(cell)
         result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=seed,
                         listeners=[clock], setup_kwargs={"cell": cell}, folder=RunFolder(spec.folder) if spec.folder else None).run()
         recorder.finish(cell.gripper.width())
-        outcome = judge(cell, spec.target, result.error.value)
-        moved, binned = others_moved(cell, start_at)
+        judged = judged_cell(cell)
+        outcome = judge(judged, spec.target, result.error.value)
+        moved, binned = others_moved(judged, start_at)
     finally:
         cell.close()
     stages: dict[str, float] = {}

@@ -132,7 +132,8 @@ def _pct(x: float) -> str:
 def to_markdown(report: dict[str, Any]) -> str:
     """The report as markdown tables."""
     s = report["settings"]
-    lines = [f"# bt-grasp bench: {_md(s['scene'])}, objects {_md(s['objects'])}, {s['trials_per_object']} attempts per object, seed {s['seed']}", ""]
+    lines = [f"# bt-grasp bench: {_md(s['scene'])}, objects {_md(s['objects'])}, {s['trials_per_object']} attempts per object, seed {s['seed']}"
+             + (f", through the twin of {_md(s['cell'])} (real time: the times are the wall clock's)" if s.get("cell") else ""), ""]
     if report.get("lost_attempts"):
         lines += [f"**{report['lost_attempts']} attempt(s) lost** (their worker died or they timed out on every try; listed in "
                   "failures.jsonl, and a rerun with the same --out tries them again): the tables count the others only.", ""]

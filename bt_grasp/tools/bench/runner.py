@@ -42,14 +42,17 @@ class BenchSettings:
     max_time: float = 120.0
     params: tuple[tuple[str, Any], ...] = ()
     """(name, value) of parameters the trees declare, the same for every tree."""
+    cell: str = ""
+    """A twin cell file: every attempt runs through the twin (:attr:`AttemptSpec.cell`); ``""``: the simulated cell."""
 
     def to_dict(self) -> dict[str, Any]:
         return {"trees": list(self.trees), "scene": self.scene, "objects": self.objects, "classes": list(self.classes),
-                "trials_per_object": self.trials_per_object, "seed": self.seed, "max_time": self.max_time, "params": dict(self.params)}
+                "trials_per_object": self.trials_per_object, "seed": self.seed, "max_time": self.max_time, "params": dict(self.params),
+                **({"cell": self.cell} if self.cell else {})}
 
     def specs(self) -> list[AttemptSpec]:
         """Every attempt, interleaving objects so that a partial bench covers them all."""
-        return [AttemptSpec(tree, self.scene, self.objects, cls, i, self.seed, self.max_time, params=self.params)
+        return [AttemptSpec(tree, self.scene, self.objects, cls, i, self.seed, self.max_time, params=self.params, cell=self.cell)
                 for tree in self.trees for i in range(self.trials_per_object) for cls in self.classes]
 
 

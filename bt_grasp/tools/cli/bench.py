@@ -36,6 +36,9 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--sweep", default=None, metavar="NAME=V1,V2,...",
                    help="one bench per value of a parameter the trees declare, and the curve of success against generation time")
     p.add_argument("--out", required=True, help="output folder (a rerun with the same folder resumes)")
+    p.add_argument("--cell", default=None, metavar="FILE",
+                   help="run every attempt through the twin of this twin cell file (hal/real/twin_cell.yaml): the real backends on "
+                        "emulators of the attempt's scene and seed, in real time, judged from the twin's simulator (one worker unless --workers)")
     c = p.add_argument_group("the clutter protocol (VGN's clutter removal: rounds of clearing a pile; --protocol clutter)")
     c.add_argument("--protocol", choices=("picks", "clutter"), default="picks",
                    help="picks: seeded pick attempts (the default); clutter: rounds of clearing the table, GSR and DR")
@@ -109,7 +112,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from bt_grasp.tree import TreeError, load_tree
 
     if args.protocol == "clutter":
+        if args.cell is not None:
+            raise BadInput("--cell: the twin benches pick attempts (--protocol picks), not clutter rounds")
         return cmd_clutter(args)
+    if args.cell is not None:
+        from bt_grasp.tools.cli.scenario import twin_cell_file
+
+        twin_cell_file(args.cell)
+        if args.objects != "default":
+            raise BadInput(f"--objects {args.objects}: a twin's scene has the default objects (--cell)")
+        if args.ray is not None:
+            raise BadInput("--cell: a twin runs on this machine's loopback, not on a Ray cluster (--ray)")
     for flag, given in (("--placement", args.placement), ("--objects-per-round", args.objects_per_round), ("--rounds", args.rounds),
                         ("--target-class", args.target_class or None)):
         if given is not None:
@@ -156,7 +169,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if unknown:
         raise BadInput(f"--classes: unknown class(es) {', '.join(unknown)} (known: {', '.join(objects)})")
     settings = BenchSettings(tuple(trees), args.scene, args.objects, classes, args.trials_per_object, args.seed, args.max_time,
-                             tuple(sorted(params.items())))
+                             tuple(sorted(params.items())), args.cell or "")
     runs_on = executor(args, warm=True)
     try:
         if sweep_name:

@@ -145,25 +145,16 @@ def _open_twin(scenario: Scenario, target: str | None, cell_file: str) -> _Opene
             faults, a fault it has no emulator for); nothing is left open.
         CellFileError: ``cell_file`` is not a twin cell file that loads.
     """
-    import dataclasses
-
-    from bt_grasp.motion import MotionLimits
     from hal.emulated.protocol_faults import split_schedule
-    from hal.emulated.twin import LockedProxy, connect_twin
+    from hal.emulated.twin import LockedProxy, twin_of
     from hal.faults import inject_faults
-    from hal.real.cell import TwinSettings, load_cell_config
 
     if scenario.latency:
         raise ValueError("'latency' delays computations on a simulated clock: a twin's computations take the time they take")
     if scenario.objects != "default":
         raise ValueError(f"objects: {scenario.objects}: a twin's scene has the default objects")
-    config = load_cell_config(cell_file)
-    if config.twin is None:
-        raise ValueError(f"'{cell_file}' is not a twin cell file (no 'twin' key): scenarios run on a twin, never on a real cell")
-    config = dataclasses.replace(config, twin=TwinSettings(scenario.scene, scenario.seed, config.twin.speed))
     at_protocol, around = split_schedule(scenario.faults)
-    cell = connect_twin(config, MotionLimits(speed_scaling=config.speed_scaling), target,
-                        list(scenario.classes) if scenario.classes else None, at_protocol)
+    cell = twin_of(cell_file, scenario.scene, scenario.seed, target, list(scenario.classes) if scenario.classes else None, at_protocol)
     try:
         faulty = inject_faults(cell, around) if around else cell
     except BaseException:
