@@ -306,10 +306,10 @@ class MoveToBin(MotionLeaf):
     ``any`` bin), keeping the tool's orientation.
 
     A joint path may pass a point on the way (``via``: an offset of the TCP from where the motion starts, such as
-    sideways past a post) without stopping there, and with ``then: observe`` it does not stop above the bin either:
-    one blended joint motion (:func:`bt_grasp.motion.plan_blended_motion`) passes the point above the bin, then the
-    point ``rise`` metres straight above it, and ends at the cell's observation joints, while a :class:`ReleaseOverBin`
-    beside it lets go as the hand passes over the bin.  The whole motion is checked for collisions as any other (the
+    sideways past a post) without stopping there, and with ``then: observe`` it goes on from above the bin: one
+    blended joint motion (:func:`bt_grasp.motion.plan_blended_motion`) comes to rest for an instant at the point above
+    the bin, passes the point ``rise`` metres straight above it, and ends at the cell's observation joints, while a
+    :class:`ReleaseOverBin` beside it lets go as the hand comes over the bin.  The whole motion is checked for collisions as any other (the
     held object's box included).
     """
 
@@ -318,8 +318,8 @@ class MoveToBin(MotionLeaf):
         Param("path", str, "joint", "joint: the quickest joint motion; line: the TCP on a straight line", choices=("joint", "line")),
         Param("via", list, [], "a point the joint path passes first, without stopping: [dx, dy, dz], the TCP's offset from where the "
               "motion starts, base frame, metres (empty: none)"),
-        Param("then", str, "stop", "stop: at rest above the bin; observe: on through the bin's point and a point 'rise' above it "
-              "to the observation joints, without stopping (joint path only)", choices=("stop", "observe")),
+        Param("then", str, "stop", "stop: at rest above the bin; observe: still there for an instant only, then on by a point 'rise' "
+              "above it to the observation joints in the same motion (joint path only)", choices=("stop", "observe")),
         Param("rise", float, 0.1, "with then: observe, how far above the bin's point the motion passes next, metres", minimum=0.0),
     )
     reads = (Port("target", "target", "the requested class"), HELD)
@@ -354,6 +354,7 @@ class MoveToBin(MotionLeaf):
         if not over_bin.reachable[0]:
             raise PlanningError(f"the bin of '{cls}' is out of reach")
         waypoints.append(over_bin.best()[0])
+        rests = [len(waypoints) - 1] if q_observe is not None else []  # still for an instant over the bin: the release
         if q_observe is not None:
             T_rise = T.copy()
             T_rise[2, 3] += self.param["rise"]
@@ -364,7 +365,8 @@ class MoveToBin(MotionLeaf):
         if len(waypoints) == 2:
             return plan_joint_motion(np.stack(waypoints), self.cell.limits), ""
         end = "to observe" if q_observe is not None else "to the bin"
-        return plan_blended_motion(np.stack(waypoints), self.cell.limits), f"{end}, {len(waypoints) - 2} waypoints passed without stopping"
+        return (plan_blended_motion(np.stack(waypoints), self.cell.limits, rests=rests),
+                f"{end}, {len(waypoints) - 2} waypoints passed without stopping" + (", still for an instant over the bin" if rests else ""))
 
 
 class WatchArm(CellLeaf):

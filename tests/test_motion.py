@@ -177,6 +177,18 @@ def test_a_blended_motion_along_a_line_of_waypoints_does_not_stop_at_them():
     ENVELOPE.check(blended, current=HOME)
 
 
+def test_a_blended_motion_comes_to_rest_at_the_waypoints_it_is_told_to():
+    waypoints = HOME + np.linspace(0.0, 1.0, 4)[:, None] * np.array([1.5, 0.5, -0.8, 0.2, 0.1, 0.3])
+    traj = plan_blended_motion(waypoints, rests=[2])
+    v = traj.velocities()
+    k1, k2 = _waypoint_samples(traj, waypoints)[1:3]
+    assert np.abs(v[k1]).max() > 1.0 and np.abs(v[k2]).max() <= 8.0 * traj.dt  # on through the first, at rest at the second (within a sample)
+    assert limit_ratio(traj.positions, traj.dt, MotionLimits()) <= 1 + 1e-6
+    assert traj.duration <= plan_joint_motion(waypoints).duration
+    with pytest.raises(PlanningError, match="inner waypoint"):
+        plan_blended_motion(waypoints, rests=[3])
+
+
 def test_via_velocities_are_zero_at_the_ends_and_where_a_joint_turns_back():
     waypoints = np.stack([HOME, HOME + [0.5, 0.2, 0.0, 0.1, 0.0, 0.0], HOME + [1.0, 0.0, 0.3, 0.2, 0.0, 0.0]])
     v = via_velocities(waypoints)

@@ -23,6 +23,7 @@ executed.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -243,7 +244,8 @@ def via_velocities(waypoints: np.ndarray, limits: MotionLimits = MotionLimits())
     return v
 
 
-def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:
+def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD,
+                        rests: Sequence[int] = ()) -> JointTrajectory:
     """Jerk-limited joint motion from the first waypoint through the others without stopping at the inner ones.
 
     Each segment is time-optimal with ruckig from one waypoint's via velocity to the next's (:func:`via_velocities`,
@@ -257,9 +259,12 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
         waypoints: (W, 6) joint positions, radians, the first being the current joints.
         limits: velocity, acceleration and jerk limits.
         dt: sampling period, seconds.
+        rests: indices of inner waypoints where the motion comes to rest for an instant (a drop point: the arm still
+            for the release, and on at once, without the settling and the next command a separate motion needs).
 
     Raises:
-        PlanningError: a waypoint is not finite, or ruckig fails even at rest at every waypoint.
+        PlanningError: a waypoint is not finite, a rest is not an inner waypoint, or ruckig fails even at rest at every
+            waypoint.
     """
     waypoints = np.asarray(waypoints, dtype=np.float64)
     if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
@@ -268,6 +273,10 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
         raise PlanningError("waypoints contain non-finite values")
     vmax, amax, jmax = limits.scaled()
     via = via_velocities(waypoints, limits)
+    for k in rests:
+        if not 0 < k < len(waypoints) - 1:
+            raise PlanningError(f"a rest must be an inner waypoint (1 to {len(waypoints) - 2}), got {k}")
+        via[k] = 0.0
     best: JointTrajectory | None = None
     for scale in BLEND_SCALES:
         try:
