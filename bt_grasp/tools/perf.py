@@ -39,10 +39,14 @@ class Settings:
         quick: smaller workloads (for smoke tests).
         baseline: the git commit (any name git resolves) whose code the ``decisions`` section also measures; None: none
             (the default in quick runs).
+        threads: the ``decisions`` workers' threads (torch's and numba's); None: the bench's for one worker, every core
+            (on a machine that other work keeps busy, threads that wait on each other at every layer time the load, not
+            the code: one thread each is the steadier measure there).
     """
 
     quick: bool = False
     baseline: str | None = DECISIONS_BASELINE
+    threads: int | None = None
 
 
 Section = Callable[[Settings], dict[str, Any]]
@@ -541,10 +545,13 @@ class DecisionWorker:
     """A worker process measuring decisions on the code of the checkout at ``root`` (:func:`serve_decisions`)."""
 
     def __init__(self, root: Path, threads: int, label: str):
+        import os
+
         self.label = label
         self.log = tempfile.TemporaryFile(mode="w+")
         self.process = subprocess.Popen([sys.executable, "-c", WORKER_BOOT, str(root), str(Path(__file__).resolve()), str(threads)],
-                                        cwd=root, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, text=True)
+                                        cwd=root, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.log, text=True,
+                                        env={**os.environ, "NUMBA_NUM_THREADS": str(threads)})
         self._reply()  # warmed up
 
     def _reply(self) -> dict[str, Any]:
@@ -604,7 +611,8 @@ def export_commit(commit: str, folder: Path, root: Path = ROOT) -> Path:
 @section("decisions")
 def decisions(settings: Settings) -> dict[str, Any]:
     """Detection to IK per attempt, the bench's figure (the decision stages' computation), on bench attempts of the planar
-    and the 6-DoF trees (the scenes' default objects, seed 0), with one worker as the bench runs it; beside the same
+    and the 6-DoF trees (the scenes' default objects, seed 0), with one worker as the bench runs it (its torch and numba
+    threads ``settings.threads``, by default the bench's: every core); beside the same
     attempts on the code of ``settings.baseline``, each attempt run by both workers in turn.  Medians over the attempts,
     milliseconds, in all and per stage; ``same_runs``: the attempts whose outcome, ticks and simulated time the two
     commits share (decided alike)."""
@@ -613,7 +621,7 @@ def decisions(settings: Settings) -> dict[str, Any]:
 
     if not (ROOT / "trees").is_dir():
         raise FileNotFoundError(f"the decision benchmark needs the project's trees: no {ROOT / 'trees'} (run it from a checkout)")
-    threads = worker_threads(1)
+    threads = settings.threads or worker_threads(1)
     classes = DEFAULT_CLASSES[:1] if settings.quick else DEFAULT_CLASSES
     attempts = DECISION_ATTEMPTS_QUICK if settings.quick else DECISION_ATTEMPTS
     trees = DECISION_TREES[:2] if settings.quick else DECISION_TREES

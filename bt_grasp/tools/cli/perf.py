@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from bt_grasp.tools.cli.common import EXIT_OK, BadInput
+from bt_grasp.tools.cli.common import EXIT_OK, BadInput, number
 
 
 def add_parser(sub: Any) -> None:
@@ -17,6 +17,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--baseline", metavar="REF", default=None,
                    help="the git commit whose code the decisions section measures beside this checkout's ('none': no baseline; "
                         "default: the commit before the decision-time work, none with --quick)")
+    p.add_argument("--threads", type=number(int, min=1, max=1024), default=None,
+                   help="torch and numba threads of the decisions section's workers (default: the bench's for one worker, every core)")
     p.set_defaults(func=cmd_perf)
 
 
@@ -36,6 +38,6 @@ def cmd_perf(args: argparse.Namespace) -> int:
             baseline = perf.resolve_commit(baseline)
         except ValueError as exc:
             raise BadInput(f"--baseline: {exc}") from None
-    figures = perf.run_all(perf.Settings(quick=args.quick, baseline=baseline), only=args.only)
+    figures = perf.run_all(perf.Settings(quick=args.quick, baseline=baseline, threads=args.threads), only=args.only)
     print(json.dumps(figures) if args.json else perf.format_figures(figures))
     return EXIT_OK
