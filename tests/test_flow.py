@@ -203,6 +203,31 @@ root:
     assert leaf.opening(0.06) == 0.12 and leaf.opening(0.14) == 0.14  # opening still, or already wider
 
 
+@pytest.mark.parametrize("release_speed, dropped_at_rest", [(0.1, False), (0.0, True)])
+def test_the_flowing_execution_drops_the_object_in_its_bin_and_ends_at_observe(tmp_path, cell, release_speed, dropped_at_rest):
+    from bt_grasp.grasping import PlannedGrasp
+
+    T, width = reference_grasp(cell, "vase")
+    q_grasp = cell.kinematics.ik(T, q_ref=cell.arm.joint_positions()).best()[0]
+    q_pre = cell.kinematics.ik(T @ pose(t=(0.0, 0.0, -0.1)), q_ref=q_grasp).best()[0]
+    path = _tree(tmp_path, f"""
+blackboard:
+  target: vase
+root:
+  subtree: {TREES / "subtrees" / "grasp_and_bin_flow.yaml"}
+  name: take
+  params: {{release_speed: {release_speed}}}
+""")
+    tree = load_tree(path, default_registry(), blackboard={"grasp": PlannedGrasp(T, width, q_pre, q_grasp, 0.1, min(width + 0.04, 0.14))})
+    done = set()
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=30, seed=0, setup_kwargs={"cell": cell},
+                    listeners=[lambda e: done.update(n for n, st, _ in e["status"] if st == "SUCCESS") if e["event"] == "tick" else None]).run()
+    assert result.status == "SUCCESS", result.message
+    assert cell.ground_truth.in_bin("vase", "vase")
+    np.testing.assert_allclose(cell.arm.joint_positions(), cell.observe_joints, atol=2e-3)
+    assert ("/take/grasp_and_carry/carry/drop_at_rest/transport/to_bin" in done) == dropped_at_rest  # a hand never slow enough: stop, open, back
+
+
 def test_release_over_the_bin_reports_a_lost_object_as_a_slip(tmp_path, cell):
     path = _tree(tmp_path, """
 blackboard:

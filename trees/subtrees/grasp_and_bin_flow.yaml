@@ -5,12 +5,15 @@
 # motion carries the object over its class' bin and ends at the
 # observation pose without stopping, while the fingers let go as the hand passes
 # the bin (only as wide as letting go needs) and the hold is watched until then.
+# Where the hand never came slow enough over the bin to let go, it goes back to
+# the bin, stops, opens and returns, as grasp_and_bin.yaml and pick_tabletop.yaml do.
 name: grasp_and_bin_flow
 description: Pick with the chosen grasp, the gripper acting while the arm moves; through the bin back to observe without stopping.
 params:
   close_speed: {type: float, default: 0.25, minimum: 0.03, maximum: 0.25, doc: "finger speed of the close, m/s (the 2F-140's full speed: these parts are rigid and light)"}
   lift: {type: float, default: 0.2, minimum: 0.0, doc: "how far the lift rises straight up from the grasp, metres"}
   drop_height: {type: float, default: 0.05, minimum: 0.0, doc: "height of the release point above the bin's drop pose, metres"}
+  release_speed: {doc: "how slow the hand must be over the bin to let go, m/s"}
   rise: {type: float, default: 0.0, minimum: 0.0, doc: "how far above the release point the motion passes before it turns back to observe, metres (0: straight back)"}
 ports:
   grasp: {direction: in, type: PlannedGrasp, doc: "the chosen grasp"}
@@ -33,12 +36,34 @@ root:
       name: lift
       params: {dz: $lift, tight: true}
     - behaviour: VerifyHold
-    - parallel: carry_and_drop
+    - selector: carry
       children:
-        - behaviour: MoveToBin
-          name: through_bin
-          params: {height: $drop_height, then: observe, rise: $rise}
-        - behaviour: ReleaseOverBin   # watches the hold, and lets go over the bin while the arm still moves
-          params: {height: $drop_height}
+        - parallel: carry_and_drop
+          children:
+            - behaviour: MoveToBin
+              name: through_bin
+              params: {height: $drop_height, then: observe, rise: $rise}
+            - behaviour: ReleaseOverBin   # watches the hold, and lets go over the bin while the arm still moves
+              params: {height: $drop_height, max_speed: $release_speed}
+        - sequence: drop_at_rest   # still holding (the hand never came slow enough over the bin): to the bin, stop, open, back
+          children:
+            - behaviour: VerifyHold   # a slip fails the carry, and the attempt looks again
+              name: still_holding
+            - parallel: transport
+              policy: selected
+              selected: [to_bin]
+              children:
+                - behaviour: MoveToBin
+                  name: to_bin
+                  params: {height: $drop_height}
+                - behaviour: VerifyHold
+                  name: watch_hold
+                  params: {watch: true}
+            - behaviour: Grip
+              name: drop
+              params: {action: open, speed: 0.25}
+            - behaviour: MoveToJoints
+              name: back_to_observe
+              params: {pose: observe}
     - behaviour: AwaitGripper
       name: let_go
