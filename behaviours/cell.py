@@ -33,7 +33,7 @@ from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.leaf import ComputeLeaf, Leaf
 from bt_grasp.tree.spec import Param, Port
 from bt_grasp.tree.work import Job
-from hal.interfaces import DeviceFault, GripperStatus, MotionStatus
+from hal.interfaces import Bin, DeviceFault, GripperStatus, MotionStatus
 
 #: Gripper speed (m/s) and force (N) when the tree does not say.
 DEFAULT_SPEED, DEFAULT_FORCE = 0.1, 40.0
@@ -288,7 +288,7 @@ class Retreat(MotionLeaf):
         return self.line_to(q, T, self.param["tight"])
 
 
-def drop_bin(cell: Any, cls: str) -> Any:
+def drop_bin(cell: Any, cls: str) -> Bin:
     """The bin ``cls`` is dropped in (``cell.bins.bin_for``).
 
     Raises:
@@ -309,8 +309,8 @@ class MoveToBin(MotionLeaf):
     sideways past a post) without stopping there, and with ``then: observe`` it goes on from above the bin: one
     blended joint motion (:func:`bt_grasp.motion.plan_blended_motion`) comes to rest for an instant at the point above
     the bin, passes the point ``rise`` metres straight above it, and ends at the cell's observation joints, while a
-    :class:`ReleaseOverBin` beside it lets go as the hand comes over the bin.  The whole motion is checked for collisions as any other (the
-    held object's box included).
+    :class:`ReleaseOverBin` beside it lets go as the hand comes over the bin.  The whole motion is checked for
+    collisions as any other (the held object's box included).
     """
 
     params = (
@@ -493,6 +493,7 @@ class ReleaseOverBin(CellLeaf):
 
     def initialise(self) -> None:
         self._point: np.ndarray | None = None
+        self._error = ""
         self._nearest = float("inf")
         self._last: tuple[float, np.ndarray] | None = None
         try:
@@ -529,7 +530,8 @@ class ReleaseOverBin(CellLeaf):
         except DeviceFault as exc:
             return self.fail(ErrorCode.GRIPPER_FAULT, str(exc))
         self.write("held", None)
-        self.feedback_message = f"letting go {distance * 100:.1f} cm from the release point at {speed:.2f} m/s: opening to {opening * 1000:.0f} mm"
+        self.feedback_message = (f"letting go {distance * 100:.1f} cm from the release point at {speed:.2f} m/s: "
+                                 f"opening to {opening * 1000:.0f} mm")
         return Status.SUCCESS
 
 

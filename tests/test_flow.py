@@ -220,12 +220,17 @@ root:
 """)
     tree = load_tree(path, default_registry(), blackboard={"grasp": PlannedGrasp(T, width, q_pre, q_grasp, 0.1, min(width + 0.04, 0.14))})
     done = set()
-    result = Runner(tree, cell.clock, tick_rate=25, max_time=30, seed=0, setup_kwargs={"cell": cell},
-                    listeners=[lambda e: done.update(n for n, st, _ in e["status"] if st == "SUCCESS") if e["event"] == "tick" else None]).run()
+
+    def succeeded(event: dict) -> None:
+        if event["event"] == "tick":
+            done.update(node for node, status, _ in event["status"] if status == "SUCCESS")
+
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=30, seed=0, setup_kwargs={"cell": cell}, listeners=[succeeded]).run()
     assert result.status == "SUCCESS", result.message
     assert cell.ground_truth.in_bin("vase", "vase")
     np.testing.assert_allclose(cell.arm.joint_positions(), cell.observe_joints, atol=2e-3)
-    assert ("/take/grasp_and_carry/carry/drop_at_rest/transport/to_bin" in done) == dropped_at_rest  # a hand never slow enough: stop, open, back
+    # a hand never slow enough over the bin: to it, stop, open, back
+    assert ("/take/grasp_and_carry/carry/drop_at_rest/transport/to_bin" in done) == dropped_at_rest
 
 
 def test_release_over_the_bin_reports_a_lost_object_as_a_slip(tmp_path, cell):
