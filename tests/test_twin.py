@@ -259,6 +259,23 @@ def test_a_protective_stop_part_way_through_a_motion_and_the_reports_on_the_tick
         faults.close()
 
 
+def test_the_controllers_faults_name_its_ports():
+    from hal.emulated.protocol_faults import ProtocolFaults
+
+    controller, clock = Recorder(), FakeClock()
+    faults = ProtocolFaults(schedule({"device": "arm", "kind": "frozen", "duration": 1.0},
+                                     {"device": "arm", "kind": "disconnect", "port": "script"}, {"device": "arm", "kind": "disconnect"}),
+                            {"controller": controller}.get, clock)
+    try:
+        assert controller.calls == [("freeze",), ("drop_connections", 30001), ("drop_connections", 30002), ("drop_connections", 30003),
+                                    ("drop_connections", None)]
+        clock.t = 1.0
+        faults.step()
+        assert controller.calls[-1] == ("thaw",)
+    finally:
+        faults.close()
+
+
 def test_a_schedule_the_twin_cannot_carry_out_is_refused_by_name():
     from hal.emulated.protocol_faults import check_schedule, split_schedule
     from hal.faults import inject_faults

@@ -59,14 +59,16 @@ from typing import Any
 import numpy as np
 
 from bt_grasp.motion import JointTrajectory
-from hal.emulated.robotiq import FAULT_NO_COMMUNICATION
+from hal.emulated import ur_dashboard, ur_rtde_server, ur_script
+from hal.emulated.robotiq import FAULT_NO_COMMUNICATION, FAULT_OVERCURRENT
 from hal.faults import FaultSpec
 from hal.interfaces import Arm, Camera, Cell, DeviceFault, MotionStatus, RGBDFrame
 
 #: How often the schedule's thread looks at the clock and the arm's motions, seconds.
 POLL = 0.002
-#: The controller's ports by the names a schedule's ``port`` gives (None: every port).
-CONTROLLER_PORTS: dict[str | None, int | None] = {None: None, "rtde": 30004, "dashboard": 29999, "script": 30002}
+#: The controller's ports by the names a schedule's ``port`` gives (None: every port, the controller's own None).
+CONTROLLER_PORTS: dict[str | None, tuple[int | None, ...]] = {None: (None,), "rtde": (ur_rtde_server.PORT,), "dashboard": (ur_dashboard.PORT,),
+                                                              "script": tuple(ur_script.PORTS)}
 
 
 @dataclass(frozen=True)
@@ -101,11 +103,11 @@ PROTOCOL_FAULTS: dict[tuple[str, str], ProtocolFault] = {
                                        lambda d: d.clear("holes"), lambda frame, error: frame is not None),
     ("gripper", "no_response"): ProtocolFault("gripper", lambda g, f: g.inject("fault", FAULT_NO_COMMUNICATION), lambda g: g.clear("fault")),
     ("gripper", "stall"): ProtocolFault("gripper", lambda g, f: g.inject("stall"), lambda g: g.clear("stall")),
-    ("gripper", "fault"): ProtocolFault("gripper", lambda g, f: g.inject("fault", int(f.params.get("code", 14))), lambda g: g.clear("fault")),
+    ("gripper", "fault"): ProtocolFault("gripper", lambda g, f: g.inject("fault", int(f.params.get("code", FAULT_OVERCURRENT))), lambda g: g.clear("fault")),
     ("gripper", "disconnect"): ProtocolFault("gripper", lambda g, f: g.drop_connections()),
     ("arm", "protective_stop"): ProtocolFault("controller", lambda c, f: c.protective_stop("injected by the fault schedule")),
     ("arm", "frozen"): ProtocolFault("controller", lambda c, f: c.freeze(), lambda c: c.thaw()),
-    ("arm", "disconnect"): ProtocolFault("controller", lambda c, f: c.drop_connections(CONTROLLER_PORTS[f.params.get("port")])),
+    ("arm", "disconnect"): ProtocolFault("controller", lambda c, f: [c.drop_connections(port) for port in CONTROLLER_PORTS[f.params.get("port")]]),
 }
 
 
