@@ -129,7 +129,7 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
         vx, vy, vz = np.empty(m), np.empty(m), np.empty(m)  # the points from the centre, one array per axis (vector loops)
         for k in range(m):
             vx[k], vy[k], vz[k] = points[k, 0] - c[0], points[k, 1] - c[1], points[k, 2] - c[2]
-        lx, ly, lz = np.empty(m), np.empty(m), np.empty(m)
+        ly = np.empty(m)
         inside = np.empty(m, dtype=np.int64)  # the closing region's points, and their x in the hand's frame
         xs = np.empty(m)
         slab = np.empty(m, dtype=np.int64)  # the points within the pads' width (|y| <= half_w), in order, with x and z
@@ -137,16 +137,16 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
         for h in range(n_hands):
             R = rotations[s, h]
             r00, r10, r20, r01, r11, r21, r02, r12, r22 = R[0, 0], R[1, 0], R[2, 0], R[0, 1], R[1, 1], R[2, 1], R[0, 2], R[1, 2], R[2, 2]
-            for k in range(m):  # the hand's frame, for every point (a loop without branches, which the compiler vectorises)
-                lx[k] = vx[k] * r00 + vy[k] * r10 + vz[k] * r20
+            for k in range(m):  # y of every point (a loop without branches, which the compiler vectorises)
                 ly[k] = vx[k] * r01 + vy[k] * r11 + vz[k] * r21
-                lz[k] = vx[k] * r02 + vy[k] * r12 + vz[k] * r22
             n_slab = 0
-            for k in range(m):  # the slab, once for all depths (a depth only shifts z); each point written, kept by the count
+            for k in range(m):  # the slab: each point written, kept by the count
                 slab[n_slab] = k
-                slab_x[n_slab] = lx[k]
-                slab_z[n_slab] = lz[k]
                 n_slab += abs(ly[k]) <= half_w
+            for j in range(n_slab):  # the hand's frame of the slab's points, once for all depths (a depth only shifts z)
+                k = slab[j]
+                slab_x[j] = vx[k] * r00 + vy[k] * r10 + vz[k] * r20
+                slab_z[j] = vx[k] * r02 + vy[k] * r12 + vz[k] * r22
             for d in range(depths.shape[0]):
                 count = 0
                 beyond = False
