@@ -334,6 +334,9 @@ def test_scenario_cell_options_are_checked(capsys):
     assert "not a twin cell file" in capsys.readouterr().err
     assert main(["scenario", "--random", "2", "--cell", str(TWIN_FILE)]) == 2
     assert "--cell: the scenario files run through a twin, not the fault soak" in capsys.readouterr().err
+    world = str(ROOT / "tests" / "scenarios" / "05_target_outside_window.yaml")  # refused before the twin starts
+    assert main(["scenario", world, "--cell", str(TWIN_FILE)]) == 2
+    assert "SKIP  target_outside_window  (not through the twin: world faults" in capsys.readouterr().out
 
 
 def test_a_bench_attempt_through_the_twin_is_judged_from_its_simulator(tmp_path):

@@ -100,6 +100,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         failed += not result.passed
     ran = len(scenarios) - skipped
     print(f"{ran - failed} of {ran} scenarios passed" + (f" through the twin of {args.cell}; {skipped} not run through it" if args.cell else ""))
+    if ran == 0:  # nothing given could run through the twin
+        return EXIT_BAD_INPUT
     return EXIT_OK if failed == 0 else EXIT_FAILED
 
 

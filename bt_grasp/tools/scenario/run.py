@@ -153,6 +153,8 @@ def _open_twin(scenario: Scenario, target: str | None, cell_file: str) -> _Opene
         raise ValueError("'latency' delays computations on a simulated clock: a twin's computations take the time they take")
     if scenario.objects != "default":
         raise ValueError(f"objects: {scenario.objects}: a twin's scene has the default objects")
+    if any(f.device == "world" for f in scenario.faults):
+        raise ValueError("world faults (target_moved, light, fence) are the simulated cell's: a twin's world moves through its devices only")
     at_protocol, around = split_schedule(scenario.faults)
     cell = twin_of(cell_file, scenario.scene, scenario.seed, target, list(scenario.classes) if scenario.classes else None, at_protocol)
     try:
@@ -185,7 +187,15 @@ def run_scenario(scenario: Scenario, registry: Any = None, cell_file: str | None
     blackboard = {"target": scenario.target} if scenario.target else None
     tree = load_tree(scenario.tree, registry, params=dict(scenario.params), blackboard=blackboard)
     target = tree.blackboard.get("/target")
-    opened = _open_twin(scenario, target, cell_file) if cell_file is not None else _open_simulated(scenario, target)
+    if cell_file is None:
+        opened = _open_simulated(scenario, target)
+    else:
+        from hal.interfaces import DeviceFault
+
+        try:
+            opened = _open_twin(scenario, target, cell_file)
+        except DeviceFault as exc:  # an emulator or a backend did not open: reported as the run's crash
+            return ScenarioResult(scenario, "CRASH", "exception", "", str(exc), "crash", 0.0, [], crash=f"the twin did not open: {exc}")
     events: list[dict[str, Any]] = []
     text = _TextByTick()
     try:
