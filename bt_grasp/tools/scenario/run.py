@@ -145,8 +145,9 @@ def _open_twin(scenario: Scenario, target: str | None, cell_file: str) -> _Opene
             faults, a fault it has no emulator for); nothing is left open.
         CellFileError: ``cell_file`` is not a twin cell file that loads.
     """
+    from bt_grasp.tools.bench.attempt import ground_truth_of
     from hal.emulated.protocol_faults import split_schedule
-    from hal.emulated.twin import LockedProxy, twin_of
+    from hal.emulated.twin import twin_of
     from hal.faults import inject_faults
 
     if scenario.latency:
@@ -163,7 +164,7 @@ def _open_twin(scenario: Scenario, target: str | None, cell_file: str) -> _Opene
         cell.close()
         raise
     twin = cell.twin
-    return _Opened(faulty, twin.sim, LockedProxy(twin.sim.ground_truth, twin.realtime.lock), None, twin.realtime.stop, cell.close)
+    return _Opened(faulty, twin.sim, ground_truth_of(cell), None, twin.realtime.stop, cell.close)
 
 
 def run_scenario(scenario: Scenario, registry: Any = None, cell_file: str | None = None) -> ScenarioResult:
