@@ -99,14 +99,28 @@ class Seam:
 
 
 class FakeController:
-    """A UR controller that tracks servoJ exactly; ``protective_stop_after``: servoJ calls before it stops itself."""
+    """A UR controller that tracks servoJ exactly; ``protective_stop_after``: servoJ calls before it stops itself.
 
-    def __init__(self, q: np.ndarray, protective_stop_after: int | None = None, script_dies_after: int | None = None, sleep: float = 0.0):
+    As a real controller's, its changes show on a later update, not at once: an
+    unlocked protective stop reads as one for ``unlock_updates`` more safety-mode
+    reads, an uploaded script as not running for ``script_start_reads`` more
+    ``isProgramRunning`` reads (None: never).  Each interface has its own
+    connection (:class:`Interface`); a lost one keeps handing out the last data,
+    as ur_rtde's receive interface does; ``reachable`` False makes reconnecting fail.
+    """
+
+    def __init__(self, q: np.ndarray, protective_stop_after: int | None = None, script_dies_after: int | None = None, sleep: float = 0.0,
+                 unlock_updates: int | None = 2, script_start_reads: int | None = 2):
         self.q = np.asarray(q, dtype=float).copy()
         self.safety_mode, self.protective, self.emergency, self.running = 1, False, False, True
         self.tcp = [0.0] * 6
         self.servo_calls, self.teaching = 0, False
         self.protective_stop_after, self.script_dies_after, self.sleep = protective_stop_after, script_dies_after, sleep
+        self.unlock_updates, self.script_start_reads = unlock_updates, script_start_reads
+        self.unlocking: int | None = None  # safety-mode reads left before an unlock shows
+        self.starting: int | None = None  # isProgramRunning reads left before an uploaded script runs
+        self.connected = {"control": True, "receive": True, "dashboard": True}
+        self.reachable, self.reconnects = True, []
         self.kin = UR5Kinematics()
         self.lock = threading.Lock()
 
@@ -119,6 +133,11 @@ class FakeController:
         return 0.0 <= mass <= 5.0
 
     def isProgramRunning(self) -> bool:
+        if self.starting is not None:
+            if self.starting == 0:
+                self.starting, self.running = None, True
+            else:
+                self.starting -= 1
         return self.running
 
     def initPeriod(self) -> datetime.timedelta:
@@ -145,7 +164,9 @@ class FakeController:
         return True
 
     def reuploadScript(self) -> bool:
-        self.running = True
+        self.running, self.starting = False, self.script_start_reads  # sent; it runs on a later cycle
+        if self.starting is None:
+            self.starting = -1  # never
         return True
 
     def stopScript(self) -> None:
@@ -170,6 +191,11 @@ class FakeController:
         return vector_from_pose(self.kin.fk_tool0(self.q) @ pose_from_vector(self.tcp))
 
     def getSafetyMode(self) -> int:
+        if self.unlocking is not None:
+            if self.unlocking == 0:
+                self.unlocking, self.safety_mode, self.protective = None, 1, False
+            else:
+                self.unlocking -= 1
         return self.safety_mode
 
     def isProtectiveStopped(self) -> bool:
@@ -187,14 +213,40 @@ class FakeController:
 
     def unlockProtectiveStop(self) -> None:
         if self.protective and not self.emergency:
-            self.safety_mode, self.protective = 1, False
+            self.unlocking = -1 if self.unlock_updates is None else self.unlock_updates
 
 
-def make_arm(controller: FakeController) -> tuple[URArm, list[tuple[str, tuple]]]:
+class Interface:
+    """One of ur_rtde's interfaces to a :class:`FakeController`: its own connection; every other call is the controller's."""
+
+    def __init__(self, controller: FakeController, which: str):
+        self.controller, self.which = controller, which
+
+    def isConnected(self) -> bool:
+        return self.controller.connected[self.which]
+
+    def reconnect(self) -> bool:  # the RTDE interfaces
+        if not self.controller.reachable:
+            raise RuntimeError("connect: Connection refused")  # what ur_rtde's boost socket raises
+        self.controller.connected[self.which] = True
+        self.controller.reconnects.append(self.which)
+        if self.which == "control":  # ur_rtde's control interface uploads its script again on reconnecting
+            self.controller.reuploadScript()
+        return True
+
+    def connect(self, timeout_ms: int = 2000) -> None:  # the dashboard
+        self.reconnect()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.controller, name)
+
+
+def make_arm(controller: FakeController, **kwargs: Any) -> tuple[URArm, list[tuple[str, tuple]]]:
     log: list[tuple[str, tuple]] = []
     envelope = SafetyEnvelope(kinematics=UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame()))
-    arm = URArm(Seam(rtde_control.RTDEControlInterface, controller, log), Seam(rtde_receive.RTDEReceiveInterface, controller, log),
-                Seam(dashboard_client.DashboardClient, controller, log), envelope)
+    arm = URArm(Seam(rtde_control.RTDEControlInterface, Interface(controller, "control"), log),
+                Seam(rtde_receive.RTDEReceiveInterface, Interface(controller, "receive"), log),
+                Seam(dashboard_client.DashboardClient, Interface(controller, "dashboard"), log), envelope, **kwargs)
     arm.configure_tool(1.1, (0.0, 0.0, 0.06))
     return arm, log
 
@@ -336,3 +388,91 @@ def test_a_controller_that_stops_answering_is_a_protective_stop():
     idle.getActualQ = idle.getSafetyMode
     with pytest.raises(DeviceFault, match="arm: no answer from the controller"):
         arm.joint_positions()
+
+
+
+def test_reset_waits_for_the_controller_to_leave_the_stop_and_run_the_script():
+    controller = FakeController(Q0, protective_stop_after=10, unlock_updates=6, script_start_reads=4)
+    arm, log = make_arm(controller)
+    arm.execute(plan_joint_motion(np.stack([Q0, Q1])))
+    assert arm.wait(10.0) is MotionStatus.PROTECTIVE_STOP
+    controller.protective_stop_after = None
+    arm.reset()
+    names = [n for n, _ in log]
+    unlocked = names.index("unlockProtectiveStop")
+    uploaded = names.index("reuploadScript")
+    assert names[unlocked:uploaded].count("getSafetyMode") >= 7  # read until the unlock showed
+    assert names[uploaded:].count("isProgramRunning") >= 5 and controller.running  # read until the script ran
+    assert arm.status() is MotionStatus.IDLE
+    arm.execute(plan_joint_motion(np.stack([arm.joint_positions(), Q0])))  # taken at once: the script runs
+    assert arm.wait(10.0) is MotionStatus.SUCCEEDED
+
+
+@pytest.mark.parametrize("never", ["unlock", "script"])
+def test_reset_fails_clearly_when_the_controller_does_not_follow(never):
+    controller = FakeController(Q0, protective_stop_after=10, unlock_updates=None if never == "unlock" else 2,
+                                script_start_reads=None if never == "script" else 2)
+    arm, _ = make_arm(controller, reset_timeout=0.05)
+    arm.execute(plan_joint_motion(np.stack([Q0, Q1])))
+    assert arm.wait(10.0) is MotionStatus.PROTECTIVE_STOP
+    message = "still stopped 0.05 s after the unlock" if never == "unlock" else "did not start within 0.05 s of its upload"
+    with pytest.raises(DeviceFault, match=message):
+        arm.reset()
+    assert arm.status() is MotionStatus.PROTECTIVE_STOP
+
+
+def test_a_refused_unlock_is_the_arms_fault():
+    controller = FakeController(Q0)
+    arm, _ = make_arm(controller)
+    controller.safety_mode, controller.protective = 3, True
+
+    def too_soon() -> None:
+        raise RuntimeError("Unlock protective stop failure: Protective stop can only be unlocked 5s after occurrence")
+
+    controller.unlockProtectiveStop = too_soon
+    with pytest.raises(DeviceFault, match="refused to unlock the protective stop .*5s after occurrence"):
+        arm.reset()
+
+
+@pytest.mark.parametrize("which", ["receive", "control"])
+def test_a_lost_connection_is_a_protective_stop_with_nothing_sent_and_reset_reconnects(which):
+    controller = FakeController(Q0)
+    arm, log = make_arm(controller)
+    servo = controller.servoJ
+
+    def servo_then_lose(*args: Any) -> bool:
+        done = servo(*args)
+        if controller.servo_calls == 30:
+            controller.connected[which] = False  # ur_rtde keeps its last data; only isConnected() tells
+        return done
+
+    controller.servoJ = servo_then_lose
+    arm.execute(plan_joint_motion(np.stack([Q0, Q1])))
+    assert arm.wait(10.0) is MotionStatus.PROTECTIVE_STOP
+    assert f"RTDE {which} connection to the controller is lost" in arm.last_error
+    assert len(sent(log)) == 30  # not one servoJ after the loss
+    before = len(log)
+    with pytest.raises(DeviceFault, match="out of touch"):
+        arm.execute(plan_joint_motion(np.stack([Q0, Q1])))
+    assert sent(log[before:]) == [] and sent(log[before:], "servoStop") == []
+    if which == "receive":
+        with pytest.raises(DeviceFault, match="would be its last data"):
+            arm.joint_positions()
+    arm.reset()
+    assert controller.reconnects == [which] and arm.status() is MotionStatus.IDLE
+    arm.execute(plan_joint_motion(np.stack([arm.joint_positions(), Q0])))
+    assert arm.wait(10.0) is MotionStatus.SUCCEEDED
+
+
+def test_a_controller_that_cannot_be_reached_again_is_not_reset():
+    controller = FakeController(Q0)
+    arm, _ = make_arm(controller)
+    controller.connected["receive"] = controller.connected["dashboard"] = False
+    controller.reachable = False
+    assert arm.status() is MotionStatus.PROTECTIVE_STOP
+    with pytest.raises(DeviceFault, match="cannot reconnect to the controller .*Connection refused"):
+        arm.reset()
+    assert arm.status() is MotionStatus.PROTECTIVE_STOP
+    controller.reachable = True
+    arm.reset()
+    assert sorted(controller.reconnects) == ["dashboard", "receive"] and arm.status() is MotionStatus.IDLE

@@ -30,6 +30,22 @@ script is not running) ends the motion as ``STOPPED`` with the reason in
 (:class:`~hal.interfaces.DeviceFault`) until the script runs again.  A
 controller that stops answering (ur_rtde raises) is ``PROTECTIVE_STOP`` too,
 while streaming or not: nothing is sent to an arm whose state is unknown.
+So is a lost connection: ur_rtde's ``RTDEReceiveInterface`` keeps handing out
+its last data once its socket is gone, so every reading first asks the
+receive and control interfaces' ``isConnected()``.
+
+Reset (:meth:`URArm.reset`): an interface whose connection is lost is
+reconnected first (``reconnect()`` on the receive and control interfaces,
+``connect()`` on the dashboard; ur_rtde's control ``reconnect`` uploads its
+script again).  A protective stop is unlocked through the dashboard; the
+controller leaves it on a later update (8 ms at the CB3's 125 Hz), so the
+safety mode is polled, once a controller cycle, until it reads normal or
+reduced; a stopped control script is uploaded again (``reuploadScript``
+returns once it is sent, before the controller runs it), and
+``isProgramRunning`` is polled until it runs.  Each wait is bounded by
+``reset_timeout`` seconds of the wall clock (the controller's own time, not
+the cell's); past it, ``reset`` raises :class:`~hal.interfaces.DeviceFault`
+saying what did not happen.
 
 Nothing here is verified on a physical robot: the tests drive it through a
 recording seam that has the method names and signatures of ur_rtde's classes
@@ -40,8 +56,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -62,6 +79,14 @@ STOPPED_SAFETY_MODES = {
 ARRIVAL_TOLERANCE = 0.005
 #: How long after the last sample the arm may take to arrive, seconds.
 SETTLE_TIMEOUT = 2.0
+#: How long :meth:`URArm.reset` waits, wall-clock seconds, for the controller to leave a protective stop once it is
+#: unlocked, and again for ur_rtde's control script to run once it is uploaded (ur_rtde's own wait for its script is 5 s).
+RESET_TIMEOUT = 5.0
+#: The safety modes :meth:`URArm.reset` waits out after an unlock; the others need a person (an emergency stop to be
+#: released, a safeguard to be closed, the arm moved back within its limits) or a restart of the controller.
+UNLOCKABLE_SAFETY_MODES = {3: "protective stop"}
+
+T = TypeVar("T")
 
 
 def pose_from_vector(v: Any) -> np.ndarray:
@@ -116,12 +141,17 @@ class URArm(Arm):
         lookahead_time: ``servoJ``'s look-ahead, seconds (0.03 to 0.2; more is smoother and lags more).
         gain: ``servoJ``'s proportional gain (100 to 2000).
         stop_deceleration: ``servoStop``'s deceleration once the stream ends, rad/s^2.
+        reset_timeout: how long :meth:`reset` waits for each of the controller's changes (see :data:`RESET_TIMEOUT`), s.
     """
 
     def __init__(self, control: Any, receive: Any, dashboard: Any, envelope: SafetyEnvelope,
-                 lookahead_time: float = 0.1, gain: float = 300.0, stop_deceleration: float = 2.0):
+                 lookahead_time: float = 0.1, gain: float = 300.0, stop_deceleration: float = 2.0,
+                 reset_timeout: float = RESET_TIMEOUT):
         if not 0.03 <= lookahead_time <= 0.2 or not 100.0 <= gain <= 2000.0:
             raise ValueError(f"servoJ needs lookahead_time in [0.03, 0.2] s and gain in [100, 2000]; got {lookahead_time} and {gain}")
+        if not reset_timeout > 0.0:
+            raise ValueError(f"reset_timeout must be a positive number of seconds, got {reset_timeout}")
+        self.reset_timeout = float(reset_timeout)
         self.control, self.receive, self.dashboard, self.envelope = control, receive, dashboard, envelope
         self.lookahead_time, self.gain, self.stop_deceleration = float(lookahead_time), float(gain), float(stop_deceleration)
         self.last_error: str | None = None
@@ -165,8 +195,23 @@ class URArm(Arm):
             raise DeviceFault("arm", f"the controller refused the payload ({payload_mass} kg at {list(payload_cog)})")
 
     # ---------------------------------------------------------------- state
+    @staticmethod
+    def _connected(interface: Any) -> bool:
+        """ur_rtde's ``isConnected()``; an interface that raises asking it is not connected."""
+        try:
+            return bool(interface.isConnected())
+        except RuntimeError:
+            return False
+
+    def _lost_connections(self) -> list[str]:
+        """The RTDE interfaces (``receive``, ``control``) whose connection to the controller is lost."""
+        return [which for which, interface in (("receive", self.receive), ("control", self.control)) if not self._connected(interface)]
+
     def _receive(self, name: str) -> Any:
-        """One reading of the receive interface; a lost connection is the arm's DeviceFault."""
+        """One reading of the receive interface; a lost connection is the arm's DeviceFault (its last data is stale)."""
+        if not self._connected(self.receive):
+            raise DeviceFault("arm", f"the RTDE receive connection to the controller is lost ({name} would be its last data): "
+                                     "reset reconnects")
         try:
             return getattr(self.receive, name)()
         except RuntimeError as exc:  # ur_rtde raises RuntimeError when the controller stops answering
@@ -183,7 +228,9 @@ class URArm(Arm):
         return pose_from_vector(self._receive("getActualTCPPose")) @ invert(self.envelope.kinematics.T_tool0_tcp)
 
     def safety_state(self) -> URSafetyState:
-        """The controller's safety state. Raises DeviceFault when the controller does not answer."""
+        """The controller's safety state. Raises DeviceFault when the controller does not answer or a connection to it is lost."""
+        if not self._connected(self.control):
+            raise DeviceFault("arm", "the RTDE control connection to the controller is lost (nothing can be sent): reset reconnects")
         read = self._receive
         return URSafetyState(int(read("getSafetyMode")), bool(read("isProtectiveStopped")), bool(read("isEmergencyStopped")),
                              int(read("getRuntimeState")))
@@ -209,7 +256,8 @@ class URArm(Arm):
     def execute(self, trajectory: JointTrajectory) -> None:
         status = self.status()
         if status is MotionStatus.PROTECTIVE_STOP:
-            raise DeviceFault("arm", f"stopped by the controller ({self.last_error}): a person must clear it, then reset")
+            raise DeviceFault("arm", f"stopped by the controller, or out of touch with it ({self.last_error}): "
+                                     "a person must clear it, then reset")
         if status is MotionStatus.MOVING:
             raise DeviceFault("arm", "already executing a trajectory: stop it first")
         self.envelope.check(trajectory, current=self.joint_positions())  # before anything is sent
@@ -243,26 +291,62 @@ class URArm(Arm):
             raise DeviceFault("arm", f"the controller refused to {'enter' if on else 'leave'} teach mode")
 
     def reset(self) -> None:
-        """Clear a protective stop through the dashboard and restart ur_rtde's control script.
+        """Reconnect what is disconnected, clear a protective stop through the dashboard and restart ur_rtde's control
+        script, waiting (up to :attr:`reset_timeout` s each) for the safety mode to be normal and the script to run.
 
         Raises:
-            DeviceFault: the controller is still stopped (an emergency stop
-                must be released by a person; a protective stop can be unlocked
-                only 5 s after it happened) or the script does not restart.
+            DeviceFault: an interface does not reconnect; the controller is
+                still stopped (an emergency stop must be released by a person;
+                a protective stop can be unlocked only 5 s after it happened);
+                or the script does not restart in time.
         """
         if self._thread is not None and self._thread.is_alive():
             raise DeviceFault("arm", "cannot reset while a trajectory is streaming")
+        self._reconnect()
         safety = self.safety_state()
-        if safety.protective_stop or safety.safety_mode == 3:
-            self.dashboard.closeSafetyPopup()
-            self.dashboard.unlockProtectiveStop()
-        safety = self.safety_state()
+        if (safety.protective_stop or safety.safety_mode in UNLOCKABLE_SAFETY_MODES) and not safety.emergency_stop:
+            try:
+                self.dashboard.closeSafetyPopup()
+                self.dashboard.unlockProtectiveStop()
+            except RuntimeError as exc:  # ur_rtde raises with the dashboard's reply when the controller refuses the unlock
+                raise DeviceFault("arm", f"the controller refused to unlock the protective stop ({exc})") from None
+            safety = self._await(self.safety_state, lambda state: not state.stopped)
+            if safety.stopped:
+                raise DeviceFault("arm", f"still stopped {self.reset_timeout:g} s after the unlock ({safety.describe()})")
         if safety.stopped:
-            raise DeviceFault("arm", f"still stopped after the reset ({safety.describe()})")
-        if not self.control.isProgramRunning() and not self.control.reuploadScript():
-            raise DeviceFault("arm", "ur_rtde's control script did not restart")
+            raise DeviceFault("arm", f"still stopped after the reset ({safety.describe()}): a person must clear it first")
+        try:
+            if not self.control.isProgramRunning():
+                if not self.control.reuploadScript():
+                    raise DeviceFault("arm", "the controller did not take ur_rtde's control script (reuploadScript failed)")
+                if not self._await(self.control.isProgramRunning, bool):
+                    raise DeviceFault("arm", f"ur_rtde's control script did not start within {self.reset_timeout:g} s of its upload")
+        except RuntimeError as exc:
+            raise DeviceFault("arm", f"no answer from the controller while restarting ur_rtde's control script ({exc})") from None
         with self._lock:
             self._status, self.last_error = MotionStatus.IDLE, None
+
+    def _reconnect(self) -> None:
+        """Reconnect each interface whose connection is lost (ur_rtde's ``reconnect``; the dashboard's ``connect``)."""
+        interfaces = {"receive": self.receive, "control": self.control}
+        try:
+            for which in self._lost_connections():
+                if not interfaces[which].reconnect():
+                    raise DeviceFault("arm", f"the RTDE {which} interface did not reconnect to the controller")
+            if not self.dashboard.isConnected():
+                self.dashboard.connect()
+        except RuntimeError as exc:  # ur_rtde raises when the controller cannot be reached
+            raise DeviceFault("arm", f"cannot reconnect to the controller ({exc})") from None
+
+    def _await(self, read: Callable[[], T], done: Callable[[T], bool]) -> T:
+        """Poll ``read`` once a controller cycle until ``done`` holds of its value or :attr:`reset_timeout` s pass;
+        the last value read."""
+        deadline = time.monotonic() + self.reset_timeout
+        while True:
+            value = read()
+            if done(value) or time.monotonic() > deadline:
+                return value
+            time.sleep(self.envelope.dt)
 
     def _stream(self, trajectory: JointTrajectory) -> None:
         """The streaming thread; a connection lost on the way ends it as a protective stop (the arm's state is unknown)."""
@@ -270,7 +354,8 @@ class URArm(Arm):
             self._stream_samples(trajectory)
         except (RuntimeError, DeviceFault) as exc:
             try:
-                self.control.servoStop(self.stop_deceleration)
+                if self.control.isConnected():  # a stop, where the control connection still stands
+                    self.control.servoStop(self.stop_deceleration)
             except RuntimeError:
                 pass  # nothing more can be sent: the arm holds the last target it was sent
             self._finish(MotionStatus.PROTECTIVE_STOP, f"the connection to the controller was lost while streaming ({exc})")
