@@ -26,7 +26,8 @@ from py_trees.common import Status
 
 from bt_grasp.collision import ArmCheckers, HeldObject
 from bt_grasp.grasping import GraspSet
-from bt_grasp.motion import EnvelopeViolation, JointTrajectory, PlanningError, plan_blended_motion, plan_cartesian_path, plan_joint_motion
+from bt_grasp.motion import (EnvelopeViolation, JointTrajectory, PlanningError, cartesian_joint_path, plan_blended_motion, plan_cartesian_path,
+                             plan_joint_motion, plan_line_into_blended)
 from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
 from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
@@ -309,8 +310,10 @@ class MoveToBin(MotionLeaf):
     sideways past a post) without stopping there, and with ``then: observe`` it goes on from above the bin: one
     blended joint motion (:func:`bt_grasp.motion.plan_blended_motion`) comes to rest for an instant at the point above
     the bin, passes the point ``rise`` metres straight above it, and ends at the cell's observation joints, while a
-    :class:`ReleaseOverBin` beside it lets go as the hand comes over the bin.  The whole motion is checked for
-    collisions as any other (the held object's box included).
+    :class:`ReleaseOverBin` beside it lets go as the hand comes over the bin.  With ``lift``, the motion starts with a
+    straight rise of the TCP from the grasp and leaves it at speed into the joint path
+    (:func:`bt_grasp.motion.plan_line_into_blended`): no stop between the lift and the carry.  The whole motion is
+    checked for collisions as any other (the held object's box included).
     """
 
     params = (
@@ -321,28 +324,44 @@ class MoveToBin(MotionLeaf):
         Param("then", str, "stop", "stop: at rest above the bin; observe: still there for an instant only, then on by a point 'rise' "
               "above it to the observation joints in the same motion (joint path only)", choices=("stop", "observe")),
         Param("rise", float, 0.1, "with then: observe, how far above the bin's point the motion passes next, metres", minimum=0.0),
+        Param("lift", float, 0.0, "first a straight rise of the TCP until it is this far above the chosen grasp, flowing into the "
+              "joint path without stopping (a TCP already that high does not rise), metres (0: none; joint path only)", minimum=0.0),
     )
-    reads = (Port("target", "target", "the requested class"), HELD)
+    reads = (Port("target", "target", "the requested class"), HELD,
+             Port("grasp", "grasp", "the grasp that took the object (the lift's height is counted from it)", optional=True))
 
     def __init__(self, name: str, params: Any = None, keys: Any = None):
         super().__init__(name, params, keys)
         via = self.param["via"]
         if via and (len(via) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in via)):
             raise ValueError(f"via must be empty or three finite offsets [dx, dy, dz] in metres, got {via!r}")
-        if (self.param["then"] != "stop" or via) and self.param["path"] != "joint":
-            raise ValueError("via and then: observe blend joint motions: they need path: joint")
+        if (self.param["then"] != "stop" or via or self.param["lift"] > 0) and self.param["path"] != "joint":
+            raise ValueError("via, lift and then: observe blend joint motions: they need path: joint")
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory | tuple[JointTrajectory, str]]:
         cls = self.read("target")
         T = above_bin(self.cell.kinematics, q, drop_bin(self.cell, cls).T_base_drop, self.param["height"])
         if self.param["path"] == "line":
             return self.line_to(q, T)
-        return partial(self._joint_path, q, T, cls, self.cell.observe_joints if self.param["then"] == "observe" else None)
+        T_lift = None
+        if self.param["lift"] > 0:
+            grasp = self.read("grasp", None)
+            if grasp is None:
+                raise PlanningError("a lift needs the chosen grasp ('grasp' on the blackboard) to count its height from")
+            T_lift = self.cell.kinematics.fk(q)
+            rise = float(grasp.T_base_grasp[2, 3]) + self.param["lift"] - T_lift[2, 3]
+            T_lift = None if rise < 1e-3 else T_lift
+            if T_lift is not None:
+                T_lift[2, 3] += rise
+        return partial(self._joint_path, q, T, cls, self.cell.observe_joints if self.param["then"] == "observe" else None, T_lift)
 
-    def _joint_path(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray | None) -> tuple[JointTrajectory, str]:
-        """The joint motion from ``q`` over the bin (``T``), by the via point, and on to ``q_observe`` (None: stop over the bin)."""
+    def _joint_path(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray | None,
+                    T_lift: np.ndarray | None = None) -> tuple[JointTrajectory, str]:
+        """The joint motion from ``q`` over the bin (``T``), by the via point, and on to ``q_observe`` (None: stop over the
+        bin); with ``T_lift`` (4, 4), the TCP's pose at the top of a straight lift first, flowing into it."""
         kinematics = self.cell.kinematics
-        waypoints = [q]
+        line = cartesian_joint_path(kinematics, q, T_lift) if T_lift is not None else None
+        waypoints = [q if line is None else line[-1]]
         if self.param["via"]:
             T_via = kinematics.fk(q)
             T_via[:3, 3] += self.param["via"]
@@ -362,11 +381,14 @@ class MoveToBin(MotionLeaf):
             if rise.reachable[0] and self.param["rise"] > 0:
                 waypoints.append(rise.best()[0])
             waypoints.append(q_observe)
+        end = "to observe" if q_observe is not None else "to the bin"
+        note = f"{end}, {len(waypoints) - 2} waypoints passed without stopping" + (", still for an instant over the bin" if rests else "")
+        if line is not None:
+            trajectory = plan_line_into_blended(line, np.stack(waypoints[1:]), self.cell.limits, rests=[k - 1 for k in rests])
+            return trajectory, f"a straight lift of {(T_lift[2, 3] - kinematics.fk(q)[2, 3]) * 100:.0f} cm flowing {note}"
         if len(waypoints) == 2:
             return plan_joint_motion(np.stack(waypoints), self.cell.limits), ""
-        end = "to observe" if q_observe is not None else "to the bin"
-        return (plan_blended_motion(np.stack(waypoints), self.cell.limits, rests=rests),
-                f"{end}, {len(waypoints) - 2} waypoints passed without stopping" + (", still for an instant over the bin" if rests else ""))
+        return plan_blended_motion(np.stack(waypoints), self.cell.limits, rests=rests), note
 
 
 class WatchArm(CellLeaf):

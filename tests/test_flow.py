@@ -91,6 +91,9 @@ root:
     - behaviour: MoveToBin
       name: bad_via
       params: {via: [0.1, 0.2]}
+    - behaviour: MoveToBin
+      name: line_lift
+      params: {path: line, lift: 0.2}
 """)
     with pytest.raises(TreeError) as info:
         load_tree(bad, default_registry())
@@ -98,6 +101,19 @@ root:
     assert "t.yaml:7:" in text and "a close must be waited for" in text
     assert "t.yaml:9:" in text and "they need path: joint" in text
     assert "t.yaml:11:" in text and "three finite offsets" in text
+    assert "t.yaml:14:" in text and "via, lift and then: observe blend joint motions" in text
+
+
+def test_a_lift_without_a_chosen_grasp_is_a_motion_aborted_naming_it(tmp_path, cell):
+    path = _tree(tmp_path, """
+blackboard:
+  target: vase
+root:
+  behaviour: MoveToBin
+  params: {lift: 0.2}
+""")
+    result = Runner(load_tree(path, default_registry()), cell.clock, tick_rate=25, max_time=5, seed=0, setup_kwargs={"cell": cell}).run()
+    assert result.error.value == "motion_aborted" and "a lift needs the chosen grasp" in result.message
 
 
 def test_the_nearer_turn_is_the_same_grasp_reached_with_at_most_a_quarter_turn_of_the_wrist():

@@ -19,11 +19,13 @@ from bt_grasp.motion import (
     MotionLimits,
     PlanningError,
     SafetyEnvelope,
+    cartesian_joint_path,
     finite_differences,
     limit_ratio,
     plan_blended_motion,
     plan_cartesian_path,
     plan_joint_motion,
+    plan_line_into_blended,
     via_velocities,
 )
 
@@ -204,6 +206,42 @@ def test_bad_blended_waypoints_are_planning_errors():
     with pytest.raises(PlanningError, match="shape"):
         plan_blended_motion(np.zeros((3, 5)))
     assert plan_blended_motion(HOME[None]).duration == 0.0
+
+
+#: A grasp low over the table in front of the arm, and the joints a carry passes after a lift from it (a bin, then back).
+GRASP_JOINTS = HOME + [0.3, 0.3, 0.3, -0.7, 0.0, 0.0]
+CARRY = np.stack([HOME + [1.5, 0.1, 0.0, 0.0, 0.0, 0.3], HOME + [0.5, 0.0, 0.0, 0.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("rise", [0.2, 0.05])
+def test_a_lift_flows_into_the_carry_straight_within_the_limits_and_quicker_than_stopping(rise):
+    start = KIN.fk(GRASP_JOINTS)
+    top = start.copy()
+    top[2, 3] += rise
+    line = cartesian_joint_path(KIN, GRASP_JOINTS, top)
+    flowing = plan_line_into_blended(line, CARRY, rests=[0])
+    ENVELOPE.check(flowing, current=GRASP_JOINTS)
+    assert limit_ratio(flowing.positions, flowing.dt, MotionLimits()) <= 1 + 1e-6  # from rest to rest
+    lift = plan_cartesian_path(KIN, GRASP_JOINTS, top, tight=True)
+    apart = lift.duration + plan_blended_motion(np.concatenate([lift.end[None], CARRY]), rests=[1]).duration
+    assert flowing.duration <= apart + 1e-9
+    samples = _waypoint_samples(flowing, np.concatenate([line[-1:], CARRY]))
+    tcp = KIN.fk(flowing.positions[: samples[0] + 1])[:, :3, 3]
+    assert np.abs(tcp[:, :2] - start[:2, 3]).max() < 1e-3 and np.all(np.diff(tcp[:, 2]) >= -1e-9)  # straight up to the top
+    v = flowing.velocities()
+    if rise == 0.2:
+        assert flowing.duration < apart - 0.1  # a long lift is left at speed, not at rest
+        assert np.abs(v[samples[0]]).max() > 0.5
+    assert np.abs(v[samples[1]]).max() <= 8.0 * flowing.dt  # still for an instant over the bin
+
+
+def test_a_line_into_a_blended_motion_refuses_malformed_joints():
+    with pytest.raises(PlanningError, match="waypoints after the line"):
+        plan_line_into_blended(np.stack([HOME, HOME]), np.zeros((2, 5)))
+    with pytest.raises(PlanningError, match="line's joints"):
+        plan_line_into_blended(np.zeros((0, 6)), CARRY)
+    with pytest.raises(PlanningError, match="non-finite"):
+        plan_line_into_blended(np.stack([HOME, HOME + 0.01]), CARRY * np.nan)
 
 
 # ------------------------------------------------------------ envelope

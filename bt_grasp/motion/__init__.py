@@ -6,16 +6,18 @@ from bt_grasp.motion.trajectory import (
     JointTrajectory,
     MotionLimits,
     PlanningError,
+    cartesian_joint_path,
     finite_differences,
     limit_ratio,
     plan_blended_motion,
     plan_cartesian_path,
     plan_joint_motion,
+    plan_line_into_blended,
     plan_stop,
     via_velocities,
 )
 
 __all__ = [
-    "CONTROL_PERIOD", "EnvelopeViolation", "JointTrajectory", "MotionLimits", "PlanningError", "SafetyEnvelope",
-    "finite_differences", "limit_ratio", "plan_blended_motion", "plan_cartesian_path", "plan_joint_motion", "plan_stop", "via_velocities",
+    "CONTROL_PERIOD", "EnvelopeViolation", "JointTrajectory", "MotionLimits", "PlanningError", "SafetyEnvelope", "cartesian_joint_path",
+    "finite_differences", "limit_ratio", "plan_blended_motion", "plan_cartesian_path", "plan_joint_motion", "plan_line_into_blended", "plan_stop", "via_velocities",
 ]

@@ -13,6 +13,8 @@ executed.
 * :func:`plan_blended_motion`: the same through intermediate waypoints without
   stopping at them: ruckig segments joined at via velocities (target
   velocities at the joins, :func:`via_velocities`) that every segment can meet.
+* :func:`plan_line_into_blended`: a straight line (a lift) that flows without
+  stopping into a blended joint motion, in one trajectory.
 * :func:`plan_cartesian_path`: a straight line of the TCP (position linear,
   orientation along the geodesic) through IK at fine steps, keeping one IK
   branch (a jump between branches is an error), time-parameterised by ruckig
@@ -130,14 +132,16 @@ class JointTrajectory:
 
 
 def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, dt: float,
-                    start_velocity: np.ndarray | None = None, goal_velocity: np.ndarray | None = None) -> np.ndarray:
-    """Samples (K, dofs) of one time-optimal segment, duration a multiple of dt: from rest (or ``start_velocity``, at
-    zero acceleration) to rest (or ``goal_velocity``, at zero acceleration), velocities in units per second."""
+                    start_velocity: np.ndarray | None = None, goal_velocity: np.ndarray | None = None,
+                    start_acceleration: np.ndarray | None = None) -> np.ndarray:
+    """Samples (K, dofs) of one time-optimal segment, duration a multiple of dt: from rest (or ``start_velocity`` and
+    ``start_acceleration``, zero by default) to rest (or ``goal_velocity``, at zero acceleration), velocities in units
+    per second, accelerations in units per second squared."""
     dofs = len(start)
     inp = InputParameter(dofs)
     inp.current_position = start.tolist()
     inp.current_velocity = [0.0] * dofs if start_velocity is None else np.asarray(start_velocity, dtype=np.float64).tolist()
-    inp.current_acceleration = [0.0] * dofs
+    inp.current_acceleration = [0.0] * dofs if start_acceleration is None else np.asarray(start_acceleration, dtype=np.float64).tolist()
     inp.target_position = goal.tolist()
     inp.target_velocity = [0.0] * dofs if goal_velocity is None else np.asarray(goal_velocity, dtype=np.float64).tolist()
     inp.target_acceleration = [0.0] * dofs
@@ -245,7 +249,8 @@ def via_velocities(waypoints: np.ndarray, limits: MotionLimits = MotionLimits())
 
 
 def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD,
-                        rests: Sequence[int] = ()) -> JointTrajectory:
+                        rests: Sequence[int] = (), start_velocity: np.ndarray | None = None,
+                        start_acceleration: np.ndarray | None = None) -> JointTrajectory:
     """Jerk-limited joint motion from the first waypoint through the others without stopping at the inner ones.
 
     Each segment is time-optimal with ruckig from one waypoint's via velocity to the next's (:func:`via_velocities`,
@@ -261,6 +266,9 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
         dt: sampling period, seconds.
         rests: indices of inner waypoints where the motion comes to rest for an instant (a drop point: the arm still
             for the release, and on at once, without the settling and the next command a separate motion needs).
+        start_velocity, start_acceleration: (6,) rad/s and rad/s^2 at the first waypoint, for a motion that goes on
+            from the end of another (:func:`plan_line_into_blended`); at rest by default.  The returned trajectory
+            then starts moving: check it joined to what comes before.
 
     Raises:
         PlanningError: a waypoint is not finite, a rest is not an inner waypoint, or ruckig fails even at rest at every
@@ -277,44 +285,55 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
         if not 0 < k < len(waypoints) - 1:
             raise PlanningError(f"a rest must be an inner waypoint (1 to {len(waypoints) - 2}), got {k}")
         via[k] = 0.0
+    moving_start = start_velocity is not None or start_acceleration is not None
     best: JointTrajectory | None = None
     for scale in BLEND_SCALES:
         try:
             traj = JointTrajectory(waypoints[:1].copy(), dt)
             for k in range(len(waypoints) - 1):
-                segment = _ruckig_segment(waypoints[k], waypoints[k + 1], vmax, amax, jmax, dt, scale * via[k], scale * via[k + 1])
+                v0, a0 = (start_velocity, start_acceleration) if k == 0 else (scale * via[k], None)
+                segment = _ruckig_segment(waypoints[k], waypoints[k + 1], vmax, amax, jmax, dt, v0, scale * via[k + 1], a0)
                 traj = traj.then(JointTrajectory(segment, dt))
         except PlanningError:
             if scale == 0.0 and best is None:
                 raise
             continue
-        if limit_ratio(traj.positions, dt, limits) <= 1.0 + 1e-6 and (best is None or traj.duration < best.duration):
+        if (limit_ratio(traj.positions, dt, limits, rest_before=not moving_start) <= 1.0 + 1e-6
+                and (best is None or traj.duration < best.duration)):
             best = traj
     if best is None:
         raise PlanningError("no blended motion through the waypoints stays within the limits")
     return best
 
 
-def finite_differences(positions: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def finite_differences(positions: np.ndarray, dt: float, rest_before: bool = True,
+                       rest_after: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Velocity, acceleration and jerk by finite differences, with the arm at rest before and after.
 
     For positions sampled from a motion whose jerk stays within J, the third
     difference divided by dt^3 is a weighted mean of the jerk, so it stays
     within J too (and likewise for velocity and acceleration): these bounds
-    can be compared with the limits directly.
+    can be compared with the limits directly.  ``rest_before``/``rest_after``
+    false: the samples are a part of a longer motion that is still moving at
+    that end, and only the differences of the samples themselves count there.
     """
-    q = np.concatenate([np.repeat(positions[:1], 3, axis=0), positions, np.repeat(positions[-1:], 3, axis=0)])
+    before = np.repeat(positions[:1], 3 if rest_before else 0, axis=0)
+    after = np.repeat(positions[-1:], 3 if rest_after else 0, axis=0)
+    q = np.concatenate([before, positions, after])
     v = np.diff(q, axis=0) / dt
     a = np.diff(v, axis=0) / dt
     j = np.diff(a, axis=0) / dt
     return v, a, j
 
 
-def limit_ratio(positions: np.ndarray, dt: float, limits: MotionLimits) -> float:
-    """How many times too fast the sampled motion is: max over joints of v/vmax, sqrt(a/amax), cbrt(j/jmax)."""
+def limit_ratio(positions: np.ndarray, dt: float, limits: MotionLimits, rest_before: bool = True, rest_after: bool = True) -> float:
+    """How many times too fast the sampled motion is: max over joints of v/vmax, sqrt(a/amax), cbrt(j/jmax) (at rest
+    before and after the samples unless told otherwise, as :func:`finite_differences`)."""
     vmax, amax, jmax = limits.scaled()
-    v, a, j = finite_differences(positions, dt)
-    return float(max(np.max(np.abs(v) / vmax), np.sqrt(np.max(np.abs(a) / amax)), np.cbrt(np.max(np.abs(j) / jmax))))
+    v, a, j = finite_differences(positions, dt, rest_before, rest_after)
+    ratios = [np.max(np.abs(v) / vmax, initial=0.0), np.sqrt(np.max(np.abs(a) / amax, initial=0.0)),
+              np.cbrt(np.max(np.abs(j) / jmax, initial=0.0))]
+    return float(max(ratios))
 
 
 def plan_cartesian_path(
@@ -328,7 +347,7 @@ def plan_cartesian_path(
     max_joint_step: float = 0.1,
     tight: bool = False,
 ) -> JointTrajectory:
-    """A straight-line TCP motion from the pose at ``q_start`` to ``T_base_tcp_goal``.
+    """A straight-line TCP motion from the pose at ``q_start`` to ``T_base_tcp_goal``, from rest to rest.
 
     Args:
         kinematics: the arm's kinematics (with the TCP offset).
@@ -336,6 +355,33 @@ def plan_cartesian_path(
         T_base_tcp_goal: (4, 4) goal TCP pose in the base frame.
         limits: joint velocity, acceleration and jerk limits.
         dt: sampling period, seconds.
+        linear_step, angular_step, max_joint_step: as :func:`cartesian_joint_path`.
+        tight: time the line up to the joints' limits: the profile along the path is also sped up until its fastest
+            joint is within :data:`TIGHT_RATIO` of a limit (False: the conservative first guess, slowed only where it
+            is too fast).
+
+    Raises:
+        PlanningError: a pose on the line is unreachable, or the IK branch jumps.
+    """
+    path = cartesian_joint_path(kinematics, q_start, T_base_tcp_goal, linear_step, angular_step, max_joint_step)
+    return _time_parameterise(path, limits, dt, tight).trajectory
+
+
+def cartesian_joint_path(
+    kinematics: UR5Kinematics,
+    q_start: np.ndarray,
+    T_base_tcp_goal: np.ndarray,
+    linear_step: float = 0.002,
+    angular_step: float = math.radians(1.0),
+    max_joint_step: float = 0.1,
+) -> np.ndarray:
+    """The joints (P, 6), radians, of a straight TCP line from the pose at ``q_start`` to ``T_base_tcp_goal`` at fine
+    steps, one IK branch all the way (not yet timed).
+
+    Args:
+        kinematics: the arm's kinematics (with the TCP offset).
+        q_start: (6,) current joints, radians.
+        T_base_tcp_goal: (4, 4) goal TCP pose in the base frame.
         linear_step, angular_step: IK spacing along the line, metres and radians.
         max_joint_step: largest joint change between IK steps, radians.  A
             larger change is looked at more closely: the step is halved (up to
@@ -343,9 +389,6 @@ def plan_cartesian_path(
             limit; near a singularity the joints move fast but continuously, so
             halving the step halves the change, while a change of IK branch
             stays as large however short the step.
-        tight: time the line up to the joints' limits: the profile along the path is also sped up until its fastest
-            joint is within :data:`TIGHT_RATIO` of a limit (False: the conservative first guess, slowed only where it
-            is too fast).
 
     Raises:
         PlanningError: a pose on the line is unreachable, or the IK branch jumps.
@@ -404,34 +447,111 @@ def plan_cartesian_path(
             path += refine(s[k], s[k + 1], path[-1], 1)
         else:
             path.append(q)
-    return _time_parameterise(np.array(path), limits, dt, tight)
+    return np.array(path)
+
+
+#: Fractions of the line's speed limit at which :func:`plan_line_into_blended` tries to leave the line (0: at rest).
+LINE_EXIT_FRACTIONS = (0.75, 0.5, 0.25, 0.0)
+
+
+def plan_line_into_blended(
+    line_path: np.ndarray,
+    waypoints: np.ndarray,
+    limits: MotionLimits = MotionLimits(),
+    dt: float = CONTROL_PERIOD,
+    rests: Sequence[int] = (),
+) -> JointTrajectory:
+    """A straight TCP line from rest (a lift from the grasp) that flows, without stopping, into a blended joint motion
+    through ``waypoints`` to rest, in one trajectory.
+
+    The line (its joints from :func:`cartesian_joint_path`, timed up to the limits) is left at a fraction of its speed limit and at its
+    acceleration there, and the joint motion (:func:`plan_blended_motion`) starts from that state, so velocity and
+    acceleration are continuous at the join.  Each of :data:`LINE_EXIT_FRACTIONS` is tried and the quickest plan within
+    the limits is kept (the last, 0, stops at the line's end: never slower than the two motions one after the other).
+    Along the line the TCP is exactly on it; past its end the joints go on where the velocity carries them first, so
+    check the whole trajectory for collisions.
+
+    Args:
+        line_path: (P, 6) joints, radians, of the line at fine steps (:func:`cartesian_joint_path`), the first
+            being the current joints, at rest.
+        waypoints: (W, 6) joints, radians, the joint motion passes after the line, the last one at rest.
+        limits: velocity, acceleration and jerk limits.
+        dt: sampling period, seconds.
+        rests: indices into ``waypoints`` of those where the motion comes to rest for an instant.
+
+    Raises:
+        PlanningError: a waypoint is not finite, or no plan stays within the limits.
+    """
+    waypoints = np.asarray(waypoints, dtype=np.float64)
+    path = np.asarray(line_path, dtype=np.float64)
+    if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
+        raise PlanningError(f"waypoints after the line must have shape (W, 6) with W >= 1, got {waypoints.shape}")
+    if path.ndim != 2 or path.shape[1] != 6 or len(path) < 1:
+        raise PlanningError(f"the line's joints must have shape (P, 6) with P >= 1, got {path.shape}")
+    best: JointTrajectory | None = None
+    failure = ""
+    for fraction in LINE_EXIT_FRACTIONS:
+        try:
+            line = _time_parameterise(path, limits, dt, tight=True, end_fraction=fraction)
+            moving = fraction > 0.0 and len(line.trajectory.positions) > 1
+            after = plan_blended_motion(np.concatenate([line.trajectory.end[None], waypoints]), limits, dt,
+                                        rests=[k + 1 for k in rests],
+                                        start_velocity=line.end_velocity if moving else None,
+                                        start_acceleration=line.end_acceleration if moving else None)
+        except PlanningError as exc:
+            failure = str(exc)
+            continue
+        trajectory = line.trajectory.then(after)
+        if limit_ratio(trajectory.positions, dt, limits) <= 1.0 + 1e-6 and (best is None or trajectory.duration < best.duration):
+            best = trajectory
+    if best is None:
+        raise PlanningError(f"no motion from the line into the waypoints stays within the limits ({failure or 'every plan too fast'})")
+    return best
 
 
 #: How near its limits (the ratio of :func:`limit_ratio`) a ``tight`` Cartesian timing brings the fastest joint.
 TIGHT_RATIO = 0.97
 
 
-def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float, tight: bool = False) -> JointTrajectory:
+@dataclass(frozen=True)
+class TimedPath:
+    """A joint path timed along its arc length (:func:`_time_parameterise`).
+
+    Attributes:
+        trajectory: the samples, at rest at the start.
+        end_velocity, end_acceleration: (6,) rad/s and rad/s^2 at the last sample (zero for a path timed to rest).
+    """
+
+    trajectory: JointTrajectory
+    end_velocity: np.ndarray
+    end_acceleration: np.ndarray
+
+
+def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float, tight: bool = False, end_fraction: float = 0.0) -> TimedPath:
     """Follow a dense joint path (P, 6) with a jerk-limited profile of its arc length, slowed until within limits (and,
-    ``tight``, sped up until within :data:`TIGHT_RATIO` of them)."""
+    ``tight``, sped up until within :data:`TIGHT_RATIO` of them).  ``end_fraction`` in [0, 1]: the path is left at
+    that fraction of the profile's speed limit (0: at rest), at zero acceleration along the path, for a motion that
+    goes on from there; the limits are then checked on the samples themselves at the end."""
     from scipy.interpolate import CubicSpline
 
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     if seg.sum() < 1e-12:
-        return JointTrajectory(path[:1].copy(), dt)
+        return TimedPath(JointTrajectory(path[:1].copy(), dt), np.zeros(6), np.zeros(6))
     u = np.concatenate([[0.0], np.cumsum(seg)])
     spline = CubicSpline(u, path, axis=0)
     vmax, amax, jmax = limits.scaled()
     # along the arc length every joint moves at most 1 rad per unit, so these are safe first guesses
     profile_limits = np.array([vmax.min(), amax.min(), jmax.min()])
-    within: JointTrajectory | None = None
+    within: TimedPath | None = None
     for _ in range(8):
-        s_samples = _ruckig_segment(np.array([0.0]), np.array([u[-1]]), *profile_limits[:, None], dt)[:, 0]
+        rate = end_fraction * profile_limits[0]
+        s_samples = _ruckig_segment(np.array([0.0]), np.array([u[-1]]), *profile_limits[:, None], dt, goal_velocity=np.array([rate]))[:, 0]
         positions = spline(np.clip(s_samples, 0.0, u[-1]))
         positions[0], positions[-1] = path[0], path[-1]
-        ratio = limit_ratio(positions, dt, limits)
+        ratio = limit_ratio(positions, dt, limits, rest_after=rate == 0.0)
         if ratio <= 1.0:
-            within = JointTrajectory(positions, dt)
+            # the joints' velocity and acceleration as the path is left at the rate, at zero acceleration along it
+            within = TimedPath(JointTrajectory(positions, dt), spline(u[-1], 1) * rate, spline(u[-1], 2) * rate**2)
             if not tight or ratio >= TIGHT_RATIO:
                 return within
         profile_limits = profile_limits / np.array([ratio, ratio**2, ratio**3]) * 0.98

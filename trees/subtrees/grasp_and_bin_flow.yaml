@@ -1,9 +1,9 @@
 # Execute the chosen grasp on the table with the gripper acting while the arm
 # moves: the fingers start opening for the grasp as the arm leaves for the
 # pre-grasp (no wider than the opening the grasp's checks cleared), straight in,
-# close at the speed the object allows, lift straight up, then one blended joint
-# motion carries the object over its class' bin and ends at the
-# observation pose without stopping, while the fingers let go as the hand passes
+# close at the speed the object allows, then one motion lifts it straight up and,
+# without stopping, carries it over its class' bin (a blended joint motion) and
+# ends at the observation pose, while the fingers let go as the hand passes
 # the bin (only as wide as letting go needs) and the hold is watched until then.
 # Where the hand never came slow enough over the bin to let go, it goes back to
 # the bin, stops, opens and returns, as grasp_and_bin.yaml and pick_tabletop.yaml do.
@@ -11,7 +11,7 @@ name: grasp_and_bin_flow
 description: Pick with the chosen grasp, the gripper acting while the arm moves; through the bin back to observe without stopping.
 params:
   close_speed: {type: float, default: 0.25, minimum: 0.03, maximum: 0.25, doc: "finger speed of the close, m/s (the 2F-140's full speed: these parts are rigid and light)"}
-  lift: {type: float, default: 0.2, minimum: 0.0, doc: "how far the lift rises straight up from the grasp, metres"}
+  lift: {type: float, default: 0.2, minimum: 0.0, doc: "how far above the grasp the lift rises straight up before the carry turns to the bin, metres"}
   drop_height: {type: float, default: 0.05, minimum: 0.0, doc: "height of the release point above the bin's drop pose, metres"}
   release_speed: {doc: "how slow the hand must be over the bin to let go, m/s"}
   rise: {type: float, default: 0.0, minimum: 0.0, doc: "how far above the release point the motion passes before it turns back to observe, metres (0: straight back)"}
@@ -32,17 +32,14 @@ root:
     - behaviour: Grip
       name: close
       params: {action: close, force: 40.0, speed: $close_speed}
-    - behaviour: Retreat
-      name: lift
-      params: {dz: $lift, tight: true}
-    - behaviour: VerifyHold
+    - behaviour: VerifyHold   # the object in the hand: the carry's checks take its box
     - selector: carry
       children:
         - parallel: carry_and_drop
           children:
             - behaviour: MoveToBin
               name: through_bin
-              params: {height: $drop_height, then: observe, rise: $rise}
+              params: {height: $drop_height, then: observe, rise: $rise, lift: $lift}   # the lift flows into the carry
             - behaviour: ReleaseOverBin   # watches the hold, and lets go over the bin while the arm still moves
               params: {height: $drop_height, max_speed: $release_speed}
         - sequence: drop_at_rest   # still holding (the hand never came slow enough over the bin): to the bin, stop, open, back
@@ -55,7 +52,7 @@ root:
               children:
                 - behaviour: MoveToBin
                   name: to_bin
-                  params: {height: $drop_height}
+                  params: {height: $drop_height, lift: $lift}   # straight up first where the hand is still low
                 - behaviour: VerifyHold
                   name: watch_hold
                   params: {watch: true}
