@@ -10,6 +10,9 @@ geometry it was fed.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -66,12 +69,15 @@ class SoftwareD435:
         stream.intrinsics = _intrinsics(k, size)
         return sensor.add_video_stream(stream)
 
-    def feed(self, depth_m: np.ndarray, rgb: np.ndarray) -> None:
+    def feed(self, depth_m: np.ndarray, rgb: np.ndarray, stamp_ms: float | None = None,
+             domain: "rs.timestamp_domain" = rs.timestamp_domain.hardware_clock) -> None:
+        """One frameset; stamped ``stamp_ms`` in ``domain`` (default: the device's clock at 30 FPS from 0)."""
+        stamp_ms = self.count * 1000.0 / 30 if stamp_ms is None else stamp_ms
         raw = np.round(depth_m / DEPTH_UNITS).astype(np.uint16)
         for sensor, profile, pixels, bpp in ((self.depth_sensor, self.depth_profile, raw, 2), (self.colour_sensor, self.colour_profile, rgb, 3)):
             frame = rs.software_video_frame()
             frame.pixels, frame.bpp, frame.stride = np.ascontiguousarray(pixels), bpp, bpp * self.size[0]
-            frame.timestamp, frame.domain, frame.frame_number = self.count * 1000.0 / 30, rs.timestamp_domain.hardware_clock, self.count
+            frame.timestamp, frame.domain, frame.frame_number = stamp_ms, domain, self.count
             frame.profile = profile.as_video_stream_profile()
             if bpp == 2:
                 frame.depth_units = DEPTH_UNITS
@@ -127,9 +133,29 @@ def device():
     d.close()
 
 
+class FeedOnRequest:
+    """The device's syncer, fed by the next of ``feeds`` each time the camera waits: after ``capture`` was asked for a
+    frameset (and dropped what was waiting), as frames come from a streaming camera.  (The syncer holds one frameset,
+    the newest: its queue size is 1.)"""
+
+    def __init__(self, syncer: "rs.syncer", *feeds: Callable[[], None]):
+        self.syncer, self.feeds = syncer, list(feeds)
+
+    def poll_for_frames(self) -> "rs.composite_frame":
+        return self.syncer.poll_for_frames()
+
+    def wait_for_frames(self, timeout_ms: int) -> "rs.composite_frame":
+        if self.feeds:
+            self.feeds.pop(0)()
+        return self.syncer.wait_for_frames(timeout_ms)
+
+
 def capture(device: SoftwareD435, camera: RealSenseD435, depth: np.ndarray, rgb: np.ndarray):
-    for _ in range(3):  # the syncer pairs frames once both streams have started
-        device.feed(depth, rgb)
+    def feed() -> None:
+        for _ in range(3):  # the syncer pairs frames once both streams have started
+            device.feed(depth, rgb)
+
+    camera.frames = FeedOnRequest(device.syncer, feed)
     return camera.capture()
 
 
@@ -187,3 +213,50 @@ def test_bad_filter_settings_are_named():
         RealSenseSettings(filters={"median": {}})
     with pytest.raises(ValueError, match="'spatial': unknown option"):
         RealSenseSettings(filters={"spatial": {"radius": 3}})
+
+
+def test_framesets_waiting_at_the_request_are_dropped(device):
+    camera = RealSenseD435(device.syncer, StillArm(), MOUNT, Clock(), timeout=2.0)
+    before = np.full((H, W, 3), 77, np.uint8)
+    for _ in range(3):  # exposed and queued before the capture is asked for (the arm may still have been moving)
+        device.feed(depth_scene(), before)
+    frame = capture(device, camera, depth_scene(), colour_scene())
+    assert np.array_equal(frame.rgb, colour_scene()) and frame.index >= 3 and camera.dropped >= 1
+
+
+@pytest.mark.parametrize("domain", [rs.timestamp_domain.system_time, rs.timestamp_domain.global_time])
+def test_framesets_stamped_before_the_request_are_skipped(device, domain):
+    """Frames that arrive after the request but were exposed 0.4 s before it (a slow producer's latency) are skipped."""
+    camera = RealSenseD435(device.syncer, StillArm(), MOUNT, Clock(), timeout=2.0)
+    old, new = np.full((H, W, 3), 77, np.uint8), colour_scene()
+
+    def feed(rgb: np.ndarray, delay_ms: float) -> Callable[[], None]:
+        def fed() -> None:
+            stamp = time.time() * 1000.0 + delay_ms  # the stamps a frame period (33 ms) apart, as the syncer's matcher expects
+            for k in range(3):
+                device.feed(depth_scene(), rgb, stamp + 33.0 * k, domain)
+
+        return fed
+
+    camera.frames = FeedOnRequest(device.syncer, feed(old, -400.0), feed(new, 0.0))
+    frame = camera.capture()
+    assert np.array_equal(frame.rgb, new) and frame.index >= 3 and camera.dropped >= 1
+
+
+def test_only_framesets_older_than_the_request_is_a_camera_fault(device):
+    camera = RealSenseD435(device.syncer, StillArm(), MOUNT, Clock(), timeout=0.3)
+    domain = rs.timestamp_domain.system_time
+
+    def feed() -> None:
+        stamp = time.time() * 1000.0 - 1000.0
+        for k in range(4):
+            device.feed(depth_scene(), colour_scene(), stamp + 33.0 * k, domain)
+
+    camera.frames = FeedOnRequest(device.syncer, feed)
+    with pytest.raises(DeviceFault, match=r"no colour and depth frameset within 0.30 s \(.*, [1-9]\d* older than the request dropped\)"):
+        camera.capture()
+
+
+def test_a_negative_stale_tolerance_is_refused():
+    with pytest.raises(ValueError, match="stale_tolerance must be 0 s or more"):
+        RealSenseSettings(stale_tolerance=-0.1)

@@ -4,8 +4,8 @@ Connect (:meth:`RealSenseD435.open`): a ``pyrealsense2.pipeline`` on the
 camera with the given serial number (any D435 when none is given), colour
 (``rgb8``) and depth (``z16``) at the configured resolution and rate.
 
-Capture (:meth:`RealSenseD435.capture`): the next frameset that holds both
-streams, within the timeout; the optional librealsense post-processing
+Capture (:meth:`RealSenseD435.capture`): the first frameset that holds both
+streams and was exposed after the request (below), within the timeout; the optional librealsense post-processing
 filters on its depth (in Intel's recommended order: to disparity, spatial,
 temporal, back to depth, hole filling); depth aligned to colour
 (``pyrealsense2.align``); depth in metres from the frame's own depth units
@@ -17,7 +17,24 @@ read as the frame arrives and the calibrated mount transform.  The arm should
 be at rest while the trees observe (they do): the pose is read within one frame
 period of the exposure, not interpolated to it.
 
-Faults: no complete frameset within the timeout (a cable pulled, the camera
+Fresh frames only: librealsense queues framesets until they are asked for
+(the pipeline's and the syncer's frame queues; a D435 at 30 FPS has one or
+two waiting, a slow producer such as the twin's renderer more, and older),
+and a frameset exposed before the request, while the arm still moved, would
+be registered with the pose at the request.  So a capture drops (1) every
+frameset already waiting when it is asked (``poll_for_frames``: it arrived
+before the request), and (2) every frameset that comes later but whose
+frames are stamped before the request by more than ``stale_tolerance``
+seconds.  Stamps are read in the frame's own time domain: ``global_time`` (a
+D400's default: the device's clock mapped by librealsense onto the host's)
+and ``system_time`` (the host's clock at arrival, where the device sends no
+timestamps) are milliseconds of the host's clock, compared with the request's
+``time.time()``; a ``hardware_clock`` stamp (the device's own clock, not the
+host's) is compared with the frame's ``time_of_arrival`` metadata (the host's
+clock) where the device has it, and else only with the device stamps of the
+framesets that were waiting (a later frame is newer than they are).
+
+Faults: no complete, fresh frameset within the timeout (a cable pulled, the camera
 gone) is a :class:`~hal.interfaces.DeviceFault` of the ``camera``; frames
 whose depth is all invalid arrive as such and the trees' ``Observe`` refuses
 them.
@@ -66,6 +83,9 @@ class RealSenseSettings:
         filters: depth post-processing, filter name (``spatial``,
             ``temporal``, ``hole_filling``) -> its options (see :data:`FILTER_OPTIONS`).
         timeout: seconds to wait for a frameset.
+        stale_tolerance: how long before the request, seconds of the host's
+            clock, a frame may be stamped and still be taken (the error of
+            librealsense's device-to-host clock mapping, about a millisecond).
     """
 
     serial: str | None = None
@@ -74,6 +94,7 @@ class RealSenseSettings:
     fps: int = 30
     filters: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     timeout: float = 1.0
+    stale_tolerance: float = 0.005
 
     def __post_init__(self) -> None:
         for name, options in self.filters.items():
@@ -84,6 +105,8 @@ class RealSenseSettings:
                 raise ValueError(f"depth filter {name!r}: unknown option(s) {', '.join(sorted(unknown))} (known: {', '.join(FILTER_OPTIONS[name])})")
         if self.width <= 0 or self.height <= 0 or self.fps <= 0 or self.timeout <= 0:
             raise ValueError(f"camera size, rate and timeout must be positive, got {self.width}x{self.height} at {self.fps} FPS, {self.timeout} s")
+        if not self.stale_tolerance >= 0:
+            raise ValueError(f"the camera's stale_tolerance must be 0 s or more, got {self.stale_tolerance}")
 
 
 def make_filters(filters: Mapping[str, Mapping[str, float]]) -> list[Any]:
@@ -114,14 +137,18 @@ class RealSenseD435(Camera):
         T_tool0_cam: (4, 4) the calibrated mount: the colour optical frame in the flange frame.
         clock: the cell's clock (``now()``), for the frames' stamps.
         filters: depth processing blocks applied before alignment (:func:`make_filters`).
-        timeout: seconds to wait for a complete frameset.
+        timeout: seconds to wait for a complete, fresh frameset.
+        stale_tolerance: seconds before the request a frame may be stamped and still be taken (see the module).
     """
 
-    def __init__(self, frames: Any, arm: Arm, T_tool0_cam: np.ndarray, clock: Any, filters: Sequence[Any] = (), timeout: float = 1.0):
+    def __init__(self, frames: Any, arm: Arm, T_tool0_cam: np.ndarray, clock: Any, filters: Sequence[Any] = (), timeout: float = 1.0,
+                 stale_tolerance: float = 0.005):
         rs = _rs()
         self.frames, self.arm, self.clock = frames, arm, clock
         self.T_tool0_cam = np.asarray(T_tool0_cam, dtype=np.float64)
-        self.filters, self.timeout = list(filters), float(timeout)
+        self.filters, self.timeout, self.stale_tolerance = list(filters), float(timeout), float(stale_tolerance)
+        #: Framesets dropped by the last capture as older than its request (waiting at it, or stamped before it).
+        self.dropped = 0
         self._align = rs.align(rs.stream.color)
         self.pipeline: Any = None
         self.sensors: list[Any] = []
@@ -149,7 +176,7 @@ class RealSenseD435(Camera):
         except RuntimeError as exc:
             which = f"serial {settings.serial}" if settings.serial else "any serial"
             raise DeviceFault("camera", f"cannot start the D435 ({which}, {settings.width}x{settings.height} at {settings.fps} FPS): {exc}") from None
-        camera = cls(pipeline, arm, T_tool0_cam, clock, make_filters(settings.filters), settings.timeout)
+        camera = cls(pipeline, arm, T_tool0_cam, clock, make_filters(settings.filters), settings.timeout, settings.stale_tolerance)
         camera.pipeline = pipeline
         return camera
 
@@ -181,11 +208,21 @@ class RealSenseD435(Camera):
                 for sensor in started:
                     sensor.stop()
                     sensor.close()
-        camera = cls(syncer, arm, T_tool0_cam, clock, make_filters(settings.filters), settings.timeout)
+        camera = cls(syncer, arm, T_tool0_cam, clock, make_filters(settings.filters), settings.timeout, settings.stale_tolerance)
         camera.sensors = started
         return camera
 
     def capture(self) -> RGBDFrame:
+        """The first complete frameset exposed after this call (see the module), filtered, aligned and posed."""
+        requested = time.time()  # the host's clock: librealsense's system_time and global_time domains
+        waiting: dict[Any, float] = {}  # stream -> the newest hardware-clock stamp among the framesets waiting, ms
+        hardware_clock, self.dropped = _rs().timestamp_domain.hardware_clock, 0
+        while frameset := self.frames.poll_for_frames():
+            self.dropped += 1
+            for frame in (frameset.get_depth_frame(), frameset.get_color_frame()):
+                if frame and frame.get_frame_timestamp_domain() == hardware_clock:
+                    kind = frame.get_profile().stream_type()
+                    waiting[kind] = max(waiting.get(kind, -np.inf), frame.get_timestamp())
         deadline = time.monotonic() + self.timeout
         while True:
             left_ms = int((deadline - time.monotonic()) * 1000)
@@ -194,9 +231,15 @@ class RealSenseD435(Camera):
                     raise RuntimeError("timed out")
                 frameset = self.frames.wait_for_frames(left_ms)
             except RuntimeError as exc:
-                raise DeviceFault("camera", f"no colour and depth frameset within {self.timeout:.2f} s ({exc})") from None
-            if frameset.get_depth_frame() and frameset.get_color_frame():
-                break
+                dropped = f", {self.dropped} older than the request dropped" if self.dropped else ""
+                raise DeviceFault("camera", f"no colour and depth frameset within {self.timeout:.2f} s ({exc}{dropped})") from None
+            frames = (frameset.get_depth_frame(), frameset.get_color_frame())
+            if not all(frames):
+                continue
+            if any(self._exposed_before(frame, requested, waiting) for frame in frames):
+                self.dropped += 1
+                continue
+            break
         T_base_cam = self.arm.tool0_pose() @ self.T_tool0_cam
         try:
             for block in self.filters:
@@ -210,6 +253,19 @@ class RealSenseD435(Camera):
         depth_m = np.asanyarray(depth.get_data()).astype(np.float32) * np.float32(depth.get_units())
         rgb = np.array(np.asanyarray(colour.get_data()), dtype=np.uint8)
         return RGBDFrame(rgb, depth_m, intrinsics, T_base_cam, float(self.clock.now()), int(colour.get_frame_number()))
+
+    def _exposed_before(self, frame: Any, requested: float, waiting: Mapping[Any, float]) -> bool:
+        """Whether ``frame`` was exposed before the request at ``requested`` (host seconds since the epoch), by its stamp
+        in its own time domain (the module's rule); ``waiting``: per stream, the newest hardware-clock stamp (ms) of the
+        framesets that were waiting at the request."""
+        rs = _rs()
+        domain, stamp_ms = frame.get_frame_timestamp_domain(), frame.get_timestamp()
+        if domain in (rs.timestamp_domain.system_time, rs.timestamp_domain.global_time):
+            return stamp_ms / 1000.0 < requested - self.stale_tolerance
+        if frame.supports_frame_metadata(rs.frame_metadata_value.time_of_arrival):
+            return frame.get_frame_metadata(rs.frame_metadata_value.time_of_arrival) / 1000.0 < requested - self.stale_tolerance
+        newest_waiting = waiting.get(frame.get_profile().stream_type())
+        return newest_waiting is not None and stamp_ms <= newest_waiting
 
     def close(self) -> None:
         if self.pipeline is not None:
