@@ -1,7 +1,7 @@
 """The emulated UR controller (hal/emulated) driven by the real ur_rtde 1.6.5, and our URArm over it.
 
 The controller and its simulated cell run in a child process
-(:class:`~hal.emulated.ur_host.URControllerProcess`: ur_rtde holds the GIL while it
+(:class:`~hal.emulated.ur_host.TwinHost`: ur_rtde holds the GIL while it
 waits for the controller), on a free loopback address 127.0.x.y.  No timing
 assertions: the jitter is measured by ``bt-grasp twin jitter``.
 """
@@ -22,7 +22,7 @@ from bt_grasp.collision import tcp_in_flange_frame  # noqa: E402
 from bt_grasp.kinematics import UR5Kinematics  # noqa: E402
 from bt_grasp.motion import SafetyEnvelope, plan_joint_motion  # noqa: E402
 from hal.emulated.realtime import RealTimeWorld  # noqa: E402
-from hal.emulated.ur_host import URControllerProcess  # noqa: E402
+from hal.emulated.ur_host import TwinHost  # noqa: E402
 from hal.interfaces import MotionStatus  # noqa: E402
 from hal.real.ur5 import URArm, pose_from_vector  # noqa: E402
 
@@ -45,7 +45,7 @@ def envelope() -> SafetyEnvelope:
 
 @pytest.fixture(scope="module")
 def ur():
-    with URControllerProcess(unlock_delay=0.5) as process:
+    with TwinHost(unlock_delay=0.5) as process:
         yield process
 
 
@@ -112,7 +112,7 @@ def test_a_frozen_controller_and_a_dropped_rtde_connection():
     """ur_rtde 1.6.5's receive interface sees the drop (not connected, its data no longer fresh) and reconnects on
     request.  (Its control interface reconnects by itself from its receive thread, which starts a second receive
     thread on the same socket: it crashes the process, so it is not dropped here.)"""
-    with URControllerProcess() as ur:
+    with TwinHost() as ur:
         receive = rtde_receive.RTDEReceiveInterface(ur.host, FREQUENCY)
         try:
             ur.freeze()  # the controller stops answering: no data packages, the dashboard silent
@@ -134,7 +134,7 @@ def test_a_frozen_controller_and_a_dropped_rtde_connection():
 
 
 def test_contact_with_the_table_is_a_protective_stop_that_the_dashboard_unlocks():
-    with URControllerProcess(unlock_delay=0.5) as ur:
+    with TwinHost(unlock_delay=0.5) as ur:
         arm = URArm.connect(ur.host, envelope(), 1.1, (0.0, 0.0, 0.06))
         try:
             q = arm.joint_positions()
@@ -173,7 +173,7 @@ def test_contact_with_the_table_is_a_protective_stop_that_the_dashboard_unlocks(
 
 
 def test_an_e_series_controller_at_500_hz_and_the_commands_it_refuses():
-    with URControllerProcess(version="e-Series") as ur:
+    with TwinHost(version="e-Series") as ur:
         receive = rtde_receive.RTDEReceiveInterface(ur.host)  # no frequency: ur_rtde takes the e-Series' 500 Hz
         control = rtde_control.RTDEControlInterface(ur.host)  # on 5.6 and later it asks the serial number and remote control
         try:

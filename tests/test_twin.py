@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("pyrealsense2", reason="the D435 emulator is a pyrealsense2 software device")
 
 from bt_grasp.clock import WallClock  # noqa: E402
-from hal.emulated.realsense import CellCopy, EmulatedD435  # noqa: E402
+from hal.emulated.realsense import CellCopy, EmulatedD435, world_state  # noqa: E402
 from hal.emulated.realtime import RealTimeWorld  # noqa: E402
 from hal.emulated.robotiq import FAULT_NOT_ACTIVATED, FAULT_OVERCURRENT, EmulatedRobotiq  # noqa: E402
 from hal.interfaces import DeviceFault, GripperStatus  # noqa: E402
@@ -87,7 +87,11 @@ def test_protocol_faults_reach_the_backend(gripper):
 def test_the_camera_backend_reads_the_simulated_camera_through_the_software_device(world):
     cell, realtime = world
     copy = CellCopy("tabletop", "default", tuple(o.cls for o in cell.world.objects), 0)
-    emulator = EmulatedD435(cell.world, realtime.lock, copy, serial="000000000007", fps=30)
+    def state():
+        with realtime.lock:
+            return world_state(cell.world)
+
+    emulator = EmulatedD435(state, copy, serial="000000000007", fps=30)
 
     class Arm:
         def tool0_pose(self) -> np.ndarray:
@@ -281,7 +285,7 @@ def test_a_schedule_the_twin_cannot_carry_out_is_refused_by_name():
     from hal.faults import inject_faults
 
     gripper_only = {"gripper": Recorder()}.get
-    with pytest.raises(ValueError, match="arm frozen: the twin has no emulated controller .*not URArm"):
+    with pytest.raises(ValueError, match="arm frozen: the twin has no emulated controller to carry it out"):
         check_schedule(schedule({"device": "arm", "kind": "frozen"}), gripper_only)
     with pytest.raises(ValueError, match="gripper stall: 'count' is for the camera's faults"):
         check_schedule(schedule({"device": "gripper", "kind": "stall", "count": 1}), gripper_only)

@@ -130,9 +130,7 @@ def check_schedule(faults: Sequence[FaultSpec], emulators: Callable[[str], Any])
     for f in faults:
         entry = PROTOCOL_FAULTS[(f.device, f.kind)]
         if emulators(entry.emulator) is None:
-            raise ValueError(f"{f.device} {f.kind}: the twin has no emulated {entry.emulator} to carry it out"
-                             + (" (its arm is the simulated arm called directly, not URArm over the emulated UR controller)"
-                                if entry.emulator == "controller" else ""))
+            raise ValueError(f"{f.device} {f.kind}: the twin has no emulated {entry.emulator} to carry it out")
         if f.count is not None and entry.counts is None:
             raise ValueError(f"{f.device} {f.kind}: 'count' is for the camera's faults (captures that met them); give 'duration'")
 

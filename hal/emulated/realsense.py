@@ -11,9 +11,9 @@ optical frame, as the D435's aligned depth is), and the device's name and
 serial number registered so that the backend can tell it by its serial.
 
 Frames: a feeding thread takes, at most ``fps`` times a wall second, the
-state of the live world (every joint of the robot, every object's pose, the
-light level: under the :class:`~hal.emulated.realtime.RealTimeWorld`'s lock,
-a fraction of a millisecond), hands it to a renderer process, and pushes the
+state of the live world (:class:`WorldState`: every joint of the robot, every
+object's pose, the light level; the twin asks its host process for it,
+:mod:`hal.emulated.ur_host`), hands it to a renderer process, and pushes the
 rendered depth (quantised to the depth units) and colour into the two
 sensors with the same frame number and timestamp (the world's simulated
 time, in milliseconds).  The renderer process holds its own copy of the
@@ -40,8 +40,7 @@ from __future__ import annotations
 import multiprocessing
 import threading
 import time
-from collections.abc import Sequence
-from contextlib import AbstractContextManager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,8 +130,8 @@ class EmulatedD435:
     """The software device and its feeding thread (see the module's description).
 
     Args:
-        world: the live world (its state is read for every frame).
-        lock: held while reading it (the :class:`~hal.emulated.realtime.RealTimeWorld`'s ``lock``).
+        state: the live world's state now (called for every frame; :func:`world_state` under the world's lock, or a
+            request to the process that steps it); a RuntimeError ends the stream (the world is gone).
         copy: how the renderer process builds its copy of the cell.
         serial: the serial number the device registers.
         fps: the streams' rate, frames per second.
@@ -142,11 +141,11 @@ class EmulatedD435:
         RuntimeError: the renderer process did not start.
     """
 
-    def __init__(self, world: SimWorld, lock: AbstractContextManager, copy: CellCopy, serial: str = "000000000000", fps: int = 30,
+    def __init__(self, state: Callable[[], WorldState], copy: CellCopy, serial: str = "000000000000", fps: int = 30,
                  depth_units: float = DEPTH_UNITS):
         import pyrealsense2 as rs
 
-        self.world, self.lock, self.serial, self.fps, self.depth_units = world, lock, str(serial), int(fps), float(depth_units)
+        self.state, self.serial, self.fps, self.depth_units = state, str(serial), int(fps), float(depth_units)
         self.frames = 0
         """Framesets pushed so far."""
         context = multiprocessing.get_context("spawn")  # a fresh interpreter: no pybullet client or threads inherited
@@ -231,15 +230,14 @@ class EmulatedD435:
                 faults = dict(self._faults)
             if "stop" in faults:
                 continue
-            with self.lock:
-                state = world_state(self.world)
             try:
+                state = self.state()
                 self._conn.send((index, state))
                 if not self._conn.poll(RENDER_TIMEOUT):
                     return
                 depth, rgb = self._conn.recv()
-            except (EOFError, OSError):
-                return  # the renderer is gone (closing): no more frames, as from an unplugged camera
+            except (EOFError, OSError, RuntimeError):
+                return  # the renderer or the world is gone (closing): no more frames, as from an unplugged camera
             if "invalid_depth" in faults:
                 depth = np.zeros_like(depth)
             if "holes" in faults:

@@ -12,7 +12,7 @@ Public API (the twin cell and the tests use only this)::
 **Run it in another process than ur_rtde's clients.**  ur_rtde 1.6.5's Python bindings hold the GIL in their
 constructors and in every command that waits for the controller (``setTcp``, ``servoStop``...), so a
 controller served by threads of the client's own process never answers them: a deadlock.
-:class:`hal.emulated.ur_host.URControllerProcess` runs a simulated cell with this controller in a child
+:class:`hal.emulated.ur_host.TwinHost` runs a simulated cell with this controller in a child
 process and forwards the faults and measurements below to it.
 
 * ``EmulatedURController(arm, realtime, host=None, version=CB3, force_limit=150.0, unlock_delay=5.0,

@@ -42,6 +42,7 @@ their loopback address, so the arm and gripper give no ``host`` or ``port``; the
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -439,6 +440,25 @@ def connect_cell(config: CellConfig, speed_scaling: float | None = None, target:
         from hal.emulated.twin import connect_twin
 
         return connect_twin(config, limits, target)
+    return open_cell(config, limits)
+
+
+def open_cell(config: CellConfig, limits: MotionLimits, camera_device: Any = None,
+              activated: Callable[[WallClock], None] | None = None) -> RealCell:
+    """Open the devices at the addresses of a cell file: the arm over ur_rtde (TCP and payload set), the gripper over its
+    URCap (activated), the camera; nothing moves.  :func:`connect_cell` for a real cell, :mod:`hal.emulated.twin` for a twin.
+
+    Args:
+        config: the cell file (a twin's with its emulators' address and its scene's geometry filled in).
+        limits: the planning limits.
+        camera_device: a ``pyrealsense2.device`` in hand to open instead of the connected camera of the file's serial
+            (the twin's software device).
+        activated: called with the cell's clock once the gripper is activated, before the camera opens (the twin
+            starts its fault schedule there).
+
+    Raises:
+        DeviceFault: a device cannot be opened; those already open are closed again (as on any other error).
+    """
     envelope = envelope_for(config)
     opened: list[Any] = []
     try:
@@ -450,8 +470,10 @@ def connect_cell(config: CellConfig, speed_scaling: float | None = None, target:
         opened.append(gripper)
         gripper.activate()
         clock = WallClock()
-        camera = RealSenseD435.open(config.camera.settings, arm, config.camera.T_tool0_cam, clock)
-    except DeviceFault:
+        if activated is not None:
+            activated(clock)
+        camera = RealSenseD435.open(config.camera.settings, arm, config.camera.T_tool0_cam, clock, device=camera_device)
+    except BaseException:
         for device in reversed(opened):
             device.close()
         raise

@@ -216,13 +216,9 @@ def others_moved(cell: Any, start: dict[str, Any]) -> tuple[int, int]:
 
 
 def ground_truth_of(cell: Any) -> Any:
-    """The ground truth of a simulated cell, or of a twin cell's simulated cell (read under its world's lock while it runs)."""
+    """The ground truth of a simulated cell, or of a twin cell's simulated cell (asked of the twin's host while it runs)."""
     twin = getattr(cell, "twin", None)
-    if twin is None:
-        return cell.ground_truth
-    from hal.emulated.twin import LockedProxy
-
-    return LockedProxy(twin.sim.ground_truth, twin.realtime.lock)
+    return cell.ground_truth if twin is None else twin.truth.ground_truth
 
 
 def judged_cell(cell: Any) -> Any:
@@ -231,8 +227,8 @@ def judged_cell(cell: Any) -> Any:
     twin = getattr(cell, "twin", None)
     if twin is None:
         return cell
-    twin.realtime.stop()
-    return twin.sim
+    twin.still()
+    return twin.truth
 
 
 def placed_with_target(make_cell: Any, spec: "AttemptSpec") -> tuple[Any, int]:

@@ -201,8 +201,8 @@ def twin_outcome(cell: Any, target: str | None, error: str) -> None:
         return
     from bt_grasp.tools.bench.attempt import judge
 
-    twin.realtime.stop()  # the world stands still while it is judged
-    print(f"twin: {judge(twin.sim, target, error)} (the simulator's ground truth for {target})", file=sys.stderr)
+    twin.still()  # the world stands still while it is judged
+    print(f"twin: {judge(twin.truth, target, error)} (the simulator's ground truth for {target})", file=sys.stderr)
 
 
 def real_cell(args: argparse.Namespace, target: str | None = None) -> Any:

@@ -103,13 +103,13 @@ def measure(seconds: float, stops: int, scene: str = "tabletop", seed: int = 0, 
     from bt_grasp.collision import tcp_in_flange_frame
     from bt_grasp.kinematics import UR5Kinematics
     from bt_grasp.motion import SafetyEnvelope, plan_joint_motion
-    from hal.emulated.ur_host import URControllerProcess
+    from hal.emulated.ur_host import TwinHost
     from hal.interfaces import MotionStatus
     from hal.real.cell import ArmConfig
     from hal.real.ur5 import URArm
 
     envelope = SafetyEnvelope(kinematics=UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame()))
-    with URControllerProcess(scene=scene, seed=seed, version=version, unlock_delay=0.5) as ur:
+    with TwinHost(scene=scene, seed=seed, version=version, unlock_delay=0.5) as ur:
         assert ur.host is not None
         config = ArmConfig(host=ur.host)
         arm = URArm.connect(config.host, envelope, config.payload_mass, config.payload_cog, lookahead_time=config.lookahead_time,

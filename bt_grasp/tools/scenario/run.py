@@ -105,8 +105,8 @@ class _Opened:
 
     Attributes:
         cell: the cell the tree drives, faults injected (not yet monitored).
-        truth: the simulated cell whose ground truth judges the run (the cell itself, or a twin's simulated cell).
-        ground_truth: its ground truth as read while the run goes on (a twin's under the world's lock).
+        truth: what judges the run: the simulated cell itself, or a twin's :class:`~hal.emulated.twin.TwinTruth`.
+        ground_truth: its ground truth as read while the run goes on (a twin's asked of its host).
         work: where the behaviours' computations run (None: the runner's default for the clock).
         still: stops the world before the run is judged (a twin's real-time stepping).
         close: closes everything opened.
@@ -164,7 +164,7 @@ def _open_twin(scenario: Scenario, target: str | None, cell_file: str) -> _Opene
         cell.close()
         raise
     twin = cell.twin
-    return _Opened(faulty, twin.sim, ground_truth_of(cell), None, twin.realtime.stop, cell.close)
+    return _Opened(faulty, twin.truth, ground_truth_of(cell), None, twin.still, cell.close)
 
 
 def run_scenario(scenario: Scenario, registry: Any = None, cell_file: str | None = None) -> ScenarioResult:
