@@ -331,3 +331,37 @@ def test_covering_on_the_targets_window_equals_the_whole_images_computation():
     assert found > 10  # the piles do cover their targets
     window = (slice(7, 50), slice(90, 160))
     np.testing.assert_array_equal(pixel_heights(depth, K, T, window), pixel_heights(depth, K, T)[window])
+
+
+def test_the_frozen_network_is_the_eager_one_to_the_bit_and_built_once_per_file(tmp_path):
+    """The detector evaluates a scripted, frozen network: its class probabilities equal those of the eager network it
+    was made from (batch norm folded, channels-last), to the bit, on the camera's size and on sizes that need padding, on
+    its first calls too (TorchScript profiles them); a second detector of the file shares it, a copy of the file gets
+    its own."""
+    import shutil
+
+    import torch
+
+    from bt_grasp.detection import SegmentationDetector
+    from bt_grasp.detection.detector import build_network, fuse_batch_norm
+    from bt_grasp.weights import read_detector, state_of
+    from conftest import REPO
+
+    path = REPO / "weights" / "detector.pt"
+    detector = SegmentationDetector(path)
+    state = read_detector(path)
+    eager = build_network(len(state["classes"]), int(state["width"]))
+    eager.load_state_dict(state_of(state, eager, path, "detector", "detector"))
+    eager = fuse_batch_norm(eager.eval()).to(memory_format=torch.channels_last)
+    rng = np.random.default_rng(0)
+    for h, w in ((480, 640), (480, 640), (480, 640), (300, 420), (476, 636)):
+        rgb = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+        depth = (0.5 + 0.1 * rng.random((h, w))).astype(np.float32)
+        x = torch.from_numpy(network_input(rgb, depth)[None]).contiguous(memory_format=torch.channels_last)
+        with torch.inference_mode():
+            expected = torch.softmax(eager(x), dim=1)[0].numpy()
+        np.testing.assert_array_equal(detector.probabilities(rgb, depth), expected)
+    assert SegmentationDetector(path).net is detector.net
+    copy = tmp_path / "detector.pt"
+    shutil.copy(path, copy)
+    assert SegmentationDetector(copy).net is not detector.net

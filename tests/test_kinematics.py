@@ -140,3 +140,41 @@ def test_ikpy_solutions_are_among_ours():
         sol = kin.ik(T, q_ref=found)
         assert wrapped_gap(sol.q[0][sol.valid[0]], found).min() < 1e-5
     assert checked >= 10
+
+
+def test_the_pose_check_accepts_and_refuses_as_numpys_allclose_and_det_would():
+    """check_poses' own closeness test and determinant decide as ``np.allclose`` and ``np.linalg.det`` do: on proper
+    rotations, and on ones perturbed by a hair under and over the tolerance (bottom row, orthonormality, a mirror)."""
+    from scipy.spatial.transform import Rotation
+
+    from bt_grasp.geometry import check_poses
+
+    atol = 1e-6
+    rng = np.random.default_rng(3)
+    T = np.tile(np.eye(4), (200, 1, 1))
+    T[:, :3, :3] = Rotation.random(200, random_state=4).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(200, 3))
+
+    def numpys(T: np.ndarray) -> bool:
+        R = T[..., :3, :3]
+        return (np.allclose(T[..., 3, :], [0.0, 0.0, 0.0, 1.0], atol=atol) and np.allclose(np.swapaxes(R, -1, -2) @ R, np.eye(3), atol=atol)
+                and np.allclose(np.linalg.det(R), 1.0, atol=atol))
+
+    cases = [T, T[0]]
+    for scale in (0.3, 0.9, 1.1, 3.0):
+        for row, col in ((3, 0), (3, 3), (0, 0), (1, 2)):
+            bent = T.copy()
+            bent[7, row, col] += scale * atol
+            cases.append(bent)
+    mirrored = T.copy()
+    mirrored[5, :3, 0] *= -1.0
+    cases.append(mirrored)
+    verdicts = []
+    for case in cases:
+        try:
+            check_poses(case, atol=atol)
+            verdicts.append(True)
+        except ValueError:
+            verdicts.append(False)
+        assert verdicts[-1] == numpys(case)
+    assert True in verdicts and False in verdicts

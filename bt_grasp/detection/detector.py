@@ -27,6 +27,7 @@ interface (for example torchvision's Mask R-CNN with their own weights).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -167,6 +168,42 @@ def fuse_batch_norm(net: Any) -> Any:
     return net
 
 
+#: The inference networks built in this process, by weights file (its resolved path, size and modification time).
+_NETWORKS: dict[tuple[str, int, int], tuple[tuple[str, ...], Any]] = {}
+
+
+def inference_network(weights: Path) -> tuple[tuple[str, ...], Any]:
+    """The classes and the inference network of a detector weights file: batch norm folded into the convolutions,
+    channels-last weights (about a quarter faster on the CPU), scripted and frozen by TorchScript (its outputs equal the
+    eager network's to the bit, of any input size; about a quarter faster again at one thread).
+
+    Built once per file and process (a file rewritten since is read again): each tree that detects builds a detector,
+    and a bench builds a tree per attempt.  The network is only evaluated, never changed, so its users share it.
+
+    Raises:
+        FileNotFoundError, ValueError: as :func:`bt_grasp.weights.read_detector` (no such file, or not a detector's).
+    """
+    import torch
+
+    from bt_grasp.weights import read_detector, state_of
+
+    stat = weights.stat() if weights.is_file() else None
+    key = (str(weights.resolve()), stat.st_size, stat.st_mtime_ns) if stat is not None else None
+    if key is not None and key in _NETWORKS:
+        return _NETWORKS[key]
+    state = read_detector(weights)
+    classes = tuple(state["classes"])
+    net = build_network(len(classes), int(state["width"]))
+    net.load_state_dict(state_of(state, net, weights, "detector", "detector"))
+    net = fuse_batch_norm(net.eval()).to(memory_format=torch.channels_last)
+    with torch.inference_mode(), warnings.catch_warnings():
+        warnings.filterwarnings("ignore", r"`torch\.jit\.\w+` is deprecated", DeprecationWarning)  # torch.compile needs a C++ toolchain
+        frozen = torch.jit.freeze(torch.jit.script(net))
+    if key is not None:
+        _NETWORKS[key] = (classes, frozen)
+    return classes, frozen
+
+
 class SegmentationDetector:
     """The default detector (see the module's description).
 
@@ -183,14 +220,7 @@ class SegmentationDetector:
                  min_part: int = MIN_PART):
         import torch
 
-        from bt_grasp.weights import read_detector, state_of
-
-        path = Path(weights)
-        state = read_detector(path)
-        self.classes = tuple(state["classes"])
-        net = build_network(len(self.classes), int(state["width"]))
-        net.load_state_dict(state_of(state, net, path, "detector", "detector"))
-        self.net = fuse_batch_norm(net.eval()).to(memory_format=torch.channels_last)  # about a quarter faster on the CPU
+        self.classes, self.net = inference_network(Path(weights))
         if split_jump < 0 or min_part < 1:
             raise ValueError(f"split_jump is a depth step in metres (0 or more) and min_part a pixel count (1 or more), got {split_jump} and {min_part}")
         self.min_area, self.min_score, self.split_jump, self.min_part = min_area, min_score, split_jump, min_part
