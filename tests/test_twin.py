@@ -268,11 +268,11 @@ def test_the_controllers_faults_name_its_ports():
 
     controller, clock = Recorder(), FakeClock()
     faults = ProtocolFaults(schedule({"device": "arm", "kind": "frozen", "duration": 1.0},
-                                     {"device": "arm", "kind": "disconnect", "port": "script"}, {"device": "arm", "kind": "disconnect"}),
-                            {"controller": controller}.get, clock)
+                                     {"device": "arm", "kind": "disconnect", "port": "script"},
+                                     {"device": "arm", "kind": "disconnect", "port": "dashboard"}), {"controller": controller}.get, clock)
     try:
         assert controller.calls == [("freeze",), ("drop_connections", 30001), ("drop_connections", 30002), ("drop_connections", 30003),
-                                    ("drop_connections", None)]
+                                    ("drop_connections", 29999)]
         clock.t = 1.0
         faults.step()
         assert controller.calls[-1] == ("thaw",)
@@ -287,6 +287,9 @@ def test_a_schedule_the_twin_cannot_carry_out_is_refused_by_name():
     gripper_only = {"gripper": Recorder()}.get
     with pytest.raises(ValueError, match="arm frozen: the twin has no emulated controller to carry it out"):
         check_schedule(schedule({"device": "arm", "kind": "frozen"}), gripper_only)
+    for port in ({}, {"port": "rtde"}):  # ur_rtde's control interface does not survive it: refused, not faked
+        with pytest.raises(ValueError, match="arm disconnect on (every port|rtde): not carried out: ur_rtde 1.6.5's control interface"):
+            check_schedule(schedule({"device": "arm", "kind": "disconnect", **port}), {"controller": Recorder()}.get)
     with pytest.raises(ValueError, match="gripper stall: 'count' is for the camera's faults"):
         check_schedule(schedule({"device": "gripper", "kind": "stall", "count": 1}), gripper_only)
     at_protocol, around = split_schedule(schedule({"device": "gripper", "kind": "slip"}, {"device": "camera", "kind": "invalid_depth"}))
@@ -320,7 +323,8 @@ def test_a_faulted_gripper_carries_out_no_motion(gripper):
 
 
 def test_gripper_and_camera_scenarios_through_the_twin(capsys):
-    """The matrix's gripper stall, and one dropped frame the tree looks past, through the emulators (about 15 s)."""
+    """The matrix's gripper stall, and one dropped frame the tree looks past, through the emulators (about 15 s).  (The
+    protective-stop scenarios name the n-th motion, which a look retried in real time shifts: docs/emulator.md.)"""
     from bt_grasp.tools.cli import main
 
     scenarios = ROOT / "tests" / "scenarios"

@@ -21,7 +21,9 @@ gripper fault             gripper     ``fault``: FLT reads ``code``, motions are
 gripper disconnect        gripper     every open URCap connection is closed (once)
 arm protective_stop       controller  a protective stop, in RTDE's safety mode (once)
 arm frozen                controller  the controller answers nothing on any port while it lasts
-arm disconnect            controller  the connections on ``port`` (default all) close (once)
+arm disconnect            controller  the connections on ``port`` (``dashboard`` or ``script``) close (once);
+                                      the RTDE port's (``rtde``, or every port) is refused: ur_rtde 1.6.5
+                                      crashes on it (:data:`RTDE_DROPS`)
 ========================  ==========  ==========================================================
 
 A fault starts at ``at`` on the twin cell's clock (its wall clock, from the
@@ -69,6 +71,10 @@ POLL = 0.002
 #: The controller's ports by the names a schedule's ``port`` gives (None: every port, the controller's own None).
 CONTROLLER_PORTS: dict[str | None, tuple[int | None, ...]] = {None: (None,), "rtde": (ur_rtde_server.PORT,), "dashboard": (ur_dashboard.PORT,),
                                                               "script": tuple(ur_script.PORTS)}
+
+#: The arm's ``disconnect`` ports that drop the RTDE connection, which the twin refuses: ur_rtde 1.6.5's control
+#: interface does not survive it (its reconnection starts a second receive thread on the socket: a segfault).
+RTDE_DROPS = (None, "rtde")
 
 
 @dataclass(frozen=True)
@@ -125,12 +131,17 @@ def check_schedule(faults: Sequence[FaultSpec], emulators: Callable[[str], Any])
         emulators: the twin's emulator of a name (None where the twin has none).
 
     Raises:
-        ValueError: naming the fault: an emulator the twin lacks, or a ``count`` on a fault that counts no captures.
+        ValueError: naming the fault: an emulator the twin lacks, a dropped RTDE connection (:data:`RTDE_DROPS`), or a
+            ``count`` on a fault that counts no captures.
     """
     for f in faults:
         entry = PROTOCOL_FAULTS[(f.device, f.kind)]
         if emulators(entry.emulator) is None:
             raise ValueError(f"{f.device} {f.kind}: the twin has no emulated {entry.emulator} to carry it out")
+        if (f.device, f.kind) == ("arm", "disconnect") and f.params.get("port") in RTDE_DROPS:
+            raise ValueError(f"arm disconnect on {f.params.get('port') or 'every port'}: not carried out: ur_rtde 1.6.5's control interface "
+                             "reconnects a dropped RTDE connection from its own receive thread and starts a second one on the same "
+                             "socket, which crashes the process (docs/emulator.md); give port: dashboard or script")
         if f.count is not None and entry.counts is None:
             raise ValueError(f"{f.device} {f.kind}: 'count' is for the camera's faults (captures that met them); give 'duration'")
 

@@ -21,5 +21,5 @@ camera:
   width: 640
   height: 480
   fps: 30                     # at most; the emulator streams as fast as its renderer manages below that
-  timeout: 1.0
+  timeout: 2.0                 # s per frameset: the twin renders at about 5-7 FPS on shared cores (a real D435: 30)
 speed_scaling: 1.0            # the simulated cell's: a twin run moves as a simulated run does

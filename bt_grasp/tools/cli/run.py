@@ -202,7 +202,8 @@ def twin_outcome(cell: Any, target: str | None, error: str) -> None:
     from bt_grasp.tools.bench.attempt import judge
 
     twin.still()  # the world stands still while it is judged
-    print(f"twin: {judge(twin.truth, target, error)} (the simulator's ground truth for {target})", file=sys.stderr)
+    stops = "".join(f"; the controller's {e.reason} at t = {e.sim_time:.2f} s" for e in twin.process.measurements().safety_events)
+    print(f"twin: {judge(twin.truth, target, error)} (the simulator's ground truth for {target}){stops}", file=sys.stderr)
 
 
 def real_cell(args: argparse.Namespace, target: str | None = None) -> Any:
