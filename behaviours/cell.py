@@ -27,7 +27,7 @@ from py_trees.common import Status
 from bt_grasp.collision import ArmCheckers, HeldObject
 from bt_grasp.grasping import GraspSet
 from bt_grasp.motion import (EnvelopeViolation, JointTrajectory, PlanningError, cartesian_joint_path, plan_blended_motion, plan_cartesian_path,
-                             plan_joint_motion, plan_line_into_blended)
+                             plan_joint_motion, plan_joints_into_line, plan_line_into_blended)
 from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
 from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
@@ -205,6 +205,7 @@ class MotionLeaf(CellLeaf):
                 return
             self.cell.arm.execute(trajectory)
             self._moving = True
+            self._due_at = self.now() + trajectory.duration
             self.feedback_message = f"moving ({trajectory.duration:.2f} s)" + (f"; {note}" if note else "")
         except (PlanningError, PlanningFailed, EnvelopeViolation, DeviceFault) as exc:
             self._error = f"{type(exc).__name__}: {exc}"
@@ -252,13 +253,56 @@ class MoveToPregrasp(MotionLeaf):
 
 
 class ApproachGrasp(MotionLeaf):
-    """Move the TCP on a straight line from the pre-grasp to the chosen grasp."""
+    """Move the TCP on a straight line from the pre-grasp to the chosen grasp.
 
-    params = (TIGHT,)
+    With ``via_pregrasp``, from wherever the arm is: a joint motion comes into the pre-grasp at speed and goes on along
+    the straight approach without stopping there (:func:`bt_grasp.motion.plan_joints_into_line`), checked with the
+    fingers as wide as the grasp's opening (they may still be opening, a ``Grip`` not waited for).  Should the fingers
+    still be opening (wider than at the tick before) once the TCP is nearer the grasp than the pre-grasp is, the arm is
+    stopped: FAILURE ``motion_aborted`` (a close started ``ahead`` beside it narrows them, and goes on).
+    """
+
+    params = (TIGHT, Param("via_pregrasp", bool, False, "start from where the arm is: a joint motion into the pre-grasp that flows "
+                                                        "into the straight approach without stopping there (false: the arm is at "
+                                                        "the pre-grasp already)"))
     reads = (Port("grasp", "grasp", "the chosen grasp (PlannedGrasp)"), HELD)
+    writes = (Port("arrival", "arrival", "when the arm is due at the grasp, seconds on the run's clock (None until its motion "
+                                         "starts): a close beside it (Grip at_arrival) times itself by it"),)
+
+    def initialise(self) -> None:
+        self.write("arrival", None)  # no arrival from an earlier approach: this one is not moving yet
+        super().initialise()
+
+    def _start(self, job: Job) -> None:
+        super()._start(job)
+        if self._moving:
+            self.write("arrival", self._due_at)
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
-        return self.line_to(q, self.read("grasp").T_base_grasp, self.param["tight"])
+        grasp = self.read("grasp")
+        if not self.param["via_pregrasp"]:
+            return self.line_to(q, grasp.T_base_grasp, self.param["tight"])
+        kinematics, limits = self.cell.kinematics, self.cell.limits
+        self._width: float | None = None
+        # inside the approach: the TCP nearer the grasp than the pre-grasp is
+        self._inside = float(np.linalg.norm(kinematics.fk(grasp.q_pregrasp)[:3, 3] - grasp.T_base_grasp[:3, 3])) - 1e-3
+        return lambda: plan_joints_into_line(q, cartesian_joint_path(kinematics, grasp.q_pregrasp, grasp.T_base_grasp), limits)
+
+    def opening(self, width: float) -> float:
+        return max(width, float(self.read("grasp").opening)) if self.param["via_pregrasp"] else width
+
+    def update(self) -> Status:
+        status = super().update()
+        if status is Status.RUNNING and self.param["via_pregrasp"] and self._moving:
+            tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
+            fingers, width = read_gripper(self.cell)
+            last, self._width = self._width, width
+            opening = fingers is GripperStatus.MOVING and last is not None and width > last  # wider than a tick ago
+            if opening and np.linalg.norm(tcp - self.read("grasp").T_base_grasp[:3, 3]) < self._inside:
+                self.cell.arm.stop()
+                return self.fail(ErrorCode.MOTION_ABORTED, f"the fingers were still opening ({width * 1000:.0f} mm) as the hand "
+                                                           "went past the pre-grasp: stopped")
+        return status
 
 
 #: ``Retreat``'s ``min_x`` when the tree sets none: no bound.
@@ -415,7 +459,13 @@ def read_gripper(cell: Any) -> tuple[GripperStatus, float]:
 
 
 class Grip(CellLeaf):
-    """Open the gripper, open it for the chosen grasp, or close it on the object."""
+    """Open the gripper, open it for the chosen grasp, or close it on the object.
+
+    A close ``at_arrival`` runs beside the approach (a ``parallel`` with :class:`ApproachGrasp`, which writes when the
+    arm is due at the grasp: its trajectory's time, known once it starts) and starts as the arm arrives: ``ahead``
+    seconds before it is due, and never so early that the fingers, at the close's speed, would be narrower than the
+    grasp's width before then; at once when the arm stands at the grasp without an approach under way.
+    """
 
     params = (
         Param("action", str, "close", "open: to 'width'; pre_grasp: the chosen grasp's approach opening (the one its checks cleared); "
@@ -426,8 +476,14 @@ class Grip(CellLeaf):
         Param("force", float, DEFAULT_FORCE, "grip force, newtons", minimum=ROBOTIQ_2F140.force_min, maximum=ROBOTIQ_2F140.force_max),
         Param("wait", bool, True, "false: start the fingers and succeed at once, so that the arm moves while they do (an "
               "AwaitGripper waits for them before it matters); a close is always waited for"),
+        Param("at_arrival", bool, False, "close only, beside the approach (a parallel with ApproachGrasp): wait for the arm to "
+              "arrive at the chosen grasp, and start closing 'ahead' of it"),
+        Param("ahead", float, 0.0, "with at_arrival: start closing up to this long before the arm is due at the grasp, seconds "
+              "(never so early that the fingers would be narrower than the grasp before it arrives; 0: as it arrives)",
+              minimum=0.0, maximum=0.5),
     )
-    reads = (Port("grasp", "grasp", "the chosen grasp, for 'pre_grasp'", optional=True),)
+    reads = (Port("grasp", "grasp", "the chosen grasp, for 'pre_grasp' and a close 'at_arrival'", optional=True),
+             Port("arrival", "arrival", "for a close 'at_arrival': when the approach is due at the grasp (ApproachGrasp)", optional=True))
     writes = (Port("held", "held_object", "cleared: until a hold is verified the hand carries nothing in the checks"),)
     stage = "gripper"
 
@@ -435,6 +491,10 @@ class Grip(CellLeaf):
         super().__init__(name, params, keys)
         if self.param["action"] == "close" and not self.param["wait"]:
             raise ValueError("a close must be waited for (wait: true): its end is the hold the next steps rely on")
+        if self.param["at_arrival"] and self.param["action"] != "close":
+            raise ValueError(f"at_arrival is for a close, not '{self.param['action']}'")
+        if self.param["ahead"] > 0 and not self.param["at_arrival"]:
+            raise ValueError("ahead times a close at_arrival: set at_arrival: true beside the approach")
 
     def initialise(self) -> None:
         action = self.param["action"]
@@ -446,13 +506,37 @@ class Grip(CellLeaf):
             width = self.param["width"]
         self.write("held", None)  # an opening hand holds nothing, and a closing one nothing verified yet
         self._error: str | None = None
+        self._grasp = self.read("grasp") if self.param["at_arrival"] else None  # the close waits for the arm to near it
+        if self._grasp is None:
+            self._send(width)
+        else:
+            self.feedback_message = "waiting for the arm to near the grasp"
+
+    def _send(self, width: float) -> None:
         try:
             self.cell.gripper.move(width, self.param["speed"], self.param["force"])
         except DeviceFault as exc:
             self._error = str(exc)
-        self.feedback_message = f"{action} to {width * 1000:.0f} mm"
+        self.feedback_message = f"{self.param['action']} to {width * 1000:.0f} mm"
+
+    def _due(self) -> bool:
+        """Whether the close ``ahead`` is due now (see the class' docstring)."""
+        arrival, now = self.read("arrival", None), self.now()
+        if arrival is None or self.cell.arm.status() is not MotionStatus.MOVING:
+            tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
+            at_grasp = float(np.linalg.norm(tcp - self._grasp.T_base_grasp[:3, 3])) < 1e-3
+            return at_grasp and self.cell.arm.status() is not MotionStatus.MOVING  # arrived (not yet started: wait for the approach)
+        _, width = read_gripper(self.cell)
+        lead = min(self.param["ahead"], max(width - float(self._grasp.width), 0.0) / self.param["speed"])
+        self.feedback_message = f"waiting for the arm, due in {arrival - now:.2f} s; closing {lead:.2f} s ahead"
+        return now >= arrival - lead - 1e-9
 
     def update(self) -> Status:
+        if self._grasp is not None and self._error is None:
+            if not self._due():
+                return Status.RUNNING
+            self._grasp = None
+            self._send(0.0)
         if self._error is not None:
             return self.fail(ErrorCode.GRIPPER_FAULT, self._error)
         if not self.param["wait"]:

@@ -28,6 +28,7 @@ params:   # those without type and default take them from the behaviour paramete
   attempt_timeout: {type: float, default: 40.0, doc: "simulated seconds one attempt may take (the objects moved off the target included)"}
   max_moved: {type: int, default: 3, minimum: 1, doc: "most objects taken off the target, each to its own class' bin, before it is picked"}
   close_speed: {doc: "finger speed of the close, m/s"}
+  close_ahead: {doc: "how long before the arm is due at the grasp the fingers may start closing, seconds"}
   pregrasp_distance: {type: float, default: 0.12, minimum: 0.0, doc: "how far the pre-grasp backs off along the approach (the approach checked for collisions and then followed in a straight line), metres"}
   lift: {doc: "how far the lift rises straight up from the grasp, metres"}
 blackboard:
@@ -67,7 +68,7 @@ root:
                             remap: {target: pick_class, target_mask: pick_mask}
                           - subtree: subtrees/grasp_and_bin_flow.yaml   # it ends at the observation pose, the coverer dropped
                             name: take_coverer
-                            params: {close_speed: $close_speed, lift: $lift}
+                            params: {close_speed: $close_speed, close_ahead: $close_ahead, lift: $lift}
                             remap: {target: pick_class}
                           - subtree: subtrees/find_target.yaml
                             name: look_again
@@ -99,6 +100,6 @@ root:
                   params: {out: $decisions}
                 - subtree: subtrees/grasp_and_bin_flow.yaml
                   name: take
-                  params: {close_speed: $close_speed, lift: $lift}
+                  params: {close_speed: $close_speed, close_ahead: $close_ahead, lift: $lift}
             - behaviour: WatchArm
               name: watch_arm

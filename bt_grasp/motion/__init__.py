@@ -12,6 +12,7 @@ from bt_grasp.motion.trajectory import (
     plan_blended_motion,
     plan_cartesian_path,
     plan_joint_motion,
+    plan_joints_into_line,
     plan_line_into_blended,
     plan_stop,
     via_velocities,
@@ -19,5 +20,5 @@ from bt_grasp.motion.trajectory import (
 
 __all__ = [
     "CONTROL_PERIOD", "EnvelopeViolation", "JointTrajectory", "MotionLimits", "PlanningError", "SafetyEnvelope", "cartesian_joint_path",
-    "finite_differences", "limit_ratio", "plan_blended_motion", "plan_cartesian_path", "plan_joint_motion", "plan_line_into_blended", "plan_stop", "via_velocities",
+    "finite_differences", "limit_ratio", "plan_blended_motion", "plan_cartesian_path", "plan_joint_motion", "plan_joints_into_line", "plan_line_into_blended", "plan_stop", "via_velocities",
 ]

@@ -15,6 +15,8 @@ executed.
   velocities at the joins, :func:`via_velocities`) that every segment can meet.
 * :func:`plan_line_into_blended`: a straight line (a lift) that flows without
   stopping into a blended joint motion, in one trajectory.
+* :func:`plan_joints_into_line`: its mirror, a joint motion that comes into a
+  straight line (an approach) at speed.
 * :func:`plan_cartesian_path`: a straight line of the TCP (position linear,
   orientation along the geodesic) through IK at fine steps, keeping one IK
   branch (a jump between branches is an error), time-parameterised by ruckig
@@ -133,10 +135,10 @@ class JointTrajectory:
 
 def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, dt: float,
                     start_velocity: np.ndarray | None = None, goal_velocity: np.ndarray | None = None,
-                    start_acceleration: np.ndarray | None = None) -> np.ndarray:
+                    start_acceleration: np.ndarray | None = None, goal_acceleration: np.ndarray | None = None) -> np.ndarray:
     """Samples (K, dofs) of one time-optimal segment, duration a multiple of dt: from rest (or ``start_velocity`` and
-    ``start_acceleration``, zero by default) to rest (or ``goal_velocity``, at zero acceleration), velocities in units
-    per second, accelerations in units per second squared."""
+    ``start_acceleration``, zero by default) to rest (or ``goal_velocity`` and ``goal_acceleration``, zero by default),
+    velocities in units per second, accelerations in units per second squared."""
     dofs = len(start)
     inp = InputParameter(dofs)
     inp.current_position = start.tolist()
@@ -144,7 +146,7 @@ def _ruckig_segment(start: np.ndarray, goal: np.ndarray, vmax: np.ndarray, amax:
     inp.current_acceleration = [0.0] * dofs if start_acceleration is None else np.asarray(start_acceleration, dtype=np.float64).tolist()
     inp.target_position = goal.tolist()
     inp.target_velocity = [0.0] * dofs if goal_velocity is None else np.asarray(goal_velocity, dtype=np.float64).tolist()
-    inp.target_acceleration = [0.0] * dofs
+    inp.target_acceleration = [0.0] * dofs if goal_acceleration is None else np.asarray(goal_acceleration, dtype=np.float64).tolist()
     inp.max_velocity = vmax.tolist()
     inp.max_acceleration = amax.tolist()
     inp.max_jerk = jmax.tolist()
@@ -450,8 +452,9 @@ def cartesian_joint_path(
     return np.array(path)
 
 
-#: Fractions of the line's speed limit at which :func:`plan_line_into_blended` tries to leave the line (0: at rest).
-LINE_EXIT_FRACTIONS = (0.75, 0.5, 0.25, 0.0)
+#: Fractions of the peak speed a line reaches from rest to rest at which :func:`plan_line_into_blended` tries to leave it
+#: (and :func:`plan_joints_into_line` to enter it); at rest is always tried too.
+LINE_EXIT_FRACTIONS = (1.25, 1.0, 0.75, 0.5)
 
 
 def plan_line_into_blended(
@@ -464,10 +467,10 @@ def plan_line_into_blended(
     """A straight TCP line from rest (a lift from the grasp) that flows, without stopping, into a blended joint motion
     through ``waypoints`` to rest, in one trajectory.
 
-    The line (its joints from :func:`cartesian_joint_path`, timed up to the limits) is left at a fraction of its speed limit and at its
-    acceleration there, and the joint motion (:func:`plan_blended_motion`) starts from that state, so velocity and
+    The line (its joints from :func:`cartesian_joint_path`, timed up to the limits) is left at a fraction of the peak
+    speed it reaches from rest to rest and at its acceleration there, and the joint motion (:func:`plan_blended_motion`) starts from that state, so velocity and
     acceleration are continuous at the join.  Each of :data:`LINE_EXIT_FRACTIONS` is tried and the quickest plan within
-    the limits is kept (the last, 0, stops at the line's end: never slower than the two motions one after the other).
+    the limits is kept (at rest at the line's end is tried too: never slower than the two motions one after the other).
     Along the line the TCP is exactly on it; past its end the joints go on where the velocity carries them first, so
     check the whole trajectory for collisions.
 
@@ -490,9 +493,10 @@ def plan_line_into_blended(
         raise PlanningError(f"the line's joints must have shape (P, 6) with P >= 1, got {path.shape}")
     best: JointTrajectory | None = None
     failure = ""
-    for fraction in LINE_EXIT_FRACTIONS:
+    at_rest = _time_parameterise(path, limits, dt, tight=True)
+    for fraction in (*LINE_EXIT_FRACTIONS, 0.0):
         try:
-            line = _time_parameterise(path, limits, dt, tight=True, end_fraction=fraction)
+            line = _time_parameterise(path, limits, dt, tight=True, end_rate=fraction * at_rest.peak_rate) if fraction else at_rest
             moving = fraction > 0.0 and len(line.trajectory.positions) > 1
             after = plan_blended_motion(np.concatenate([line.trajectory.end[None], waypoints]), limits, dt,
                                         rests=[k + 1 for k in rests],
@@ -509,6 +513,59 @@ def plan_line_into_blended(
     return best
 
 
+def plan_joints_into_line(
+    q_start: np.ndarray,
+    line_path: np.ndarray,
+    limits: MotionLimits = MotionLimits(),
+    dt: float = CONTROL_PERIOD,
+) -> JointTrajectory:
+    """A jerk-limited joint motion from rest at ``q_start`` that comes into a straight TCP line (an approach from the
+    pre-grasp) at speed, and the line to rest, in one trajectory.
+
+    The mirror of :func:`plan_line_into_blended`: the line (timed up to the limits) is entered at a fraction of the
+    peak speed it reaches from rest to rest and at its acceleration there, and the joint motion (ruckig, time-optimal) ends in that state at the
+    line's first joints, so velocity and acceleration are continuous at the join.  Each of
+    :data:`LINE_EXIT_FRACTIONS` is tried and the quickest plan within the limits is kept (at rest at the line's start
+    is tried too: never slower than the two motions one after the other).  Along the line the TCP is exactly on it;
+    before it the joint motion arrives along the line's direction, so check the whole trajectory for collisions.
+
+    Args:
+        q_start: (6,) current joints, radians, at rest.
+        line_path: (P, 6) joints, radians, of the line at fine steps (:func:`cartesian_joint_path`), ending at rest.
+        limits: velocity, acceleration and jerk limits.
+        dt: sampling period, seconds.
+
+    Raises:
+        PlanningError: malformed joints, or no plan stays within the limits.
+    """
+    q_start = np.asarray(q_start, dtype=np.float64)
+    path = np.asarray(line_path, dtype=np.float64)
+    if q_start.shape != (6,) or not np.all(np.isfinite(q_start)):
+        raise PlanningError(f"the start must be 6 finite joints, got {q_start.tolist()}")
+    if path.ndim != 2 or path.shape[1] != 6 or len(path) < 1 or not np.all(np.isfinite(path)):
+        raise PlanningError(f"the line's joints must be finite, of shape (P, 6) with P >= 1, got {path.shape}")
+    vmax, amax, jmax = limits.scaled()
+    best: JointTrajectory | None = None
+    failure = ""
+    at_rest = _time_parameterise(path, limits, dt, tight=True)
+    for fraction in (*LINE_EXIT_FRACTIONS, 0.0):
+        try:
+            line = _time_parameterise(path, limits, dt, tight=True, start_rate=fraction * at_rest.peak_rate) if fraction else at_rest
+            moving = fraction > 0.0 and len(line.trajectory.positions) > 1
+            before = _ruckig_segment(q_start, path[0], vmax, amax, jmax, dt,
+                                     goal_velocity=line.start_velocity if moving else None,
+                                     goal_acceleration=line.start_acceleration if moving else None)
+        except PlanningError as exc:
+            failure = str(exc)
+            continue
+        trajectory = JointTrajectory(before, dt).then(line.trajectory)
+        if limit_ratio(trajectory.positions, dt, limits) <= 1.0 + 1e-6 and (best is None or trajectory.duration < best.duration):
+            best = trajectory
+    if best is None:
+        raise PlanningError(f"no motion into the line stays within the limits ({failure or 'every plan too fast'})")
+    return best
+
+
 #: How near its limits (the ratio of :func:`limit_ratio`) a ``tight`` Cartesian timing brings the fastest joint.
 TIGHT_RATIO = 0.97
 
@@ -518,40 +575,50 @@ class TimedPath:
     """A joint path timed along its arc length (:func:`_time_parameterise`).
 
     Attributes:
-        trajectory: the samples, at rest at the start.
+        trajectory: the samples.
         end_velocity, end_acceleration: (6,) rad/s and rad/s^2 at the last sample (zero for a path timed to rest).
+        start_velocity, start_acceleration: (6,) the same at the first sample (zero for a path timed from rest).
+        peak_rate: the highest speed along the path's arc length, joint-space radians per second.
     """
 
     trajectory: JointTrajectory
     end_velocity: np.ndarray
     end_acceleration: np.ndarray
+    start_velocity: np.ndarray
+    start_acceleration: np.ndarray
+    peak_rate: float
 
 
-def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float, tight: bool = False, end_fraction: float = 0.0) -> TimedPath:
+def _time_parameterise(path: np.ndarray, limits: MotionLimits, dt: float, tight: bool = False, end_rate: float = 0.0,
+                       start_rate: float = 0.0) -> TimedPath:
     """Follow a dense joint path (P, 6) with a jerk-limited profile of its arc length, slowed until within limits (and,
-    ``tight``, sped up until within :data:`TIGHT_RATIO` of them).  ``end_fraction`` in [0, 1]: the path is left at
-    that fraction of the profile's speed limit (0: at rest), at zero acceleration along the path, for a motion that
-    goes on from there; the limits are then checked on the samples themselves at the end."""
+    ``tight``, sped up until within :data:`TIGHT_RATIO` of them).  ``end_rate``: the path is left at that speed along
+    its arc length (joint-space radians per second, at most the profile's speed limit; 0: at rest), at zero
+    acceleration along the path, for a motion that goes on from there; ``start_rate`` likewise: the path is entered at
+    that speed (from a motion that came into it); the limits are then checked on the samples themselves at that end."""
     from scipy.interpolate import CubicSpline
 
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     if seg.sum() < 1e-12:
-        return TimedPath(JointTrajectory(path[:1].copy(), dt), np.zeros(6), np.zeros(6))
+        return TimedPath(JointTrajectory(path[:1].copy(), dt), np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6), 0.0)
     u = np.concatenate([[0.0], np.cumsum(seg)])
     spline = CubicSpline(u, path, axis=0)
     vmax, amax, jmax = limits.scaled()
     # along the arc length every joint moves at most 1 rad per unit, so these are safe first guesses
     profile_limits = np.array([vmax.min(), amax.min(), jmax.min()])
     within: TimedPath | None = None
-    for _ in range(8):
-        rate = end_fraction * profile_limits[0]
-        s_samples = _ruckig_segment(np.array([0.0]), np.array([u[-1]]), *profile_limits[:, None], dt, goal_velocity=np.array([rate]))[:, 0]
+    # a speed at an end that the path cannot take is given up on sooner: slowing the profile does not help it
+    for _ in range(8 if end_rate == start_rate == 0.0 else 4):
+        rate, entry = min(end_rate, profile_limits[0]), min(start_rate, profile_limits[0])
+        s_samples = _ruckig_segment(np.array([0.0]), np.array([u[-1]]), *profile_limits[:, None], dt, start_velocity=np.array([entry]),
+                                    goal_velocity=np.array([rate]))[:, 0]
         positions = spline(np.clip(s_samples, 0.0, u[-1]))
         positions[0], positions[-1] = path[0], path[-1]
-        ratio = limit_ratio(positions, dt, limits, rest_after=rate == 0.0)
+        ratio = limit_ratio(positions, dt, limits, rest_before=entry == 0.0, rest_after=rate == 0.0)
         if ratio <= 1.0:
-            # the joints' velocity and acceleration as the path is left at the rate, at zero acceleration along it
-            within = TimedPath(JointTrajectory(positions, dt), spline(u[-1], 1) * rate, spline(u[-1], 2) * rate**2)
+            # the joints' velocity and acceleration at the ends, at the rates there and zero acceleration along the path
+            within = TimedPath(JointTrajectory(positions, dt), spline(u[-1], 1) * rate, spline(u[-1], 2) * rate**2,
+                               spline(0.0, 1) * entry, spline(0.0, 2) * entry**2, float(np.abs(np.diff(s_samples)).max(initial=0.0) / dt))
             if not tight or ratio >= TIGHT_RATIO:
                 return within
         profile_limits = profile_limits / np.array([ratio, ratio**2, ratio**3]) * 0.98

@@ -1,6 +1,7 @@
 # Execute the chosen grasp on the table with the gripper acting while the arm
 # moves: the fingers start opening for the grasp as the arm leaves for the
-# pre-grasp (no wider than the opening the grasp's checks cleared), straight in,
+# pre-grasp (no wider than the opening the grasp's checks cleared), through the
+# pre-grasp without stopping and straight in,
 # close at the speed the object allows, then one motion lifts it straight up and,
 # without stopping, carries it over its class' bin (a blended joint motion) and
 # ends at the observation pose, while the fingers let go as the hand passes
@@ -12,6 +13,7 @@ description: Pick with the chosen grasp, the gripper acting while the arm moves;
 params:
   close_speed: {type: float, default: 0.25, minimum: 0.03, maximum: 0.25, doc: "finger speed of the close, m/s (the 2F-140's full speed: these parts are rigid and light)"}
   lift: {type: float, default: 0.2, minimum: 0.0, doc: "how far above the grasp the lift rises straight up before the carry turns to the bin, metres"}
+  close_ahead: {type: float, default: 0.2, minimum: 0.0, maximum: 0.5, doc: "how long before the arm is due at the grasp the fingers may start closing, seconds (0: as it arrives)"}
   drop_height: {type: float, default: 0.05, minimum: 0.0, doc: "height of the release point above the bin's drop pose, metres"}
   release_speed: {doc: "how slow the hand must be over the bin to let go, m/s"}
   rise: {type: float, default: 0.0, minimum: 0.0, doc: "how far above the release point the motion passes before it turns back to observe, metres (0: straight back)"}
@@ -24,14 +26,13 @@ root:
     - behaviour: Grip
       name: open_for_grasp
       params: {action: pre_grasp, speed: 0.25, wait: false}   # no contact: the 2F-140's full speed, while the arm moves
-    - behaviour: MoveToPregrasp
-    - behaviour: AwaitGripper   # the fingers must be open before the hand goes in (they usually are by now)
-      name: opened
-    - behaviour: ApproachGrasp
-      params: {tight: true}
-    - behaviour: Grip
-      name: close
-      params: {action: close, force: 40.0, speed: $close_speed}
+    - parallel: approach_and_close
+      children:
+        - behaviour: ApproachGrasp   # to the pre-grasp and on along the straight approach without stopping; stopped should the fingers still be opening
+          params: {tight: true, via_pregrasp: true}
+        - behaviour: Grip   # starts closing as the arm arrives, the fingers still wider than the grasp until it has
+          name: close
+          params: {action: close, force: 40.0, speed: $close_speed, at_arrival: true, ahead: $close_ahead}
     - behaviour: VerifyHold   # the object in the hand: the carry's checks take its box
     - selector: carry
       children:
