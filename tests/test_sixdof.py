@@ -403,3 +403,46 @@ def test_a_frames_cloud_is_its_depth_back_projected_into_the_base_frame():
     K2 = np.array([[30.0, 0.0, (31.7 - 8) / 2], [0.0, 30.5, (23.2 - 4) / 2], [0.0, 0.0, 1.0]])
     expected = depth_to_points(depth[4:40:2, 8:60:2], K2, mask[4:40:2, 8:60:2]) @ T[:3, :3].T + T[:3, 3]
     np.testing.assert_allclose(frame_cloud(frame, mask, stride=2, window=(4, 40, 8, 60)), expected, rtol=0, atol=1e-12)
+
+
+def test_the_samplers_hands_are_those_of_the_hand_tests_definition():
+    """The compiled kernel's hands, widths and scores, against the hand test written out in numpy for every (point,
+    hand, depth): a hand fits when its closing region (|y| within half the pad's width, z within half its length of the
+    depth) holds at least ``min_points`` points and none beyond the opening (|x| over half the widest); it is centred on
+    them along x, as wide as they spread, scored by the best-facing normal at each pad (at least 0.5 at a pad facing away
+    from the camera).  Shallow depths too."""
+    mesh = trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24)
+    mesh.apply_transform(pose(t=(0.0, 0.0, 0.05)))
+    cloud, normals = single_view(mesh, n=3000)
+    params = SamplerParams(samples=12, depths=(-0.02, 0.0, 0.015, 0.03))
+    grasps = sample_grasps(cloud, normals, EYE, np.random.default_rng(5), params)
+
+    from bt_grasp.grasping.sixdof import hand_rotations, tangent_frames
+
+    chosen = np.random.default_rng(5).choice(len(cloud), size=params.samples, replace=False)
+    t1, t2 = tangent_frames(normals[chosen])
+    rotations = hand_rotations(normals[chosen], t1, t2, params)
+    expected = []
+    for s, c in enumerate(cloud[chosen]):
+        for R in rotations[s]:
+            local = (cloud - c) @ R  # the points in the hand's frame (columns: x closing, y, z approach)
+            facing = normals @ R[:, 0]
+            for depth in params.depths:
+                inside = (np.abs(local[:, 1]) <= params.pad_width / 2) & (np.abs(local[:, 2] - depth) <= params.pad_length / 2)
+                x = local[inside, 0]
+                if len(x) < params.min_points or np.any(np.abs(x) > params.max_width / 2):
+                    continue
+                lo, hi = x.min(), x.max()
+                q_lo = max(0.0, (-facing[inside][x <= lo + params.contact_band]).max())
+                q_hi = max(0.0, facing[inside][x >= hi - params.contact_band].max())
+                view_x = (EYE - c) @ R[:, 0]
+                q_lo, q_hi = (q_lo if view_x < 0 else max(q_lo, 0.5)), (q_hi if view_x > 0 else max(q_hi, 0.5))
+                centre = c + R[:, 0] * (lo + hi) / 2 + R[:, 2] * depth
+                expected.append((*centre, hi - lo, (q_lo + q_hi) / 2))
+    assert len(expected) > 50
+    def in_order(rows: np.ndarray) -> np.ndarray:  # ordered by their values to 1e-9 (rounding does not reorder them)
+        return rows[np.lexsort(np.round(rows, 9).T[::-1])]
+
+    found = np.column_stack([grasps.poses[:, :3, 3], grasps.widths, grasps.scores])
+    assert found.shape == (len(expected), 5)
+    np.testing.assert_allclose(in_order(found), in_order(np.array(expected)), atol=1e-12)

@@ -148,16 +148,19 @@ def _hands_kernel(points, normals, centres, rotations, depths, viewpoint, half_w
                 slab_x[j] = vx[k] * r00 + vy[k] * r10 + vz[k] * r20
                 slab_z[j] = vx[k] * r02 + vy[k] * r12 + vz[k] * r22
             for d in range(depths.shape[0]):
-                count = 0
-                beyond = False
-                for j in range(n_slab):  # the closing region: its points kept by the count, one beyond the opening noted
-                    in_band = abs(slab_z[j] - depths[d]) <= half_l
-                    beyond |= in_band & (abs(slab_x[j]) > half_max)
-                    inside[count] = slab[j]
-                    xs[count] = slab_x[j]
+                depth = depths[d]
+                count, beyond = 0, 0
+                for j in range(n_slab):  # the closing region's points counted, and those beyond the opening (vector loops)
+                    in_band = abs(slab_z[j] - depth) <= half_l
+                    beyond += in_band & (abs(slab_x[j]) > half_max)
                     count += in_band
                 if beyond or count < min_points:
                     continue
+                count = 0
+                for j in range(n_slab):  # the closing region of a hand that fits: its points kept by the count
+                    inside[count] = slab[j]
+                    xs[count] = slab_x[j]
+                    count += abs(slab_z[j] - depth) <= half_l
                 x_lo, x_hi = xs[:count].min(), xs[:count].max()
                 best_lo, best_hi = 0.0, 0.0
                 for j in range(count):
