@@ -157,7 +157,8 @@ def test_contact_with_the_table_is_a_protective_stop_that_the_dashboard_unlocks(
             dashboard.connect()
             with pytest.raises(RuntimeError, match="5s after occurrence"):  # too soon
                 dashboard.unlockProtectiveStop()
-            time.sleep(0.6)
+            # the unlock delay runs on the controller's clock (the simulated one: behind the wall clock on a loaded machine)
+            assert wait_for(lambda: arm.receive.getTimestamp() > events[0].sim_time + 0.5 + 0.02)
             dashboard.unlockProtectiveStop()
             assert wait_for(lambda: arm.receive.getSafetyMode() == 1)
             arm.reset()  # our backend: safety normal, the script uploaded again
@@ -220,6 +221,73 @@ def test_the_real_time_world_steps_paced_and_reports_a_failing_step():
         assert isinstance(info.value.__cause__, ZeroDivisionError)
     finally:
         cell.close()
+
+
+@pytest.fixture()
+def bare_controller():
+    """An emulated controller in this process, with ur_rtde's control script started in it as an upload would (no client:
+    the tests write RTDE input packages themselves, as the RTDE server hands them over)."""
+    from hal.emulated.ur_controller import EmulatedURController
+    from hal.emulated.ur_script import Program
+    from hal.sim.cell import make_sim_cell
+
+    cell = make_sim_cell("tabletop", seed=0)
+    realtime = RealTimeWorld(cell.world)
+    controller = EmulatedURController(cell.arm, realtime, unlock_delay=0.5)
+    controller.start()
+    realtime.start()
+    controller.receive_program(Program("def", "rtde_control", "def rtde_control():\n  def rtde_cmd():\n"
+                                       "    return read_input_integer_reg(0)\n  end\nend\n", 30002))
+    try:
+        yield controller
+    finally:
+        controller.stop()
+        realtime.stop()
+        cell.close()
+
+
+def servo_package(q: np.ndarray) -> dict:
+    """The input registers of one servoJ as ur_rtde writes them: code 11, q, speed, acceleration, 8 ms, look-ahead, gain."""
+    return {"input_int_register_0": 11, **{f"input_double_register_{k}": float(x) for k, x in enumerate(q)},
+            "input_double_register_6": 0.0, "input_double_register_7": 0.0, "input_double_register_8": 0.008,
+            "input_double_register_9": 0.1, "input_double_register_10": 300.0}
+
+
+def stream(controller, targets: np.ndarray, stall_every: int = 0) -> None:
+    """Hand ``targets`` to the controller one package per 8 ms; every ``stall_every`` packages, the whole emulator stalls
+    (its lock held: no physics step, no controller cycle) while the next 25 arrive, as on a loaded machine."""
+    k = 0
+    while k < len(targets):
+        if stall_every and k % stall_every == 0:
+            with controller.lock:
+                for q in targets[k:k + 25]:
+                    controller.apply_inputs(servo_package(q))
+                time.sleep(0.2)
+            k += 25
+            continue
+        controller.apply_inputs(servo_package(targets[k]))
+        time.sleep(0.008)
+        k += 1
+
+
+def test_an_emulator_that_falls_behind_plays_every_target_and_stops_nothing(bare_controller):
+    ur = bare_controller
+    q0 = ur.arm.joint_positions()
+    targets = q0 + np.outer(np.linspace(0.0, 1.0, 151)[1:], [0.4, -0.2, 0.3, 0.3, 0.3, -0.4])  # about 1 rad/s at most
+    stream(ur, targets, stall_every=50)
+    assert wait_for(lambda: float(np.abs(ur.arm.joint_positions() - targets[-1]).max()) < 0.005)
+    assert ur.safety_events == [], ur.safety_events
+    assert len(ur.servo_receipts) == len(targets) and max(ur.tracking_errors) < 0.5 * ur.tracking_limit
+
+
+def test_a_client_whose_stream_jumps_is_protectively_stopped(bare_controller):
+    ur = bare_controller
+    q0 = ur.arm.joint_positions()
+    path = q0 + np.outer(np.linspace(0.0, 0.4, 101)[1:], [1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # 0.5 rad/s on the base joint
+    stream(ur, np.concatenate([path[:30], path[70:]]))  # a client sampling its path on the clock, 0.32 s late
+    assert wait_for(lambda: ur.safety_events)
+    assert ur.safety_events[0].reason.startswith("tracking error"), ur.safety_events
+    assert ur.safety_mode_name() == "PROTECTIVE_STOP" and not ur.program_running
 
 
 def test_the_measurement_command_refuses_a_nonsensical_option(capsys):

@@ -36,10 +36,22 @@ process and forwards the faults and measurements below to it.
 What it models: the controller's robot mode (power off, idle, running: the dashboard's power on, brake
 release), safety mode (normal, protective stop, robot emergency stop) and the runtime state of the one
 program it runs, ur_rtde's control script (:mod:`hal.emulated.ur_script`).  ``servoJ`` moves the commanded
-joints linearly from the previous target to the new one over the command's time (taken at the
-controller's cycle; targets that arrive while the simulation is behind wait in a queue of at most the
-look-ahead time), which the arm's joint motors track (:meth:`~hal.sim.devices.SimArm.track`); the gain
-is accepted and not modelled.  A protective stop is caused by the simulated
+joints linearly from the previous target to the new one over the command's time, which the arm's joint
+motors track (:meth:`~hal.sim.devices.SimArm.track`); the look-ahead time and the gain are accepted and
+not modelled.
+
+**The emulator's lag is never the robot's.**  The controller's clock is the simulated one, and on a busy
+machine it falls behind the wall clock the client streams on (the physics re-anchors, a controller cycle
+comes late, the RTDE thread reads several packages at once).  So every servoJ *package* received is one
+target (:meth:`take_servo_packages`: none is lost when several arrive within one of the emulator's
+cycles, none is repeated when a cycle has none), every target is played out in order at its own pace in
+simulated time (targets that arrive while the simulation is behind wait in the queue, with no bound:
+skipping them made the commanded joints jump and read as a protective stop), and the client's
+``servoStop``/``stopJ`` takes effect after the targets sent before it (:meth:`stop_streamed`).  What the
+client's stream itself does still counts as on a real controller: a target that jumps from the one before
+(a client that fell behind and samples its path on the clock) is commanded over its 8 ms, the arm cannot
+follow, and the tracking error stops it; a client that is merely late leaves the arm holding its last
+target until the next arrives.  A protective stop is caused by the simulated
 arm: a commanded-to-measured joint error beyond ``tracking_limit`` (the arm is blocked), or contact of a
 robot link with anything but the arm itself beyond ``force_limit`` newtons (summed normal force per link
 and body; the fingers' contacts with objects are the grasp and never count).  A stop ends the program, holds
@@ -176,7 +188,8 @@ class EmulatedURController:
         self._target = q.copy()            # the commanded joints now, rad
         self._target_velocity = np.zeros(6)
         self._servo: tuple[np.ndarray, np.ndarray, float, float] | None = None    # from, to, start (sim s), duration
-        self._servo_queue: deque[tuple[np.ndarray, float]] = deque()               # targets not yet started, their times
+        self._servo_queue: deque[tuple[np.ndarray | None, float]] = deque()        # targets not yet started, their times; None: a stop
+        self._servo_packages: deque[dict[str, Any]] = deque()                      # servoJ packages the script has not taken
         self._stopping: tuple[np.ndarray, np.ndarray, float, float] | None = None  # from, velocity, deceleration, start
         self._servoing = False
         self._previous_tcp: tuple[float, np.ndarray] | None = None
@@ -309,9 +322,11 @@ class EmulatedURController:
         received = time.monotonic()
         with self.lock:
             offset = self.script.offset if self.script is not None else 0
+            self._inputs.update(values)
             if values.get(f"input_int_register_{offset}") == 11:
                 self.servo_receipts.append(received)
-            self._inputs.update(values)
+                if self.runtime_state == PLAYING:
+                    self._servo_packages.append(dict(self._inputs))
             if int(values.get("speed_slider_mask", 0)) & 1:
                 self.speed_fraction = min(max(float(values.get("speed_slider_new_fraction", 1.0)), 0.0), 1.0)
             mask = int(values.get("standard_digital_output_mask", 0))
@@ -321,6 +336,16 @@ class EmulatedURController:
     def input_value(self, name: str) -> Any:
         """An input variable's last value (0 if never written)."""
         return self._inputs.get(name, 0)
+
+    def take_servo_packages(self) -> list[dict[str, Any]]:
+        """The servoJ packages received since the last call, in order, each the input registers as that package left them.
+
+        The script takes every one (:meth:`servo_joints` for each), however many arrived in one controller cycle: a
+        controller cycle of the emulator that came late (a loaded machine) loses no target the client sent.
+        """
+        packages = list(self._servo_packages)
+        self._servo_packages.clear()
+        return packages
 
     def write_output_int(self, register: int, value: int) -> None:
         self._out_int[register] = int(value)
@@ -353,9 +378,11 @@ class EmulatedURController:
     def servo_joints(self, q: list[float], duration: float, lookahead_time: float, gain: float) -> None:
         """servoJ: the commanded joints move to ``q`` (rad) over ``duration`` seconds once they reached the targets before.
 
-        Targets wait in a queue of at most ``lookahead_time`` seconds of motion (older ones are skipped): when the
-        simulation falls behind the wall clock for a moment, the targets that arrived meanwhile are played out in
-        order, at their own pace, instead of in one jump.
+        Every target the client sent is played out, in order, at its own pace, in simulated time: none is skipped
+        when the simulation has fallen behind the wall clock (the targets that arrived meanwhile wait in the queue),
+        so the emulator's own lag never makes the commanded joints jump.  A target that arrives after the one before
+        has ended starts from where that one ended (the arm held there: the client was late).  The look-ahead time
+        and the gain are accepted and not modelled.
         """
         if not self._motion_enabled():
             return
@@ -363,12 +390,23 @@ class EmulatedURController:
         if self._servo is None:
             self._servo = (self._commanded(now)[0], self._commanded(now)[0], now, 0.0)
         self._servo_queue.append((np.asarray(q, dtype=np.float64), max(float(duration), 1.0 / self.version.rate)))
-        while len(self._servo_queue) > 1 and sum(d for _, d in self._servo_queue) > max(float(lookahead_time), 1.0 / self.version.rate):
-            self._servo_queue.popleft()
         self._stopping, self._servoing = None, True
 
+    def stop_streamed(self, deceleration: float) -> None:
+        """The client's servoStop / stopJ: it takes effect after the targets the client sent before it.
+
+        While those are still being played out (always for a moment; for longer when the simulation has fallen behind
+        the wall clock), the stop waits behind them in the queue, and the arm rests where the last of them ends, as
+        a controller that kept up with the client would have it; with none left, :meth:`stop_motion` at once.
+        """
+        if self._servo is not None and (self._servo_queue or self.world.time < self._servo[2] + self._servo[3]):
+            self._servo_queue.append((None, 0.0))
+        else:
+            self.stop_motion(deceleration)
+
     def stop_motion(self, deceleration: float) -> None:
-        """servoStop / stopJ: decelerate every joint at ``deceleration`` rad/s^2 from the commanded motion to rest."""
+        """Decelerate every joint at ``deceleration`` rad/s^2 from the commanded motion to rest, now (the program's end, a
+        pause; the client's stops: :meth:`stop_streamed`)."""
         now = self.world.time
         q, v = self._commanded(now)
         self._stopping = (q, v, max(float(deceleration), 1e-3), now)
@@ -481,6 +519,7 @@ class EmulatedURController:
             self.stop_motion(PROGRAM_END_DECELERATION)
         self.script, self.runtime_state, self.program_name = None, STOPPED, None
         self._out_int.clear()
+        self._servo_packages.clear()
 
     def _hold_here(self) -> None:
         """Command the joints where they are measured (after a stop: nothing pushes on)."""
@@ -488,6 +527,7 @@ class EmulatedURController:
         self._target, self._target_velocity = q, np.zeros(6)
         self._servo, self._stopping, self._servoing = None, None, False
         self._servo_queue.clear()
+        self._servo_packages.clear()
         self.arm.track(q, np.zeros(6))
 
     def _safety_stop(self, mode: int, reason: str) -> None:
@@ -507,6 +547,10 @@ class EmulatedURController:
             start, end, t0, duration = self._servo
             while t >= t0 + duration and self._servo_queue:  # the next target: from where this one ended
                 q, d = self._servo_queue.popleft()
+                if q is None:  # the client's stop, after the targets before it: the arm rests where they ended
+                    start, t0, duration = end, t0 + duration, 0.0
+                    self._servoing = bool(self._servo_queue)
+                    continue
                 start, end, t0, duration = end, q, (t0 + duration if t0 + duration >= t - d else t), d
             self._servo = (start, end, t0, duration)
             s = min(max((t - t0) / duration, 0.0), 1.0) if duration > 0.0 else 1.0

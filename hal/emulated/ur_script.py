@@ -13,7 +13,9 @@ copied): ``input_int_register_0`` (plus the register offset ur_rtde injects: 0,
 or 24 with the upper-range flag) carries a command code, the other input
 registers its arguments; the script answers on ``output_int_register_0``: 1
 ready for a command, 2 done with it.  The real-time commands (servoJ and the
-other streaming ones) are taken every cycle and answered ready at once; any
+other streaming ones) are taken every cycle and answered ready at once (servoJ:
+each package the client sent since the last cycle, one target each, so that a
+late cycle of the emulator loses none and an early one repeats none); any
 other command is taken once, answered done, and not taken again until the
 client clears the command register (code 0).  Code 255 ends the script.
 """
@@ -157,12 +159,14 @@ class ControlScript:
         self.commands[name] = self.commands.get(name, 0) + 1
         if cmd == STOP_SCRIPT:
             return False
-        if cmd == 11:  # servoJ: q (6), speed, acceleration (unused by servoj), time, lookahead time, gain
-            c.servo_joints(self._floats(0, 6), self._float(8), self._float(9), self._float(10))
+        if cmd == 11:  # servoJ: q (6), speed, acceleration (unused by servoj), time, lookahead time, gain; every package
+            for package in c.take_servo_packages():
+                value = [float(package.get(f"input_double_register_{self.offset + k}", 0.0)) for k in range(11)]
+                c.servo_joints(value[:6], value[8], value[9], value[10])
         elif cmd in (15, 16):  # speedStop, servoStop: deceleration
-            c.stop_motion(self._float(0))
+            c.stop_streamed(self._float(0))
         elif cmd in (33, 34):  # stopL, stopJ: deceleration, async (the script waits for the stop unless async)
-            c.stop_motion(self._float(0))
+            c.stop_streamed(self._float(0))
         elif cmd == 17:  # setPayload: mass, centre of gravity (all zero: keep the current one)
             if not c.set_payload(self._float(0), self._floats(1, 3)):
                 return False

@@ -158,7 +158,8 @@ def _time_a_stop(ur: Any, arm: Any, ends: list[np.ndarray], plan: Any) -> float:
     seen = time.monotonic()
     event = ur.measurements().safety_events[-1]
     arm.wait(5.0)
-    time.sleep(0.6)  # the controller's unlock delay in this measurement (0.5 s)
+    # the controller's unlock delay in this measurement (0.5 s), on its own clock: the simulated one
+    _wait(lambda: arm.receive.getTimestamp() > event.sim_time + 0.52, "the controller's unlock delay to pass")
     arm.dashboard.unlockProtectiveStop()
     _wait(lambda: arm.receive.getSafetyMode() == 1, "the controller to leave the protective stop")
     arm.reset()  # restarts ur_rtde's control script
