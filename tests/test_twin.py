@@ -237,16 +237,19 @@ def test_a_protective_stop_part_way_through_a_motion_and_the_reports_on_the_tick
     controller, clock = Recorder(), FakeClock()
     faults = ProtocolFaults(schedule({"device": "arm", "kind": "protective_stop", "motion": 2, "progress": 0.5}),
                             {"controller": controller}.get, clock)
-    sent = JointTrajectory(np.zeros((11, 6)), 0.1)  # 1 s
+    sent = JointTrajectory(np.outer(np.linspace(0.0, 0.2, 11), np.ones(6)), 0.1)  # 1 s
+    standing = JointTrajectory(np.full((11, 6), 0.3) + np.linspace(0.0, 0.001, 11)[:, None], 0.1)  # a retried look's: not counted
     try:
         faults.executed(sent)
+        clock.t = 0.5
+        faults.executed(standing)
         clock.t = 0.9
         faults.step()
         assert controller.calls == []  # the first motion: not the one named
         faults.executed(sent)
         clock.t = 1.3
         faults.step()
-        assert controller.calls == []
+        assert controller.calls == []  # (the standing one, had it counted as the second, would be half-way by 1.0)
         clock.t = 1.41
         faults.step()
         assert controller.calls == [("protective_stop", "injected by the fault schedule")]

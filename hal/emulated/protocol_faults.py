@@ -35,7 +35,12 @@ for ``invalid_depth``, a capture returned while it lasted for ``holes``
 (a good frameset taken before the fault began may still wait in the
 backend's syncer, and a capture that returns it does not count).  The arm's
 protective stop takes ``motion`` and ``progress`` as in the simulated cell:
-part-way through the ``motion``-th trajectory sent (``motion: 0``: at ``at``).
+part-way through the ``motion``-th trajectory sent (``motion: 0``: at ``at``),
+counting only those that move the arm: a trajectory whose every joint ends
+within :data:`~hal.real.ur5.ARRIVAL_TOLERANCE` of where it starts (what a
+look retried in real time sends, its arm already at the observation joints;
+the simulated run, whose frames are never late, does not retry it) is not
+counted, so the stop lands on the motion the scenario names in simulation.
 
 Adding a fault kind an emulator offers is one entry in
 :data:`PROTOCOL_FAULTS` (and the kind in :data:`hal.faults.KINDS`).  Kinds
@@ -65,6 +70,7 @@ from hal.emulated import ur_dashboard, ur_rtde_server, ur_script
 from hal.emulated.robotiq import FAULT_NO_COMMUNICATION, FAULT_OVERCURRENT
 from hal.faults import FaultSpec
 from hal.interfaces import Arm, Camera, Cell, DeviceFault, MotionStatus, RGBDFrame
+from hal.real.ur5 import ARRIVAL_TOLERANCE
 
 #: How often the schedule's thread looks at the clock and the arm's motions, seconds.
 POLL = 0.002
@@ -175,7 +181,7 @@ class ProtocolFaults:
         self.emulators, self.clock = emulators, clock
         self.faults = [_Active(i, f, PROTOCOL_FAULTS[(f.device, f.kind)]) for i, f in enumerate(faults)]
         self.motions: list[tuple[float, float]] = []
-        """(start on the clock, duration) of each trajectory the arm was sent, s."""
+        """(start on the clock, duration) of each trajectory the arm was sent that moves it, s."""
         self._guard = threading.Lock()
         self._pending: list[dict[str, Any]] = []
         self._report: Callable[[dict[str, Any]], None] | None = None
@@ -239,7 +245,10 @@ class ProtocolFaults:
                     self._end(a)
 
     def executed(self, trajectory: JointTrajectory) -> None:
-        """A trajectory the arm was sent (the protective stops part-way through one are timed from it)."""
+        """A trajectory the arm was sent: the protective stops part-way through one are timed from it, if it moves the
+        arm (beyond :data:`~hal.real.ur5.ARRIVAL_TOLERANCE` on some joint; see the module's description)."""
+        if float(np.abs(trajectory.positions[-1] - trajectory.positions[0]).max()) < ARRIVAL_TOLERANCE:
+            return
         with self._guard:
             self.motions.append((float(self.clock.now()), float(trajectory.duration)))
 
