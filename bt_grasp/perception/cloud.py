@@ -131,54 +131,68 @@ def nearest_distances(points: np.ndarray, k: int) -> np.ndarray:
         if np.prod(dims.astype(np.float64)) <= GRID_CUBES:
             keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
             order = np.argsort(keys, kind="stable")
-            starts = np.concatenate([[0], np.cumsum(np.bincount(keys, minlength=int(np.prod(dims))))])
-            _grid_nearest(points, cells, dims, starts, points[order], k, edge, out, exact)
+            counts = np.bincount(keys, minlength=int(np.prod(dims)))
+            starts = np.concatenate([[0], np.cumsum(counts)])
+            _grid_nearest(points, cells, dims, starts, order, np.flatnonzero(counts), k, edge, out, exact)
     if not exact.all():
         out[~exact] = tree.query(points[~exact], k=k)[0].reshape(-1, k)
     return out
 
 
 @njit(cache=True, parallel=True)
-def _grid_nearest(points, cells, dims, starts, binned, k, edge, out, exact):  # pragma: no cover - compiled
+def _grid_nearest(points, cells, dims, starts, order, occupied, k, edge, out, exact):  # pragma: no cover - compiled
     """Per point: its k nearest distances among the points of the 27 grid cubes (of ``edge`` metres) around its own
     (``out``), and whether they are the k nearest of all (``exact``: the k-th within the edge, less a rounding margin).
-    ``binned``: the points in the order of their cubes' keys, the points of cube ``key`` from ``starts[key]`` on; cube
-    ``c`` spans ``[c * edge, (c + 1) * edge)`` from the points' least coordinates.  A cube farther from the point than its
-    k-th nearest so far is passed over (its own cube first)."""
+    ``order``: the points' indices in the order of their cubes' keys, those of cube ``key`` from ``starts[key]`` on;
+    ``occupied``: the keys of the cubes that hold points; cube ``c`` spans ``[c * edge, (c + 1) * edge)`` from the points'
+    least coordinates.  Cube by cube: the points of the 27 cubes around it gathered once, then each of its points'
+    squared distances to them in one vector loop, and the k least kept in order (only those within the edge: a point
+    with fewer than k there is not exact, and is asked of the k-d tree)."""
     margin = edge * 1e-9  # rounding of the cubes' bounds
-    lo0, lo1, lo2 = points[:, 0].min(), points[:, 1].min(), points[:, 2].min()
-    for i in prange(points.shape[0]):
-        best = np.full(k, np.inf)
-        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-        ox, oy, oz = px - lo0, py - lo1, pz - lo2  # the point from the grid's corner
-        for step in range(28):  # its own cube, then the 27 around (the own one again passed over)
-            if step == 0:
-                cx, cy, cz = cells[i, 0], cells[i, 1], cells[i, 2]
-            else:
-                cx, cy, cz = cells[i, 0] + (step - 1) // 9 - 1, cells[i, 1] + (step - 1) // 3 % 3 - 1, cells[i, 2] + (step - 1) % 3 - 1
-                if (cx == cells[i, 0] and cy == cells[i, 1] and cz == cells[i, 2]) or not (0 <= cx < dims[0] and 0 <= cy < dims[1]
-                                                                                            and 0 <= cz < dims[2]):
-                    continue
-                gx = max(cx * edge - ox, ox - (cx + 1) * edge, 0.0)
-                gy = max(cy * edge - oy, oy - (cy + 1) * edge, 0.0)
-                gz = max(cz * edge - oz, oz - (cz + 1) * edge, 0.0)
-                gx, gy, gz = max(gx - margin, 0.0), max(gy - margin, 0.0), max(gz - margin, 0.0)
-                if gx * gx + gy * gy + gz * gz > best[k - 1]:
-                    continue
-            key = (cx * dims[1] + cy) * dims[2] + cz
-            for j in range(starts[key], starts[key + 1]):
-                dx, dy, dz = px - binned[j, 0], py - binned[j, 1], pz - binned[j, 2]
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < best[k - 1]:  # insert in order
-                    n = k - 1
-                    while n > 0 and best[n - 1] > d2:
-                        best[n] = best[n - 1]
-                        n -= 1
-                    best[n] = d2
-        reach = edge - 2 * margin
-        exact[i] = best[k - 1] <= reach * reach
-        for n in range(k):
-            out[i, n] = np.sqrt(best[n])
+    reach = edge - 2 * margin
+    reach2 = reach * reach
+    for q in prange(occupied.shape[0]):
+        own = occupied[q]
+        first = order[starts[own]]
+        x0, y0, z0 = cells[first, 0], cells[first, 1], cells[first, 2]
+        n = 0
+        for step in range(27):  # how many points the cubes around hold
+            cx, cy, cz = x0 + step // 9 - 1, y0 + step // 3 % 3 - 1, z0 + step % 3 - 1
+            if 0 <= cx < dims[0] and 0 <= cy < dims[1] and 0 <= cz < dims[2]:
+                key = (cx * dims[1] + cy) * dims[2] + cz
+                n += starts[key + 1] - starts[key]
+        bx, by, bz = np.empty(n), np.empty(n), np.empty(n)
+        n = 0
+        for step in range(27):
+            cx, cy, cz = x0 + step // 9 - 1, y0 + step // 3 % 3 - 1, z0 + step % 3 - 1
+            if 0 <= cx < dims[0] and 0 <= cy < dims[1] and 0 <= cz < dims[2]:
+                key = (cx * dims[1] + cy) * dims[2] + cz
+                for j in range(starts[key], starts[key + 1]):
+                    p = order[j]
+                    bx[n], by[n], bz[n] = points[p, 0], points[p, 1], points[p, 2]
+                    n += 1
+        d2 = np.empty(n)
+        best = np.empty(k)
+        for j in range(starts[own], starts[own + 1]):
+            i = order[j]
+            px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+            near = 0
+            for c in range(n):  # the squared distances within the edge, kept by the count (no branch)
+                dx, dy, dz = px - bx[c], py - by[c], pz - bz[c]
+                d2[near] = dx * dx + dy * dy + dz * dz
+                near += d2[near] <= reach2
+            best[:] = np.inf
+            for c in range(near):
+                v = d2[c]
+                if v < best[k - 1]:  # insert in order
+                    m = k - 1
+                    while m > 0 and best[m - 1] > v:
+                        best[m] = best[m - 1]
+                        m -= 1
+                    best[m] = v
+            exact[i] = best[k - 1] <= reach2
+            for m in range(k):
+                out[i, m] = np.sqrt(best[m])
 
 
 def estimate_normals(points: np.ndarray, viewpoint: np.ndarray, neighbours: int = 16) -> np.ndarray:
