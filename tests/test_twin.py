@@ -112,7 +112,7 @@ def test_the_camera_backend_reads_the_simulated_camera_through_the_software_devi
         assert np.abs(frame.rgb.astype(int) - reference.rgb.astype(int)).mean() < 5.0  # the sensor noise differs per frame
         emulator.inject("invalid_depth")
         time.sleep(0.5)
-        camera.capture()  # one frameset may wait from before
+        # the frames were stamped (global_time) when their world state was read: none from before the fault is taken
         assert not (camera.capture().depth > 0).any()
         emulator.clear()
         emulator.inject("stop")

@@ -15,8 +15,14 @@ state of the live world (:class:`WorldState`: every joint of the robot, every
 object's pose, the light level; the twin asks its host process for it,
 :mod:`hal.emulated.ur_host`), hands it to a renderer process, and pushes the
 rendered depth (quantised to the depth units) and colour into the two
-sensors with the same frame number and timestamp (the world's simulated
-time, in milliseconds).  The renderer process holds its own copy of the
+sensors with the same frame number and timestamp, as a D435 with global
+time on stamps them: in librealsense's ``global_time`` domain, milliseconds
+of the host's clock (``time.time()``) at the moment the world's state was
+read (the middle of the request for it), which is the frame's exposure.  So
+the backend's rule for stale frames (:mod:`hal.real.realsense`: a frame
+stamped before the capture was asked for is dropped) sees a frame that was
+still in the renderer at the request for what it is, and a capture pairs its
+frame with the arm's pose after the request.  The renderer process holds its own copy of the
 cell (:func:`hal.sim.cell.make_sim_cell` with the same scene, classes and
 seed: the same bodies, colours and noise) and renders it with
 :meth:`~hal.sim.devices.SimCamera.render`: pybullet's CPU renderer holds
@@ -231,7 +237,9 @@ class EmulatedD435:
             if "stop" in faults:
                 continue
             try:
+                asked = time.time()
                 state = self.state()
+                exposed = 0.5 * (asked + time.time())  # the host's clock when the state was read, about
                 self._conn.send((index, state))
                 if not self._conn.poll(RENDER_TIMEOUT):
                     return
@@ -243,10 +251,11 @@ class EmulatedD435:
             if "holes" in faults:
                 depth = _with_holes(depth, faults["holes"], index)
             if not self._stop.is_set():
-                self._push(index, state.time, depth, rgb)
+                self._push(index, exposed, depth, rgb)
             index += 1
 
-    def _push(self, index: int, stamp: float, depth: np.ndarray, rgb: np.ndarray) -> None:
+    def _push(self, index: int, exposed: float, depth: np.ndarray, rgb: np.ndarray) -> None:
+        """Push one frameset: ``exposed`` is its exposure on the host's clock, seconds since the epoch (``global_time``)."""
         import pyrealsense2 as rs
 
         raw = np.round(np.asarray(depth, dtype=np.float64) / self.depth_units).clip(0, 65535).astype(np.uint16)
@@ -255,7 +264,7 @@ class EmulatedD435:
                                              (self.colour_sensor, self.colour_profile, np.ascontiguousarray(rgb, dtype=np.uint8), 3)):
             frame = rs.software_video_frame()
             frame.pixels, frame.bpp, frame.stride = np.ascontiguousarray(pixels), bpp, bpp * width
-            frame.timestamp, frame.domain, frame.frame_number = stamp * 1000.0, rs.timestamp_domain.hardware_clock, index
+            frame.timestamp, frame.domain, frame.frame_number = exposed * 1000.0, rs.timestamp_domain.global_time, index
             frame.profile = profile.as_video_stream_profile()
             if bpp == 2:
                 frame.depth_units = self.depth_units
