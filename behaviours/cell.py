@@ -27,7 +27,7 @@ from py_trees.common import Status
 from bt_grasp.collision import ArmCheckers, HeldObject
 from bt_grasp.grasping import GraspSet
 from bt_grasp.motion import (EnvelopeViolation, JointTrajectory, PlanningError, cartesian_joint_path, plan_blended_motion, plan_cartesian_path,
-                             plan_joint_motion, plan_joints_into_line, plan_line_into_blended)
+                             plan_joint_motion, plan_joints_into_line, plan_line_into_blended, quickest_turn)
 from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
 from bt_grasp.specs import ROBOTIQ_2F140
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
@@ -357,7 +357,8 @@ class MoveToBin(MotionLeaf):
     :class:`ReleaseOverBin` beside it lets go as the hand comes over the bin.  With ``lift``, the motion starts with a
     straight rise of the TCP from the grasp and leaves it at speed into the joint path
     (:func:`bt_grasp.motion.plan_line_into_blended`): no stop between the lift and the carry.  The whole motion is
-    checked for collisions as any other (the held object's box included).
+    checked for collisions as any other (the held object's box included).  With ``turn``, the tool's yaw over the bin
+    is the one that makes the way there and on quickest (:func:`bt_grasp.motion.quickest_turn`).
     """
 
     params = (
@@ -368,6 +369,9 @@ class MoveToBin(MotionLeaf):
         Param("then", str, "stop", "stop: at rest above the bin; observe: still there for an instant only, then on by a point 'rise' "
               "above it to the observation joints in the same motion (joint path only)", choices=("stop", "observe")),
         Param("rise", float, 0.1, "with then: observe, how far above the bin's point the motion passes next, metres", minimum=0.0),
+        Param("turn", bool, False, "over the bin, the tool turned about the vertical as makes the way there and on quickest (the "
+              "drop's yaw is free: the wrist need not undo on the way back what it kept on the way there); false: the tool's "
+              "orientation kept (joint path only)"),
         Param("lift", float, 0.0, "first a straight rise of the TCP until it is this far above the chosen grasp, flowing into the "
               "joint path without stopping (a TCP already that high does not rise), metres (0: none; joint path only)", minimum=0.0),
     )
@@ -379,8 +383,8 @@ class MoveToBin(MotionLeaf):
         via = self.param["via"]
         if via and (len(via) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in via)):
             raise ValueError(f"via must be empty or three finite offsets [dx, dy, dz] in metres, got {via!r}")
-        if (self.param["then"] != "stop" or via or self.param["lift"] > 0) and self.param["path"] != "joint":
-            raise ValueError("via, lift and then: observe blend joint motions: they need path: joint")
+        if (self.param["then"] != "stop" or via or self.param["lift"] > 0 or self.param["turn"]) and self.param["path"] != "joint":
+            raise ValueError("via, lift, turn and then: observe blend joint motions: they need path: joint")
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory | tuple[JointTrajectory, str]]:
         cls = self.read("target")
@@ -413,10 +417,15 @@ class MoveToBin(MotionLeaf):
             if not via.reachable[0]:
                 raise PlanningError(f"the via point {np.round(T_via[:3, 3], 3).tolist()} m is out of reach")
             waypoints.append(via.best()[0])
-        over_bin = kinematics.ik(T, q_ref=waypoints[-1])
-        if not over_bin.reachable[0]:
-            raise PlanningError(f"the bin of '{cls}' is out of reach")
-        waypoints.append(over_bin.best()[0])
+        if self.param["turn"]:
+            over_bin, turn = quickest_turn(kinematics, waypoints[-1], T, q_observe, self.cell.limits)
+            T = kinematics.fk(over_bin)
+        else:
+            solutions = kinematics.ik(T, q_ref=waypoints[-1])
+            if not solutions.reachable[0]:
+                raise PlanningError(f"the bin of '{cls}' is out of reach")
+            over_bin, turn = solutions.best()[0], 0.0
+        waypoints.append(over_bin)
         rests = [len(waypoints) - 1] if q_observe is not None else []  # still for an instant over the bin: the release
         if q_observe is not None:
             T_rise = T.copy()
@@ -426,7 +435,8 @@ class MoveToBin(MotionLeaf):
                 waypoints.append(rise.best()[0])
             waypoints.append(q_observe)
         end = "to observe" if q_observe is not None else "to the bin"
-        note = f"{end}, {len(waypoints) - 2} waypoints passed without stopping" + (", still for an instant over the bin" if rests else "")
+        note = (f"{end}, {len(waypoints) - 2} waypoints passed without stopping" + (", still for an instant over the bin" if rests else "")
+                + (f", the tool turned {np.degrees(turn):.0f} deg about the vertical over it" if turn else ""))
         if line is not None:
             trajectory = plan_line_into_blended(line, np.stack(waypoints[1:]), self.cell.limits, rests=[k - 1 for k in rests])
             return trajectory, f"a straight lift of {(T_lift[2, 3] - kinematics.fk(q)[2, 3]) * 100:.0f} cm flowing {note}"

@@ -94,6 +94,12 @@ root:
     - behaviour: MoveToBin
       name: line_lift
       params: {path: line, lift: 0.2}
+    - behaviour: Grip
+      name: open_at_arrival
+      params: {action: open, at_arrival: true}
+    - behaviour: Grip
+      name: ahead_alone
+      params: {action: close, ahead: 0.1}
 """)
     with pytest.raises(TreeError) as info:
         load_tree(bad, default_registry())
@@ -101,7 +107,9 @@ root:
     assert "t.yaml:7:" in text and "a close must be waited for" in text
     assert "t.yaml:9:" in text and "they need path: joint" in text
     assert "t.yaml:11:" in text and "three finite offsets" in text
-    assert "t.yaml:14:" in text and "via, lift and then: observe blend joint motions" in text
+    assert "t.yaml:14:" in text and "via, lift, turn and then: observe blend joint motions" in text
+    assert "t.yaml:17:" in text and "at_arrival is for a close" in text
+    assert "t.yaml:20:" in text and "ahead times a close at_arrival" in text
 
 
 def test_a_lift_without_a_chosen_grasp_is_a_motion_aborted_naming_it(tmp_path, cell):

@@ -25,7 +25,10 @@ from bt_grasp.motion import (
     plan_blended_motion,
     plan_cartesian_path,
     plan_joint_motion,
+    plan_joints_into_line,
     plan_line_into_blended,
+    quickest_turn,
+    rest_to_rest_time,
     via_velocities,
 )
 
@@ -242,6 +245,46 @@ def test_a_line_into_a_blended_motion_refuses_malformed_joints():
         plan_line_into_blended(np.zeros((0, 6)), CARRY)
     with pytest.raises(PlanningError, match="non-finite"):
         plan_line_into_blended(np.stack([HOME, HOME + 0.01]), CARRY * np.nan)
+
+
+def test_a_motion_flows_into_the_approach_straight_within_the_limits_and_quicker_than_stopping():
+    grasp = KIN.fk(GRASP_JOINTS)
+    pregrasp = grasp.copy()
+    pregrasp[2, 3] += 0.12
+    q_pre = KIN.ik(pregrasp, q_ref=GRASP_JOINTS).best()[0]
+    line = cartesian_joint_path(KIN, q_pre, grasp)
+    start = HOME + [-0.5, 0.0, 0.1, -0.2, 0.3, 0.4]
+    flowing = plan_joints_into_line(start, line)
+    ENVELOPE.check(flowing, current=start)
+    assert limit_ratio(flowing.positions, flowing.dt, MotionLimits()) <= 1 + 1e-6
+    apart = plan_joint_motion(np.stack([start, q_pre])).duration + plan_cartesian_path(KIN, q_pre, grasp, tight=True).duration
+    assert flowing.duration < apart - 0.05
+    (k,) = _waypoint_samples(flowing, q_pre[None])
+    assert np.abs(flowing.velocities()[k]).max() > 0.3  # through the pre-grasp moving
+    tcp = KIN.fk(flowing.positions[k:])[:, :3, 3]
+    assert np.abs(tcp[:, :2] - grasp[:2, 3]).max() < 1e-3 and np.all(np.diff(tcp[:, 2]) <= 1e-9)  # then straight down
+    np.testing.assert_allclose(KIN.fk(flowing.end), grasp, atol=1e-9)
+    with pytest.raises(PlanningError, match="6 finite joints"):
+        plan_joints_into_line(start[:5], line)
+
+
+def test_the_quickest_turn_over_a_point_keeps_it_and_the_tool_axis_and_is_no_slower_than_none():
+    # over a bin as a carry from the table reaches it (the wrist keeping the tool's yaw as the base turns), then back
+    q_bin = HOME + [0.6, 0.1, -0.2, 0.1, 0.0, 0.6]
+    start, after = q_bin - [0.59, 0.26, -0.72, 0.46, 0.0, 0.59], q_bin + [-0.74, -0.85, 0.85, -0.23, 0.07, -1.99]
+    goal = KIN.fk(q_bin)
+    q, turn = quickest_turn(KIN, start, goal, after)
+    T = KIN.fk(q)
+    np.testing.assert_allclose(T[:3, 3], goal[:3, 3], atol=1e-6)
+    np.testing.assert_allclose(T[:3, 2], goal[:3, 2], atol=1e-6)  # the same tool axis, turned about the vertical only
+    unturned = KIN.ik(goal, q_ref=start).best()[0]
+    turned_time = rest_to_rest_time(start, q) + rest_to_rest_time(q, after)
+    assert turn != 0.0 and turned_time < rest_to_rest_time(start, unturned) + rest_to_rest_time(unturned, after) - 0.2  # the wrist's turn back saved
+    assert rest_to_rest_time(HOME, HOME) == 0.0
+    with pytest.raises(PlanningError, match="out of reach"):
+        far = goal.copy()
+        far[:3, 3] = [3.0, 0.0, 0.5]
+        quickest_turn(KIN, start, far, None)
 
 
 # ------------------------------------------------------------ envelope

@@ -289,7 +289,7 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
         via[k] = 0.0
     moving_start = start_velocity is not None or start_acceleration is not None
     best: JointTrajectory | None = None
-    for scale in BLEND_SCALES:
+    for scale in BLEND_SCALES if np.any(via[1:-1]) else (0.0,):  # every inner waypoint at rest: one plan, whatever the scale
         try:
             traj = JointTrajectory(waypoints[:1].copy(), dt)
             for k in range(len(waypoints) - 1):
@@ -450,6 +450,64 @@ def cartesian_joint_path(
         else:
             path.append(q)
     return np.array(path)
+
+
+def rest_to_rest_time(start: np.ndarray, goal: np.ndarray, limits: MotionLimits = MotionLimits()) -> float:
+    """Seconds of the time-optimal jerk-limited joint motion from rest at ``start`` to rest at ``goal`` (both (6,),
+    radians), without sampling it."""
+    vmax, amax, jmax = limits.scaled()
+    inp = InputParameter(6)
+    inp.current_position, inp.target_position = np.asarray(start, dtype=np.float64).tolist(), np.asarray(goal, dtype=np.float64).tolist()
+    inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0] * 6
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = vmax.tolist(), amax.tolist(), jmax.tolist()
+    traj = Trajectory(6)
+    try:
+        Ruckig(6, CONTROL_PERIOD).calculate(inp, traj)
+    except RuckigError as exc:
+        raise PlanningError(f"ruckig rejected the segment: {str(exc).strip()}") from None
+    return float(traj.duration)
+
+
+#: Turns about the vertical (radians) :func:`quickest_turn` tries: every 15 degrees.
+TURNS = tuple(np.radians(np.arange(-180, 180, 15)))
+
+
+def quickest_turn(kinematics: UR5Kinematics, q_from: np.ndarray, T_base_tcp_goal: np.ndarray, q_next: np.ndarray | None,
+                  limits: MotionLimits = MotionLimits(), turns: Sequence[float] = TURNS) -> tuple[np.ndarray, float]:
+    """The joints (6,), radians, at the goal pose turned about the vertical through its TCP, and the turn (radians),
+    that make the way from ``q_from`` to it and on to ``q_next`` (None: none) quickest, each leg timed rest to rest.
+
+    For a pose where the turn about the vertical does not matter (a drop over a bin: the tool's yaw is free), the
+    wrist then need not undo on the way on what it kept on the way there.  The turns tried are ``turns`` (0, the
+    pose as given, among them by default); of each, the IK solution nearest ``q_from``.
+
+    Raises:
+        PlanningError: no turn of the pose is in reach.
+    """
+    T = np.asarray(T_base_tcp_goal, dtype=np.float64)
+    angles = np.asarray(turns, dtype=np.float64)
+    c, s = np.cos(angles), np.sin(angles)
+    Rz = np.zeros((len(angles), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    poses = np.repeat(T[None], len(angles), axis=0)
+    poses[:, :3, :3] = Rz @ T[:3, :3]
+    solutions = kinematics.ik(poses, q_ref=q_from)
+    best: tuple[float, np.ndarray, float] | None = None
+    for k, angle in enumerate(angles):
+        if not solutions.valid[k].any():
+            continue
+        candidates = solutions.q[k][solutions.valid[k]]
+        candidates = candidates + np.rint((q_from - candidates) / (2 * np.pi)) * 2 * np.pi  # the turn nearest q_from
+        candidates = candidates[np.all((candidates >= np.array(UR5.joint_lower)) & (candidates <= np.array(UR5.joint_upper)), axis=1)]
+        if len(candidates) == 0:
+            continue
+        q = candidates[int(np.argmin(np.abs(candidates - q_from).max(axis=1)))]
+        time = rest_to_rest_time(q_from, q, limits) + (rest_to_rest_time(q, q_next, limits) if q_next is not None else 0.0)
+        if best is None or time < best[0] - 1e-9:
+            best = (time, q, float(angle))
+    if best is None:
+        raise PlanningError(f"the pose at {np.round(T[:3, 3], 3).tolist()} m is out of reach at every turn about the vertical")
+    return best[1], best[2]
 
 
 #: Fractions of the peak speed a line reaches from rest to rest at which :func:`plan_line_into_blended` tries to leave it

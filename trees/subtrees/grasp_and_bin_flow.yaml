@@ -4,7 +4,8 @@
 # pre-grasp without stopping and straight in,
 # close at the speed the object allows, then one motion lifts it straight up and,
 # without stopping, carries it over its class' bin (a blended joint motion) and
-# ends at the observation pose, while the fingers let go as the hand passes
+# ends at the observation pose (the tool turned over the bin as makes that
+# quickest), while the fingers let go as the hand passes
 # the bin (only as wide as letting go needs) and the hold is watched until then.
 # Where the hand never came slow enough over the bin to let go, it goes back to
 # the bin, stops, opens and returns, as grasp_and_bin.yaml and pick_tabletop.yaml do.
@@ -40,7 +41,7 @@ root:
           children:
             - behaviour: MoveToBin
               name: through_bin
-              params: {height: $drop_height, then: observe, rise: $rise, lift: $lift}   # the lift flows into the carry
+              params: {height: $drop_height, then: observe, rise: $rise, lift: $lift, turn: true}   # the lift flows into the carry
             - behaviour: ReleaseOverBin   # watches the hold, and lets go over the bin while the arm still moves
               params: {height: $drop_height, max_speed: $release_speed}
         - sequence: drop_at_rest   # still holding (the hand never came slow enough over the bin): to the bin, stop, open, back
@@ -53,7 +54,7 @@ root:
               children:
                 - behaviour: MoveToBin
                   name: to_bin
-                  params: {height: $drop_height, lift: $lift}   # straight up first where the hand is still low
+                  params: {height: $drop_height, lift: $lift, turn: true}   # straight up first where the hand is still low
                 - behaviour: VerifyHold
                   name: watch_hold
                   params: {watch: true}
