@@ -16,7 +16,7 @@ from bt_grasp.clock import WallClock  # noqa: E402
 from hal.emulated.realsense import CellCopy, EmulatedD435, world_state  # noqa: E402
 from hal.emulated.realtime import RealTimeWorld  # noqa: E402
 from hal.emulated.robotiq import FAULT_NOT_ACTIVATED, FAULT_OVERCURRENT, EmulatedRobotiq  # noqa: E402
-from hal.interfaces import DeviceFault, GripperStatus  # noqa: E402
+from hal.interfaces import DeviceFault, GripperStatus, MotionStatus  # noqa: E402
 from hal.real.cell import CellFileError, load_cell_config  # noqa: E402
 from hal.real.realsense import RealSenseD435, RealSenseSettings  # noqa: E402
 from hal.real.robotiq import Robotiq2F140, URCapConnection  # noqa: E402
@@ -237,19 +237,16 @@ def test_a_protective_stop_part_way_through_a_motion_and_the_reports_on_the_tick
     controller, clock = Recorder(), FakeClock()
     faults = ProtocolFaults(schedule({"device": "arm", "kind": "protective_stop", "motion": 2, "progress": 0.5}),
                             {"controller": controller}.get, clock)
-    sent = JointTrajectory(np.outer(np.linspace(0.0, 0.2, 11), np.ones(6)), 0.1)  # 1 s
-    standing = JointTrajectory(np.full((11, 6), 0.3) + np.linspace(0.0, 0.001, 11)[:, None], 0.1)  # a retried look's: not counted
+    sent = JointTrajectory(np.zeros((11, 6)), 0.1)  # 1 s
     try:
         faults.executed(sent)
-        clock.t = 0.5
-        faults.executed(standing)
         clock.t = 0.9
         faults.step()
         assert controller.calls == []  # the first motion: not the one named
         faults.executed(sent)
         clock.t = 1.3
         faults.step()
-        assert controller.calls == []  # (the standing one, had it counted as the second, would be half-way by 1.0)
+        assert controller.calls == []
         clock.t = 1.41
         faults.step()
         assert controller.calls == [("protective_stop", "injected by the fault schedule")]
@@ -257,7 +254,13 @@ def test_a_protective_stop_part_way_through_a_motion_and_the_reports_on_the_tick
         try:
             events: list[dict] = []
             cell.events.append(events.append)
-            faults.attach(cell)  # the reports waiting are handed on now, on this thread
+            faults.attach(cell)  # the reports waiting are handed on now, on this thread: not a stop the arm has not shown
+            assert events == []
+            faults.arm_reported(MotionStatus.MOVING)
+            faults.flush()
+            assert events == []
+            faults.arm_reported(MotionStatus.PROTECTIVE_STOP)  # the backend shows it: handed on at the next step
+            faults.flush()
             assert events == [{"event": "fault", "time": 1.41, "device": "arm", "kind": "protective_stop",
                                "detail": "at the controller emulator: motion 2, 0.510 s in"}]
         finally:
@@ -325,9 +328,23 @@ def test_a_faulted_gripper_carries_out_no_motion(gripper):
     assert wait_for(backend) is GripperStatus.ARRIVED and backend.width() == pytest.approx(0.10, abs=0.002)
 
 
+@pytest.mark.twin_slow
+def test_protective_stop_scenarios_through_the_twin(capsys):
+    """The matrix's protective stops (07, 08, 25), entered in the UR controller emulator and read by URArm through RTDE,
+    end as in simulation (about 40 s; a look retried in real time can still shift the n-th motion: docs/emulator.md)."""
+    from bt_grasp.tools.cli import main
+
+    scenarios = ROOT / "tests" / "scenarios"
+    names = ("07_protective_stop_in_approach", "08_protective_stop_in_transport", "25_printer_protective_stop_in_approach")
+    code = main(["scenario", *(str(scenarios / f"{name}.yaml") for name in names), "--cell", str(TWIN_FILE)])
+    out = capsys.readouterr().out
+    assert code == 0, out[-3000:]
+    assert "3 of 3 scenarios passed through the twin" in out
+
+
+@pytest.mark.twin_slow
 def test_gripper_and_camera_scenarios_through_the_twin(capsys):
-    """The matrix's gripper stall, and one dropped frame the tree looks past, through the emulators (about 15 s).  (The
-    protective-stop scenarios name the n-th motion, which a look retried in real time shifts: docs/emulator.md.)"""
+    """The matrix's gripper stall, and one dropped frame the tree looks past, through the emulators (about 15 s)."""
     from bt_grasp.tools.cli import main
 
     scenarios = ROOT / "tests" / "scenarios"
@@ -350,6 +367,7 @@ def test_scenario_cell_options_are_checked(capsys):
     assert "SKIP  target_outside_window  (not through the twin: world faults" in capsys.readouterr().out
 
 
+@pytest.mark.twin_slow
 def test_a_bench_attempt_through_the_twin_is_judged_from_its_simulator(tmp_path):
     """One attempt of the tabletop tree on the vase through the twin, on the bench's attempt seed (about 15 s)."""
     from bt_grasp.tools.bench.attempt import AttemptSpec, run_attempt

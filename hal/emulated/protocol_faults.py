@@ -35,12 +35,7 @@ for ``invalid_depth``, a capture returned while it lasted for ``holes``
 (a good frameset taken before the fault began may still wait in the
 backend's syncer, and a capture that returns it does not count).  The arm's
 protective stop takes ``motion`` and ``progress`` as in the simulated cell:
-part-way through the ``motion``-th trajectory sent (``motion: 0``: at ``at``),
-counting only those that move the arm: a trajectory whose every joint ends
-within :data:`~hal.real.ur5.ARRIVAL_TOLERANCE` of where it starts (what a
-look retried in real time sends, its arm already at the observation joints;
-the simulated run, whose frames are never late, does not retry it) is not
-counted, so the stop lands on the motion the scenario names in simulation.
+part-way through the ``motion``-th trajectory sent (``motion: 0``: at ``at``).
 
 Adding a fault kind an emulator offers is one entry in
 :data:`PROTOCOL_FAULTS` (and the kind in :data:`hal.faults.KINDS`).  Kinds
@@ -52,7 +47,11 @@ backends, as on any cell.
 Every fault is reported to the cell's event sinks as
 ``{"event": "fault", "time", "device", "kind", "detail"}``, as
 :mod:`hal.faults` reports its own, on the thread that ticks the tree (at the
-next clock step or device call), stamped with the moment it took effect.
+next clock step or device call), stamped with the moment it took effect;
+the arm's protective stop is handed on once the arm's backend reports it
+(its status: RTDE's safety mode, up to a controller cycle after the
+controller entered it), so that, as in simulation, where the stop and its
+report are one, the tree meets the report and the stopped arm in one tick.
 """
 
 from __future__ import annotations
@@ -70,7 +69,6 @@ from hal.emulated import ur_dashboard, ur_rtde_server, ur_script
 from hal.emulated.robotiq import FAULT_NO_COMMUNICATION, FAULT_OVERCURRENT
 from hal.faults import FaultSpec
 from hal.interfaces import Arm, Camera, Cell, DeviceFault, MotionStatus, RGBDFrame
-from hal.real.ur5 import ARRIVAL_TOLERANCE
 
 #: How often the schedule's thread looks at the clock and the arm's motions, seconds.
 POLL = 0.002
@@ -181,9 +179,10 @@ class ProtocolFaults:
         self.emulators, self.clock = emulators, clock
         self.faults = [_Active(i, f, PROTOCOL_FAULTS[(f.device, f.kind)]) for i, f in enumerate(faults)]
         self.motions: list[tuple[float, float]] = []
-        """(start on the clock, duration) of each trajectory the arm was sent that moves it, s."""
+        """(start on the clock, duration) of each trajectory the arm was sent, s."""
         self._guard = threading.Lock()
         self._pending: list[dict[str, Any]] = []
+        self._awaiting_arm: list[dict[str, Any]] = []  # protective stops' reports, until the arm's backend shows them
         self._report: Callable[[dict[str, Any]], None] | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._watch, name="protocol-faults", daemon=True)
@@ -218,8 +217,9 @@ class ProtocolFaults:
         if not a.timed:
             started, _ = self.motions[int(a.spec.params.get("motion", 1)) - 1]
             detail = f"motion {a.spec.params.get('motion', 1)}, {now - started:.3f} s in"
-        self._pending.append({"event": "fault", "time": round(now, 9), "device": a.spec.device, "kind": a.spec.kind,
-                              "detail": f"at the {a.entry.emulator} emulator" + (f": {detail}" if detail else "")})
+        event = {"event": "fault", "time": round(now, 9), "device": a.spec.device, "kind": a.spec.kind,
+                 "detail": f"at the {a.entry.emulator} emulator" + (f": {detail}" if detail else "")}
+        (self._awaiting_arm if (a.spec.device, a.spec.kind) == ("arm", "protective_stop") else self._pending).append(event)
 
     def _end(self, a: _Active) -> None:
         assert a.entry.end is not None
@@ -245,12 +245,16 @@ class ProtocolFaults:
                     self._end(a)
 
     def executed(self, trajectory: JointTrajectory) -> None:
-        """A trajectory the arm was sent: the protective stops part-way through one are timed from it, if it moves the
-        arm (beyond :data:`~hal.real.ur5.ARRIVAL_TOLERANCE` on some joint; see the module's description)."""
-        if float(np.abs(trajectory.positions[-1] - trajectory.positions[0]).max()) < ARRIVAL_TOLERANCE:
-            return
+        """A trajectory the arm was sent (the protective stops part-way through one are timed from it)."""
         with self._guard:
             self.motions.append((float(self.clock.now()), float(trajectory.duration)))
+
+    def arm_reported(self, status: MotionStatus) -> None:
+        """The arm's backend reported ``status``: a protective stop it shows is handed on with the next :meth:`flush`."""
+        if status is MotionStatus.PROTECTIVE_STOP:
+            with self._guard:
+                self._pending.extend(self._awaiting_arm)
+                self._awaiting_arm.clear()
 
     def flush(self) -> None:
         """Hand the faults that took effect to the cell's event sinks (on the caller's thread)."""
@@ -322,7 +326,9 @@ class _TellingArm(Arm):
 
     def status(self) -> MotionStatus:
         self.faults.flush()
-        return self.inner.status()
+        status = self.inner.status()
+        self.faults.arm_reported(status)  # handed on at the next clock step or device call, as a simulated stop's report
+        return status
 
     def stop(self) -> None:
         self.inner.stop()
