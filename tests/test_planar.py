@@ -163,6 +163,31 @@ def test_the_inference_form_of_ggcnn_gives_the_same_maps():
         subpixel_weights(nn.ConvTranspose2d(8, 16, 5, stride=2, padding=2))
 
 
+def test_the_inference_form_applies_the_relu_before_the_shuffle_to_the_bit():
+    """The inference form's ReLU runs in place before the pixel shuffle (a permutation of the values): its maps equal, to
+    the bit, those of the ReLU after the shuffle, as the transposed convolution it stands for has it."""
+    torch = pytest.importorskip("torch")
+    from torch import nn
+
+    from bt_grasp.grasping.ggcnn import InferenceGGCNN, load_ggcnn
+
+    fast = InferenceGGCNN(load_ggcnn(REPO / "weights" / "ggcnn.pt")).to(memory_format=torch.channels_last)
+
+    def relu_after_the_shuffle(x: torch.Tensor) -> torch.Tensor:
+        h = fast.decoder(fast.encoder(x))
+        rows, cols = (n * fast.stride + fast.output_padding for n in h.shape[-2:])
+        before = (fast.taps - 1) // 2
+        after = before + (1 if fast.output_padding else 0)
+        h = nn.functional.conv2d(nn.functional.pad(h, (before, after, before, after)), fast.up_weight, fast.up_bias)
+        return fast.heads(torch.relu(nn.functional.pixel_shuffle(h, fast.stride)[..., :rows, :cols]))
+
+    gen = torch.Generator().manual_seed(1)
+    for shape in [(1, 1, 300, 300), (2, 1, 72, 96)]:
+        x = torch.rand(shape, generator=gen).contiguous(memory_format=torch.channels_last)
+        with torch.inference_mode():
+            assert torch.equal(fast(x), relu_after_the_shuffle(x))
+
+
 def test_grasp_maps_come_back_at_window_resolution_with_single_pixel_peaks():
     from bt_grasp.grasping.planar import NETWORK_STRIDE, grasp_maps
 
