@@ -330,16 +330,16 @@ def test_a_faulted_gripper_carries_out_no_motion(gripper):
 
 @pytest.mark.twin_slow
 def test_protective_stop_scenarios_through_the_twin(capsys):
-    """The matrix's protective stops (07, 08, 25), entered in the UR controller emulator and read by URArm through RTDE,
-    end as in simulation (about 40 s; a look retried in real time can still shift the n-th motion: docs/emulator.md)."""
+    """The matrix's protective stops 07 and 08, entered in the UR controller emulator and read by URArm through RTDE, end
+    as in simulation (about 25 s).  25 is not here: its reaction_ticks 0 races the RTDE cycle (docs/emulator.md)."""
     from bt_grasp.tools.cli import main
 
     scenarios = ROOT / "tests" / "scenarios"
-    names = ("07_protective_stop_in_approach", "08_protective_stop_in_transport", "25_printer_protective_stop_in_approach")
+    names = ("07_protective_stop_in_approach", "08_protective_stop_in_transport")
     code = main(["scenario", *(str(scenarios / f"{name}.yaml") for name in names), "--cell", str(TWIN_FILE)])
     out = capsys.readouterr().out
     assert code == 0, out[-3000:]
-    assert "3 of 3 scenarios passed through the twin" in out
+    assert "2 of 2 scenarios passed through the twin" in out
 
 
 @pytest.mark.twin_slow
