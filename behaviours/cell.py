@@ -258,8 +258,8 @@ class ApproachGrasp(MotionLeaf):
     With ``via_pregrasp``, from wherever the arm is: a joint motion comes into the pre-grasp at speed and goes on along
     the straight approach without stopping there (:func:`bt_grasp.motion.plan_joints_into_line`), checked with the
     fingers as wide as the grasp's opening (they may still be opening, a ``Grip`` not waited for).  Should the fingers
-    still be opening (wider than at the tick before) once the TCP is nearer the grasp than the pre-grasp is, the arm is
-    stopped: FAILURE ``motion_aborted`` (a close started ``ahead`` beside it narrows them, and goes on).
+    still be opening (wider than at the tick before) in the first tick the TCP is nearer the grasp than the pre-grasp
+    is, the arm is stopped: FAILURE ``motion_aborted`` (checked once: a close started ``ahead`` beside it comes later).
     """
 
     params = (TIGHT, Param("via_pregrasp", bool, False, "start from where the arm is: a joint motion into the pre-grasp that flows "
@@ -284,6 +284,7 @@ class ApproachGrasp(MotionLeaf):
             return self.line_to(q, grasp.T_base_grasp, self.param["tight"])
         kinematics, limits = self.cell.kinematics, self.cell.limits
         self._width: float | None = None
+        self._entered = False
         # inside the approach: the TCP nearer the grasp than the pre-grasp is
         self._inside = float(np.linalg.norm(kinematics.fk(grasp.q_pregrasp)[:3, 3] - grasp.T_base_grasp[:3, 3])) - 1e-3
         return lambda: plan_joints_into_line(q, cartesian_joint_path(kinematics, grasp.q_pregrasp, grasp.T_base_grasp), limits)
@@ -293,12 +294,13 @@ class ApproachGrasp(MotionLeaf):
 
     def update(self) -> Status:
         status = super().update()
-        if status is Status.RUNNING and self.param["via_pregrasp"] and self._moving:
+        if status is Status.RUNNING and self.param["via_pregrasp"] and self._moving and not self._entered:
             tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
             fingers, width = read_gripper(self.cell)
             last, self._width = self._width, width
-            opening = fingers is GripperStatus.MOVING and last is not None and width > last  # wider than a tick ago
-            if opening and np.linalg.norm(tcp - self.read("grasp").T_base_grasp[:3, 3]) < self._inside:
+            # checked once, in the first tick inside the approach (a close started ahead comes later, and narrows them)
+            self._entered = bool(np.linalg.norm(tcp - self.read("grasp").T_base_grasp[:3, 3]) < self._inside)
+            if self._entered and fingers is GripperStatus.MOVING and last is not None and width > last:  # wider than a tick ago
                 self.cell.arm.stop()
                 return self.fail(ErrorCode.MOTION_ABORTED, f"the fingers were still opening ({width * 1000:.0f} mm) as the hand "
                                                            "went past the pre-grasp: stopped")
