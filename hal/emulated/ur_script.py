@@ -139,6 +139,7 @@ class ControlScript:
     def cycle(self) -> bool:
         """One pass of the script's main loop; False when the script ends (stopScript, or a command it cannot run)."""
         c = self.controller
+        self._servo_targets()
         cmd = self._int(0)
         if cmd in REALTIME_COMMANDS:
             running = self.process(cmd)
@@ -153,16 +154,22 @@ class ControlScript:
         self.executing = True
         return self.process(cmd)
 
+    def _servo_targets(self) -> None:
+        """Every servoJ package received since the last cycle, in order, before the command that came after them (a
+        servoStop read in the same cycle stops after them): q (6), speed, acceleration (unused by servoj), time,
+        look-ahead time, gain."""
+        for package in self.controller.take_servo_packages():
+            value = [float(package.get(f"input_double_register_{self.offset + k}", 0.0)) for k in range(11)]
+            self.controller.servo_joints(value[:6], value[8], value[9], value[10])
+
     def process(self, cmd: int) -> bool:
         """Run one command; False ends the script."""
         c, name = self.controller, COMMAND_NAMES.get(cmd, f"command {cmd}")
         self.commands[name] = self.commands.get(name, 0) + 1
         if cmd == STOP_SCRIPT:
             return False
-        if cmd == 11:  # servoJ: q (6), speed, acceleration (unused by servoj), time, lookahead time, gain; every package
-            for package in c.take_servo_packages():
-                value = [float(package.get(f"input_double_register_{self.offset + k}", 0.0)) for k in range(11)]
-                c.servo_joints(value[:6], value[8], value[9], value[10])
+        if cmd == 11:  # servoJ: its packages were taken at the cycle's start (_servo_targets)
+            pass
         elif cmd in (15, 16):  # speedStop, servoStop: deceleration
             c.stop_streamed(self._float(0))
         elif cmd in (33, 34):  # stopL, stopJ: deceleration, async (the script waits for the stop unless async)
