@@ -153,14 +153,22 @@ class MotionLeaf(CellLeaf):
         return width
 
     def _planned(self, plan: Callable[[], Any], opening: float, held: HeldObject | None) -> tuple[JointTrajectory, str]:
+        """Plan, and check the trajectory for collisions.  A planner may return (trajectory, note, rising): the first
+        ``rising`` samples lift the object straight up from where it rested, checked without its box (as a separate
+        lift before the hold is verified always was: the box of a tilted grasp's points reaches below them)."""
         planned = plan()
-        trajectory, note = planned if isinstance(planned, tuple) else (planned, "")
-        checker = self._checkers.at(opening, held)
-        if checker is not None:
-            hit = checker.first_collision(trajectory.positions, self.collision_stride)
+        trajectory, note, rising = planned if isinstance(planned, tuple) and len(planned) == 3 else (
+            *(planned if isinstance(planned, tuple) else (planned, "")), 0)
+        q = trajectory.positions
+        checks = [(0, q, held)] if not rising else [(0, q[: rising + 1], None), (rising, q[rising:], held)]
+        for start, part, carried in checks:
+            checker = self._checkers.at(opening, carried)
+            if checker is None:
+                continue
+            hit = checker.first_collision(part, self.collision_stride)
             if hit is not None:
                 too_large = " (the part is too large for the cell's clearances on this path)" if hit[1] == "held object" else ""
-                raise PlanningError(f"the {hit[1]} would hit {hit[2]} {hit[0] * trajectory.dt:.2f} s into the motion{too_large}")
+                raise PlanningError(f"the {hit[1]} would hit {hit[2]} {(start + hit[0]) * trajectory.dt:.2f} s into the motion{too_large}")
         return trajectory, note
 
     def initialise(self) -> None:
@@ -406,9 +414,10 @@ class MoveToBin(MotionLeaf):
         return partial(self._joint_path, q, T, cls, self.cell.observe_joints if self.param["then"] == "observe" else None, T_lift)
 
     def _joint_path(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray | None,
-                    T_lift: np.ndarray | None = None) -> tuple[JointTrajectory, str]:
+                    T_lift: np.ndarray | None = None) -> tuple[JointTrajectory, str] | tuple[JointTrajectory, str, int]:
         """The joint motion from ``q`` over the bin (``T``), by the via point, and on to ``q_observe`` (None: stop over the
-        bin); with ``T_lift`` (4, 4), the TCP's pose at the top of a straight lift first, flowing into it."""
+        bin); with ``T_lift`` (4, 4), the TCP's pose at the top of a straight lift first, flowing into it (and the
+        sample at its top: the held object's box is left out of the checks up to there, see ``MotionLeaf._planned``)."""
         kinematics = self.cell.kinematics
         line = cartesian_joint_path(kinematics, q, T_lift) if T_lift is not None else None
         waypoints = [q if line is None else line[-1]]
@@ -441,7 +450,8 @@ class MoveToBin(MotionLeaf):
                 + (f", the tool turned {np.degrees(turn):.0f} deg about the vertical over it" if turn else ""))
         if line is not None:
             trajectory = plan_line_into_blended(line, np.stack(waypoints[1:]), self.cell.limits, rests=[k - 1 for k in rests])
-            return trajectory, f"a straight lift of {(T_lift[2, 3] - kinematics.fk(q)[2, 3]) * 100:.0f} cm flowing {note}"
+            rising = int(np.argmin(np.abs(trajectory.positions - line[-1]).max(axis=1)))  # the sample at the lift's top
+            return trajectory, f"a straight lift of {(T_lift[2, 3] - kinematics.fk(q)[2, 3]) * 100:.0f} cm flowing {note}", rising
         if len(waypoints) == 2:
             return plan_joint_motion(np.stack(waypoints), self.cell.limits), ""
         return plan_blended_motion(np.stack(waypoints), self.cell.limits, rests=rests), note

@@ -274,3 +274,30 @@ def test_the_flow_trees_load_and_use_the_flowing_leaves():
         tree = load_tree(TREES / name, registry)
         kinds = {n.type for n in tree.nodes if n.kind == "behaviour"}
         assert {"AwaitGripper", "ReleaseOverBin"} <= kinds
+
+
+def test_the_lift_is_checked_without_the_held_box_and_the_rest_of_the_carry_with_it(tmp_path, cell):
+    from bt_grasp.collision import HeldObject
+    from bt_grasp.motion import PlanningError, cartesian_joint_path, plan_line_into_blended
+
+    path = _tree(tmp_path, """
+blackboard:
+  target: vase
+root:
+  behaviour: MoveToBin
+""")
+    leaf = next(node for node in load_tree(path, default_registry()).objects if type(node).__name__ == "MoveToBin")
+    leaf.setup(cell=cell)
+    q = cell.arm.joint_positions()
+    T_low = cell.kinematics.fk(q)
+    T_low[2, 3] = 0.06  # a grasp low over the table, the TCP facing down
+    q_low = cell.kinematics.ik(T_low, q_ref=q).best()[0]
+    T_top = T_low.copy()
+    T_top[2, 3] += 0.2
+    line = cartesian_joint_path(cell.kinematics, q_low, T_top)
+    trajectory = plan_line_into_blended(line, q[None])
+    rising = int(np.argmin(np.abs(trajectory.positions - line[-1]).max(axis=1)))
+    held = HeldObject((0.05, 0.05, 0.2), pose(t=(0.0, 0.0, 0.05)), 100)  # 15 cm below the fingertips at the grasp: in the table
+    leaf._planned(lambda: (trajectory, "", rising), 0.14, held)  # rising from where it rested: its box left out until the top
+    with pytest.raises(PlanningError, match="held object would hit table 0.00 s"):
+        leaf._planned(lambda: (trajectory, ""), 0.14, held)
