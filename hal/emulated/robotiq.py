@@ -50,6 +50,7 @@ from hal.interfaces import GripperStatus
 from hal.real.robotiq import (
     ACTIVATED, OBJ_ARRIVED, OBJ_MOVING, OBJ_STOPPED_CLOSING, OBJ_STOPPED_OPENING, URCAP_PORT, RobotiqCalibration, value_of,
 )
+from hal.emulated.server import Connection, Listener
 from hal.sim.devices import SimGripper
 
 #: Simulated seconds from ``SET ACT 1`` to ``STA 3``.
@@ -97,21 +98,16 @@ class EmulatedRobotiq:
                  port: int = URCAP_PORT, calibration: RobotiqCalibration = RobotiqCalibration(), spec: Robotiq2F140Spec = ROBOTIQ_2F140,
                  sock: socket.socket | None = None):
         self.gripper, self.lock, self.now, self.calibration, self.spec = gripper, lock, now, calibration, spec
-        self.requests = 0
-        """Request lines received, all connections together."""
         self._registers = _Registers()
         self._closing_now = False
         self._faults: dict[str, int] = {}
         self._state = threading.Lock()
-        self._connections: set[socket.socket] = set()
+        self._silent = threading.Event()  # no_response: requests read and dropped, none answered
         if sock is None:
-            self._server = socket.create_server((host, port))
-        else:
-            self._server = sock
-            sock.listen()
-        self.host, self.port = host, int(self._server.getsockname()[1])
-        self._thread = threading.Thread(target=self._accept, name=f"urcap-{self.port}", daemon=True)
-        self._thread.start()
+            sock = socket.create_server((host, port))
+        self.host, self.port = host, int(sock.getsockname()[1])
+        self._listener = Listener("URCap", sock, lambda s, peer: _URCapClient(s, peer, self), self._silent)
+        self._listener.start()
 
     # ------------------------------------------------------------ faults
     def inject(self, kind: str, code: int = FAULT_OVERCURRENT) -> None:
@@ -134,6 +130,8 @@ class EmulatedRobotiq:
             code = FAULT_OVERCURRENT
         with self._state:
             self._faults[kind] = code
+        if kind == "no_response":
+            self._silent.set()
 
     def clear(self, kind: str | None = None) -> None:
         """End one fault (``kind``), or every one (the fault register reads 0 again, the fingers take commands)."""
@@ -142,13 +140,12 @@ class EmulatedRobotiq:
                 self._faults.clear()
             else:
                 self._faults.pop(kind, None)
+            if "no_response" not in self._faults:
+                self._silent.clear()
 
     def drop_connections(self) -> None:
         """Close every open client connection (the server keeps listening)."""
-        with self._state:
-            connections, self._connections = list(self._connections), set()
-        for conn in connections:
-            _shut(conn)
+        self._listener.drop()
 
     # ------------------------------------------------------------ registers
     def _obj(self) -> int:
@@ -211,51 +208,18 @@ class EmulatedRobotiq:
                 return f"{words[1]} {value}"
         return "?"
 
-    # ------------------------------------------------------------ sockets
-    def _accept(self) -> None:
-        while True:
-            try:
-                conn, _ = self._server.accept()
-            except OSError:
-                return
-            with self._state:
-                self._connections.add(conn)
-            threading.Thread(target=self._serve, args=(conn,), name=f"urcap-{self.port}-client", daemon=True).start()
-
-    def _serve(self, conn: socket.socket) -> None:
-        buffer = b""
-        try:
-            while True:
-                data = conn.recv(1024)
-                if not data:
-                    return
-                buffer += data
-                if b"\n" not in buffer and len(buffer) > MAX_LINE:
-                    return
-                while b"\n" in buffer:
-                    raw, _, buffer = buffer.partition(b"\n")
-                    with self._state:
-                        self.requests += 1
-                        silent = "no_response" in self._faults
-                    if not silent:
-                        conn.sendall(self.answer(raw.decode("ascii", errors="replace").strip()).encode("ascii") + b"\n")
-        except OSError:
-            return
-        finally:
-            with self._state:
-                self._connections.discard(conn)
-            _shut(conn)
-
     def close(self) -> None:
         """Stop listening and close every connection."""
-        _shut(self._server)  # shutting it down wakes the accepting thread
-        self.drop_connections()
-        self._thread.join(timeout=2.0)
+        self._listener.stop()
 
 
-def _shut(conn: socket.socket) -> None:
-    try:
-        conn.shutdown(socket.SHUT_RDWR)
-    except OSError:
-        pass
-    conn.close()
+class _URCapClient(Connection):
+    """One client of the URCap socket: a request a line, each answered with one line (none while silent)."""
+
+    def __init__(self, sock: socket.socket, peer: tuple[str, int], gripper: EmulatedRobotiq):
+        super().__init__(sock, peer, gripper._silent)
+        self.gripper = gripper
+
+    def serve(self) -> None:
+        for line in self.lines(max_line=MAX_LINE):
+            self.send(self.gripper.answer(line.strip()).encode("ascii", errors="replace") + b"\n")

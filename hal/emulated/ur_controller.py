@@ -82,7 +82,7 @@ from bt_grasp.kinematics import UR5Kinematics
 from bt_grasp.specs import UR5
 from hal.emulated import ur_dashboard, ur_rtde_server, ur_script
 from hal.emulated.realtime import RealTimeWorld
-from hal.emulated.ur_server import Connection, Listener, bind_free_loopback, bind_ports
+from hal.emulated.server import Connection, Listener, bind_free_loopback, bind_ports
 from hal.real.ur5 import pose_from_vector, vector_from_pose
 from hal.sim.devices import PROTECTIVE_STOP_ERROR, SimArm
 

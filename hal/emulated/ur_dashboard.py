@@ -19,7 +19,7 @@ from __future__ import annotations
 import socket
 from typing import TYPE_CHECKING
 
-from hal.emulated.ur_server import Connection
+from hal.emulated.server import Connection
 
 if TYPE_CHECKING:
     from hal.emulated.ur_controller import EmulatedURController
@@ -37,20 +37,12 @@ class DashboardConnection(Connection):
 
     def serve(self) -> None:
         self.send((GREETING + "\n").encode())
-        buffer = b""
-        while True:
-            data = self.recv()
-            if not data:
+        for line in self.lines():
+            command = line.strip()
+            self.controller.log_dashboard(command)
+            self.send((answer_command(self.controller, command) + "\n").encode())
+            if command == "quit":
                 return
-            buffer += data
-            while b"\n" in buffer:
-                line, buffer = buffer.split(b"\n", 1)
-                command = line.decode(errors="replace").strip()
-                self.controller.log_dashboard(command)
-                answer = answer_command(self.controller, command)
-                self.send((answer + "\n").encode())
-                if command == "quit":
-                    return
 
 
 def answer_command(controller: "EmulatedURController", command: str) -> str:

@@ -27,7 +27,7 @@ import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from hal.emulated.ur_server import Connection
+from hal.emulated.server import Connection
 
 if TYPE_CHECKING:
     from hal.emulated.ur_controller import EmulatedURController

@@ -28,7 +28,7 @@ import socket
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from hal.emulated.ur_server import Connection
+from hal.emulated.server import Connection
 
 if TYPE_CHECKING:
     from hal.emulated.ur_controller import EmulatedURController
@@ -90,26 +90,20 @@ class ScriptConnection(Connection):
         self.controller, self.port = controller, port
 
     def serve(self) -> None:
-        buffer, program, kind, name = b"", [], "", ""
-        while True:
-            data = self.recv()
-            if not data:
-                return
-            buffer += data
-            while b"\n" in buffer:
-                raw, buffer = buffer.split(b"\n", 1)
-                line = raw.decode(errors="replace")
-                if not program:
-                    m = _PROGRAM_START.match(line)
-                    if m:
-                        program, kind, name = [line], m.group(1), m.group(2)
-                    elif line.strip():
-                        self.controller.refuse_script(f"a single script command on port {self.port} ({line.strip()[:60]!r})")
-                    continue
-                program.append(line)
-                if line.rstrip() == "end":
-                    self.controller.receive_program(Program(kind, name, "\n".join(program) + "\n", self.port))
-                    program = []
+        program: list[str] = []
+        kind = name = ""
+        for line in self.lines():
+            if not program:
+                m = _PROGRAM_START.match(line)
+                if m:
+                    program, kind, name = [line], m.group(1), m.group(2)
+                elif line.strip():
+                    self.controller.refuse_script(f"a single script command on port {self.port} ({line.strip()[:60]!r})")
+                continue
+            program.append(line)
+            if line.rstrip() == "end":
+                self.controller.receive_program(Program(kind, name, "\n".join(program) + "\n", self.port))
+                program = []
 
 
 class ControlScript:

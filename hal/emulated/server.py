@@ -1,5 +1,5 @@
-"""The emulated UR controller's TCP servers: one listening socket per port, one thread per connection, faults injected
-at the socket (connections dropped, a controller that stops answering).
+"""The emulators' TCP servers (the UR controller's ports, the 2F-140's URCap socket): one listening socket per port,
+one thread per connection, faults injected at the socket (connections dropped, a device that stops answering).
 
 A :class:`Listener` owns a bound socket (bound by the caller, so that all of a
 controller's ports are taken on one loopback address before any is served),
@@ -13,7 +13,7 @@ import logging
 import socket
 import struct
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +51,20 @@ class Connection:
                 return b""
             if not data or not self.frozen.is_set():
                 return data
-            # frozen: the controller reads nothing; what arrives meanwhile is lost
+            # frozen: the device reads nothing; what arrives meanwhile is lost
         return b""
+
+    def lines(self, max_line: int | None = None) -> Iterator[str]:
+        """The client's lines (without their newline, decoded, undecodable bytes replaced) until it disconnects, or
+        until it has sent more than ``max_line`` bytes without a newline (a client that is not speaking the protocol)."""
+        buffer = b""
+        while data := self.recv():
+            buffer += data
+            if max_line is not None and b"\n" not in buffer and len(buffer) > max_line:
+                return
+            while b"\n" in buffer:
+                line, buffer = buffer.split(b"\n", 1)
+                yield line.decode(errors="replace")
 
     def send(self, data: bytes) -> bool:
         """Send to the client (nothing while frozen); False, and the connection dropped, when the client does not read."""
@@ -100,7 +112,7 @@ class Listener:
 
     def start(self) -> None:
         self.sock.listen(8)
-        self._thread = threading.Thread(target=self._accept, name=f"ur-{self.name}-accept", daemon=True)
+        self._thread = threading.Thread(target=self._accept, name=f"emulated-{self.name}-accept", daemon=True)
         self._thread.start()
 
     def live(self) -> list[Connection]:
@@ -137,7 +149,7 @@ class Listener:
             with self._lock:
                 self.connections.append(connection)
                 self.accepted += 1
-            threading.Thread(target=self._serve, args=(connection,), name=f"ur-{self.name}-{peer[1]}", daemon=True).start()
+            threading.Thread(target=self._serve, args=(connection,), name=f"emulated-{self.name}-{peer[1]}", daemon=True).start()
 
     def _serve(self, connection: Connection) -> None:
         try:
