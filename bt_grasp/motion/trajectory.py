@@ -27,8 +27,9 @@ executed.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from ruckig import ControlInterface, DurationDiscretization, InputParameter, Result, Ruckig, RuckigError, Trajectory
@@ -250,6 +251,39 @@ def via_velocities(waypoints: np.ndarray, limits: MotionLimits = MotionLimits())
     return v
 
 
+def _quickest_within_limits(plans: Sequence[Callable[[], JointTrajectory]], limits: MotionLimits, dt: float, what: str,
+                            rest_before: bool = True, last_failure_raises: bool = False) -> JointTrajectory:
+    """The quickest of several candidate plans of one motion whose samples stay within the limits (:func:`limit_ratio`).
+
+    Args:
+        plans: each builds one candidate (raising :class:`PlanningError` where it cannot).
+        limits, dt: what the candidates are checked against, and their sampling period, seconds.
+        what: the motion, for the error ("no motion {what} stays within the limits").
+        rest_before: whether the motion starts at rest (its first samples' differences are checked from rest).
+        last_failure_raises: the last candidate's failure is the error itself when no other was found (the last is the
+            plan every other one relaxes: its failure says why the motion cannot be planned at all).
+
+    Raises:
+        PlanningError: no candidate could be planned within the limits.
+    """
+    best: JointTrajectory | None = None
+    failure = ""
+    for plan in plans:
+        try:
+            trajectory = plan()
+        except PlanningError as exc:
+            if last_failure_raises and best is None and plan is plans[-1]:
+                raise
+            failure = str(exc)
+            continue
+        if limit_ratio(trajectory.positions, dt, limits, rest_before=rest_before) <= 1.0 + 1e-6 and (
+                best is None or trajectory.duration < best.duration):
+            best = trajectory
+    if best is None:
+        raise PlanningError(f"no motion {what} stays within the limits ({failure or 'every plan too fast'})")
+    return best
+
+
 def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD,
                         rests: Sequence[int] = (), start_velocity: np.ndarray | None = None,
                         start_acceleration: np.ndarray | None = None) -> JointTrajectory:
@@ -288,24 +322,18 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
             raise PlanningError(f"a rest must be an inner waypoint (1 to {len(waypoints) - 2}), got {k}")
         via[k] = 0.0
     moving_start = start_velocity is not None or start_acceleration is not None
-    best: JointTrajectory | None = None
-    for scale in BLEND_SCALES if np.any(via[1:-1]) else (0.0,):  # every inner waypoint at rest: one plan, whatever the scale
-        try:
-            traj = JointTrajectory(waypoints[:1].copy(), dt)
-            for k in range(len(waypoints) - 1):
-                v0, a0 = (start_velocity, start_acceleration) if k == 0 else (scale * via[k], None)
-                segment = _ruckig_segment(waypoints[k], waypoints[k + 1], vmax, amax, jmax, dt, v0, scale * via[k + 1], a0)
-                traj = traj.then(JointTrajectory(segment, dt))
-        except PlanningError:
-            if scale == 0.0 and best is None:
-                raise
-            continue
-        if (limit_ratio(traj.positions, dt, limits, rest_before=not moving_start) <= 1.0 + 1e-6
-                and (best is None or traj.duration < best.duration)):
-            best = traj
-    if best is None:
-        raise PlanningError("no blended motion through the waypoints stays within the limits")
-    return best
+
+    def plan(scale: float) -> JointTrajectory:
+        traj = JointTrajectory(waypoints[:1].copy(), dt)
+        for k in range(len(waypoints) - 1):
+            v0, a0 = (start_velocity, start_acceleration) if k == 0 else (scale * via[k], None)
+            segment = _ruckig_segment(waypoints[k], waypoints[k + 1], vmax, amax, jmax, dt, v0, scale * via[k + 1], a0)
+            traj = traj.then(JointTrajectory(segment, dt))
+        return traj
+
+    scales = BLEND_SCALES if np.any(via[1:-1]) else (0.0,)  # every inner waypoint at rest: one plan, whatever the scale
+    return _quickest_within_limits([partial(plan, scale) for scale in scales], limits, dt, "through the waypoints (blended)",
+                                   rest_before=not moving_start, last_failure_raises=True)
 
 
 def finite_differences(positions: np.ndarray, dt: float, rest_before: bool = True,
@@ -549,26 +577,19 @@ def plan_line_into_blended(
         raise PlanningError(f"waypoints after the line must have shape (W, 6) with W >= 1, got {waypoints.shape}")
     if path.ndim != 2 or path.shape[1] != 6 or len(path) < 1:
         raise PlanningError(f"the line's joints must have shape (P, 6) with P >= 1, got {path.shape}")
-    best: JointTrajectory | None = None
-    failure = ""
     at_rest = _time_parameterise(path, limits, dt, tight=True)
-    for fraction in (*LINE_EXIT_FRACTIONS, 0.0):
-        try:
-            line = _time_parameterise(path, limits, dt, tight=True, end_rate=fraction * at_rest.peak_rate) if fraction else at_rest
-            moving = fraction > 0.0 and len(line.trajectory.positions) > 1
-            after = plan_blended_motion(np.concatenate([line.trajectory.end[None], waypoints]), limits, dt,
-                                        rests=[k + 1 for k in rests],
-                                        start_velocity=line.end_velocity if moving else None,
-                                        start_acceleration=line.end_acceleration if moving else None)
-        except PlanningError as exc:
-            failure = str(exc)
-            continue
-        trajectory = line.trajectory.then(after)
-        if limit_ratio(trajectory.positions, dt, limits) <= 1.0 + 1e-6 and (best is None or trajectory.duration < best.duration):
-            best = trajectory
-    if best is None:
-        raise PlanningError(f"no motion from the line into the waypoints stays within the limits ({failure or 'every plan too fast'})")
-    return best
+
+    def plan(fraction: float) -> JointTrajectory:
+        line = _time_parameterise(path, limits, dt, tight=True, end_rate=fraction * at_rest.peak_rate) if fraction else at_rest
+        moving = fraction > 0.0 and len(line.trajectory.positions) > 1
+        after = plan_blended_motion(np.concatenate([line.trajectory.end[None], waypoints]), limits, dt,
+                                    rests=[k + 1 for k in rests],
+                                    start_velocity=line.end_velocity if moving else None,
+                                    start_acceleration=line.end_acceleration if moving else None)
+        return line.trajectory.then(after)
+
+    return _quickest_within_limits([partial(plan, f) for f in (*LINE_EXIT_FRACTIONS, 0.0)], limits, dt,
+                                   "from the line into the waypoints")
 
 
 def plan_joints_into_line(
@@ -603,25 +624,17 @@ def plan_joints_into_line(
     if path.ndim != 2 or path.shape[1] != 6 or len(path) < 1 or not np.all(np.isfinite(path)):
         raise PlanningError(f"the line's joints must be finite, of shape (P, 6) with P >= 1, got {path.shape}")
     vmax, amax, jmax = limits.scaled()
-    best: JointTrajectory | None = None
-    failure = ""
     at_rest = _time_parameterise(path, limits, dt, tight=True)
-    for fraction in (*LINE_EXIT_FRACTIONS, 0.0):
-        try:
-            line = _time_parameterise(path, limits, dt, tight=True, start_rate=fraction * at_rest.peak_rate) if fraction else at_rest
-            moving = fraction > 0.0 and len(line.trajectory.positions) > 1
-            before = _ruckig_segment(q_start, path[0], vmax, amax, jmax, dt,
-                                     goal_velocity=line.start_velocity if moving else None,
-                                     goal_acceleration=line.start_acceleration if moving else None)
-        except PlanningError as exc:
-            failure = str(exc)
-            continue
-        trajectory = JointTrajectory(before, dt).then(line.trajectory)
-        if limit_ratio(trajectory.positions, dt, limits) <= 1.0 + 1e-6 and (best is None or trajectory.duration < best.duration):
-            best = trajectory
-    if best is None:
-        raise PlanningError(f"no motion into the line stays within the limits ({failure or 'every plan too fast'})")
-    return best
+
+    def plan(fraction: float) -> JointTrajectory:
+        line = _time_parameterise(path, limits, dt, tight=True, start_rate=fraction * at_rest.peak_rate) if fraction else at_rest
+        moving = fraction > 0.0 and len(line.trajectory.positions) > 1
+        before = _ruckig_segment(q_start, path[0], vmax, amax, jmax, dt,
+                                 goal_velocity=line.start_velocity if moving else None,
+                                 goal_acceleration=line.start_acceleration if moving else None)
+        return JointTrajectory(before, dt).then(line.trajectory)
+
+    return _quickest_within_limits([partial(plan, f) for f in (*LINE_EXIT_FRACTIONS, 0.0)], limits, dt, "into the line")
 
 
 #: How near its limits (the ratio of :func:`limit_ratio`) a ``tight`` Cartesian timing brings the fastest joint.
