@@ -343,6 +343,31 @@ def test_protective_stop_scenarios_through_the_twin(capsys):
 
 
 @pytest.mark.twin_slow
+def test_a_controller_that_stops_answering_ends_the_run_as_a_protective_stop(tmp_path, capsys):
+    """The UR controller frozen for 1 s during the pick (a twin-only fault): ur_rtde's servoStop waits for a script that
+    no longer answers, URArm reads that as a protective stop after its CALL_TIMEOUT, and the run ends there with the
+    arm still (about 15 s).  Before URArm timed its streaming calls, the run ended 40 s later with the arm reported moving."""
+    from bt_grasp.tools.cli import main
+
+    scenario = tmp_path / "controller_freezes.yaml"
+    scenario.write_text(f"""name: controller_freezes
+tree: {ROOT / 'trees' / 'pick_tabletop.yaml'}
+scene: tabletop
+seed: 3
+target: nozzle
+faults:
+  - {{device: arm, kind: frozen, at: 4.0, duration: 1.0}}
+expect:
+  status: FAILURE
+  error: protective_stop
+""")
+    code = main(["scenario", str(scenario), "--cell", str(TWIN_FILE)])
+    out = capsys.readouterr().out
+    assert code == 0, out[-3000:]
+    assert "PASS  controller_freezes  (FAILURE, protective_stop" in out
+
+
+@pytest.mark.twin_slow
 def test_gripper_and_camera_scenarios_through_the_twin(capsys):
     """The matrix's gripper stall, and one dropped frame the tree looks past, through the emulators (about 15 s)."""
     from bt_grasp.tools.cli import main

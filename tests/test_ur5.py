@@ -27,6 +27,7 @@ from bt_grasp.collision import tcp_in_flange_frame  # noqa: E402
 from bt_grasp.kinematics import UR5Kinematics  # noqa: E402
 from bt_grasp.motion import EnvelopeViolation, JointTrajectory, SafetyEnvelope, finite_differences, plan_joint_motion  # noqa: E402
 from hal.interfaces import DeviceFault, MotionStatus  # noqa: E402
+import hal.real.ur5 as ur5_module  # noqa: E402
 from hal.real.ur5 import URArm, pose_from_vector, vector_from_pose  # noqa: E402
 
 Q0 = np.array([np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
@@ -341,6 +342,39 @@ def test_a_protective_stop_ends_the_stream_and_blocks_motion_until_reset():
     controller.protective_stop_after = None
     arm.reset()
     assert sent(log, "unlockProtectiveStop") and sent(log, "reuploadScript")
+    assert arm.status() is MotionStatus.IDLE
+    arm.execute(plan_joint_motion(np.stack([arm.joint_positions(), Q0])))
+    assert arm.wait(10.0) is MotionStatus.SUCCEEDED
+
+
+def test_a_call_the_controller_never_answers_is_a_protective_stop_and_nothing_more_is_sent(monkeypatch):
+    """A controller that stops answering while a trajectory streams (ur_rtde's call blocks): status() reads a
+    protective stop once the call has taken CALL_TIMEOUT, the stream sends nothing after the call returns late, the
+    late return does not turn the stop into a finished motion, and reset waits for the stream to end."""
+    monkeypatch.setattr(ur5_module, "CALL_TIMEOUT", 0.05)
+    controller = FakeController(Q0)
+    answer = threading.Event()
+    servo = controller.servoJ
+
+    def servo_j_that_hangs(*args: Any) -> bool:
+        if controller.servo_calls == 20:
+            answer.wait(10.0)
+        return servo(*args)
+
+    controller.servoJ = servo_j_that_hangs  # type: ignore[method-assign]
+    arm, log = make_arm(controller)
+    arm.execute(plan_joint_motion(np.stack([Q0, Q1])))
+    deadline = time.monotonic() + 10.0
+    while arm.status() is not MotionStatus.PROTECTIVE_STOP and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert arm.status() is MotionStatus.PROTECTIVE_STOP and "has not answered ur_rtde's servoJ" in arm.last_error
+    with pytest.raises(DeviceFault, match="has not returned: the controller does not answer"):
+        arm.reset()
+    answer.set()
+    arm.wait(10.0)
+    assert len(sent(log)) == 21 and sent(log, "servoStop") == []  # the late call, and nothing after it
+    assert arm.status() is MotionStatus.PROTECTIVE_STOP
+    arm.reset()
     assert arm.status() is MotionStatus.IDLE
     arm.execute(plan_joint_motion(np.stack([arm.joint_positions(), Q0])))
     assert arm.wait(10.0) is MotionStatus.SUCCEEDED

@@ -82,6 +82,9 @@ SETTLE_TIMEOUT = 2.0
 #: How long :meth:`URArm.reset` waits, wall-clock seconds, for the controller to leave a protective stop once it is
 #: unlocked, and again for ur_rtde's control script to run once it is uploaded (ur_rtde's own wait for its script is 5 s).
 RESET_TIMEOUT = 5.0
+#: How long one ur_rtde call of the streaming thread (a servoJ, the servoStop that waits for the control script's
+#: acknowledgement) may take, seconds, before the controller counts as not answering: the arm's state is then unknown.
+CALL_TIMEOUT = 1.0
 #: The safety modes :meth:`URArm.reset` waits out after an unlock; the others need a person (an emergency stop to be
 #: released, a safeguard to be closed, the arm moved back within its limits) or a restart of the controller.
 UNLOCKABLE_SAFETY_MODES = {3: "protective stop"}
@@ -159,6 +162,8 @@ class URArm(Arm):
         self._status = MotionStatus.IDLE
         self._stop_requested = threading.Event()
         self._thread: threading.Thread | None = None
+        self._call: tuple[str, float] | None = None  # the streaming thread's ur_rtde call under way: (name, monotonic start)
+        self._unanswered = threading.Event()  # a call took longer than CALL_TIMEOUT: the stream sends nothing more
 
     @classmethod
     def connect(cls, host: str, envelope: SafetyEnvelope, payload_mass: float, payload_cog: tuple[float, float, float],
@@ -238,6 +243,11 @@ class URArm(Arm):
     def status(self) -> MotionStatus:
         """The motion's state; an arm that stopped itself, or a controller that no longer answers, is ``PROTECTIVE_STOP``
         until :meth:`reset` (nothing is sent to an arm whose state is unknown)."""
+        call = self._call
+        if call is not None and time.monotonic() - call[1] > CALL_TIMEOUT:
+            self._unanswered.set()
+            self._finish(MotionStatus.PROTECTIVE_STOP, f"the controller has not answered ur_rtde's {call[0]} for "
+                                                       f"{time.monotonic() - call[1]:.1f} s (more than {CALL_TIMEOUT} s)")
         with self._lock:
             status = self._status
         if status is not MotionStatus.PROTECTIVE_STOP:
@@ -301,7 +311,9 @@ class URArm(Arm):
                 or the script does not restart in time.
         """
         if self._thread is not None and self._thread.is_alive():
-            raise DeviceFault("arm", "cannot reset while a trajectory is streaming")
+            raise DeviceFault("arm", "cannot reset while a trajectory is streaming" + (
+                f" (its ur_rtde call {self._call[0] if self._call else ''} has not returned: the controller does not answer)"
+                if self._unanswered.is_set() else ""))
         self._reconnect()
         safety = self.safety_state()
         if (safety.protective_stop or safety.safety_mode in UNLOCKABLE_SAFETY_MODES) and not safety.emergency_stop:
@@ -323,6 +335,7 @@ class URArm(Arm):
                     raise DeviceFault("arm", f"ur_rtde's control script did not start within {self.reset_timeout:g} s of its upload")
         except RuntimeError as exc:
             raise DeviceFault("arm", f"no answer from the controller while restarting ur_rtde's control script ({exc})") from None
+        self._unanswered.clear()
         with self._lock:
             self._status, self.last_error = MotionStatus.IDLE, None
 
@@ -383,13 +396,17 @@ class URArm(Arm):
                 samples, k = plan_stop(sent[2], velocity, self.envelope.limits, dt, acceleration).positions, 1
                 if k >= len(samples):
                     break
-            if not c.servoJ([float(x) for x in samples[k]], 0.0, 0.0, dt, self.lookahead_time, self.gain):
-                c.servoStop(self.stop_deceleration)
+            if self._unanswered.is_set():
+                return  # the controller stopped answering a call: status() reports it, nothing more is sent
+            if not self._watched("servoJ", [float(x) for x in samples[k]], 0.0, 0.0, dt, self.lookahead_time, self.gain):
+                self._watched("servoStop", self.stop_deceleration)
                 self._finish(MotionStatus.STOPPED, f"the controller refused servoJ at sample {k} (its control script stopped)")
                 return
             c.waitPeriod(t_start)
             k += 1
-        c.servoStop(self.stop_deceleration)
+        if self._unanswered.is_set():
+            return
+        self._watched("servoStop", self.stop_deceleration)
         end, deadline = samples[-1], time.monotonic() + SETTLE_TIMEOUT
         while outcome is MotionStatus.SUCCEEDED:
             gap = float(np.abs(self.joint_positions() - end).max())
@@ -404,8 +421,20 @@ class URArm(Arm):
             outcome, error = MotionStatus.PROTECTIVE_STOP, safety.describe()
         self._finish(outcome, error)
 
+    def _watched(self, name: str, *args: Any) -> Any:
+        """One ur_rtde call of the streaming thread, timed by :meth:`status` (:data:`CALL_TIMEOUT`)."""
+        self._call = (name, time.monotonic())
+        try:
+            return getattr(self.control, name)(*args)
+        finally:
+            self._call = None
+
     def _finish(self, status: MotionStatus, error: str | None) -> None:
+        """Set the motion's outcome; a protective stop stands until :meth:`reset` (a call that returned late cannot
+        turn a controller that did not answer into a finished motion)."""
         with self._lock:
+            if self._status is MotionStatus.PROTECTIVE_STOP and status is not MotionStatus.PROTECTIVE_STOP:
+                return
             self._status, self.last_error = status, error
 
     def close(self) -> None:
