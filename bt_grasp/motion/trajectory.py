@@ -194,6 +194,20 @@ def plan_stop(position: np.ndarray, velocity: np.ndarray, limits: MotionLimits =
     return JointTrajectory(np.array([traj.at_time(min(k * dt, traj.duration))[0] for k in range(steps + 1)]), dt)
 
 
+def _checked_waypoints(waypoints: np.ndarray) -> np.ndarray:
+    """``waypoints`` as a (W, 6) float64 array of finite joints, radians, W >= 1.
+
+    Raises:
+        PlanningError: another shape, or a value that is not finite.
+    """
+    waypoints = np.asarray(waypoints, dtype=np.float64)
+    if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
+        raise PlanningError(f"waypoints must have shape (W, 6) with W >= 1, got {waypoints.shape}")
+    if not np.all(np.isfinite(waypoints)):
+        raise PlanningError("waypoints contain non-finite values")
+    return waypoints
+
+
 def plan_joint_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits(), dt: float = CONTROL_PERIOD) -> JointTrajectory:
     """Jerk-limited joint motion from the first waypoint through the others, at rest at each.
 
@@ -205,11 +219,7 @@ def plan_joint_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimits
     Raises:
         PlanningError: ruckig fails, or a waypoint is not finite.
     """
-    waypoints = np.asarray(waypoints, dtype=np.float64)
-    if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
-        raise PlanningError(f"waypoints must have shape (W, 6) with W >= 1, got {waypoints.shape}")
-    if not np.all(np.isfinite(waypoints)):
-        raise PlanningError("waypoints contain non-finite values")
+    waypoints = _checked_waypoints(waypoints)
     vmax, amax, jmax = limits.scaled()
     traj = JointTrajectory(waypoints[:1].copy(), dt)
     for a, b in zip(waypoints[:-1], waypoints[1:]):
@@ -310,11 +320,7 @@ def plan_blended_motion(waypoints: np.ndarray, limits: MotionLimits = MotionLimi
         PlanningError: a waypoint is not finite, a rest is not an inner waypoint, or ruckig fails even at rest at every
             waypoint.
     """
-    waypoints = np.asarray(waypoints, dtype=np.float64)
-    if waypoints.ndim != 2 or waypoints.shape[1] != 6 or len(waypoints) < 1:
-        raise PlanningError(f"waypoints must have shape (W, 6) with W >= 1, got {waypoints.shape}")
-    if not np.all(np.isfinite(waypoints)):
-        raise PlanningError("waypoints contain non-finite values")
+    waypoints = _checked_waypoints(waypoints)
     vmax, amax, jmax = limits.scaled()
     via = via_velocities(waypoints, limits)
     for k in rests:
