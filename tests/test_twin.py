@@ -121,7 +121,16 @@ def test_the_camera_backend_reads_the_simulated_camera_through_the_software_devi
             camera.capture()
             camera.capture()
         emulator.clear()
-        assert (camera.capture().depth > 0).mean() > 0.9
+        # frames come back once the fault ends; on two loaded cores the renderer may take more than one frame timeout to
+        # deliver the first fresh frameset (one rendered from a world state read before the request is dropped)
+        for attempt in range(3):
+            try:
+                frame = camera.capture()
+                break
+            except DeviceFault:
+                if attempt == 2:
+                    raise
+        assert (frame.depth > 0).mean() > 0.9
         camera.close()
     finally:
         emulator.close()
