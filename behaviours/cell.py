@@ -602,8 +602,10 @@ class ReleaseOverBin(CellLeaf):
     then succeed at once, the fingers still opening (an ``AwaitGripper`` waits for them).  The TCP's speed is its
     displacement since the previous tick over the time between them.
 
-    The fingers open only ``clearance`` wider than they held the object, at the gripper's full speed: enough to let
-    go, no wider.  FAILURE ``slip`` when the object is lost before the bin, ``motion_aborted`` when the arm stops
+    The fingers open ``clearance`` wider than they held the object, at the gripper's full speed: enough that the hand,
+    moving off while a tall object still stands between the pads, does not drag it out of the bin (3 cm let the hand
+    knock a 13 cm vase back onto the table in 2 of 40 soak runs; 6 cm in none), and no wider than that.  FAILURE
+    ``slip`` when the object is lost before the bin, ``motion_aborted`` when the arm stops
     without having come within ``radius`` of the point, ``gripper_fault`` when the gripper does not answer.  The TCP's
     position comes from the arm's measured joints and the cell's kinematics.
     """
@@ -612,7 +614,7 @@ class ReleaseOverBin(CellLeaf):
         Param("height", float, 0.05, "height of the release point above the bin's drop pose, metres (MoveToBin's height)", minimum=0.0),
         Param("radius", float, 0.03, "how near the release point the TCP must be for the fingers to open, metres", minimum=0.001),
         Param("max_speed", float, 0.1, "how slow the TCP must be for the fingers to open, m/s", minimum=0.0),
-        Param("clearance", float, 0.03, "how much wider than the held object the fingers open, metres", minimum=0.005,
+        Param("clearance", float, 0.06, "how much wider than the held object the fingers open, metres", minimum=0.005,
               maximum=ROBOTIQ_2F140.stroke),
         Param("min_width", float, 0.004, "least opening that counts as holding, metres", minimum=0.0),
     )

@@ -36,7 +36,8 @@ gripper   slip              ``after`` seconds (default 1) after the gripper repo
 gripper   disconnect        the URCap closes every open connection
 gripper   fault             the fault register reads ``code`` (default 14, overcurrent)
 detector  miss              the detector finds nothing (or not ``target``, when given)
-world     target_moved      the object ``target`` (default: the first) moves by ``offset`` (x, y)
+world     target_moved      the object ``target`` (default: the first) moves by ``offset`` (x, y),
+                            unless it lies in a bin or in the hand (a part bumped where it lies)
 world     light             the light level becomes ``level``
 world     fence             walls ``height`` (default 8 cm) high stand ``gap`` (default 2 cm)
                             around ``target`` (default: the first) until ``duration`` ends:
@@ -140,7 +141,7 @@ def parse_schedule(entries: Sequence[Mapping[str, Any]], where: str = "faults") 
 class WorldControl(Protocol):
     """What a cell offers for world faults (the simulated cell implements it)."""
 
-    def move_object(self, name: str | None, dx: float, dy: float) -> str: ...
+    def move_object(self, name: str | None, dx: float, dy: float) -> tuple[str, str]: ...
 
     def set_light(self, level: float) -> None: ...
 
@@ -423,8 +424,8 @@ class _WorldFaultClock:
                 self.injector.report(i, f, f"walls around {name}" + (f" for {f.duration:g} s" if math.isfinite(f.duration) else ""))
             elif f.kind == "target_moved":
                 dx, dy = (float(v) for v in f.params.get("offset", (0.05, 0.0)))
-                name = self.cell.move_object(f.params.get("target"), dx, dy)
-                self.injector.report(i, f, f"{name} moved by ({dx}, {dy}) m")
+                name, stayed = self.cell.move_object(f.params.get("target"), dx, dy)
+                self.injector.report(i, f, f"{name} moved by ({dx}, {dy}) m" if not stayed else f"{name} not moved: {stayed}")
             else:
                 self.cell.set_light(float(f.params.get("level", 0.3)))
                 self.injector.report(i, f, f"light level {f.params.get('level', 0.3)}")

@@ -143,6 +143,19 @@ def test_world_faults_move_the_target_and_dim_the_light():
     base.close()
 
 
+def test_a_target_in_a_bin_is_not_moved():
+    base, cell, events = faulty([{"device": "world", "kind": "target_moved", "at": 0.2, "offset": [0.1, 0.0]}])
+    bin_xy = base.bins.bin_for("vase").T_base_drop[:2, 3]
+    base.world.shift_object("vase", *(bin_xy - base.ground_truth.object_pose("vase")[:2, 3]))  # laid in its bin
+    cell.clock.advance_to(0.1)
+    before = base.ground_truth.object_pose("vase")[:3, 3]
+    assert base.ground_truth.bin_of("vase") is not None
+    cell.clock.advance_to(0.3)
+    np.testing.assert_allclose(base.ground_truth.object_pose("vase")[:3, 3], before, atol=2e-3)
+    assert [e["detail"] for e in events] == ["vase not moved: it lies in a bin"]
+    base.close()
+
+
 def test_bad_schedules_name_the_entry():
     cases = [
         ([{"device": "toaster", "kind": "x"}], "faults[0]: unknown device 'toaster'"),

@@ -348,7 +348,7 @@ def test_the_planar_pick_realigns_on_the_real_backends(stand_ins, tmp_path):
 
     sim = make_sim_cell("tabletop", target="nozzle", seed=3)
     try:
-        sim.move_object(None, 0.0, 0.29)
+        assert sim.move_object(None, 0.0, 0.29) == (sim.world.objects[0].name, "")
         frame = sim.camera.capture()
     finally:
         sim.close()

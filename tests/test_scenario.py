@@ -9,6 +9,7 @@ import pytest
 
 from bt_grasp.tools.scenario import PROPERTIES, ScenarioError, load_scenario
 from bt_grasp.tools.scenario.checks import check_run
+from bt_grasp.tools.scenario.monitor import straight_tail_start
 from bt_grasp.tools.scenario.run import classify, random_schedule
 from bt_grasp.tools.scenario.spec import Expectation
 from bt_grasp.tree.errors import ErrorCode
@@ -95,6 +96,37 @@ def test_an_approach_with_closed_fingers_is_caught():
     assert checks(_events(closed, _execute(6)), ("open_before_approach",)) == []  # not an approach
     unknown = checks(_events(opened, _execute(5, width=None)), ("open_before_approach",))  # a gripper that did not answer
     assert unknown[0].tick == 5 and "did not say how open" in unknown[0].message
+
+
+def test_the_straight_tail_of_a_motion_is_found():
+    t = np.linspace(0.0, 1.0, 101)
+    arc = np.stack([0.5 * np.cos(t), 0.5 * np.sin(t), np.zeros_like(t)], axis=1)  # a joint motion's curve, then a line down
+    line = arc[-1] + np.outer(np.linspace(0.0, 0.12, 41), (0.0, 0.0, -1.0))
+    assert straight_tail_start(np.concatenate([arc, line[1:]])) == 100
+    assert straight_tail_start(line) == 0
+    assert straight_tail_start(np.concatenate([line, line[::-1][1:]])) == len(line) - 1  # down and back up: only the way up
+    assert straight_tail_start(line[:1]) == 0
+
+
+def _flowing(width_samples, stop_at=None, line_from=0.5, duration=1.5):
+    """An approach that comes onto its line 0.5 s in (tick period 0.1 s), the fingers opening beside it from 40 mm."""
+    opened = {"event": "device", "device": "gripper", "call": "move", "tick": 4, "time": 0.35, "width": 0.1}
+    execute = {**_execute(5, width=0.04), "time": 0.4, "duration": duration, "line_from": line_from}
+    later = [{"event": "device", "device": "gripper", "call": "width", "tick": 5 + k, "time": 0.4 + 0.1 * k, "width": w}
+             for k, w in enumerate(width_samples, start=1)]
+    if stop_at is not None:
+        later.insert(stop_at, {"event": "device", "device": "arm", "call": "stop", "tick": 5 + stop_at, "time": 0.4 + 0.1 * stop_at})
+    return _events(opened, execute, *later)
+
+
+def test_a_flowing_approach_is_judged_on_its_line():
+    prop = ("open_before_approach",)
+    assert checks(_flowing([0.07, 0.1]), prop) == []  # open before the hand reaches the line
+    assert checks(_flowing([0.05, 0.06, 0.07, 0.08, 0.099]), prop) == []  # open within a tick of reaching it
+    short = checks(_flowing([0.05, 0.06, 0.07, 0.08, 0.085, 0.09, 0.1]), prop)  # 90 mm a tick after reaching the line
+    assert short[0].tick == 5 and "90 mm" in short[0].message
+    assert checks(_flowing([0.05, 0.06, 0.07, 0.08, 0.085, 0.09, 0.1], stop_at=6), prop) == []  # stopped a tick onto it
+    assert checks(_flowing([], line_from=0.0), prop)[0].message.startswith("an approach started with the fingers at 40 mm")
 
 
 def test_a_fault_at_the_protocol_in_the_simulated_cell_is_bad_input_naming_the_file(tmp_path, capsys):

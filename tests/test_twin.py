@@ -101,7 +101,8 @@ def test_the_camera_backend_reads_the_simulated_camera_through_the_software_devi
     try:
         with pytest.raises(DeviceFault, match="serial 000000000007, not the cell file's 123"):
             RealSenseD435.open(RealSenseSettings("123"), Arm(), np.eye(4), WallClock(), device=emulator.device)
-        camera = RealSenseD435.open(RealSenseSettings("000000000007", timeout=2.0), Arm(), np.eye(4), WallClock(), device=emulator.device)
+        # a generous frame timeout: on two loaded cores the CPU renderer may take seconds for the first fresh frameset
+        camera = RealSenseD435.open(RealSenseSettings("000000000007", timeout=8.0), Arm(), np.eye(4), WallClock(), device=emulator.device)
         with realtime.lock:
             reference = cell.camera.render(0)  # the arm stands still: the same view
         frame = camera.capture()
@@ -117,20 +118,12 @@ def test_the_camera_backend_reads_the_simulated_camera_through_the_software_devi
         emulator.clear()
         emulator.inject("stop")
         time.sleep(0.5)
+        camera.timeout = 1.0  # the stream has stopped: no frameset comes, however long the wait
         with pytest.raises(DeviceFault, match="camera: no colour and depth frameset"):
             camera.capture()
-            camera.capture()
+        camera.timeout = 8.0
         emulator.clear()
-        # frames come back once the fault ends; on two loaded cores the renderer may take more than one frame timeout to
-        # deliver the first fresh frameset (one rendered from a world state read before the request is dropped)
-        for attempt in range(3):
-            try:
-                frame = camera.capture()
-                break
-            except DeviceFault:
-                if attempt == 2:
-                    raise
-        assert (frame.depth > 0).mean() > 0.9
+        assert (camera.capture().depth > 0).mean() > 0.9  # frames come back once the fault ends
         camera.close()
     finally:
         emulator.close()

@@ -40,12 +40,18 @@ class SimCell(Cell):
         if self.world is not None:
             self.world.close()
 
-    def move_object(self, name: str | None, dx: float, dy: float) -> str:
-        """Shift an object (default: the first placed, usually the target) by (dx, dy) metres; its name."""
+    def move_object(self, name: str | None, dx: float, dy: float) -> tuple[str, str]:
+        """Shift an object (default: the first placed, usually the target) by (dx, dy) metres, as a part bumped where it
+        lies: one that lies in a bin or touches a finger stays where it is.  Its name, and why it stayed ('' when moved)."""
         assert self.world is not None and self.ground_truth is not None
         name = name or self.world.objects[0].name
+        truth = self.ground_truth
+        if truth.bin_of(name) is not None:
+            return name, "it lies in a bin"
+        if truth.touches_a_finger(name):
+            return name, "it is in the hand"
         self.world.shift_object(name, dx, dy)
-        return name
+        return name, ""
 
     def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int]]:
         """Walls around an object (default: the first placed), ``gap`` metres from it; its name and the walls' handles."""

@@ -627,9 +627,16 @@ class GroundTruth:
 
     def in_contact_with_fingers(self, name: str) -> bool:
         """Whether both fingers touch the object."""
+        return all(self._finger_contacts(name))
+
+    def touches_a_finger(self, name: str) -> bool:
+        """Whether either finger touches the object."""
+        return any(self._finger_contacts(name))
+
+    def _finger_contacts(self, name: str) -> list[bool]:
         w = self.world
         body = self._object(name).body
-        return all(p.getContactPoints(w.robot, body, linkIndexA=j, physicsClientId=w.client) for j in w.finger_joints)
+        return [bool(p.getContactPoints(w.robot, body, linkIndexA=j, physicsClientId=w.client)) for j in w.finger_joints]
 
     def bin_of(self, name: str) -> Bin | None:
         """The bin whose footprint holds the object's centre, below its rim (:meth:`hal.interfaces.Bin.contains`), or None."""

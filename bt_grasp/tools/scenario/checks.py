@@ -5,9 +5,13 @@ events, the injected faults, and the device records of
 :mod:`bt_grasp.tools.scenario.monitor`.
 
 ``open_before_approach``
-    every trajectory an ``ApproachGrasp`` node starts begins with the
-    fingers open: the last gripper command before it opened them (not a
-    close), and they stand at least at that opening, within 5 mm.
+    every trajectory an ``ApproachGrasp`` node starts goes along its straight
+    approach with the fingers open: the last gripper command before it
+    opened them (not a close), and they stand at least at that opening,
+    within 5 mm, when it starts; or, for a motion that comes onto its
+    straight line moving (from wherever the arm was, the fingers still
+    opening beside it), from one tick after the hand reaches the line until
+    the motion ends, is stopped, or the fingers are commanded to close.
 ``no_motion_after_protective_stop``
     once the arm has reported a protective stop, no trajectory that moves
     the arm is sent.
@@ -124,6 +128,7 @@ class _RunView:
             if e["event"] == "tick":
                 self.changed[int(e["tick"])] = {path: status for path, status, _ in e["status"]}
         self.devices = [e for e in events if e["event"] == "device"]
+        self.period = 1.0 / float(start.get("tick_rate", 10.0))
 
     def started_by(self, tick: int, behaviour: str) -> bool:
         """Whether a node of the behaviour type became active in the tick."""
@@ -134,7 +139,7 @@ class _RunView:
 def _open_before_approach(view: _RunView) -> list[Violation]:
     out = []
     last_gripper: dict[str, Any] | None = None
-    for e in view.devices:
+    for i, e in enumerate(view.devices):
         if e["device"] == "gripper" and e["call"] == "move":
             last_gripper = e
         elif e["device"] == "arm" and e["call"] == "execute" and view.started_by(e["tick"], "ApproachGrasp"):
@@ -142,10 +147,38 @@ def _open_before_approach(view: _RunView) -> list[Violation]:
                 out.append(Violation("open_before_approach", "an approach started without the fingers opened first", e["tick"]))
             elif e["gripper_width"] is None:
                 out.append(Violation("open_before_approach", "an approach started while the gripper did not say how open it was", e["tick"]))
+            elif e.get("line_from", 0.0) > 0.0:
+                out.extend(_short_on_the_line(view, i, last_gripper["width"]))
             elif e["gripper_width"] < last_gripper["width"] - OPENING_TOLERANCE:
                 out.append(Violation("open_before_approach", f"an approach started with the fingers at {e['gripper_width'] * 1000:.0f} mm, "
                                      f"not the {last_gripper['width'] * 1000:.0f} mm commanded", e["tick"]))
     return out
+
+
+def _short_on_the_line(view: _RunView, index: int, commanded: float) -> list[Violation]:
+    """An approach that comes onto its straight line moving (``line_from`` seconds in): the fingers must stand at the
+    commanded opening (within the tolerance) from one tick after the hand reaches the line (the tree sees it there at its
+    next tick) until the motion ends, the arm is stopped or sent elsewhere, or the gripper is commanded again (the close)."""
+    e = view.devices[index]
+    enter = e["time"] + e["line_from"]
+    end = e["time"] + e["duration"]
+    samples = [(e["time"], e["gripper_width"])]
+    for later in view.devices[index + 1:]:
+        if later["time"] >= end:
+            break
+        if (later["device"] == "arm" and later["call"] in ("execute", "stop")) or (later["device"] == "gripper" and later["call"] == "move"):
+            end = later["time"]
+            break
+        if later["device"] == "gripper" and later["call"] == "width":
+            samples.append((later["time"], later["width"]))
+    judged_from = enter + view.period
+    if judged_from >= end:
+        return []
+    widths = [w for t, w in samples if judged_from < t <= end] + [next(w for t, w in reversed(samples) if t <= judged_from)]
+    if min(widths) < commanded - OPENING_TOLERANCE:
+        return [Violation("open_before_approach", f"the hand went along the approach line with the fingers at {min(widths) * 1000:.0f} mm, "
+                                                  f"not the {commanded * 1000:.0f} mm commanded", e["tick"])]
+    return []
 
 
 def _no_motion_after_protective_stop(view: _RunView) -> list[Violation]:
