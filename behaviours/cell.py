@@ -15,7 +15,7 @@ typed failures:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
@@ -89,15 +89,24 @@ class PictureLeaf(CellComputeLeaf):
 
 class Observe(CellComputeLeaf):
     """Take the camera's latest aligned RGB-D frame, between ticks (a camera may wait up to a frame period, and the
-    simulated one renders it)."""
+    simulated one renders it).
 
-    params = (Param("min_valid", float, MIN_VALID_DEPTH, "least fraction of valid depth pixels for a usable frame", minimum=0.0, maximum=1.0),)
+    With ``mask_held``, a look taken with an object in the hand (``held_object``, from ``VerifyHold``) leaves it out:
+    the pixels of the object's box and of the fingers become invalid depth
+    (:func:`bt_grasp.collision.held.without_held_object`), so that no cloud or detection placed from the frame holds them.
+    """
+
+    params = (Param("min_valid", float, MIN_VALID_DEPTH, "least fraction of valid depth pixels for a usable frame", minimum=0.0, maximum=1.0),
+              Param("mask_held", bool, False, "leave the object in the hand (held_object) and the fingers out of the frame's depth "
+                                              "(false: the frame as the camera gave it)"))
+    reads = (Port("held", "held_object", "the object in the hand (HeldObject), for mask_held", optional=True),)
     writes = (Port("frame", "frame", "the RGB-D frame (colour, depth in metres, intrinsics, T_base_cam)"),)
     stage = "observe"
     on_main = True  # a device read: between ticks, on the runner's thread
 
     def request(self) -> Callable[[], Any]:
-        return self._capture
+        held = self.read("held", None) if self.param["mask_held"] else None
+        return self._capture if held is None else partial(self._capture_without, held)
 
     def _capture(self) -> Any:
         try:
@@ -105,12 +114,19 @@ class Observe(CellComputeLeaf):
         except DeviceFault as exc:
             raise PlanningFailed(ErrorCode.CAMERA_FAULT, str(exc)) from None
 
+    def _capture_without(self, held: HeldObject) -> tuple[Any, int]:
+        from bt_grasp.collision.held import without_held_object
+
+        return without_held_object(self._capture(), held)
+
     def finish(self, frame: Any) -> Status:
+        frame, masked = frame if isinstance(frame, tuple) else (frame, None)
         valid = float((frame.depth > 0).mean())
         if valid < self.param["min_valid"]:
             return self.fail(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: only {valid:.1%} of depth pixels valid")
         self.write("frame", frame)
-        self.feedback_message = f"frame {frame.index} ({valid:.0%} depth valid)"
+        self.feedback_message = f"frame {frame.index} ({valid:.0%} depth valid)" + (
+            f"; the held object and the fingers masked out ({masked} pixels)" if masked is not None else "")
         return Status.SUCCESS
 
 
@@ -225,6 +241,31 @@ class MotionLeaf(CellLeaf):
                 and self.cell.arm.status() is MotionStatus.MOVING):
             self.cell.arm.stop()
 
+    def lift_top(self, q: np.ndarray, lift: float) -> np.ndarray | None:
+        """``T_base_tcp`` (4, 4) at the top of a straight rise of the TCP from the joints ``q`` (6,) until it is ``lift``
+        metres above the chosen grasp (``grasp`` on the blackboard), its orientation kept; None when the TCP is that high
+        already.
+
+        Raises:
+            PlanningError: no chosen grasp to count the height from.
+        """
+        grasp = self.read("grasp", None)
+        if grasp is None:
+            raise PlanningError("a lift needs the chosen grasp ('grasp' on the blackboard) to count its height from")
+        T_lift = self.cell.kinematics.fk(q)
+        rise = float(grasp.T_base_grasp[2, 3]) + lift - T_lift[2, 3]
+        if rise < 1e-3:
+            return None
+        T_lift[2, 3] += rise
+        return T_lift
+
+    def lifted(self, line: np.ndarray, waypoints: np.ndarray, rests: Sequence[int] = ()) -> tuple[JointTrajectory, int]:
+        """The straight lift ``line`` (P, 6) joints flowing into a blended joint motion through ``waypoints`` (W, 6)
+        (:func:`bt_grasp.motion.plan_line_into_blended`), and the sample at the lift's top (the held object's box is left
+        out of the checks up to there, see :meth:`_planned`)."""
+        trajectory = plan_line_into_blended(line, waypoints, self.cell.limits, rests=rests)
+        return trajectory, int(np.argmin(np.abs(trajectory.positions - line[-1]).max(axis=1)))
+
     def line_to(self, q: np.ndarray, T_goal: np.ndarray, tight: bool = False) -> Callable[[], JointTrajectory]:
         """The planner of a straight TCP line from ``q`` to ``T_goal`` (4, 4); ``tight``: timed up to the joints' limits."""
         return partial(plan_cartesian_path, self.cell.kinematics, q, T_goal, limits=self.cell.limits, tight=tight)
@@ -239,12 +280,29 @@ TIGHT = Param("tight", bool, False, "time the line up to the joints' limits (fal
 
 
 class MoveToJoints(MotionLeaf):
-    """Move to a named joint configuration of the cell (``observe`` or ``home``)."""
+    """Move to a named joint configuration of the cell (``observe`` or ``home``).
 
-    params = (Param("pose", str, "observe", "the cell's named joints", choices=("observe", "home")),)
+    With ``lift``, the motion starts with a straight rise of the TCP from the grasp and leaves it at speed into the joint
+    motion (as :class:`MoveToBin`'s ``lift``): an object just taken goes up out of its neighbours and on to the named
+    joints without a stop between (the flowing clearing tree looks at the table from there, the object in the hand).
+    """
 
-    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
-        return self.joints_to(q, self.cell.observe_joints if self.param["pose"] == "observe" else self.cell.home)
+    params = (Param("pose", str, "observe", "the cell's named joints", choices=("observe", "home")),
+              Param("lift", float, 0.0, "first a straight rise of the TCP until it is this far above the chosen grasp, flowing into "
+                    "the joint motion without stopping (a TCP already that high does not rise), metres (0: none)", minimum=0.0))
+    reads = (HELD, Port("grasp", "grasp", "the grasp that took the object (the lift's height is counted from it)", optional=True))
+
+    def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory | tuple[JointTrajectory, str, int]]:
+        q_goal = np.asarray(self.cell.observe_joints if self.param["pose"] == "observe" else self.cell.home, dtype=np.float64)
+        T_lift = self.lift_top(q, self.param["lift"]) if self.param["lift"] > 0 else None
+        if T_lift is None:
+            return self.joints_to(q, q_goal)
+        return partial(self._lifted_to, q, T_lift, q_goal)
+
+    def _lifted_to(self, q: np.ndarray, T_lift: np.ndarray, q_goal: np.ndarray) -> tuple[JointTrajectory, str, int]:
+        trajectory, rising = self.lifted(cartesian_joint_path(self.cell.kinematics, q, T_lift), q_goal[None])
+        rise = T_lift[2, 3] - self.cell.kinematics.fk(q)[2, 3]
+        return trajectory, f"a straight lift of {rise * 100:.0f} cm flowing to the {self.param['pose']} joints", rising
 
 
 class MoveToPregrasp(MotionLeaf):
@@ -401,16 +459,7 @@ class MoveToBin(MotionLeaf):
         T = above_bin(self.cell.kinematics, q, drop_bin(self.cell, cls).T_base_drop, self.param["height"])
         if self.param["path"] == "line":
             return self.line_to(q, T)
-        T_lift = None
-        if self.param["lift"] > 0:
-            grasp = self.read("grasp", None)
-            if grasp is None:
-                raise PlanningError("a lift needs the chosen grasp ('grasp' on the blackboard) to count its height from")
-            T_lift = self.cell.kinematics.fk(q)
-            rise = float(grasp.T_base_grasp[2, 3]) + self.param["lift"] - T_lift[2, 3]
-            T_lift = None if rise < 1e-3 else T_lift
-            if T_lift is not None:
-                T_lift[2, 3] += rise
+        T_lift = self.lift_top(q, self.param["lift"]) if self.param["lift"] > 0 else None
         return partial(self._joint_path, q, T, cls, self.cell.observe_joints if self.param["then"] == "observe" else None, T_lift)
 
     def _joint_path(self, q: np.ndarray, T: np.ndarray, cls: str, q_observe: np.ndarray | None,
@@ -449,8 +498,7 @@ class MoveToBin(MotionLeaf):
         note = (f"{end}, {len(waypoints) - 2} waypoints passed without stopping" + (", still for an instant over the bin" if rests else "")
                 + (f", the tool turned {np.degrees(turn):.0f} deg about the vertical over it" if turn else ""))
         if line is not None:
-            trajectory = plan_line_into_blended(line, np.stack(waypoints[1:]), self.cell.limits, rests=[k - 1 for k in rests])
-            rising = int(np.argmin(np.abs(trajectory.positions - line[-1]).max(axis=1)))  # the sample at the lift's top
+            trajectory, rising = self.lifted(line, np.stack(waypoints[1:]), rests=[k - 1 for k in rests])
             return trajectory, f"a straight lift of {(T_lift[2, 3] - kinematics.fk(q)[2, 3]) * 100:.0f} cm flowing {note}", rising
         if len(waypoints) == 2:
             return plan_joint_motion(np.stack(waypoints), self.cell.limits), ""

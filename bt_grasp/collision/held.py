@@ -14,14 +14,20 @@ seen.)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
+from bt_grasp.collision.gripper import camera_pose_in_grasp_frame, own_gripper_depth
 from bt_grasp.geometry import check_points, invert, pose
+from bt_grasp.specs import D435, ROBOTIQ_2F140, D435Spec, Robotiq2F140Spec
 
 #: How far above the object's lowest point the held box starts, metres: contact with what it rests on is not a collision.
 SUPPORT_CLEARANCE = 0.006
+#: How much the held box is grown for masking it out of a frame, metres: the box is what one view saw of the object,
+#: and its unseen sides reach a little beyond it.
+HELD_MASK_MARGIN = 0.03
 
 
 @dataclass(frozen=True)
@@ -55,3 +61,32 @@ class HeldObject:
     def key(self) -> tuple[float, ...]:
         """A hashable identity, to the millimetre (for caching checkers)."""
         return tuple(np.round([*self.size, *self.T_tcp_box[:3, 3]], 3).tolist())
+
+
+def hand_reach(held: HeldObject, K: np.ndarray, shape: tuple[int, int], margin: float = HELD_MASK_MARGIN,
+               spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec = D435) -> float:
+    """How far from the wrist camera (intrinsics ``K`` (3, 3), image ``shape`` (H, W)) the hand reaches with the object in
+    it, camera z, metres: the farther of the fingers' far end in the image (at every opening,
+    :func:`~bt_grasp.collision.gripper.own_gripper_depth`) and the held object's box grown by ``margin`` metres (its
+    farthest corner).  The box is fixed to the TCP and the camera to the flange, so this does not depend on where the
+    arm is."""
+    corners = (np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
+               * (np.asarray(held.size) / 2.0 + margin))
+    T_cam_box = invert(camera_pose_in_grasp_frame(spec, camera)) @ held.T_tcp_box
+    box_far = float((corners @ T_cam_box[:3, :3].T + T_cam_box[:3, 3])[:, 2].max())
+    return max(box_far, float(own_gripper_depth(np.asarray(K, dtype=np.float64), shape).max()))
+
+
+def without_held_object(frame: Any, held: HeldObject, margin: float = HELD_MASK_MARGIN) -> tuple[Any, int]:
+    """The wrist camera's ``frame`` (an RGB-D frame: ``depth`` (H, W) metres, 0 invalid; ``intrinsics.matrix``) with the
+    hand and the object in it taken out of its depth: the near pixels, whose depth does not go beyond where the hand
+    reaches (:func:`hand_reach`), become invalid (0), as a depth camera reports a pixel it has no depth for; the colour
+    image is the camera's.  Every cloud, mask and detection placed from the frame then leaves them out.
+
+    A look with an object in the hand is taken well above the scene (the flowing clearing tree's, at the observation
+    pose, sees the table 0.6 m away or more), where nothing but the hand is that near; the single view the box was
+    made of misses the object's far side, and one depth for the whole image masks that side too, as far as
+    ``margin``.  Returns the frame and how many pixels were taken out."""
+    depth = np.asarray(frame.depth)
+    near = (depth > 0) & (depth <= hand_reach(held, frame.intrinsics.matrix, depth.shape, margin))
+    return replace(frame, depth=np.where(near, np.float32(0.0), depth).astype(depth.dtype, copy=False)), int(np.count_nonzero(near))

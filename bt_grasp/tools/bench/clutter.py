@@ -23,6 +23,14 @@ The judge uses the simulator's ground truth (the tree never does):
   the table is counted apart, as ``off_table``;
 * **left**: the objects still on the table (or in the hand) at the end.
 
+A round's time is the span the cell is busy, counted as the pick bench counts an attempt's
+(:mod:`~bt_grasp.tools.bench.timeline`): the frames at the camera's frame period, the behaviours' computation at the
+wall time their code took, the motion as the union of the arm's trajectories and the gripper's commands (recorded
+through the HAL, :class:`~bt_grasp.tools.bench.recording.MotionRecorder`), and the sensing and computation that ran
+while a motion started in an earlier tick went on (*hidden*: a tree that decides the next pick while the arm carries
+the current object, ``trees/clear_table_flow.yaml``) counted once, beside the motion, not after it.  Picks per hour
+are the successful grasps over that time.
+
 GSR = successful grasps / grasps attempted and DR = removed / placed, pooled
 over the rounds as VGN pools them (its DR keeps only the rounds that logged a
 grasp; here every round counts).  Rounds are clusters (the picks of one pile
@@ -49,7 +57,7 @@ import numpy as np
 from bt_grasp.files import write_text
 from bt_grasp.specs import D435
 from bt_grasp.tools.bench.attempt import warm_up, worker_threads
-from bt_grasp.tools.bench.timeline import COMPUTE_STAGES, MOTION_STAGES, AttemptClock
+from bt_grasp.tools.bench.timeline import COMPUTE_STAGES, MOTION_STAGES, AttemptClock, AttemptTime
 from bt_grasp.tools.bench.report import _md, _pct
 
 #: Height below the table top under which an object has fallen off the table, metres.
@@ -118,6 +126,13 @@ class RoundResult:
     targets: dict[str, bool] = field(default_factory=dict)
     moved_for_targets: int = 0
     wall_s: float = 0.0
+    arm_s: float = 0.0
+    hidden_s: float = 0.0
+
+    @property
+    def busy_s(self) -> float:
+        """The span the cell was busy: sensing + computation + motion - hidden, seconds (see the module's docstring)."""
+        return self.sensing_s + self.computation_s + self.motion_s - self.hidden_s
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -184,6 +199,7 @@ def run_round(spec: RoundSpec) -> RoundResult:
     """Run one round in this process and judge it (the function the bench's workers call)."""
     from behaviours import default_registry
     from bt_grasp.tree import Runner, load_tree
+    from bt_grasp.tools.bench.recording import MotionRecorder
     from hal.sim.cell import make_sim_cell
     from hal.sim.objects import resolve_object_set
     from hal.sim.scene import load_scene
@@ -198,25 +214,38 @@ def run_round(spec: RoundSpec) -> RoundResult:
     objects = resolve_object_set(spec.objects, spec.seed)
     classes = _round_classes(list(objects), spec) if spec.targets else None
     cell = make_sim_cell(scene, objects, classes=classes, seed=spec.round_seed)
-    clock, closings = AttemptClock(stage_of), _Closings(close_paths)
+    clock = AttemptClock(stage_of, [(n.path, obj) for n, obj in zip(tree.nodes, tree.objects) if n.kind == "behaviour"], D435.fps)
+    closings = _Closings(close_paths)
     try:
         placed = list(cell.ground_truth.object_names())
+        recorder = MotionRecorder(cell.clock)
+        recorder.install(cell)
         result = Runner(tree, cell.clock, tick_rate=spec.tick_rate, max_time=spec.max_time, seed=spec.round_seed,
                         listeners=[clock, closings], setup_kwargs={"cell": cell}).run()
+        recorder.finish(cell.gripper.width())
         counts = judge_round(cell, placed, closings.count, spec.targets)
     finally:
         cell.close()
-    stages: dict[str, float] = {}
-    for path, stats in result.stats.items():
-        stage = stage_of.get(path, "")
-        stage = "plan" if stage in MOTION_STAGES else stage
-        if stage in COMPUTE_STAGES:
-            stages[stage] = stages.get(stage, 0.0) + stats.busy_s
+    spent = round_time(clock, recorder, result.stats, stage_of)
     return RoundResult(
         tree=Path(spec.tree).stem, round=spec.index, seed=spec.round_seed, runs=_pick_history(tree), error=result.error.value,
         node=result.node, message=result.message, ticks=result.ticks, sim_time=round(result.time, 6),
-        sensing_s=round(len(clock.frames) / D435.fps, 6), computation_s=round(sum(stages.values()), 6),
-        motion_s=round(sum(clock.motion.values()), 6), wall_s=round(time.perf_counter() - start, 3), **counts)
+        sensing_s=round(spent.sensing_s, 6), computation_s=round(spent.computation_s, 6), motion_s=round(spent.motion_s, 6),
+        arm_s=round(spent.arm_s, 6), hidden_s=round(spent.hidden_s, 6), wall_s=round(time.perf_counter() - start, 3), **counts)
+
+
+def round_time(clock: AttemptClock, recorder: Any, stats: dict[str, Any], stage_of: dict[str, str]) -> AttemptTime:
+    """Where a round's time went (:class:`~bt_grasp.tools.bench.timeline.AttemptTime`): the frames ``clock`` saw used, the
+    computing behaviours' wall time (``stats``: each node path's ``busy_s``; a motion behaviour's own is its planning),
+    and the arm's and the gripper's motions ``recorder`` kept (:class:`~bt_grasp.tools.bench.recording.MotionRecorder`),
+    what ran during a motion counted once."""
+    computation = 0.0
+    for path, stat in stats.items():
+        stage = stage_of.get(path, "")
+        if stage in COMPUTE_STAGES or stage in MOTION_STAGES:
+            computation += stat.busy_s
+    return clock.time(len(clock.frames) / clock.fps, computation, [(m.start, m.end) for m in recorder.motions],
+                      [(g.start, g.end) for g in recorder.gripper])
 
 
 def _round_classes(known: list[str], spec: RoundSpec) -> list[str]:
@@ -257,7 +286,7 @@ def clutter_report(records: Sequence[dict[str, Any]], settings: dict[str, Any]) 
     successes = [r["successes"] for r in rounds]
     removed = [r["removed"] for r in rounds]
     placed = [r["placed"] for r in rounds]
-    seconds = sum(r["sensing_s"] + r["computation_s"] + r["motion_s"] for r in rounds)
+    seconds = sum(r["sensing_s"] + r["computation_s"] + r["motion_s"] - r.get("hidden_s", 0.0) for r in rounds)  # each overlap once
     failures = Counter(code for r in rounds for code in r["runs"] if code != "success")
     ends = Counter("table clear" if r["error"] == "none" else r["error"] for r in rounds)
     report: dict[str, Any] = {
@@ -271,7 +300,8 @@ def clutter_report(records: Sequence[dict[str, Any]], settings: dict[str, Any]) 
         "failures": dict(sorted(failures.items())), "round_ends": dict(sorted(ends.items())),
         "picks_per_hour": 3600.0 * sum(successes) / seconds if seconds > 0 else 0.0,
         "time_s": {"sensing": sum(r["sensing_s"] for r in rounds), "computation": sum(r["computation_s"] for r in rounds),
-                   "motion": sum(r["motion_s"] for r in rounds)},
+                   "motion": sum(r["motion_s"] for r in rounds), "arm": sum(r.get("arm_s", 0.0) for r in rounds),
+                   "hidden": sum(r.get("hidden_s", 0.0) for r in rounds), "busy": seconds},
     }
     targets = settings.get("targets") or []
     if targets:
@@ -306,7 +336,9 @@ def clutter_markdown(report: dict[str, Any]) -> str:
         "| the round ended by | rounds |", "|---|---|", *(f"| {_md(k)} | {v} |" for k, v in report["round_ends"].items()), "",
     ]
     t = report["time_s"]
-    lines += [f"Time, all rounds: sensing {t['sensing']:.1f} s, computation {t['computation']:.1f} s, motion {t['motion']:.1f} s.", ""]
+    lines += [f"Time, all rounds: sensing {t['sensing']:.1f} s, computation {t['computation']:.1f} s, motion {t['motion']:.1f} s "
+              f"(the arm {t['arm']:.1f} s), hidden {t['hidden']:.1f} s (sensing and computation while a motion went on, counted once); "
+              f"busy {t['busy']:.1f} s, {t['busy'] / max(report['successes'], 1):.2f} s per successful grasp.", ""]
     if "target" in report:
         g = report["target"]
         lines += [f"Target-driven ({', '.join(map(_md, g['classes']))}): every target in its bin in {g['successes']}/{g['rounds']} rounds "
