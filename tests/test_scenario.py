@@ -137,6 +137,16 @@ def test_a_fault_at_the_protocol_in_the_simulated_cell_is_bad_input_naming_the_f
     assert f"{path}: gripper disconnect: a fault at the protocol, for a twin cell" in capsys.readouterr().err
 
 
+def test_scenario_files_run_with_another_tree(tmp_path, capsys):
+    from bt_grasp.tools.cli import main
+
+    path = write(tmp_path, f"tree: {TREE}\ntarget: vase\nexpect: {{status: SUCCESS, starts: {{let_go: {{min: 1}}}}}}\n")  # the flowing tree's
+    assert main(["scenario", str(path)]) == 1
+    assert "no node 'let_go' in the tree" in capsys.readouterr().out
+    assert main(["scenario", str(path), "--tree", "pick_tabletop_flow"]) == 0
+    assert main(["scenario", str(path), "--tree", str(tmp_path / "none.yaml")]) == 2
+
+
 def test_motion_into_the_workspace_while_the_camera_is_faulted_is_caught():
     bad = {"event": "device", "device": "camera", "call": "capture", "tick": 2, "ok": False}
     good = {"event": "device", "device": "camera", "call": "capture", "tick": 4, "ok": True}

@@ -17,7 +17,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("paths", nargs="*", metavar="FILE_OR_DIR", help="scenario files, or folders of them")
     p.add_argument("--random", type=number(int, min=1, max=10**6), default=None, metavar="N", help="run the tree under N random fault schedules instead")
     p.add_argument("--seed", type=SEED, default=None, help="seed of the random schedules")
-    p.add_argument("--tree", default=None, help="with --random: the tree file, or a shipped tree's name (default pick_tabletop)")
+    p.add_argument("--tree", default=None, help="with --random: the tree file, or a shipped tree's name (default pick_tabletop); with "
+                                                "scenario files: run each with this tree instead of its own (its scene, faults and expectations kept)")
     p.add_argument("--scene", default=None, help="with --random: the scene")
     p.add_argument("--objects", default=None, help="with --random: the object set")
     p.add_argument("--target", default=None, help="with --random: the class to pick (default: the tree's)")
@@ -36,7 +37,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     from bt_grasp.tree import TreeError
     from bt_grasp.tree.text import printable
 
-    soak_options = {"--seed": args.seed, "--tree": args.tree, "--scene": args.scene, "--objects": args.objects, "--target": args.target,
+    soak_options = {"--seed": args.seed, "--scene": args.scene, "--objects": args.objects, "--target": args.target,
                     "--max-time": args.max_time, "--workers": args.workers}
     if args.random is None:
         given = [option for option, value in soak_options.items() if value is not None]
@@ -86,6 +87,16 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(str(exc), file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.tree is not None:  # the same scenarios with another tree: its file checked once, before any run
+        import dataclasses
+
+        args.tree = tree_file(args.tree)
+        try:
+            load(args.tree)
+        except TreeError as exc:
+            print(str(exc), file=sys.stderr)
+            return EXIT_BAD_INPUT
+        scenarios = [dataclasses.replace(s, tree=args.tree) for s in scenarios]
     failed = skipped = 0
     for scenario in scenarios:
         try:
