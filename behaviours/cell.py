@@ -318,14 +318,25 @@ class MoveToPregrasp(MotionLeaf):
         return max(width, float(self.read("grasp").opening))
 
 
+#: How much narrower than the grasp's approach opening the fingers may stand as the hand comes onto the approach, metres.
+ENTRY_TOLERANCE = 0.002
+#: How long before the hand is due at the pre-grasp the fingers must be sure to open in time, seconds: the UR5 stopping
+#: from an approach's speed (about 0.1 s at its acceleration limit), with margin, so that a stop lands before the line.
+STOP_LEAD = 0.2
+
+
 class ApproachGrasp(MotionLeaf):
     """Move the TCP on a straight line from the pre-grasp to the chosen grasp.
 
     With ``via_pregrasp``, from wherever the arm is: a joint motion comes into the pre-grasp at speed and goes on along
     the straight approach without stopping there (:func:`bt_grasp.motion.plan_joints_into_line`), checked with the
-    fingers as wide as the grasp's opening (they may still be opening, a ``Grip`` not waited for).  Should the fingers
-    still be opening (wider than at the tick before) in the first tick the TCP is nearer the grasp than the pre-grasp
-    is, the arm is stopped: FAILURE ``motion_aborted`` (checked once: a close started ``ahead`` beside it comes later).
+    fingers as wide as the grasp's opening (they may still be opening, a ``Grip`` not waited for).  The fingers must
+    stand at that opening (within :data:`ENTRY_TOLERANCE`) when the hand reaches the pre-grasp: at each tick before,
+    once the hand is due there within :data:`STOP_LEAD` and a tick, their width and the rate at which it grew since
+    the last tick must bring them there in time; at the first tick past the pre-grasp they must be there.  Otherwise
+    (still opening too slowly, stalled, a gripper that ignored the command or does not answer) the arm is stopped:
+    FAILURE ``motion_aborted`` (not checked any more once the hand is on the line: a close started ``ahead`` beside it
+    narrows them).
     """
 
     params = (TIGHT, Param("via_pregrasp", bool, False, "start from where the arm is: a joint motion into the pre-grasp that flows "
@@ -349,11 +360,17 @@ class ApproachGrasp(MotionLeaf):
         if not self.param["via_pregrasp"]:
             return self.line_to(q, grasp.T_base_grasp, self.param["tight"])
         kinematics, limits = self.cell.kinematics, self.cell.limits
-        self._width: float | None = None
-        self._entered = False
+        self._entered, self._last = False, None  # (time, width) of the fingers at the tick before
         # inside the approach: the TCP nearer the grasp than the pre-grasp is
         self._inside = float(np.linalg.norm(kinematics.fk(grasp.q_pregrasp)[:3, 3] - grasp.T_base_grasp[:3, 3])) - 1e-3
-        return lambda: plan_joints_into_line(q, cartesian_joint_path(kinematics, grasp.q_pregrasp, grasp.T_base_grasp), limits)
+
+        def plan() -> JointTrajectory:
+            trajectory = plan_joints_into_line(q, cartesian_joint_path(kinematics, grasp.q_pregrasp, grasp.T_base_grasp), limits)
+            at_pregrasp = int(np.argmin(np.abs(trajectory.positions - grasp.q_pregrasp).max(axis=1)))
+            self._line_before_end = trajectory.duration - at_pregrasp * trajectory.dt  # the line's share of the motion, s
+            return trajectory
+
+        return plan
 
     def opening(self, width: float) -> float:
         return max(width, float(self.read("grasp").opening)) if self.param["via_pregrasp"] else width
@@ -362,14 +379,20 @@ class ApproachGrasp(MotionLeaf):
         status = super().update()
         if status is Status.RUNNING and self.param["via_pregrasp"] and self._moving and not self._entered:
             tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
+            grasp, now = self.read("grasp"), self.now()
+            self._entered = bool(np.linalg.norm(tcp - grasp.T_base_grasp[:3, 3]) < self._inside)
             fingers, width = read_gripper(self.cell)
-            last, self._width = self._width, width
-            # checked once, in the first tick inside the approach (a close started ahead comes later, and narrows them)
-            self._entered = bool(np.linalg.norm(tcp - self.read("grasp").T_base_grasp[:3, 3]) < self._inside)
-            if self._entered and fingers is GripperStatus.MOVING and last is not None and width > last:  # wider than a tick ago
+            last, self._last = self._last, (now, width)
+            left = max(self._due_at - self._line_before_end - now, 0.0)  # until the hand reaches the pre-grasp, s
+            tick = now - last[0] if last is not None else 0.0
+            rate = max((width - last[1]) / tick, 0.0) if last is not None and tick > 0 else 0.0
+            due = self._entered or left <= STOP_LEAD + tick
+            if due and (fingers is GripperStatus.FAULT or not width + rate * left >= grasp.opening - ENTRY_TOLERANCE):
                 self.cell.arm.stop()
-                return self.fail(ErrorCode.MOTION_ABORTED, f"the fingers were still opening ({width * 1000:.0f} mm) as the hand "
-                                                           "went past the pre-grasp: stopped")
+                state = "did not answer" if fingers is GripperStatus.FAULT else f"stood at {width * 1000:.0f} mm"
+                where = "as the hand went past the pre-grasp" if self._entered else f"{left:.2f} s before the hand was due at the pre-grasp"
+                return self.fail(ErrorCode.MOTION_ABORTED, f"the fingers {state}, not opening in time to the {grasp.opening * 1000:.0f} mm "
+                                                           f"the approach was checked with, {where}: stopped")
         return status
 
 

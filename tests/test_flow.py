@@ -257,6 +257,39 @@ root:
     assert ("/take/grasp_and_carry/carry/drop_at_rest/transport/to_bin" in done) == dropped_at_rest
 
 
+@pytest.mark.parametrize("speed, aborted", [(0.03, True), (0.25, False)])
+def test_a_flowing_approach_stops_where_the_fingers_are_not_yet_open_as_it_comes_onto_the_line(tmp_path, cell, speed, aborted):
+    from bt_grasp.grasping import PlannedGrasp
+    from hal.sim.scripted import move_joints
+
+    T, width = reference_grasp(cell, "vase")
+    q_grasp = cell.kinematics.ik(T, q_ref=cell.arm.joint_positions()).best()[0]
+    q_pre = cell.kinematics.ik(T @ pose(t=(0.0, 0.0, -0.1)), q_ref=q_grasp).best()[0]
+    cell.gripper.move(0.0, 0.25, 40.0)  # closed, as after a pick
+    assert move_joints(cell, cell.arm.joint_positions()) is MotionStatus.SUCCEEDED
+    while cell.gripper.status() is GripperStatus.MOVING:
+        cell.clock.advance_to(cell.clock.now() + 0.05)
+    path = _tree(tmp_path, f"""
+root:
+  sequence: s
+  children:
+    - behaviour: Grip
+      params: {{action: pre_grasp, speed: {speed}, wait: false}}
+    - behaviour: ApproachGrasp
+      params: {{tight: true, via_pregrasp: true}}
+""")
+    opening = min(width + 0.04, 0.14)
+    tree = load_tree(path, default_registry(), blackboard={"grasp": PlannedGrasp(T, width, q_pre, q_grasp, 0.1, opening)})
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=20, seed=0, setup_kwargs={"cell": cell}).run()
+    if aborted:  # 30 mm/s: the fingers are a good way short of the opening when the hand reaches the pre-grasp
+        assert result.error.value == "motion_aborted" and "not opening in time" in result.message and "before the hand was due" in result.message
+        assert cell.arm.status() is not MotionStatus.MOVING
+        assert np.linalg.norm(cell.kinematics.fk(cell.arm.joint_positions())[:3, 3] - T[:3, 3]) > 0.07  # stopped near the pre-grasp
+    else:
+        assert result.status == "SUCCESS", result.message
+        assert cell.gripper.width() >= opening - 0.002
+
+
 def test_release_over_the_bin_reports_a_lost_object_as_a_slip(tmp_path, cell):
     path = _tree(tmp_path, """
 blackboard:
