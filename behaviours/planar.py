@@ -41,6 +41,8 @@ class Detect(CellComputeLeaf):
               minimum=0.0, maximum=1.0),
         Param("split_jump", float, 0.0, "depth step, metres, along which touching objects of one class are cut into separate "
               "detections (0: not cut; 0.01 cuts this cell's objects, and some objects' own steps too)", minimum=0.0),
+        Param("max_no_depth", float, 1.0, "a detection more than this share of whose pixels have no depth is dropped (a look with an "
+              "object in the hand, masked out of the depth: Observe mask_held); 1: none dropped", minimum=0.0, maximum=1.0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("target", "target", "the requested class"))
     writes = (
@@ -72,7 +74,12 @@ class Detect(CellComputeLeaf):
         except ValueError as exc:
             raise PlanningFailed(ErrorCode.CAMERA_FAULT, f"frame {frame.index}: {exc}") from None
         own = own_gripper_depth(frame.intrinsics.matrix, frame.depth.shape)  # the open fingers look like objects against a dark bed
-        return not_own_gripper(self.detector.detect(frame.rgb, depth), frame.depth, own, self.param["max_own_share"])
+        detections = not_own_gripper(self.detector.detect(frame.rgb, depth), frame.depth, own, self.param["max_own_share"])
+        if self.param["max_no_depth"] < 1.0:
+            from bt_grasp.collision.held import with_depth
+
+            detections = with_depth(detections, frame.depth, self.param["max_no_depth"])
+        return detections
 
     def finish(self, detections: list[Any]) -> Status:
         frame, target = self._frame, self._target

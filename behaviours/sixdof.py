@@ -61,26 +61,36 @@ class ObjectCloud(CellComputeLeaf):
 class WorkspaceCloud(CellComputeLeaf):
     """The workspace cloud K_d: the whole frame's depth (every ``stride``-th pixel, less the gripper's own fingers) in the
     base frame, voxel-downsampled.  Every object's points stay in, the target's and a neighbour's touching it alike (the
-    target's own cloud N_f comes from its mask, in ObjectCloud), so CloudCollisions rejects a grasp through a neighbour."""
+    target's own cloud N_f comes from its mask, in ObjectCloud), so CloudCollisions rejects a grasp through a neighbour.
+
+    With ``unseen_held``, a frame taken with an object in the hand (``held_object``) also gets points where the hand hid
+    the table, up to a pile's height above its floor (:func:`bt_grasp.collision.held.unseen_behind_hand`): what the
+    camera could not see is taken as occupied."""
 
     params = (
         Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
         Param("voxel", float, 0.008, "voxel edge of the downsampling, metres", minimum=0.0005),
+        Param("unseen_held", bool, False, "with an object in the hand (held_object), the space the hand hides from the camera counts "
+              "as occupied (false: only what the frame shows)"),
     )
-    reads = (Port("frame", "frame", "the RGB-D frame"),)
+    reads = (Port("frame", "frame", "the RGB-D frame"),
+             Port("held", "held_object", "the object in the hand when the frame was taken (HeldObject), for unseen_held", optional=True))
     writes = (Port("cloud", "workspace_cloud", "(K, 3) the workspace's points K_d, base frame, metres"),)
     stage = "collision"
 
     def request(self) -> Callable[[], tuple[np.ndarray, int]]:
-        return partial(self._cloud, self.read("frame"))
+        return partial(self._cloud, self.read("frame"), self.read("held", None) if self.param["unseen_held"] else None)
 
-    def _cloud(self, frame: Any) -> tuple[np.ndarray, int]:
+    def _cloud(self, frame: Any, held: Any = None) -> tuple[np.ndarray, int]:
         from bt_grasp.collision import without_own_gripper
+        from bt_grasp.collision.held import unseen_behind_hand
         from bt_grasp.perception import frame_cloud, voxel_downsample
 
         raw = without_own_gripper(frame_cloud(frame, stride=self.param["stride"]), frame.T_base_cam)
         if len(raw) == 0:
             raise PlanningFailed(ErrorCode.CAMERA_FAULT, "the frame has no valid depth")
+        if held is not None:  # the floor: the table, the lowest of what the frame shows
+            raw = np.concatenate([raw, unseen_behind_hand(frame, held, float(np.percentile(raw[:, 2], 2)), stride=self.param["stride"])])
         return voxel_downsample(raw, self.param["voxel"]), len(raw)
 
     def finish(self, result: tuple[np.ndarray, int]) -> Status:

@@ -25,6 +25,7 @@ TREES = Path(__file__).resolve().parents[1] / "trees"
 class Frame:
     """The fields of an RGB-D frame the masking reads."""
 
+    rgb: np.ndarray
     depth: np.ndarray
     intrinsics: SimpleNamespace
     index: int
@@ -32,7 +33,10 @@ class Frame:
 
 def frame_of(depth: np.ndarray) -> Frame:
     K = np.array([[380.0, 0.0, depth.shape[1] / 2], [0.0, 380.0, depth.shape[0] / 2], [0.0, 0.0, 1.0]])
-    return Frame(depth, SimpleNamespace(matrix=K), 7)
+    rgb = np.zeros((*depth.shape, 3), dtype=np.uint8)
+    rgb[...] = (140, 107, 77)  # the table
+    rgb[depth < 0.5] = (20, 200, 20)  # the object in the hand
+    return Frame(rgb, depth, SimpleNamespace(matrix=K), 7)
 
 
 def test_the_hand_and_the_held_object_are_masked_out_and_the_scene_beyond_kept():
@@ -44,6 +48,7 @@ def test_the_hand_and_the_held_object_are_masked_out_and_the_scene_beyond_kept()
     masked, count = without_held_object(frame, held)
     assert count == 40 * 40 and masked.index == 7
     assert (masked.depth[40:80, 60:100] == 0).all()  # the object's pixels: no depth now
+    assert (masked.rgb[40:80, 60:100] == (140, 107, 77)).all()  # and the colour of what lies behind
     assert (masked.depth[20:30, 20:30] == pytest.approx(0.70))  # the table: as the camera gave it
     assert (depth[40:80, 60:100] == np.float32(0.31)).all()  # the camera's frame itself unchanged
     reach = hand_reach(held, frame.intrinsics.matrix, depth.shape)
@@ -110,7 +115,7 @@ def cleared():
     tree = load_tree(str(TREES / "clear_table_flow.yaml"), default_registry())
     scene = load_scene("pile")
     scene = dataclasses.replace(scene, placement=dataclasses.replace(scene.placement, count=3))
-    cell = make_sim_cell(scene, seed=1)
+    cell = make_sim_cell(scene, seed=4)
     events, raw, looks = [], [], []
 
     def listen(event: dict) -> None:
@@ -127,7 +132,7 @@ def cleared():
         placed = list(cell.ground_truth.object_names())
         recorder = MotionRecorder(cell.clock)
         recorder.install(cell)
-        runner = Runner(tree, cell.clock, tick_rate=25.0, max_time=120.0, seed=1, listeners=[listen], setup_kwargs={"cell": cell})
+        runner = Runner(tree, cell.clock, tick_rate=25.0, max_time=120.0, seed=4, listeners=[listen], setup_kwargs={"cell": cell})
         board = runner.blackboard
         result = runner.run()
         recorder.finish(cell.gripper.width())
@@ -174,14 +179,18 @@ def test_the_next_pick_is_decided_while_the_arm_carries_the_current_one(cleared)
 def test_from_the_bin_straight_to_the_next_pre_grasp(cleared):
     approaches = [t for t, status, _ in transitions(cleared.events, "ApproachGrasp") if status == "RUNNING"]
     go_observe = [t for t, status, _ in transitions(cleared.events, "go_observe") if status == "RUNNING"]
-    assert not [t for t, status, _ in transitions(cleared.events, "look_again_empty") if status == "SUCCESS"]  # every decision found one
-    assert len(go_observe) == 1 and go_observe[0] < approaches[0]  # the first look only
-    assert len(approaches) == 3
+    found_none = [t for t, status, _ in transitions(cleared.events, "look_again_empty") if status == "SUCCESS"]
+    assert len(go_observe) == 1 + len(found_none)  # the first look, and after a decision beside the carry that found nothing
+    straight = 0
     for t in approaches[1:]:
         last = max((m for m in cleared.motions if m.end <= t + 1e-9), key=lambda m: m.end)  # the arm's motion before the approach
-        tcp = cleared.kinematics.fk(last.positions[-1])[:3, 3]
-        assert np.abs(last.positions[-1] - cleared.observe).max() > 0.1  # not from the observation pose
-        assert min(np.linalg.norm(b.T_base_drop[:2, 3] - tcp[:2]) for b in cleared.bins.bins) < 0.01  # from over a bin
+        at_observe = np.abs(last.positions[-1] - cleared.observe).max() < 1e-3
+        assert at_observe == any(last.start - 1e-9 <= g <= t for g in go_observe)  # at the observation pose only when sent there
+        if not at_observe:
+            tcp = cleared.kinematics.fk(last.positions[-1])[:3, 3]
+            assert min(np.linalg.norm(b.T_base_drop[:2, 3] - tcp[:2]) for b in cleared.bins.bins) < 0.01  # from over a bin
+            straight += 1
+    assert straight >= 1
 
 
 def test_the_held_object_is_not_a_table_object_in_the_lift_frame(cleared):

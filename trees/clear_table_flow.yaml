@@ -102,8 +102,8 @@ root:
                             - behaviour: SucceedAfter   # one tick: the decision starts with the carry under way (on the
                               name: carry_under_way     # simulated clock it runs inside its tick, beside the motion only
                               params: {ticks: 1}        # when that started in an earlier tick; a real cell loses 40 ms)
-                            - behaviour: DetectObjects
-                              params: {weights: $detector}
+                            - behaviour: DetectObjects   # what lies mostly where the hand was masked out is not placed
+                              params: {weights: $detector, max_no_depth: 0.5}
                             - subtree: subtrees/plan_pick_overlap.yaml
                               name: next_pick
                               params: {order: $order, classes: $classes, workspace: $workspace, samples: $samples,
@@ -120,7 +120,15 @@ root:
                     - behaviour: CheckBlackboard
                       name: seen_clear
                       params: {key: table_clear, value: true}
-                    - sequence: take
+                    - sequence: delivered   # delivered, nothing decided: the next pick looks from the observation pose
+                      children:
+                        - behaviour: CheckBlackboard
+                          name: carried
+                          params: {key: carrying, value: true}
+                        - behaviour: CheckBlackboard
+                          name: nothing_decided
+                          params: {key: planned, value: false}
+                    - sequence: take   # last: a failed take is the pick's failure, with its own error code
                       children:
                         - behaviour: CheckBlackboard
                           name: has_plan
@@ -131,9 +139,9 @@ root:
                         - behaviour: SelectReachable   # the decision's grasps, their joints from where the arm is now (over the bin)
                           name: reach_from_here
                           params: {grasps: next_grasps, pregrasp_distance: 0.12}
-                        - behaviour: Grip
-                          name: open_for_grasp
-                          params: {action: pre_grasp, speed: 0.25, wait: false}   # no contact: the 2F-140's full speed, while the arm moves
+                        - behaviour: Grip   # the fingers to the grasp's opening before the arm leaves: the approach is checked
+                          name: open_for_grasp  # as wide as they are, and after a release or at the first pick they are wider
+                          params: {action: pre_grasp, speed: 0.25}   # no contact: the 2F-140's full speed
                         - parallel: approach_and_close
                           children:
                             - behaviour: ApproachGrasp   # from the bin into the pre-grasp and on along the straight approach without stopping
@@ -142,9 +150,6 @@ root:
                               name: close
                               params: {action: close, force: 40.0, speed: $close_speed, at_arrival: true, ahead: $close_ahead}
                         - behaviour: VerifyHold   # the object in the hand: the lift's and the carry's checks take its box
-                    - behaviour: CheckBlackboard   # delivered, nothing decided: the next pick looks from the observation pose
-                      name: delivered
-                      params: {key: carrying, value: true}
             - behaviour: WatchArm
               name: watch_arm
     - behaviour: MoveToJoints
