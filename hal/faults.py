@@ -41,7 +41,8 @@ world     target_moved      the object ``target`` (default: the first) moves by 
 world     light             the light level becomes ``level``
 world     fence             walls ``height`` (default 8 cm) high stand ``gap`` (default 2 cm)
                             around ``target`` (default: the first) until ``duration`` ends:
-                            every top-down grasp of it is in collision
+                            every top-down grasp of it is in collision (none around one
+                            in a bin or in the hand)
 ========  ================  ==============================================================
 
 World faults need a cell that can change its world (the simulated cell).
@@ -145,7 +146,7 @@ class WorldControl(Protocol):
 
     def set_light(self, level: float) -> None: ...
 
-    def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int]]: ...
+    def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int], str]: ...
 
     def remove_fence(self, walls: list[int]) -> None: ...
 
@@ -420,8 +421,10 @@ class _WorldFaultClock:
                 continue
             self.done.add(i)
             if f.kind == "fence":
-                name, self.fences[i] = self.cell.fence_object(f.params.get("target"), float(f.params.get("gap", 0.02)), float(f.params.get("height", 0.08)))
-                self.injector.report(i, f, f"walls around {name}" + (f" for {f.duration:g} s" if math.isfinite(f.duration) else ""))
+                name, self.fences[i], stays = self.cell.fence_object(f.params.get("target"), float(f.params.get("gap", 0.02)),
+                                                                     float(f.params.get("height", 0.08)))
+                self.injector.report(i, f, f"no walls around {name}: {stays}" if stays else
+                                     f"walls around {name}" + (f" for {f.duration:g} s" if math.isfinite(f.duration) else ""))
             elif f.kind == "target_moved":
                 dx, dy = (float(v) for v in f.params.get("offset", (0.05, 0.0)))
                 name, stayed = self.cell.move_object(f.params.get("target"), dx, dy)

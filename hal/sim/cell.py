@@ -42,22 +42,28 @@ class SimCell(Cell):
 
     def move_object(self, name: str | None, dx: float, dy: float) -> tuple[str, str]:
         """Shift an object (default: the first placed, usually the target) by (dx, dy) metres, as a part bumped where it
-        lies: one that lies in a bin or touches a finger stays where it is.  Its name, and why it stayed ('' when moved)."""
+        lies: one that lies in a bin or is in the hand stays where it is.  Its name, and why it stayed ('' when moved)."""
+        name, stays = self._lying(name)
+        if not stays:
+            self.world.shift_object(name, dx, dy)  # type: ignore[union-attr]
+        return name, stays
+
+    def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int], str]:
+        """Walls around an object (default: the first placed), ``gap`` metres from it, where it lies: none around one that
+        lies in a bin or is in the hand.  Its name, the walls' handles, and why there are none ('' when built)."""
+        name, stays = self._lying(name)
+        return name, ([] if stays else self.world.fence_object(name, gap, height)), stays  # type: ignore[union-attr]
+
+    def _lying(self, name: str | None) -> tuple[str, str]:
+        """The object's name (default: the first placed), and why a world fault leaves it alone ('' where it lies in the
+        workspace: a world fault acts on parts lying there, not on one in a bin or in the hand)."""
         assert self.world is not None and self.ground_truth is not None
         name = name or self.world.objects[0].name
-        truth = self.ground_truth
-        if truth.bin_of(name) is not None:
+        if self.ground_truth.bin_of(name) is not None:
             return name, "it lies in a bin"
-        if truth.touches_a_finger(name):
+        if self.ground_truth.touches_a_finger(name):
             return name, "it is in the hand"
-        self.world.shift_object(name, dx, dy)
         return name, ""
-
-    def fence_object(self, name: str | None, gap: float, height: float) -> tuple[str, list[int]]:
-        """Walls around an object (default: the first placed), ``gap`` metres from it; its name and the walls' handles."""
-        assert self.world is not None
-        name = name or self.world.objects[0].name
-        return name, self.world.fence_object(name, gap, height)
 
     def remove_fence(self, walls: list[int]) -> None:
         """Take a fence of :meth:`fence_object` away."""

@@ -57,6 +57,8 @@ root:
                   params: {height: $drop_height}
             - sequence: past_the_post   # the swing refused: sideways past the front post, then a straight line
               children:
+                - behaviour: VerifyHold   # a slip on the swing fails the take-out as one (no second way to the bin)
+                  name: still_holding
                 - behaviour: Retreat
                   name: clear_of_printer
                   params: {dx: -0.05, dy: -0.15, dz: 0.04, tight: true}
