@@ -1,4 +1,4 @@
-"""The clearing tree's leaves: every object in the frame, whether the table is clear, which object to take next.
+"""The clearing tree's leaves: a still look, every object in the frame, whether the table is clear, which object to take next.
 
 Thin leaves over :mod:`bt_grasp.planning.clutter`: they read the frame and
 its detections, hand the work to the engine off the tick, and write back.
@@ -16,13 +16,14 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.cell import CellComputeLeaf
+from behaviours.cell import CellComputeLeaf, CellLeaf
 from behaviours.planar import Detect
 from bt_grasp.grasping import GraspObservation
 from bt_grasp.planning import PLANNERS
-from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, failed_before, on_bins, on_table, seen_objects
+from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, depth_change, failed_before, on_bins, on_table, seen_objects
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
+from hal.interfaces import DeviceFault
 
 #: The parameters that say what counts as on the table (TableClear's and ChooseNext's, so that a tree gives them once).
 TABLE_PARAMS = (
@@ -61,6 +62,73 @@ class TableLeaf(CellComputeLeaf):
     def _table(self, frame: Any, detections: list[Any], in_a_bin: Callable[[np.ndarray], bool],
                on_a_bin: Callable[[np.ndarray], np.ndarray]) -> list[SeenObject]:
         return on_table(seen_objects(frame, detections, self.param["min_points"], on_a_bin), in_a_bin, self.workspace, self.classes)
+
+
+class AwaitStill(CellLeaf):
+    """Look again until the scene holds still, so that what the frame shows is where it will be: after ``interval``
+    seconds another frame; when fewer than ``max_blocks`` blocks of its depth moved by more than ``step`` since the
+    one before (:func:`~bt_grasp.planning.clutter.depth_change`), SUCCESS with it; otherwise wait and look again.
+
+    An object a failed pick dropped, or one a pick knocked off the pile, may still roll when the next look is taken:
+    a grasp planned on that frame closes where it was.  After ``max_wait`` seconds the latest frame is taken as it is
+    (SUCCESS, saying so: the pick goes on, on the newest view).  The frame it leaves is always the latest one taken.
+    The arm must stand still at the look's pose (the camera rides on it).  FAILURE ``camera_fault`` when the camera
+    gives no frame.
+    """
+
+    params = (
+        Param("interval", float, 0.2, "seconds between two looks", minimum=0.0),
+        Param("step", float, 0.005, "least change of a block's mean depth that counts as motion, metres", minimum=0.0005),
+        Param("max_blocks", int, 4, "most blocks (4 x 4 pixels) that may move in a still scene", minimum=0),
+        Param("max_wait", float, 3.0, "seconds of looking before the latest frame is taken as it is", minimum=0.0),
+    )
+    reads = (Port("frame", "frame", "the look's frame (Observe)"),)
+    writes = (Port("latest", "frame", "the latest frame: a still one, or the last taken after max_wait"),)
+    stage = "observe"
+
+    def initialise(self) -> None:
+        self._frame = self.read("frame")
+        self._start = self.now()
+        self._due = self._start + self.param["interval"]
+        self._looks = 0
+        self.job = None
+
+    def _capture(self) -> Any:
+        try:
+            return self.cell.camera.capture()
+        except DeviceFault as exc:
+            raise PlanningFailed(ErrorCode.CAMERA_FAULT, str(exc)) from None
+
+    def update(self) -> Status:
+        if self.job is None:
+            if self.now() < self._due - 1e-9:
+                self.feedback_message = f"next look in {self._due - self.now():.2f} s"
+                return Status.RUNNING
+            self.job = self.work.submit(self._capture, self.stage, on_main=True)  # a device read: between ticks
+        if not self.job.done():
+            return Status.RUNNING
+        try:
+            frame = self.collect(self.job)
+        except PlanningFailed as exc:
+            return self.fail(exc.code, exc.message)
+        moved = depth_change(self._frame.depth, frame.depth, self.param["step"])
+        self._frame, self._looks = frame, self._looks + 1
+        self.write("latest", frame)
+        waited = self.now() - self._start
+        if moved <= self.param["max_blocks"]:
+            self.feedback_message = f"still: {moved} blocks moved in {self.param['interval']:.2f} s (look {self._looks})"
+            return Status.SUCCESS
+        if waited >= self.param["max_wait"] - 1e-9:
+            self.feedback_message = f"still moving after {waited:.1f} s ({moved} blocks): the latest frame as it is"
+            return Status.SUCCESS
+        self._due = self.now() + self.param["interval"]
+        self.feedback_message = f"{moved} blocks moved: looking again"
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.job is not None and new_status is Status.INVALID:
+            self.job.cancel()
+        self.job = None
 
 
 class DetectObjects(Detect):
@@ -173,4 +241,4 @@ class ChooseNext(TableLeaf):
         return Status.SUCCESS
 
 
-CLUTTER_BEHAVIOURS = (DetectObjects, TableClear, ChooseNext)
+CLUTTER_BEHAVIOURS = (AwaitStill, DetectObjects, TableClear, ChooseNext)

@@ -134,13 +134,20 @@ class EvaluateGrasps(CellComputeLeaf):
 
 class FilterGrasps(CellComputeLeaf):
     """The thesis' filter: grasps scoring at least ``min_score`` within ``max_angle`` of the gripper's current orientation,
-    ranked by score and orientation distance (:func:`bt_grasp.grasping.sixdof.filter_grasps`)."""
+    ranked by score and orientation distance (:func:`bt_grasp.grasping.sixdof.filter_grasps`).
+
+    With ``undercut`` above 0, a grasp whose fingertips would close where the object still widens beyond them (its
+    points, up to ``undercut`` metres past the fingertips, lie farther out than its contacts:
+    :func:`bt_grasp.grasping.sixdof.widens_beyond_fingertips`) is dropped first: the squeeze would push it out of the
+    hand as it lifts (a cylinder lying on its side, grasped above its equator)."""
 
     params = (
         Param("min_score", float, 0.5, "least score", minimum=0.0),
         Param("max_angle", float, 60.0, "most rotation from the gripper's current orientation, degrees", minimum=1.0, maximum=180.0),
         Param("angle_weight", float, 0.5, "rank: score minus this times angle / max_angle", minimum=0.0),
         Param("top_k", int, 100, "grasps kept, best ranked first", minimum=1),
+        Param("undercut", float, 0.0, "drop the grasps where the object's points up to this far beyond the fingertips, metres, lie "
+              "farther out than the contacts (the pads above its widest part; 0: none dropped)", minimum=0.0, maximum=0.05),
     )
     reads = (Port("grasps", "grasps", "candidate grasps (GraspSet)"),)
     writes = (Port("kept", "grasps", "the kept grasps, best first"),)
@@ -151,14 +158,18 @@ class FilterGrasps(CellComputeLeaf):
         return partial(self._filter, self.read("grasps"), R_now)
 
     def _filter(self, grasps: GraspSet, R_now: np.ndarray) -> tuple[GraspSet, int]:
-        from bt_grasp.grasping.sixdof import filter_grasps
+        from bt_grasp.grasping.sixdof import filter_grasps, widens_beyond_fingertips
 
-        p = self.param
+        p, total = self.param, len(grasps)
+        if p["undercut"] > 0 and grasps.object_points is not None:
+            widens = widens_beyond_fingertips(grasps, grasps.object_points, p["undercut"])
+            grasps = grasps.keep(~widens, "filter", f"the object widens within {p['undercut'] * 100:.1f} cm beyond the fingertips")
         kept = filter_grasps(grasps, R_now, p["min_score"], np.radians(p["max_angle"]), p["angle_weight"])
         kept = kept.keep(np.arange(len(kept)) < p["top_k"], "filter", f"ranked below the best {p['top_k']}")
         if len(kept) == 0:
-            raise PlanningFailed(ErrorCode.NO_GRASP, f"none of {len(grasps)} grasps scores {p['min_score']} within {p['max_angle']:.0f} degrees")
-        return kept, len(grasps)
+            raise PlanningFailed(ErrorCode.NO_GRASP, f"none of {total} grasps scores {p['min_score']} within {p['max_angle']:.0f} degrees"
+                                 + (" where the object does not widen beyond the fingertips" if p["undercut"] > 0 else ""))
+        return kept, total
 
     def finish(self, result: tuple[GraspSet, int]) -> Status:
         kept, total = result

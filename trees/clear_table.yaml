@@ -59,7 +59,8 @@ root:
                           name: plan
                           params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                                    pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
-                                   shallow_hands: 0.02}   # flat parts: the usual hands' fingertips reach the table
+                                   shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
+                                   undercut: 0.02}   # a pile's objects lie on their sides: pads above a body's widest part squeeze it out
                         - subtree: subtrees/grasp_and_bin.yaml
                           name: take
                         - subtree: subtrees/release.yaml

@@ -259,6 +259,59 @@ def score_hands(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray, 
     return GraspSet.of(poses, widths, scores, source=source)
 
 
+@njit(parallel=True, cache=True)
+def _widening_kernel(points, R, t, half_widths, half_w, tip, probe, tolerance, out):  # pragma: no cover - compiled
+    """Per grasp: how many points lie beyond its fingertips (along the approach, by at most ``probe``), between the pads'
+    sides (|y| <= half_w), farther out along the closing axis than its contacts (|x| > half width + ``tolerance``)."""
+    for g in prange(R.shape[0]):
+        count = 0
+        for k in range(points.shape[0]):
+            dx, dy, dz = points[k, 0] - t[g, 0], points[k, 1] - t[g, 1], points[k, 2] - t[g, 2]
+            y = dx * R[g, 0, 1] + dy * R[g, 1, 1] + dz * R[g, 2, 1]
+            z = dx * R[g, 0, 2] + dy * R[g, 1, 2] + dz * R[g, 2, 2]
+            if abs(y) > half_w or z <= tip or z > tip + probe:
+                continue
+            x = dx * R[g, 0, 0] + dy * R[g, 1, 0] + dz * R[g, 2, 0]
+            count += abs(x) > half_widths[g] + tolerance
+        out[g] = count
+
+
+def widens_beyond_fingertips(grasps: GraspSet, points: np.ndarray, probe: float, tolerance: float = 0.002, min_points: int = 3,
+                             pad_width: float = ROBOTIQ_2F140.pad_width, pad_length: float = ROBOTIQ_2F140.pad_length) -> np.ndarray:
+    """(N,) bool: the grasps whose fingertips would close on a surface that still widens beyond them.
+
+    Just past a grasp's fingertips (up to ``probe`` metres further along its approach, between the pads' sides), at
+    least ``min_points`` of the object's points lie farther out along the closing axis than the grasp's contacts (its
+    half width, from its centre, plus ``tolerance``).  The pads then meet the object above its widest part: on a
+    cylinder lying on its side grasped from above, above its equator, where the surface slopes out under the pads and
+    the squeeze pushes the object down and out of the hand as it lifts.  A pad that reaches past the widest part
+    leaves no such point.  The grasps must be centred on their points along the closing axis (the geometric sampler's
+    are; :func:`score_hands` centres others).
+
+    Args:
+        grasps: N grasps (``T_base_grasp`` (N, 4, 4), ``widths`` (N,) metres).
+        points: (M, 3) the object's points, base frame, metres.
+        probe: how far beyond the fingertips to look, metres (0: no grasp is flagged).
+        tolerance: how much farther out than the contacts a point must lie, metres (depth noise, the cloud's voxels).
+        min_points: fewest such points that flag a grasp (a stray point does not).
+        pad_width, pad_length: the pads' size across and along the approach, metres (the fingertips lie half the pad
+            length beyond the TCP).
+
+    Raises:
+        ValueError: malformed points, a negative probe or tolerance, or ``min_points`` below 1.
+    """
+    points = check_points(points)
+    if probe < 0 or tolerance < 0 or min_points < 1:
+        raise ValueError(f"probe and tolerance must be 0 or more metres and min_points at least 1, got {probe}, {tolerance}, {min_points}")
+    if probe == 0 or len(grasps) == 0 or len(points) == 0:
+        return np.zeros(len(grasps), dtype=bool)
+    counts = np.zeros(len(grasps), dtype=np.int64)
+    _widening_kernel(points, np.ascontiguousarray(grasps.poses[:, :3, :3]), np.ascontiguousarray(grasps.poses[:, :3, 3]),
+                     np.ascontiguousarray(grasps.widths / 2, dtype=np.float64), pad_width / 2, pad_length / 2, float(probe),
+                     float(tolerance), counts)
+    return counts >= min_points
+
+
 def orientation_distance(R_grasps: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     """(N,) radians from the current gripper rotation to each grasp's, the nearer of the grasp and its half turn about
     the approach (the two-finger gripper is symmetric under it)."""

@@ -26,6 +26,9 @@ What lies on a bin (inside it, on its walls or its rim) is not on the table:
 the detector can take a row of bin walls for an object, and a pick that
 closes on a wall leaves the fingers against it.
 
+A look is taken of a still scene: :func:`depth_change` compares two looks a
+moment apart (an object dropped by a failed pick may still roll).
+
 :func:`on_table` and :func:`seen_objects` are the engine's description of a
 pile; the target-driven trees may use them to find what lies on top of a
 target (the highest object whose mask borders the target's).
@@ -50,6 +53,9 @@ MAX_BIN_SHARE = 0.5
 #: How near (metres, in x and y) an object's centre must be to the centre an earlier pick aimed at to be the object
 #: that pick failed on.
 SAME_OBJECT_DISTANCE = 0.03
+#: Edge, pixels, of the square blocks over which :func:`depth_change` averages each depth image: the sensor's noise
+#: (about 1.4 mm at 0.6 m on a D435) falls by the block's edge, a moving object's step of centimetres does not.
+STILL_BLOCK = 4
 
 
 @dataclass(frozen=True)
@@ -144,6 +150,38 @@ def on_table(objects: Sequence[SeenObject], in_a_bin: Callable[[np.ndarray], boo
             continue
         kept.append(o)
     return kept
+
+
+def depth_change(before: np.ndarray, after: np.ndarray, step: float = 0.005, block: int = STILL_BLOCK, share: float = 0.5) -> int:
+    """How many blocks of the view moved between two aligned depth images of one camera pose: the square blocks of
+    ``block`` x ``block`` pixels in which at least ``share`` of the pixels have depth in both images that differs by
+    more than ``step`` metres.
+
+    A look taken while an object still rolls or slides (one dropped by a failed pick, a pile that shifted under a pick)
+    shows it where it no longer is; two looks a moment apart that agree show a still scene.  The sensor's noise moves
+    single pixels (rarely by ``step``), and the holes at depth edges come and go with it; a moving object changes every
+    pixel it leaves or comes to, by its height.
+
+    Args:
+        before, after: (H, W) depth, metres along the optical axis, 0 (or non-finite) where invalid.
+        step: least change of a pixel's depth that counts as motion, metres.
+        block: the blocks' edge, pixels (the images are cropped to a whole number of blocks).
+        share: least share of a block's pixels that changed for the block to count, 0 to 1.
+
+    Raises:
+        ValueError: images of different shapes or not 2-D, a step that is not positive, a block below 1 pixel.
+    """
+    before, after = np.asarray(before, dtype=np.float64), np.asarray(after, dtype=np.float64)
+    if before.ndim != 2 or before.shape != after.shape:
+        raise ValueError(f"two depth images of one shape are needed, got {before.shape} and {after.shape}")
+    if not step > 0 or block < 1 or not 0 < share <= 1:
+        raise ValueError(f"step must be positive metres, block at least 1 pixel, share in (0, 1]; got {step}, {block}, {share}")
+    h, w = (before.shape[0] // block) * block, (before.shape[1] // block) * block
+    d0, d1 = before[:h, :w], after[:h, :w]
+    with np.errstate(invalid="ignore"):
+        changed = (d0 > 0) & (d1 > 0) & (np.abs(d1 - d0) > step)  # NaN compares false: not valid
+    counts = changed.reshape(h // block, block, w // block, block).sum(axis=(1, 3))
+    return int(np.count_nonzero(counts >= share * block * block))
 
 
 def failed_before(obj: SeenObject, aims: Sequence[np.ndarray], distance: float = SAME_OBJECT_DISTANCE) -> int:

@@ -1,6 +1,7 @@
-# To the observation pose, a frame, and every object the detector finds in it
-# (no class requested: the clearing tree chooses among them).  A bad frame is
-# looked at again once.
+# To the observation pose, a frame of a still scene (looks a moment apart until
+# they agree: an object a failed pick dropped may still roll), and every object
+# the detector finds in it (no class requested: the clearing tree chooses among
+# them).  A bad frame is looked at again once.
 name: clutter_look
 description: Observe the table and detect every object on it.
 params:
@@ -18,5 +19,6 @@ root:
         name: go_observe
         params: {pose: observe}
       - behaviour: Observe
+      - behaviour: AwaitStill
       - behaviour: DetectObjects
         params: {weights: $detector}

@@ -16,6 +16,7 @@ params:   # those without type and default take them from the behaviour paramete
   pregrasp_distance: {doc: "how far the pre-grasp backs off along the approach, metres"}
   candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
   shallow_hands: {type: float, default: 0.0, doc: "the wider search also tries hands this far short of the surface point (and half as far), metres (geometric planner; 0: none)"}
+  undercut: {type: float, default: 0.0, doc: "drop the grasps whose fingertips would close where the object still widens within this far beyond them, metres (the pads above its widest part: squeezed out as it lifts; 0: none dropped)"}
   nearer_turn: {type: bool, default: false, doc: "take each grasp in the half turn about its approach nearer the hand's present orientation (the fingers are symmetric; false: as sampled)"}
 ports:
   frame: {direction: in, type: RGBDFrame, doc: "the frame the clouds are from (its camera position)"}
@@ -33,7 +34,7 @@ root:
           name: sample
           params: {planner: $planner, options: {samples: $samples}}
         - behaviour: FilterGrasps
-          params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates}
+          params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates, undercut: $undercut}
         - behaviour: CloudCollisions
           params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
@@ -45,7 +46,7 @@ root:
           params: {planner: $planner, options: {samples: $samples, shallow: $shallow_hands}, scale: 2.0, seed: 1}
         - behaviour: FilterGrasps
           name: filter_wider
-          params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates}
+          params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates, undercut: $undercut}
         - behaviour: CloudCollisions
           name: check_wider
           params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
