@@ -98,6 +98,16 @@ def test_an_approach_with_closed_fingers_is_caught():
     assert unknown[0].tick == 5 and "did not say how open" in unknown[0].message
 
 
+def test_a_motion_sent_in_the_tick_an_approach_ends_is_not_the_approach():
+    closed = {"event": "device", "device": "gripper", "call": "move", "tick": 6, "width": 0.0}
+    events = _events(closed, _execute(7, width=0.0))
+    events.append({"event": "tick", "tick": 7, "status": [["/pick/a/ApproachGrasp", "SUCCESS", "arrived"]]})  # ran since tick 5
+    events = [e for e in events if not (e["event"] == "tick" and e["tick"] == 7 and not e["status"])]
+    assert checks(events, ("open_before_approach",)) == []
+    events.append({"event": "tick", "tick": 8, "status": [["/pick/a/ApproachGrasp", "SUCCESS", "arrived"]]})  # started and ended at once
+    assert checks(events + [_execute(8, width=0.0)], ("open_before_approach",))[0].tick == 8
+
+
 def test_the_straight_tail_of_a_motion_is_found():
     t = np.linspace(0.0, 1.0, 101)
     arc = np.stack([0.5 * np.cos(t), 0.5 * np.sin(t), np.zeros_like(t)], axis=1)  # a joint motion's curve, then a line down

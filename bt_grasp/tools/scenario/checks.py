@@ -123,17 +123,20 @@ class _RunView:
         self.events = list(events)
         start = next((e for e in events if e["event"] == "start"), {"nodes": []})
         self.types = {n["path"]: n.get("type", "") for n in start["nodes"]}
-        self.changed: dict[int, dict[str, str]] = {}
+        self.started: dict[int, set[str]] = {}  # tick -> the nodes that became active in it (not those that only finished)
+        last: dict[str, str] = {}
         for e in events:
             if e["event"] == "tick":
-                self.changed[int(e["tick"])] = {path: status for path, status, _ in e["status"]}
+                self.started[int(e["tick"])] = {path for path, status, _ in e["status"]
+                                                if status in ("RUNNING", "SUCCESS", "FAILURE") and last.get(path, "INVALID") != "RUNNING"}
+                last.update((path, status) for path, status, _ in e["status"])
         self.devices = [e for e in events if e["event"] == "device"]
         self.period = 1.0 / float(start.get("tick_rate", 10.0))
 
     def started_by(self, tick: int, behaviour: str) -> bool:
-        """Whether a node of the behaviour type became active in the tick."""
-        return any(self.types.get(path) == behaviour and status in ("RUNNING", "SUCCESS", "FAILURE")
-                   for path, status in self.changed.get(tick, {}).items())
+        """Whether a node of the behaviour type became active in the tick (started, or started and finished; not one that
+        was running and finished in it: a motion sent in the tick an approach ends is the next node's)."""
+        return any(self.types.get(path) == behaviour for path in self.started.get(tick, ()))
 
 
 def _open_before_approach(view: _RunView) -> list[Violation]:
