@@ -177,7 +177,11 @@ def _short_on_the_line(view: _RunView, index: int, commanded: float) -> list[Vio
     judged_from = enter + view.period
     if judged_from >= end:
         return []
-    widths = [w for t, w in samples if judged_from < t <= end] + [next(w for t, w in reversed(samples) if t <= judged_from)]
+    # the opening is sampled at the ends of ticks, when it changed: the samples from judged_from on, and the last one
+    # before it where the opening did not change in the tick after (it stood there)
+    widths = [w for t, w in samples if judged_from - 1e-9 <= t <= end]
+    if not any(judged_from - 1e-9 <= t <= min(judged_from + view.period, end) for t, _ in samples):
+        widths.append(next(w for t, w in reversed(samples) if t <= judged_from))
     if min(widths) < commanded - OPENING_TOLERANCE:
         return [Violation("open_before_approach", f"the hand went along the approach line with the fingers at {min(widths) * 1000:.0f} mm, "
                                                   f"not the {commanded * 1000:.0f} mm commanded", e["tick"])]
