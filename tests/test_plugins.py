@@ -227,7 +227,10 @@ def test_behaviours_json_lists_each_behaviour_and_planner(capsys):
     observe = by_name["Observe"]
     assert (observe["module"], observe["class"], observe["plugin"]) == ("behaviours.cell", "Observe", None)
     assert observe["params"] == [{"name": "min_valid", "type": "float", "required": False, "default": 0.05,
-                                  "doc": "least fraction of valid depth pixels for a usable frame", "minimum": 0.0, "maximum": 1.0}]
+                                  "doc": "least fraction of valid depth pixels for a usable frame", "minimum": 0.0, "maximum": 1.0},
+                                 {"name": "mask_held", "type": "bool", "required": False, "default": False,
+                                  "doc": "leave the object in the hand (held_object) and the fingers out of the frame's depth "
+                                         "(false: the frame as the camera gave it)"}]
     assert observe["writes"] == [{"name": "frame", "key": "frame", "doc": "the RGB-D frame (colour, depth in metres, intrinsics, T_base_cam)"}]
     planner = by_name["GenerateGrasps"]["params"][0]
     assert planner["name"] == "planner" and planner["required"] and "default" not in planner
