@@ -115,7 +115,7 @@ def cleared():
     tree = load_tree(str(TREES / "clear_table_flow.yaml"), default_registry())
     scene = load_scene("pile")
     scene = dataclasses.replace(scene, placement=dataclasses.replace(scene.placement, count=3))
-    cell = make_sim_cell(scene, seed=4)
+    cell = make_sim_cell(scene, seed=9)
     events, raw, looks = [], [], []
 
     def listen(event: dict) -> None:
@@ -132,7 +132,7 @@ def cleared():
         placed = list(cell.ground_truth.object_names())
         recorder = MotionRecorder(cell.clock)
         recorder.install(cell)
-        runner = Runner(tree, cell.clock, tick_rate=25.0, max_time=120.0, seed=4, listeners=[listen], setup_kwargs={"cell": cell})
+        runner = Runner(tree, cell.clock, tick_rate=25.0, max_time=120.0, seed=9, listeners=[listen], setup_kwargs={"cell": cell})
         board = runner.blackboard
         result = runner.run()
         recorder.finish(cell.gripper.width())

@@ -77,6 +77,12 @@ root:
                 - behaviour: Observe   # the arm still; the object in the hand and the fingers masked out
                   name: look
                   params: {mask_held: true}
+                - selector: still_scene
+                  children:
+                    - behaviour: CheckBlackboard   # the object just lifted out: the carry to the observation pose gave the pile a second
+                      name: after_a_lift
+                      params: {key: carrying, value: true}
+                    - behaviour: AwaitStill   # an empty hand, after a failed pick: what it dropped may still roll (as clutter_look.yaml)
                 - parallel: carry_and_decide
                   children:
                     - selector: deliver

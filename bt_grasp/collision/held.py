@@ -69,15 +69,18 @@ class HeldObject:
 def hand_reach(held: HeldObject, K: np.ndarray, shape: tuple[int, int], margin: float = HELD_MASK_MARGIN,
                spec: Robotiq2F140Spec = ROBOTIQ_2F140, camera: D435Spec = D435) -> float:
     """How far from the wrist camera (intrinsics ``K`` (3, 3), image ``shape`` (H, W)) the hand reaches with the object in
-    it, camera z, metres: the farther of the fingers' far end in the image (at every opening,
-    :func:`~bt_grasp.collision.gripper.own_gripper_depth`) and the held object's box grown by ``margin`` metres (its
-    farthest corner).  The box is fixed to the TCP and the camera to the flange, so this does not depend on where the
-    arm is."""
-    corners = (np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T
-               * (np.asarray(held.size) / 2.0 + margin))
-    T_cam_box = invert(camera_pose_in_grasp_frame(spec, camera)) @ held.T_tcp_box
+    it, camera z, metres: the farthest of the fingers' far end in the image (at every opening,
+    :func:`~bt_grasp.collision.gripper.own_gripper_depth`), the held object's box grown by ``margin`` metres (its
+    farthest corner), and the sphere about the TCP that holds that box turned any way (an object may pivot between
+    the fingers as it is lifted: a flat part taken by its edge swings down).  The box is fixed to the TCP and the camera
+    to the flange, so this does not depend on where the arm is."""
+    size = np.asarray(held.size)
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T * (size / 2.0 + margin)
+    T_cam_tcp = invert(camera_pose_in_grasp_frame(spec, camera))
+    T_cam_box = T_cam_tcp @ held.T_tcp_box
     box_far = float((corners @ T_cam_box[:3, :3].T + T_cam_box[:3, 3])[:, 2].max())
-    return max(box_far, float(own_gripper_depth(np.asarray(K, dtype=np.float64), shape).max()))
+    turned = float(np.linalg.norm(held.T_tcp_box[:3, 3]) + np.linalg.norm(size) + margin)  # the box's far end, turned about the TCP
+    return max(box_far, float(T_cam_tcp[2, 3]) + turned, float(own_gripper_depth(np.asarray(K, dtype=np.float64), shape).max()))
 
 
 def held_object_pixels(held: HeldObject, K: np.ndarray, shape: tuple[int, int], margin: float = HELD_MASK_MARGIN,

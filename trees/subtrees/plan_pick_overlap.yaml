@@ -36,6 +36,7 @@ root:
           name: plan
           params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                    pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
-                   shallow_hands: 0.02}   # flat parts: the usual hands' fingertips reach the table
+                   shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
+                   undercut: 0.02}   # as clear_table.yaml: pads above a lying body's widest part squeeze it out
     - behaviour: TableClear   # after a plan that found nothing: whether anything is left at all
       params: {classes: $classes, workspace: $workspace}
