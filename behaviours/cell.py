@@ -361,13 +361,11 @@ class ApproachGrasp(MotionLeaf):
             return self.line_to(q, grasp.T_base_grasp, self.param["tight"])
         kinematics, limits = self.cell.kinematics, self.cell.limits
         self._entered, self._last = False, None  # (time, width) of the fingers at the tick before
-        # inside the approach: the TCP nearer the grasp than the pre-grasp is
-        self._inside = float(np.linalg.norm(kinematics.fk(grasp.q_pregrasp)[:3, 3] - grasp.T_base_grasp[:3, 3])) - 1e-3
 
         def plan() -> JointTrajectory:
             trajectory = plan_joints_into_line(q, cartesian_joint_path(kinematics, grasp.q_pregrasp, grasp.T_base_grasp), limits)
-            at_pregrasp = int(np.argmin(np.abs(trajectory.positions - grasp.q_pregrasp).max(axis=1)))
-            self._line_before_end = trajectory.duration - at_pregrasp * trajectory.dt  # the line's share of the motion, s
+            self._path, self._along = trajectory, 0  # the motion, and the sample the arm has reached on it
+            self._at_pregrasp = int(np.argmin(np.abs(trajectory.positions - grasp.q_pregrasp).max(axis=1)))
             return trajectory
 
         return plan
@@ -375,19 +373,28 @@ class ApproachGrasp(MotionLeaf):
     def opening(self, width: float) -> float:
         return max(width, float(self.read("grasp").opening)) if self.param["via_pregrasp"] else width
 
+    def _time_to_pregrasp(self) -> float:
+        """Seconds until the arm reaches the pre-grasp along its trajectory, from the sample nearest its measured joints
+        (searched forward from the last one, a second of samples at a time: a path that comes back near itself, from
+        inside the approach up to the pre-grasp and down again, is not mistaken; a motion that starts late is not
+        counted as under way)."""
+        path = self._path.positions
+        window = path[self._along:self._along + int(round(1.0 / self._path.dt)) + 1]
+        self._along += int(np.argmin(np.abs(window - self.cell.arm.joint_positions()).max(axis=1)))
+        return (self._at_pregrasp - self._along) * self._path.dt
+
     def update(self) -> Status:
         status = super().update()
         if status is Status.RUNNING and self.param["via_pregrasp"] and self._moving and not self._entered:
-            tcp = self.cell.kinematics.fk(self.cell.arm.joint_positions())[:3, 3]
             grasp, now = self.read("grasp"), self.now()
-            self._entered = bool(np.linalg.norm(tcp - grasp.T_base_grasp[:3, 3]) < self._inside)
+            left = self._time_to_pregrasp()
+            self._entered = left <= 0.0
             fingers, width = read_gripper(self.cell)
             last, self._last = self._last, (now, width)
-            left = max(self._due_at - self._line_before_end - now, 0.0)  # until the hand reaches the pre-grasp, s
             tick = now - last[0] if last is not None else 0.0
             rate = max((width - last[1]) / tick, 0.0) if last is not None and tick > 0 else 0.0
-            due = self._entered or left <= STOP_LEAD + tick
-            if due and (fingers is GripperStatus.FAULT or not width + rate * left >= grasp.opening - ENTRY_TOLERANCE):
+            due = left <= STOP_LEAD + tick
+            if due and (fingers is GripperStatus.FAULT or not width + rate * max(left, 0.0) >= grasp.opening - ENTRY_TOLERANCE):
                 self.cell.arm.stop()
                 state = "did not answer" if fingers is GripperStatus.FAULT else f"stood at {width * 1000:.0f} mm"
                 where = "as the hand went past the pre-grasp" if self._entered else f"{left:.2f} s before the hand was due at the pre-grasp"
