@@ -55,25 +55,25 @@ root:
                   params: {key: planned, value: false}
                 - selector: to_the_look
                   children:
-                    - sequence: lift_to_look   # the object the last pick took: straight up and on to the observation pose
-                      children:
-                        - behaviour: CheckBlackboard
-                          name: holding
-                          params: {key: held_object, op: "!=", value: null}
-                        - behaviour: WriteBlackboard
-                          name: carrying
-                          params: {key: carrying, value: true}
-                        - behaviour: MoveToJoints
-                          name: lift_to_look
-                          params: {pose: observe, lift: $lift}
                     - sequence: go_look   # an empty hand (the first pick, or after a failed one): to the observation pose
                       children:
+                        - behaviour: CheckBlackboard
+                          name: hand_empty
+                          params: {key: held_object, value: null}
                         - behaviour: WriteBlackboard
                           name: empty_hand
                           params: {key: carrying, value: false}
                         - behaviour: MoveToJoints
                           name: go_observe
                           params: {pose: observe}
+                    - sequence: lift_to_look   # the object the last pick took: straight up and on to the observation pose
+                      children:               # (last: a lift refused is the pick's failure, with its code)
+                        - behaviour: WriteBlackboard
+                          name: carrying
+                          params: {key: carrying, value: true}
+                        - behaviour: MoveToJoints
+                          name: lift_to_look
+                          params: {pose: observe, lift: $lift}
                 - behaviour: Observe   # the arm still; the object in the hand and the fingers masked out
                   name: look
                   params: {mask_held: true}
