@@ -35,6 +35,14 @@ root:
                   - behaviour: MoveToJoints
                     name: then_observe
                     params: {pose: observe}
+              - sequence: fingers_in_first   # the hand empty beside the printer (a slip on the way to the bin): the fingers wide open, every joint path to observe sweeps them through its wall
+                children:
+                  - behaviour: Grip
+                    name: fingers_in
+                    params: {action: open, width: 0.02, speed: 0.25}
+                  - behaviour: MoveToJoints
+                    name: observe_fingers_in
+                    params: {pose: observe}
           - behaviour: Observe
           - behaviour: Detect
             params: {weights: $detector}
