@@ -55,17 +55,18 @@ root:
                   params: {key: planned, value: false}
                 - selector: to_the_look
                   children:
-                    - sequence: go_look   # an empty hand (the first pick, or after a failed one): to the observation pose
-                      children:
-                        - behaviour: CheckBlackboard
-                          name: hand_empty
-                          params: {key: held_object, value: null}
-                        - behaviour: WriteBlackboard
-                          name: empty_hand
-                          params: {key: carrying, value: false}
-                        - behaviour: MoveToJoints
-                          name: go_observe
-                          params: {pose: observe}
+                    - guard: go_look   # an empty hand (the first pick, or after a failed one): to the observation pose
+                      key: held_object
+                      value: null
+                      child:
+                        sequence: to_observe
+                        children:
+                          - behaviour: WriteBlackboard
+                            name: empty_hand
+                            params: {key: carrying, value: false}
+                          - behaviour: MoveToJoints
+                            name: go_observe
+                            params: {pose: observe}
                     - sequence: lift_to_look   # the object the last pick took: straight up and on to the observation pose
                       children:               # (last: a lift refused is the pick's failure, with its code)
                         - behaviour: WriteBlackboard
