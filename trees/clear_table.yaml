@@ -23,6 +23,7 @@ params:   # those without type and default take them from the behaviour or subtr
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
+  undercut: {type: float, default: 0.0, doc: "drop the grasps whose fingertips close where the object still widens within this far beyond them, metres (0: none dropped; 0.02 measured worse on 40 pile rounds, docs/bench/clutter_pile_6dof.md)"}
   pick_timeout: {type: float, default: 60.0, doc: "simulated seconds one pick may take"}
 root:
   sequence: clear
@@ -60,7 +61,7 @@ root:
                           params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                                    pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
                                    shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
-                                   undercut: 0.02}   # a pile's objects lie on their sides: pads above a body's widest part squeeze it out
+                                   undercut: $undercut}
                         - subtree: subtrees/grasp_and_bin.yaml
                           name: take
                         - subtree: subtrees/release.yaml
