@@ -193,7 +193,7 @@ COMBINATIONS = [
     Bad("combo", "replay-every-tick-and-transitions", ("replay", "{tmp}/x.jsonl", "--every-tick", "--view", "transitions"), r"--every-tick .* for --view tree"),
     Bad("combo", "target-and-set-target", (*RUN, "--target", "vase", "--set", "target=mug"), r"--target and --set target=\.\.\. both set the target"),
     Bad("combo", "soak-option-without-random", ("scenario", "tests/scenarios", "--workers", "2"), r"--workers: for the fault soak only \(--random N\)"),
-    Bad("combo", "soak-options-without-random", ("scenario", "--tree", EX, "--seed", "3"), r"--seed, --tree: for the fault soak only"),
+    Bad("combo", "soak-options-without-random", ("scenario", "tests/scenarios", "--seed", "3", "--max-time", "5"), r"--seed, --max-time: for the fault soak only"),
     Bad("combo", "soak-with-files", ("scenario", "tests/scenarios", "--random", "2"), r"--random N runs the fault soak: give it no scenario files"),
     Bad("combo", "scenario-nothing", ("scenario",), r"scenario needs scenario files or folders, or --random N"),
     Bad("combo", "bench-tree-and-compare", ("bench", "--tree", EX, "--compare", EX, PICK, "--out", "{tmp}/b"), r"--tree and --compare exclude each other"),

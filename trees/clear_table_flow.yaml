@@ -25,6 +25,7 @@ params:   # those without type and default take them from the behaviour or subtr
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
+  undercut: {doc: "drop the grasps whose fingertips close where the object still widens within this far beyond them, metres (0, as clear_table.yaml: 0.02 measured worse there)"}
   pick_timeout: {type: float, default: 60.0, doc: "simulated seconds one pick may take (the carry of the one before and the decision included)"}
   close_speed: {type: float, default: 0.25, minimum: 0.03, maximum: 0.25, doc: "finger speed of the close, m/s (the 2F-140's full speed)"}
   close_ahead: {type: float, default: 0.2, minimum: 0.0, maximum: 0.5, doc: "how long before the arm is due at the grasp the fingers may start closing, seconds (0: as it arrives)"}
@@ -114,7 +115,8 @@ root:
                             - subtree: subtrees/plan_pick_overlap.yaml
                               name: next_pick
                               params: {order: $order, classes: $classes, workspace: $workspace, samples: $samples,
-                                       min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins}
+                                       min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
+                                       undercut: $undercut}
                               remap: {target: next_target, grasps: next_grasps, grasp: next_grasp}
                             - behaviour: WriteBlackboard
                               name: decided

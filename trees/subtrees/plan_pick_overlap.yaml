@@ -14,6 +14,7 @@ params:   # those without type and default take them from the behaviour or subtr
   min_score: {doc: "least grasp score the filter keeps"}
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
+  undercut: {doc: "drop the grasps whose fingertips close where the object still widens within this far beyond them, metres (0: none dropped)"}
 ports:
   frame: {direction: in, type: RGBDFrame, doc: "the frame the objects were found in"}
   held_object: {direction: in, type: HeldObject, doc: "the object in the hand when the frame was taken (None: an empty hand)"}
@@ -37,6 +38,6 @@ root:
           params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                    pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
                    shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
-                   undercut: 0.02}   # as clear_table.yaml: pads above a lying body's widest part squeeze it out
+                   undercut: $undercut}
     - behaviour: TableClear   # after a plan that found nothing: whether anything is left at all
       params: {classes: $classes, workspace: $workspace}
