@@ -129,6 +129,11 @@ class RoundResult:
     arm_s: float = 0.0
     hidden_s: float = 0.0
 
+    @property
+    def busy_s(self) -> float:
+        """The span the cell was busy: sensing + computation + motion - hidden, seconds (see the module's docstring)."""
+        return self.sensing_s + self.computation_s + self.motion_s - self.hidden_s
+
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
