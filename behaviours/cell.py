@@ -87,14 +87,6 @@ class PictureLeaf(CellComputeLeaf):
         return Status.SUCCESS
 
 
-def capture(cell: Any) -> Any:
-    """The cell camera's latest aligned RGB-D frame; a camera that gives none is a ``camera_fault`` (PlanningFailed)."""
-    try:
-        return cell.camera.capture()
-    except DeviceFault as exc:
-        raise PlanningFailed(ErrorCode.CAMERA_FAULT, str(exc)) from None
-
-
 class Observe(CellComputeLeaf):
     """Take the camera's latest aligned RGB-D frame, between ticks (a camera may wait up to a frame period, and the
     simulated one renders it).
@@ -114,12 +106,18 @@ class Observe(CellComputeLeaf):
 
     def request(self) -> Callable[[], Any]:
         held = self.read("held", None) if self.param["mask_held"] else None
-        return partial(capture, self.cell) if held is None else partial(self._capture_without, held)
+        return self._capture if held is None else partial(self._capture_without, held)
+
+    def _capture(self) -> Any:
+        try:
+            return self.cell.camera.capture()
+        except DeviceFault as exc:
+            raise PlanningFailed(ErrorCode.CAMERA_FAULT, str(exc)) from None
 
     def _capture_without(self, held: HeldObject) -> tuple[Any, int]:
         from bt_grasp.collision.held import without_held_object
 
-        return without_held_object(capture(self.cell), held)
+        return without_held_object(self._capture(), held)
 
     def finish(self, frame: Any) -> Status:
         frame, masked = frame if isinstance(frame, tuple) else (frame, None)

@@ -16,13 +16,14 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.cell import CellComputeLeaf, CellLeaf, capture
+from behaviours.cell import CellComputeLeaf, CellLeaf
 from behaviours.planar import Detect
 from bt_grasp.grasping import GraspObservation
 from bt_grasp.planning import PLANNERS
 from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, depth_change, failed_before, on_bins, on_table, seen_objects
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
+from hal.interfaces import DeviceFault
 
 #: The parameters that say what counts as on the table (TableClear's and ChooseNext's, so that a tree gives them once).
 TABLE_PARAMS = (
@@ -92,12 +93,18 @@ class AwaitStill(CellLeaf):
         self._looks = 0
         self.job = None
 
+    def _capture(self) -> Any:
+        try:
+            return self.cell.camera.capture()
+        except DeviceFault as exc:
+            raise PlanningFailed(ErrorCode.CAMERA_FAULT, str(exc)) from None
+
     def update(self) -> Status:
         if self.job is None:
             if self.now() < self._due - 1e-9:
                 self.feedback_message = f"next look in {self._due - self.now():.2f} s"
                 return Status.RUNNING
-            self.job = self.work.submit(partial(capture, self.cell), self.stage, on_main=True)  # a device read: between ticks
+            self.job = self.work.submit(self._capture, self.stage, on_main=True)  # a device read: between ticks
         if not self.job.done():
             return Status.RUNNING
         try:
