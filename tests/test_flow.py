@@ -35,11 +35,6 @@ def _tree(tmp_path: Path, body: str, name: str = "t.yaml") -> Path:
     return path
 
 
-def _run(tree, cell, max_time: float, listeners=()):
-    """Run a loaded tree in the cell at 25 Hz, seed 0, for at most ``max_time`` simulated seconds."""
-    return Runner(tree, cell.clock, tick_rate=25, max_time=max_time, seed=0, setup_kwargs={"cell": cell}, listeners=list(listeners)).run()
-
-
 def test_the_simulated_cell_moves_the_arm_and_the_fingers_at_once(cell):
     q0 = cell.arm.joint_positions()
     cell.arm.execute(plan_joint_motion(np.stack([q0, q0 + [0.4, 0.0, 0.0, 0.0, 0.0, 0.4]])))
@@ -72,7 +67,8 @@ root:
 """)
     ticks = []
     tree = load_tree(path, default_registry())
-    result = _run(tree, cell, 10, listeners=[lambda e: ticks.append(e) if e["event"] == "tick" else None])
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=10, seed=0, setup_kwargs={"cell": cell},
+                    listeners=[lambda e: ticks.append(e) if e["event"] == "tick" else None]).run()
     assert result.status == "SUCCESS", result.message
     first = {node: status for node, status, _ in ticks[0]["status"]}
     assert first["/s/start_closing"] == "SUCCESS" and first["/s/MoveToJoints"] == "RUNNING"  # the arm starts in the same tick
@@ -124,7 +120,7 @@ root:
   behaviour: MoveToBin
   params: {lift: 0.2}
 """)
-    result = _run(load_tree(path, default_registry()), cell, 5)
+    result = Runner(load_tree(path, default_registry()), cell.clock, tick_rate=25, max_time=5, seed=0, setup_kwargs={"cell": cell}).run()
     assert result.error.value == "motion_aborted" and "a lift needs the chosen grasp" in result.message
 
 
@@ -179,7 +175,8 @@ root:
     assert move_joints(cell, q_pre) is MotionStatus.SUCCEEDED
     ticks = []
     tree = load_tree(path, default_registry(), blackboard={"grasp": PlannedGrasp(T, width, q_pre, q_grasp, 0.1, min(width + 0.04, 0.14))})
-    result = _run(tree, cell, 20, listeners=[lambda e: ticks.append(e) if e["event"] == "tick" else None])
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=20, seed=0, setup_kwargs={"cell": cell},
+                    listeners=[lambda e: ticks.append(e) if e["event"] == "tick" else None]).run()
     assert result.status == "SUCCESS", result.message
     let_go = next(e for e in ticks for node, status, _ in e["status"] if node == "/s/carry/ReleaseOverBin" and status == "SUCCESS")
     arrived = next(e for e in ticks for node, status, _ in e["status"] if node == "/s/carry/MoveToBin" and status == "SUCCESS")
@@ -201,7 +198,7 @@ root:
     q0 = cell.arm.joint_positions()
     samples = []
     cell.world.controllers.append(lambda t: samples.append(cell.arm.joint_positions()))
-    result = _run(load_tree(path, default_registry()), cell, 10)
+    result = Runner(load_tree(path, default_registry()), cell.clock, tick_rate=25, max_time=10, seed=0, setup_kwargs={"cell": cell}).run()
     assert result.status == "SUCCESS", result.message
     via = cell.kinematics.fk(q0)[:3, 3] + [0.0, 0.1, 0.1]
     tcp = cell.kinematics.fk(np.array(samples))[:, :3, 3]
@@ -252,7 +249,7 @@ root:
         if event["event"] == "tick":
             done.update(node for node, status, _ in event["status"] if status == "SUCCESS")
 
-    result = _run(tree, cell, 30, listeners=[succeeded])
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=30, seed=0, setup_kwargs={"cell": cell}, listeners=[succeeded]).run()
     assert result.status == "SUCCESS", result.message
     assert cell.ground_truth.in_bin("vase", "vase")
     np.testing.assert_allclose(cell.arm.joint_positions(), cell.observe_joints, atol=2e-3)
@@ -283,7 +280,7 @@ root:
 """)
     opening = min(width + 0.04, 0.14)
     tree = load_tree(path, default_registry(), blackboard={"grasp": PlannedGrasp(T, width, q_pre, q_grasp, 0.1, opening)})
-    result = _run(tree, cell, 20)
+    result = Runner(tree, cell.clock, tick_rate=25, max_time=20, seed=0, setup_kwargs={"cell": cell}).run()
     if aborted:  # 30 mm/s: the fingers are a good way short of the opening when the hand reaches the pre-grasp
         assert result.error.value == "motion_aborted" and "not opening in time" in result.message and "before the hand was due" in result.message
         assert cell.arm.status() is not MotionStatus.MOVING
@@ -300,7 +297,7 @@ blackboard:
 root:
   behaviour: ReleaseOverBin
 """)
-    result = _run(load_tree(path, default_registry()), cell, 5)
+    result = Runner(load_tree(path, default_registry()), cell.clock, tick_rate=25, max_time=5, seed=0, setup_kwargs={"cell": cell}).run()
     assert result.error.value == "slip" and "gone before the bin" in result.message
 
 
