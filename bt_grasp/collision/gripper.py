@@ -185,33 +185,18 @@ def without_own_gripper(points_base: np.ndarray, T_base_cam: np.ndarray, margin:
     return points_base[~own]
 
 
-def pixel_rays(K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """(H * W, 3) the ray of every pixel of a camera with intrinsics ``K`` (3, 3) and image ``shape`` (H, W), row by row,
-    in the camera frame, scaled to z = 1 (a distance along one is the depth there)."""
-    K = np.asarray(K, dtype=np.float64)
-    h, w = int(shape[0]), int(shape[1])
-    v, u = np.mgrid[0:h, 0:w]
-    return np.stack(((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((h, w))), axis=-1).reshape(-1, 3)
-
-
-def ray_box_spans(origin: np.ndarray, rays: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Where rays from ``origin`` (3,) along ``rays`` (P, 3) enter and leave each axis-aligned box ``lo``, ``hi`` (B, 3),
-    in the boxes' frame: (near, far), each (B, P), in units of the rays' length (the slab test).  Ray p meets box b
-    where ``far[b, p] >= max(near[b, p], 0)``."""
-    lo, hi = np.atleast_2d(lo), np.atleast_2d(hi)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo[:, None, :] - origin) / rays[None]  # (B, P, 3) each slab's entry and exit along each ray
-        t2 = (hi[:, None, :] - origin) / rays[None]
-    return np.nanmax(np.minimum(t1, t2), axis=2), np.nanmin(np.maximum(t1, t2), axis=2)
-
-
 @lru_cache(maxsize=8)
 def _own_gripper_depth(K: tuple[float, ...], shape: tuple[int, int], margin: float, spec: Robotiq2F140Spec, camera: D435Spec) -> np.ndarray:
+    fx, _, cx, _, fy, cy = K[:6]
     h, w = shape
     T_tcp_cam = camera_pose_in_grasp_frame(spec, camera)
     model = robotiq_2f140(0.0, spec, camera=None, up_to=spec.stroke).inflated(margin)
-    rays = pixel_rays(np.reshape(K, (3, 3)), shape) @ T_tcp_cam[:3, :3].T
-    near, far = ray_box_spans(T_tcp_cam[:3, 3], rays, model.lo, model.hi)
+    v, u = np.mgrid[0:h, 0:w]
+    rays = np.stack(((u - cx) / fx, (v - cy) / fy, np.ones((h, w))), axis=-1).reshape(-1, 3) @ T_tcp_cam[:3, :3].T  # camera z = 1: t is depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (model.lo[:, None, :] - T_tcp_cam[:3, 3]) / rays[None]  # (B, P, 3) the slabs' entry and exit along each ray
+        t2 = (model.hi[:, None, :] - T_tcp_cam[:3, 3]) / rays[None]
+    near, far = np.nanmax(np.minimum(t1, t2), axis=2), np.nanmin(np.maximum(t1, t2), axis=2)
     hit = far >= np.maximum(near, 0.0)
     depth = np.where(hit, far, 0.0).max(axis=0).reshape(h, w).astype(np.float32)
     depth.setflags(write=False)

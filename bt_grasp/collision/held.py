@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from bt_grasp.collision.gripper import camera_pose_in_grasp_frame, own_gripper_depth, pixel_rays, ray_box_spans
+from bt_grasp.collision.gripper import camera_pose_in_grasp_frame, own_gripper_depth
 from bt_grasp.geometry import check_points, invert, pose
 from bt_grasp.specs import D435, ROBOTIQ_2F140, D435Spec, Robotiq2F140Spec
 
@@ -89,10 +89,16 @@ def held_object_pixels(held: HeldObject, K: np.ndarray, shape: tuple[int, int], 
     the held object's box grown by ``margin`` metres.  What lies beyond it along them, the camera cannot see.  (The
     fingers hide some of the table in every frame, an empty hand's too; an observation pose is chosen so that they hide
     none of the workspace.)"""
+    K = np.asarray(K, dtype=np.float64)
+    h, w = int(shape[0]), int(shape[1])
     T_box_cam = invert(held.T_tcp_box) @ camera_pose_in_grasp_frame(spec, camera)
     half = np.asarray(held.size) / 2.0 + margin
-    near, far = ray_box_spans(T_box_cam[:3, 3], pixel_rays(K, shape) @ T_box_cam[:3, :3].T, -half, half)
-    return (far[0] >= np.maximum(near[0], 0.0)).reshape(int(shape[0]), int(shape[1]))
+    v, u = np.mgrid[0:h, 0:w]
+    rays = np.stack(((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((h, w))), axis=-1).reshape(-1, 3) @ T_box_cam[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (-half - T_box_cam[:3, 3]) / rays, (half - T_box_cam[:3, 3]) / rays  # each slab's entry and exit along each ray
+    near, far = np.nanmax(np.minimum(t1, t2), axis=1), np.nanmin(np.maximum(t1, t2), axis=1)
+    return (far >= np.maximum(near, 0.0)).reshape(h, w)
 
 
 def unseen_behind_hand(frame: Any, held: HeldObject, floor_z: float, heights: tuple[float, ...] = UNSEEN_HEIGHTS, stride: int = 2,
@@ -105,8 +111,9 @@ def unseen_behind_hand(frame: Any, held: HeldObject, floor_z: float, heights: tu
     K = np.asarray(frame.intrinsics.matrix, dtype=np.float64)
     hidden = held_object_pixels(held, K, frame.depth.shape, margin)[::stride, ::stride]
     v, u = np.nonzero(hidden)
+    v, u = v * stride, u * stride
     T = np.asarray(frame.T_base_cam, dtype=np.float64)
-    rays = pixel_rays(K, frame.depth.shape).reshape(*frame.depth.shape, 3)[v * stride, u * stride] @ T[:3, :3].T  # z = 1: t is depth
+    rays = np.stack(((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))), axis=1) @ T[:3, :3].T  # camera z = 1: t is depth
     reach = hand_reach(held, K, frame.depth.shape, margin)
     points = []
     with np.errstate(divide="ignore", invalid="ignore"):
