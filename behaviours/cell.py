@@ -148,6 +148,9 @@ class MotionLeaf(CellLeaf):
     stage = "motion"
     #: Samples between collision checks of a trajectory (at 125 Hz: 40 ms).
     collision_stride = 5
+    #: Seconds into a motion that contacts of the arm's model with known obstacles at its start may take to end (the
+    #: padded finger model touching a bin's wall the real finger closed beside); any other contact is refused.
+    start_escape = 0.2
     reads: tuple[Port, ...] = (HELD,)
 
     def setup(self, **kwargs: Any) -> None:
@@ -181,7 +184,7 @@ class MotionLeaf(CellLeaf):
             checker = self._checkers.at(opening, carried)
             if checker is None:
                 continue
-            hit = checker.first_collision(part, self.collision_stride)
+            hit = checker.first_collision(part, self.collision_stride, escape=0 if start else round(self.start_escape / trajectory.dt))
             if hit is not None:
                 too_large = " (the part is too large for the cell's clearances on this path)" if hit[1] == "held object" else ""
                 raise PlanningError(f"the {hit[1]} would hit {hit[2]} {(start + hit[0]) * trajectory.dt:.2f} s into the motion{too_large}")

@@ -134,6 +134,29 @@ def test_arm_in_free_space_touches_nothing_and_reaching_through_the_table_does()
     assert checker.collisions(traj.positions[k]) and not checker.collisions(traj.positions[max(k - 5, 0)])
 
 
+def test_a_motion_may_leave_a_contact_it_starts_in_but_not_enter_one():
+    kin = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
+    T_tcp = kin.fk(HOME)
+    wall = Obstacle("bin wall", (0.02, 0.3, 0.1), T_tcp @ pose(t=(0.075, 0.0, 0.03)))  # against the right finger's outside
+    checker = ArmCollisionChecker([wall], kin, robotiq_2f140(0.1))
+    assert ("gripper/finger_right", "bin wall") in checker.collisions(HOME)
+
+    def tcp_line(dx: float, steps: int = 30) -> np.ndarray:   # (steps, 6) joints along a TCP line in the TCP's x
+        poses = np.stack([T_tcp @ pose(t=(dx * s, 0.0, 0.0)) for s in np.linspace(0.0, 1.0, steps)])
+        return kin.ik(poses, q_ref=HOME).best()
+
+    away, into = tcp_line(-0.05), tcp_line(0.02)
+    assert checker.first_collision(away) == (0, "gripper/finger_right", "bin wall")  # no escape: the start is a hit
+    assert checker.first_collision(away, escape=10) is None  # leaves the wall within 10 samples
+    assert checker.first_collision(into, escape=10) is not None  # stays in it beyond the escape
+    k = next(i for i in range(30) if not checker.collisions(away[i]))
+    assert checker.first_collision(away, escape=k - 1) is None  # still touching at sample k - 1, the last one let be
+    assert checker.first_collision(away, escape=k - 2) == (k - 1, "gripper/finger_right", "bin wall")  # out too late
+    back = np.concatenate([away, away[::-1]])  # leaves, then comes back into it: a hit where it touches again
+    hit = checker.first_collision(back, escape=10)
+    assert hit is not None and hit[0] > k
+
+
 def test_gripper_parts_are_checked_on_the_flange():
     kin = UR5Kinematics(T_tool0_tcp=tcp_in_flange_frame())
     T_tcp = kin.fk(HOME)

@@ -168,14 +168,28 @@ class ArmCollisionChecker:
                     hits.append((self.shapes[i].name, self.obstacles[j].name))
         return hits
 
-    def first_collision(self, positions: np.ndarray, stride: int = 1) -> tuple[int, str, str] | None:
-        """The first sample (every ``stride``-th, and the last) of (K, 6) joint positions in contact, or None."""
+    def first_collision(self, positions: np.ndarray, stride: int = 1, escape: int = 0) -> tuple[int, str, str] | None:
+        """The first sample (every ``stride``-th, and the last) of (K, 6) joint positions in contact, or None.
+
+        With ``escape`` > 0 a motion may start in contact and leave it: the (part, obstacle) pairs touching at the
+        first sample are let be while the motion moves off them, up to sample ``escape`` and with no other
+        contact meanwhile (a hand that closed with a padded finger on a bin's wall lifts away from it).  A contact of
+        the start still there after ``escape`` samples, or any other contact, is a hit, as is any contact once the
+        motion has come clear.
+        """
         positions = np.asarray(positions, dtype=np.float64)
         indices = list(range(0, len(positions), max(stride, 1)))
         if indices[-1] != len(positions) - 1:
             indices.append(len(positions) - 1)
+        allowed = set(self.collisions(positions[0])) if escape > 0 else set()
         for k in indices:
             hits = self.collisions(positions[k])
+            if allowed:
+                if not hits:  # clear of the start's contacts: from here on, every contact counts
+                    allowed = set()
+                    continue
+                if k <= escape and set(hits) <= allowed:
+                    continue
             if hits:
                 return k, hits[0][0], hits[0][1]
         return None
