@@ -10,10 +10,16 @@ range), and the CPU inference time per frame; :func:`evaluate` gives the
 same figures of trained weights on other data sets.  Each epoch's training and held-out loss
 go in the metrics' ``history`` (the curves beside the model card) and on the
 progress.
+
+Fine-tuning (``init``): the network starts from trained detector weights
+instead of random ones (their classes and width must be the data's and the
+training's); the metrics name the file and its SHA-256 (``init``,
+``init_sha256``), so the model card ties the result to what it grew from.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -25,7 +31,7 @@ import numpy as np
 from bt_grasp.detection.detector import DEFAULT_WIDTH, DOWNSCALE, Detection, instances, network_input
 from bt_grasp.files import write_text
 from bt_grasp.progress import Progress
-from bt_grasp.weights import save_weights
+from bt_grasp.weights import WeightsError, read_detector, save_weights, state_of
 
 
 def load_detection_set(path: str | Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -40,6 +46,11 @@ def load_detection_set(path: str | Path) -> tuple[list[dict[str, Any]], dict[str
         raise FileNotFoundError(f"no detection data set at '{path}': make one with 'bt-grasp dataset detection --out {path}'")
     coco = json.loads(file.read_text())
     return coco["images"], coco
+
+
+def class_names(coco: dict[str, Any]) -> tuple[str, ...]:
+    """The class names of a data set's annotations, in the order of their ids (id 1 first; 0 is the background)."""
+    return tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
 
 
 def _sample(root: Path, record: dict[str, Any], coco: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -174,7 +185,7 @@ def detection_metrics(detections: list[list[Detection]], truths: list[list[Truth
 
 def load_truths(root: Path, records: list[dict[str, Any]], coco: dict[str, Any]) -> list[list[Truth]]:
     """Each image's true objects (class, box, occlusion or None) from a data set's annotations."""
-    names = [c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"])]
+    names = class_names(coco)
     by_image: dict[int, list[dict[str, Any]]] = {}
     for ann in coco["annotations"]:
         by_image.setdefault(ann["image_id"], []).append(ann)
@@ -199,7 +210,7 @@ def evaluate(weights: str | Path, data_dir: str | Path | Sequence[str | Path], s
     detections, truths, folder_of = [], [], []
     sets = [(root, *load_detection_set(root)) for root in folders]
     for root, records, coco in sets:
-        names = tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
+        names = class_names(coco)
         if names != detector.classes:
             raise ValueError(f"data set '{root}' has classes {list(names)}, the detector '{weights}' has {list(detector.classes)}")
     with Progress(sum(len(records) for _, records, _ in sets), "evaluate detector", "image", stream) as progress:
@@ -227,16 +238,40 @@ def held_out_loss(net: Any, x: np.ndarray, y: np.ndarray, weight: Any, batch_siz
     return total / weights if weights else 0.0
 
 
+def initial_state(init: str | Path, classes: Sequence[str], width: int, data: str | Path) -> tuple[dict[str, Any], str]:
+    """The network state of the detector weights ``init`` to fine-tune from, checked against the ``classes`` of the data
+    set ``data`` and the ``width`` of the training, and the file's SHA-256 (hex).
+
+    Raises:
+        FileNotFoundError: no such file.
+        WeightsError: not a detector file (see :func:`bt_grasp.weights.read_detector`), or its classes or width are not
+            the data's and the training's (what differs, said).
+    """
+    state = read_detector(init)
+    expected = f"detector weights '{init}'"
+    if tuple(state["classes"]) != tuple(classes):
+        raise WeightsError(f"{expected}: classes {list(state['classes'])}, the data set '{data}' has {list(classes)}: fine-tuning needs the same "
+                           "classes in the same order")
+    if state["width"] != width:
+        raise WeightsError(f"{expected}: width {state['width']}, the training's is {width} (give --width {state['width']})")
+    from bt_grasp.detection.detector import build_network
+
+    model = state_of(state, build_network(len(classes), width), init, "detector", "detector")
+    return model, hashlib.sha256(Path(init).read_bytes()).hexdigest()
+
+
 def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: int = 12, batch_size: int = 8, lr: float = 2e-3, seed: int = 0,
-          stream: Any = None, width: int = DEFAULT_WIDTH) -> dict[str, Any]:
+          stream: Any = None, width: int = DEFAULT_WIDTH, init: str | Path | None = None) -> dict[str, Any]:
     """Train the detector on one or more data set folders (the same classes in each, for example a tabletop and a printer set);
     write the weights (``out``) and the metrics (``out`` with ``.json``); return the metrics.
 
     The last 10% of each folder's images are held out.  ``stream``: where the progress goes (None: nowhere).
+    ``init``: detector weights to start from (fine-tuning; usually with a lower ``lr`` than from scratch), checked
+    before any image is read (:func:`initial_state`); None: random weights (seeded by ``seed``).
 
     Raises:
-        FileNotFoundError: a folder holds no data set.
-        ValueError: the folders' classes differ.
+        FileNotFoundError: a folder holds no data set, or ``init`` is not there.
+        ValueError: the folders' classes differ; ``init`` is not a detector file, or not of the data's classes and ``width``.
     """
     import torch
 
@@ -245,15 +280,19 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     folders = [Path(data_dir)] if isinstance(data_dir, (str, Path)) else [Path(d) for d in data_dir]
+    sets = [(root, *load_detection_set(root)) for root in folders]
+    start_state, init_sha256 = None, None
+    if init is not None:
+        first = class_names(sets[0][2])
+        start_state, init_sha256 = initial_state(init, first, width, folders[0])
     classes: tuple[str, ...] | None = None
     train_set, val_set, val_truths, val_folder = [], [], [], []
-    for root in folders:
-        records, coco = load_detection_set(root)
+    for root, records, coco in sets:
         by_image: dict[int, list[dict[str, Any]]] = {}
         for ann in coco["annotations"]:
             by_image.setdefault(ann["image_id"], []).append(ann)
         coco["annotations_by_image"] = by_image
-        names = tuple(c["name"] for c in sorted(coco["categories"], key=lambda c: c["id"]))
+        names = class_names(coco)
         if classes is not None and names != classes:
             raise ValueError(f"data set '{root}' has classes {list(names)}, '{folders[0]}' has {list(classes)}")
         classes = names
@@ -267,6 +306,8 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
     x = np.stack([s[0] for s in train_set]).astype(np.float32)
     y = np.stack([s[1] for s in train_set]).astype(np.int64)
     net = build_network(len(classes), width)
+    if start_state is not None:
+        net.load_state_dict(start_state)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     weight = torch.ones(len(classes) + 1)
     weight[0] = 0.2
@@ -309,6 +350,7 @@ def train(data_dir: str | Path | Sequence[str | Path], out: str | Path, epochs: 
     save_weights({"model": net.state_dict(), "classes": list(classes), "width": width}, out)
     metrics = {
         "images": len(train_set) + len(val_set), "held_out": len(val_set), "epochs": epochs, "seed": seed, "width": width,
+        **({"init": str(init), "init_sha256": init_sha256} if init is not None else {}),
         "classes": list(classes), "parameters": int(sum(p.numel() for p in net.parameters())), "train_seconds": round(seconds, 1),
         **figures, "cpu_inference_ms_median": round(1000 * float(np.median(infer)), 2), "history": history,
     }

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from bt_grasp.tools.cli.common import EXIT_OK, SEED, BadInput, input_file, input_folder, number, output_file
@@ -34,6 +34,8 @@ def add_parser(sub: Any) -> None:
         q.add_argument("--seed", type=SEED, default=0)
         if name == "detector":
             q.add_argument("--width", type=number(int, min=1, max=512), default=DEFAULT_WIDTH, help="channels of the network's first block (more: slower, often better)")
+            q.add_argument("--init", metavar="WEIGHTS", help="fine-tune: start from these trained detector weights (of the data's classes "
+                                                             "and --width; a lower --lr than from scratch, such as 5e-4) instead of random ones")
             q.add_argument("--evaluate", metavar="WEIGHTS", help="train nothing: print the AP (overall, per class, data set and occlusion "
                                                                  "level) of these weights on every image of --data (a held-out set)")
         q.set_defaults(func=func)
@@ -43,15 +45,19 @@ def add_parser(sub: Any) -> None:
     q.set_defaults(func=cmd_train_curves)
 
 
-def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str, **options: Any) -> int:
-    """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics."""
+def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title: str, notes: str | Callable[[dict[str, Any]], str],
+           inputs: Sequence[str] = (), **options: Any) -> int:
+    """Run a training function with the command's options (and the network's own ``options``), write the model card, print the metrics.
+
+    ``notes``: the card's notes, or a function of the metrics that gives them; ``inputs``: files the training reads
+    besides its data (``--out`` must be none of them)."""
     from bt_grasp.tools.model_card import card_path, curves_path, metrics_path, write_model_card
 
     for folder in args.data if isinstance(args.data, list) else [args.data]:
         input_folder(folder, "--data")
     if isinstance(args.data, list) and len(set(args.data)) != len(args.data):
         raise BadInput("--data: a folder given twice")
-    out = output_file(args.out, "--out")
+    out = output_file(args.out, "--out", inputs)
     for beside in (card_path(out), metrics_path(out), curves_path(out)):
         if beside.is_dir():
             raise BadInput(f"--out '{args.out}': '{beside}' (written beside the weights) is a folder")
@@ -60,7 +66,7 @@ def _train(args: argparse.Namespace, train: Callable[..., dict[str, Any]], title
                         **options)
     except (FileNotFoundError, ValueError) as exc:
         raise BadInput(str(exc)) from None
-    write_model_card(args.out, title, args.data, metrics, notes)
+    write_model_card(args.out, title, args.data, metrics, notes(metrics) if callable(notes) else notes)
     print(json.dumps({k: v for k, v in metrics.items() if k != "history"}))
     return EXIT_OK
 
@@ -87,6 +93,8 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
     from bt_grasp.detection.train import evaluate, train
 
     if args.evaluate is not None:
+        if args.init is not None:
+            raise BadInput("--init starts a training from weights; --evaluate trains nothing: give one of them")
         input_file(args.evaluate, "--evaluate")
         for folder in args.data:
             input_folder(folder, "--data")
@@ -95,8 +103,34 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         except (FileNotFoundError, ValueError) as exc:
             raise BadInput(str(exc)) from None
         return EXIT_OK
-    return _train(args, train, "RGB-D segmentation detector", "Box AP from the connected regions of each class; CPU inference time per 640x480 frame.",
-                  width=args.width)
+    notes = "Box AP from the connected regions of each class; CPU inference time per 640x480 frame."
+    if args.init is None:
+        return _train(args, train, "RGB-D segmentation detector", notes, width=args.width)
+    input_file(args.init, "--init")
+    return _train(args, train, "RGB-D segmentation detector (fine-tuned)", lambda metrics: f"{_fine_tune_note(args.init, metrics)} {notes}",
+                  inputs=[args.init], width=args.width, init=args.init)
+
+
+def _fine_tune_note(init: str, metrics: dict[str, Any]) -> str:
+    """The card's words on the weights a training started from: the file, its SHA-256 and the command that trained it
+    (from the front matter of its own card, when it has one), so that the chain of commands reproduces the result."""
+    import yaml
+
+    from bt_grasp.tools.model_card import card_path
+
+    card = card_path(init)
+    command = None
+    if card.is_file():
+        try:
+            parts = card.read_text(encoding="utf-8").split("---\n", 2)
+            fields = yaml.safe_load(parts[1]) if len(parts) == 3 and not parts[0] else None
+        except (OSError, UnicodeDecodeError, yaml.YAMLError):  # a card is documentation: one that cannot be read names no command
+            fields = None
+        command = fields.get("command") if isinstance(fields, dict) else None
+    chain = (f"those weights were trained by `{command}` (their card: `{card}`)" if isinstance(command, str)
+             else f"no card beside them (`{card}`) says how they were trained")
+    return (f"Fine-tuned from `{init}` (SHA-256 `{metrics['init_sha256']}`, the weights as they were when this training started): "
+            f"{chain}; run that first, then this card's command.")
 
 
 def cmd_train_evaluator(args: argparse.Namespace) -> int:
