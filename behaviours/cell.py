@@ -29,7 +29,7 @@ from bt_grasp.grasping import GraspSet
 from bt_grasp.motion import (EnvelopeViolation, JointTrajectory, PlanningError, cartesian_joint_path, plan_blended_motion, plan_cartesian_path,
                              plan_joint_motion, plan_joints_into_line, plan_line_into_blended, quickest_turn)
 from bt_grasp.planning import ReachChoice, ReachSelector, above_bin
-from bt_grasp.specs import ROBOTIQ_2F140
+from bt_grasp.specs import ROBOTIQ_2F140, UR5
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.leaf import ComputeLeaf, Leaf
 from bt_grasp.tree.spec import Param, Port
@@ -411,17 +411,20 @@ NO_BOUND = -10.0
 
 
 class Retreat(MotionLeaf):
-    """Move the TCP on a straight line by an offset in the base frame, keeping its orientation.
+    """Move the TCP on a straight line by an offset in the base frame (or the TCP's own), keeping its orientation.
 
     ``min_x`` bounds a move back along x: the TCP stops at that x (a TCP
     already behind it does not move along x), so that backing out of an
     enclosure goes as far as its front and no further, wherever the grasp was.
+    With ``frame: tcp`` the offset is along the TCP's axes (z the approach:
+    ``dz: -0.1`` backs the hand 10 cm out the way a grasp came in).
     """
 
     params = (
-        Param("dx", float, 0.0, "offset along the base x axis, metres"),
-        Param("dy", float, 0.0, "offset along the base y axis, metres"),
-        Param("dz", float, 0.15, "offset along the base z axis (up), metres"),
+        Param("dx", float, 0.0, "offset along the frame's x axis, metres"),
+        Param("dy", float, 0.0, "offset along the frame's y axis, metres"),
+        Param("dz", float, 0.15, "offset along the frame's z axis (the base's: up; the TCP's: the approach), metres"),
+        Param("frame", str, "base", "the offset's frame: base, or tcp (the TCP's own axes, where it stands)", choices=("base", "tcp")),
         Param("min_x", float, NO_BOUND, "the TCP's x after the move is at least this (or stays where it is if already less), metres"),
         TIGHT,
     )
@@ -429,7 +432,8 @@ class Retreat(MotionLeaf):
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         T = self.cell.kinematics.fk(q)
         x = T[0, 3]
-        T[:3, 3] += [self.param["dx"], self.param["dy"], self.param["dz"]]
+        offset = np.array([self.param["dx"], self.param["dy"], self.param["dz"]])
+        T[:3, 3] += T[:3, :3] @ offset if self.param["frame"] == "tcp" else offset
         T[0, 3] = max(T[0, 3], min(x, self.param["min_x"]))
         return self.line_to(q, T, self.param["tight"])
 
@@ -536,6 +540,49 @@ class MoveToBin(MotionLeaf):
         if len(waypoints) == 2:
             return plan_joint_motion(np.stack(waypoints), self.cell.limits), ""
         return plan_blended_motion(np.stack(waypoints), self.cell.limits, rests=rests), note
+
+
+class ArmReady(CellLeaf):
+    """SUCCESS when the arm is not in a protective stop; FAILURE ``protective_stop`` when it is (the condition before a
+    recovery: a ``selector`` of this and what unlocks the arm)."""
+
+    def update(self) -> Status:
+        if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:
+            return self.fail(ErrorCode.PROTECTIVE_STOP, "the arm is in a protective stop")
+        self.feedback_message = "the arm is not stopped"
+        return Status.SUCCESS
+
+
+class UnlockStop(CellLeaf):
+    """Unlock the arm's protective stop, as an operator would at the pendant: wait until the controller allows it
+    (:attr:`~bt_grasp.specs.UR5Spec.protective_stop_unlock` seconds of the run's clock from this leaf's start, which is
+    at or after the stop), then ``arm.reset()``.  SUCCESS once the arm reports it is no longer stopped (at once when it
+    was not); FAILURE ``protective_stop`` when the controller refuses.
+
+    Only a tree that chose to go on after a stop uses it (a clearing round: the pick that met something counts as
+    failed, the arm backs out, the round goes on); every motion leaf still refuses to command a stopped arm.
+    """
+
+    def initialise(self) -> None:
+        self._unlock_at = self.now() + UR5.protective_stop_unlock
+
+    def update(self) -> Status:
+        arm = self.cell.arm
+        if arm.status() is not MotionStatus.PROTECTIVE_STOP:
+            self.feedback_message = "the arm is not stopped"
+            return Status.SUCCESS
+        wait = self._unlock_at - self.now()
+        if wait > 1e-9:
+            self.feedback_message = f"unlocking the protective stop in {wait:.1f} s"
+            return Status.RUNNING
+        try:
+            arm.reset()
+        except DeviceFault as exc:
+            return self.fail(ErrorCode.PROTECTIVE_STOP, f"the arm's protective stop could not be unlocked: {exc}")
+        if arm.status() is MotionStatus.PROTECTIVE_STOP:
+            return self.fail(ErrorCode.PROTECTIVE_STOP, "the arm is still in a protective stop after the unlock")
+        self.feedback_message = "protective stop unlocked"
+        return Status.SUCCESS
 
 
 class WatchArm(CellLeaf):
@@ -899,5 +946,5 @@ class SelectReachable(CellComputeLeaf):
         return Status.SUCCESS
 
 
-CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, WatchArm, Grip, AwaitGripper, ReleaseOverBin,
+CELL_BEHAVIOURS = (Observe, MoveToJoints, MoveToPregrasp, ApproachGrasp, Retreat, MoveToBin, WatchArm, ArmReady, UnlockStop, Grip, AwaitGripper, ReleaseOverBin,
                    VerifyHold, SelectReachable, CloudCollisions)

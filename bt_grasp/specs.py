@@ -30,6 +30,9 @@ class UR5Spec:
             not publish these; they are conservative planning limits.
         reach: metres (published).
         payload: the most the flange may carry, kg (published).
+        protective_stop_unlock: seconds after a protective stop before the
+            controller lets it be unlocked (published: 5 s; the dashboard's
+            ``unlock protective stop`` is refused before).
     """
 
     a: tuple[float, ...] = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
@@ -42,6 +45,7 @@ class UR5Spec:
     max_jerk: tuple[float, ...] = (80.0,) * 6
     reach: float = 0.85
     payload: float = 5.0
+    protective_stop_unlock: float = 5.0
     shoulder_offset: float = 0.13585
     elbow_offset: float = 0.0165
 

@@ -208,7 +208,7 @@ def test_the_shipped_subtrees_declare_their_ports_and_the_trees_no_identity_rema
     for path in (REPO / "trees").rglob("*.yaml"):
         text = path.read_text()
         data = yaml.safe_load(text)
-        if path.parent.name == "subtrees" and path.stem != "release":
+        if path.parent.name == "subtrees" and path.stem not in ("release", "recover_stop"):  # these two read only the devices
             assert data.get("ports"), f"{path.name} declares no ports"
 
         def includes(node):

@@ -9,7 +9,9 @@
 #   bt-grasp run clear_table --param 'classes=[vase, nozzle]'   # selective: these classes, in this order
 #   bt-grasp bench --protocol clutter --placement pile --objects-per-round 5 --rounds 100 --out out/clutter_pile
 # The planar (GG-CNN) pipeline in the same loop: clear_table_planar.yaml.
-# A protective stop or a gripper fault ends the round at once.
+# A gripper fault ends the round at once; a protective stop (a finger met
+# something hidden in the pile) fails the pick, and the next pick first unlocks
+# the arm and backs the hand out along its approach (subtrees/recover_stop.yaml).
 name: clear_table
 description: Clear the table one object at a time (6-DoF grasps), until it is clear or two picks in a row fail.
 scene: tabletop
@@ -32,42 +34,46 @@ root:
       key: table_clear
       value: true
       max_failures: $max_failures
-      give_up_on: [protective_stop, gripper_fault]
+      give_up_on: [gripper_fault]   # a protective stop is a failed pick: the next one unlocks it first
       child:
-        timeout: pick_time
-        seconds: $pick_timeout
-        child:
-          parallel: watched_pick   # the arm is watched at every tick, while the pick looks, plans or moves
-          policy: selected
-          selected: [pick_one]
-          children:
-            - sequence: pick_one
+        sequence: one_pick
+        children:
+          - subtree: subtrees/recover_stop.yaml
+            name: recover
+          - timeout: pick_time
+            seconds: $pick_timeout
+            child:
+              parallel: watched_pick   # the arm is watched at every tick, while the pick looks, plans or moves
+              policy: selected
+              selected: [pick_one]
               children:
-                - subtree: subtrees/clutter_look.yaml
-                  name: look
-                  params: {detector: $detector}
-                - selector: clear_or_take
+                - sequence: pick_one
                   children:
-                    - behaviour: TableClear
-                      params: {classes: $classes, workspace: $workspace}
-                    - sequence: take_next
+                    - subtree: subtrees/clutter_look.yaml
+                      name: look
+                      params: {detector: $detector}
+                    - selector: clear_or_take
                       children:
-                        - behaviour: ChooseNext
-                          params: {order: $order, classes: $classes, workspace: $workspace}
-                        - behaviour: ObjectCloud
-                        - behaviour: WorkspaceCloud
-                        - subtree: subtrees/sixdof_grasp.yaml
-                          name: plan
-                          params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
-                                   pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
-                                   shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
-                                   undercut: $undercut}
-                        - subtree: subtrees/grasp_and_bin.yaml
-                          name: take
-                        - subtree: subtrees/release.yaml
-                          name: drop
-            - behaviour: WatchArm
-              name: watch_arm
+                        - behaviour: TableClear
+                          params: {classes: $classes, workspace: $workspace}
+                        - sequence: take_next
+                          children:
+                            - behaviour: ChooseNext
+                              params: {order: $order, classes: $classes, workspace: $workspace}
+                            - behaviour: ObjectCloud
+                            - behaviour: WorkspaceCloud
+                            - subtree: subtrees/sixdof_grasp.yaml
+                              name: plan
+                              params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
+                                       pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
+                                       shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
+                                       undercut: $undercut}
+                            - subtree: subtrees/grasp_and_bin.yaml
+                              name: take
+                            - subtree: subtrees/release.yaml
+                              name: drop
+                - behaviour: WatchArm
+                  name: watch_arm
     - behaviour: MoveToJoints
       name: back_to_observe
       params: {pose: observe}

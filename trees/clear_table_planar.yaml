@@ -22,38 +22,42 @@ root:
       key: table_clear
       value: true
       max_failures: $max_failures
-      give_up_on: [protective_stop, gripper_fault]
+      give_up_on: [gripper_fault]   # a protective stop is a failed pick: the next one unlocks it first
       child:
-        timeout: pick_time
-        seconds: $pick_timeout
-        child:
-          parallel: watched_pick   # the arm is watched at every tick, while the pick looks, plans or moves
-          policy: selected
-          selected: [pick_one]
-          children:
-            - sequence: pick_one
+        sequence: one_pick
+        children:
+          - subtree: subtrees/recover_stop.yaml
+            name: recover
+          - timeout: pick_time
+            seconds: $pick_timeout
+            child:
+              parallel: watched_pick   # the arm is watched at every tick, while the pick looks, plans or moves
+              policy: selected
+              selected: [pick_one]
               children:
-                - subtree: subtrees/clutter_look.yaml
-                  name: look
-                  params: {detector: $detector}
-                - selector: clear_or_take
+                - sequence: pick_one
                   children:
-                    - behaviour: TableClear
-                      params: {classes: $classes, workspace: $workspace}
-                    - sequence: take_next
+                    - subtree: subtrees/clutter_look.yaml
+                      name: look
+                      params: {detector: $detector}
+                    - selector: clear_or_take
                       children:
-                        - behaviour: ChooseNext
-                          params: {order: $order, classes: $classes, workspace: $workspace}
-                        - subtree: subtrees/planar_grasp.yaml
-                          name: plan
-                          params: {detector: $detector, opening_margins: $opening_margins, pregrasp_distance: 0.12,
-                                   peak_distance: 3}   # several grasps per object: in a pile the best often meets a neighbour
-                        - subtree: subtrees/grasp_and_bin.yaml
-                          name: take
-                        - subtree: subtrees/release.yaml
-                          name: drop
-            - behaviour: WatchArm
-              name: watch_arm
+                        - behaviour: TableClear
+                          params: {classes: $classes, workspace: $workspace}
+                        - sequence: take_next
+                          children:
+                            - behaviour: ChooseNext
+                              params: {order: $order, classes: $classes, workspace: $workspace}
+                            - subtree: subtrees/planar_grasp.yaml
+                              name: plan
+                              params: {detector: $detector, opening_margins: $opening_margins, pregrasp_distance: 0.12,
+                                       peak_distance: 3}   # several grasps per object: in a pile the best often meets a neighbour
+                            - subtree: subtrees/grasp_and_bin.yaml
+                              name: take
+                            - subtree: subtrees/release.yaml
+                              name: drop
+                - behaviour: WatchArm
+                  name: watch_arm
     - behaviour: MoveToJoints
       name: back_to_observe
       params: {pose: observe}

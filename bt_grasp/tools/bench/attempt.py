@@ -162,6 +162,15 @@ def _held(truth: Any, name: str) -> bool:
     return bool(truth.in_contact_with_fingers(name))
 
 
+def judge_clearing(cell: Any, error: str) -> str:
+    """The outcome of a run with no target (a clearing tree) from the ground truth: success when every object lies in a
+    bin, else the run's error code (``objects_left`` when it ended without one)."""
+    truth = cell.ground_truth
+    if all(cell.bins.holding(truth.object_pose(n)[:3, 3]) is not None for n in truth.object_names()):
+        return "success"
+    return error if error != "none" else "objects_left"
+
+
 def judge(cell: Any, target: str, error: str) -> str:
     """The outcome of an attempt from the ground truth: success, wrong_object, recognition_failure, grasp_failure, or the error code.
 

@@ -180,7 +180,7 @@ def run_scenario(scenario: Scenario, registry: Any = None, cell_file: str | None
         ValueError: with ``cell_file``, what of the scenario a twin cannot run (see :func:`_open_twin`).
     """
     from behaviours import default_registry
-    from bt_grasp.tools.bench.attempt import judge
+    from bt_grasp.tools.bench.attempt import judge, judge_clearing
     from bt_grasp.tools.scenario.monitor import monitored
     from bt_grasp.tree import Runner, load_tree
 
@@ -212,7 +212,7 @@ def run_scenario(scenario: Scenario, registry: Any = None, cell_file: str | None
                                   crash=f"{type(exc).__name__}: {exc}")
         arm_state, arm_joints = opened.cell.arm.status().value, opened.cell.arm.joint_positions()
         opened.still()
-        outcome = judge(opened.truth, target, result.error.value)
+        outcome = judge(opened.truth, target, result.error.value) if target else judge_clearing(opened.truth, result.error.value)
         poses = {"observe": np.asarray(opened.cell.observe_joints), "home": np.asarray(opened.cell.home)}
         if bins is not None:
             bins.finish()
