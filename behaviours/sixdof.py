@@ -134,7 +134,8 @@ class EvaluateGrasps(CellComputeLeaf):
 
 class FilterGrasps(CellComputeLeaf):
     """The thesis' filter: grasps scoring at least ``min_score`` within ``max_angle`` of the gripper's current orientation,
-    ranked by score and orientation distance (:func:`bt_grasp.grasping.sixdof.filter_grasps`).
+    ranked by score and orientation distance (:func:`bt_grasp.grasping.sixdof.filter_grasps`), and with ``lever_weight``
+    by how far the object's weight acts from the closing axis (:func:`bt_grasp.grasping.sixdof.weight_lever`).
 
     With ``undercut`` above 0, a grasp whose fingertips would close where the object still widens beyond them (its
     points, up to ``undercut`` metres past the fingertips, lie farther out than its contacts:
@@ -146,6 +147,8 @@ class FilterGrasps(CellComputeLeaf):
         Param("max_angle", float, 60.0, "most rotation from the gripper's current orientation, degrees", minimum=1.0, maximum=180.0),
         Param("angle_weight", float, 0.5, "rank: score minus this times angle / max_angle", minimum=0.0),
         Param("top_k", int, 100, "grasps kept, best ranked first", minimum=1),
+        Param("lever_weight", float, 0.0, "rank: also minus this times the lever arm of the object's weight about the closing axis, "
+              "metres (its cloud's centroid for the centre of mass; 0: not ranked by it)", minimum=0.0),
         Param("undercut", float, 0.0, "drop the grasps where the object's points up to this far beyond the fingertips, metres, lie "
               "farther out than the contacts (the pads above its widest part; 0: none dropped)", minimum=0.0, maximum=0.05),
     )
@@ -164,7 +167,8 @@ class FilterGrasps(CellComputeLeaf):
         if p["undercut"] > 0 and grasps.object_points is not None:
             widens = widens_beyond_fingertips(grasps, grasps.object_points, p["undercut"])
             grasps = grasps.keep(~widens, "filter", f"the object widens within {p['undercut'] * 100:.1f} cm beyond the fingertips")
-        kept = filter_grasps(grasps, R_now, p["min_score"], np.radians(p["max_angle"]), p["angle_weight"])
+        kept = filter_grasps(grasps, R_now, p["min_score"], np.radians(p["max_angle"]), p["angle_weight"],
+                             p["lever_weight"] if grasps.object_points is not None else 0.0)
         kept = kept.keep(np.arange(len(kept)) < p["top_k"], "filter", f"ranked below the best {p['top_k']}")
         if len(kept) == 0:
             raise PlanningFailed(ErrorCode.NO_GRASP, f"none of {total} grasps scores {p['min_score']} within {p['max_angle']:.0f} degrees"

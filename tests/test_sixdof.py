@@ -117,6 +117,24 @@ def test_the_filter_keeps_good_scores_near_the_present_orientation_and_ranks_the
     assert [r.count for r in kept.rejections] == [1, 1]
 
 
+def test_the_lever_of_the_weight_is_the_centre_of_mass_off_the_closing_axis_and_ranks_the_grasps():
+    from bt_grasp.grasping.sixdof import weight_lever
+
+    down = rot_x(np.pi)  # approach straight down, closing along the base x
+    centre = np.array([0.5, 0.0, 0.02])  # a rod lying along y, its centre here
+    along = [pose(down, (0.5, y, 0.02)) for y in (0.0, 0.03, -0.06)]  # across the rod, at 0, 3 and 6 cm from its centre
+    assert np.allclose(weight_lever(np.stack(along), centre), [0.0, 0.03, 0.06])
+    # the same offset along the closing axis, or straight above the centre, turns nothing about it
+    assert np.allclose(weight_lever(np.stack([pose(down, (0.53, 0.0, 0.02)), pose(down, (0.5, 0.0, 0.1))]), centre), 0.0)
+    rod = np.column_stack([np.full(13, 0.5), np.linspace(-0.06, 0.06, 13), np.full(13, 0.02)])
+    grasps = GraspSet.of(np.stack(along), np.full(3, 0.03), np.array([0.8, 0.9, 0.95])).of_object(rod)
+    assert list(filter_grasps(grasps, down, 0.5, np.radians(60)).scores) == [0.95, 0.9, 0.8]
+    # at 5 per metre the 6 cm lever costs 0.3 and the 3 cm one 0.15: the centred grasp first
+    assert list(filter_grasps(grasps, down, 0.5, np.radians(60), lever_weight=5.0).scores) == [0.8, 0.9, 0.95]
+    with pytest.raises(ValueError, match="object points"):
+        filter_grasps(GraspSet.of(np.stack(along), np.full(3, 0.03), np.ones(3)), down, 0.5, np.radians(60), lever_weight=5.0)
+
+
 def test_a_grasp_whose_approach_crosses_a_wall_is_rejected_though_the_grasp_itself_is_clear(load):
     """CloudCollisions checks the way in: a wall of points 8 cm behind the grasp, across its approach."""
     from bt_grasp.tree import Runner

@@ -26,6 +26,7 @@ params:   # those without type and default take them from the behaviour or subtr
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
   undercut: {type: float, default: 0.0, doc: "drop the grasps whose fingertips close where the object still widens within this far beyond them, metres (0: none dropped; 0.02 measured worse on 40 pile rounds, docs/bench/clutter_pile_6dof.md)"}
+  lever_weight: {doc: "rank the grasps also by the lever arm of the object's weight about the closing axis: this much score per metre (0: not ranked by it)"}
   pick_timeout: {type: float, default: 60.0, doc: "simulated seconds one pick may take"}
 root:
   sequence: clear
@@ -67,7 +68,7 @@ root:
                               params: {samples: $samples, min_score: $min_score, max_angle: $max_angle, opening_margins: $opening_margins,
                                        pregrasp_distance: 0.12, candidates: 1000,   # in a pile most of the best-ranked 200 meet a neighbour
                                        shallow_hands: 0.02,   # flat parts: the usual hands' fingertips reach the table
-                                       undercut: $undercut}
+                                       undercut: $undercut, lever_weight: $lever_weight}
                             - subtree: subtrees/grasp_and_bin.yaml
                               name: take
                             - subtree: subtrees/release.yaml

@@ -319,15 +319,33 @@ def orientation_distance(R_grasps: np.ndarray, R_current: np.ndarray) -> np.ndar
     return np.minimum(rotation_angle(R_grasps, R_current), rotation_angle(R_grasps @ half_turn, R_current))
 
 
-def filter_grasps(grasps: GraspSet, R_current: np.ndarray, min_score: float, max_angle: float, angle_weight: float = 0.5) -> GraspSet:
+def weight_lever(T_base_grasp: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """(N,) the lever arm, metres, of an object's weight about each grasp's closing axis: ``|x . (r x down)|`` with ``x``
+    the closing axis, ``r`` from the grasp's centre (the TCP) to ``centre`` (3,), the object's centre of mass (or its
+    cloud's centroid), base frame, z up.  The pads hold a torque about their shared axis only by the friction of their
+    faces turning on the object: a grasp far from the centre along the object lets it swing out as it lifts.
+    """
+    T = np.asarray(T_base_grasp, dtype=np.float64).reshape(-1, 4, 4)
+    r = np.asarray(centre, dtype=np.float64)[None] - T[:, :3, 3]
+    return np.abs(np.einsum("ij,ij->i", T[:, :3, 0], np.cross(r, [0.0, 0.0, -1.0])))
+
+
+def filter_grasps(grasps: GraspSet, R_current: np.ndarray, min_score: float, max_angle: float, angle_weight: float = 0.5,
+                  lever_weight: float = 0.0) -> GraspSet:
     """The thesis' filter (its equations 4.7 to 4.10): keep the grasps scoring at least ``min_score`` whose rotation is
     within ``max_angle`` radians of the gripper's current one (``R_current``, (3, 3) base frame), and rank them by
-    ``score - angle_weight * angle / max_angle``, best first."""
+    ``score - angle_weight * angle / max_angle``, best first.  With ``lever_weight`` (per metre) the rank also loses
+    that times :func:`weight_lever` about the centroid of the grasps' object points (the set must carry them)."""
     if not max_angle > 0:
         raise ValueError(f"max_angle must be positive radians, got {max_angle}")
+    if lever_weight > 0 and (grasps.object_points is None or not len(grasps.object_points)):
+        raise ValueError("lever_weight needs the grasps' object points (GraspSet.of_object)")
     angle = orientation_distance(grasps.poses[:, :3, :3], R_current)
     kept = grasps.keep(grasps.scores >= min_score, "filter", f"score below {min_score}")
     angle = angle[grasps.scores >= min_score]
     near = angle <= max_angle
     kept = kept.keep(near, "filter", f"more than {np.degrees(max_angle):.0f} degrees from the gripper's orientation")
-    return kept.sorted_by(-(kept.scores - angle_weight * angle[near] / max_angle))
+    rank = kept.scores - angle_weight * angle[near] / max_angle
+    if lever_weight > 0 and len(kept):
+        rank = rank - lever_weight * weight_lever(kept.poses, grasps.object_points.mean(axis=0))
+    return kept.sorted_by(-rank)

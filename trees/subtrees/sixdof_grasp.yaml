@@ -17,6 +17,7 @@ params:   # those without type and default take them from the behaviour paramete
   candidates: {type: int, default: 200, doc: "best-ranked grasps the filter passes to the collision check"}
   shallow_hands: {type: float, default: 0.0, doc: "the wider search also tries hands this far short of the surface point (and half as far), metres (geometric planner; 0: none)"}
   undercut: {type: float, default: 0.0, doc: "drop the grasps whose fingertips would close where the object still widens within this far beyond them, metres (the pads above its widest part: squeezed out as it lifts; 0: none dropped)"}
+  lever_weight: {doc: "the filter's rank also loses this times the lever arm of the object's weight about the closing axis, metres (0: not ranked by it)"}
   nearer_turn: {type: bool, default: false, doc: "take each grasp in the half turn about its approach nearer the hand's present orientation (the fingers are symmetric; false: as sampled)"}
 ports:
   frame: {direction: in, type: RGBDFrame, doc: "the frame the clouds are from (its camera position)"}
@@ -34,7 +35,7 @@ root:
           name: sample
           params: {planner: $planner, options: {samples: $samples}}
         - behaviour: FilterGrasps
-          params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates, undercut: $undercut}
+          params: {min_score: $min_score, max_angle: $max_angle, top_k: $candidates, undercut: $undercut, lever_weight: $lever_weight}
         - behaviour: CloudCollisions
           params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
         - behaviour: SelectReachable
@@ -46,7 +47,7 @@ root:
           params: {planner: $planner, options: {samples: $samples, shallow: $shallow_hands}, scale: 2.0, seed: 1}
         - behaviour: FilterGrasps
           name: filter_wider
-          params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates, undercut: $undercut}
+          params: {min_score: $min_score, max_angle: 90.0, top_k: $candidates, undercut: $undercut, lever_weight: $lever_weight}
         - behaviour: CloudCollisions
           name: check_wider
           params: {opening_margins: $opening_margins, pregrasp_distance: $pregrasp_distance}
