@@ -438,14 +438,17 @@ class Retreat(MotionLeaf):
         return self.line_to(q, T, self.param["tight"])
 
 
-def drop_bin(cell: Any, cls: str) -> Bin:
-    """The bin ``cls`` is dropped in (``cell.bins.bin_for``).
+def drop_bin(cell: Any, cls: str, nearest_to: np.ndarray | None = None) -> Bin:
+    """The bin ``cls`` is dropped in (``cell.bins.bin_for``); for a class no bin takes (an object the detector did not
+    know), the bin whose drop point is nearest ``nearest_to`` (3,), base frame, when given.
 
     Raises:
-        PlanningError: no bin takes it.
+        PlanningError: no bin takes it (and no ``nearest_to``, or the cell has no bin).
     """
     bins = cell.bins
     drop_in = bins.bin_for(cls)
+    if drop_in is None and nearest_to is not None and len(bins):
+        drop_in = min(bins, key=lambda b: float(np.linalg.norm(b.T_base_drop[:2, 3] - np.asarray(nearest_to)[:2])))
     if drop_in is None:
         raise PlanningError(f"no bin takes class '{cls}' (bins: {bins.describe()}){'; ' + bins.note if bins.note else ''}")
     return drop_in
@@ -479,6 +482,9 @@ class MoveToBin(MotionLeaf):
               "orientation kept (joint path only)"),
         Param("lift", float, 0.0, "first a straight rise of the TCP until it is this far above the chosen grasp, flowing into the "
               "joint path without stopping (a TCP already that high does not rise), metres (0: none; joint path only)", minimum=0.0),
+        Param("unbinned", str, "refuse", "an object of a class no bin takes (one the detector did not know: 'unknown'): refuse, or "
+              "drop it in the bin nearest the hand (clearing a table, where what counts is that it left the table)",
+              choices=("refuse", "nearest")),
     )
     reads = (Port("target", "target", "the requested class"), HELD,
              Port("grasp", "grasp", "the grasp that took the object (the lift's height is counted from it)", optional=True))
@@ -493,7 +499,8 @@ class MoveToBin(MotionLeaf):
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory | tuple[JointTrajectory, str]]:
         cls = self.read("target")
-        T = above_bin(self.cell.kinematics, q, drop_bin(self.cell, cls).T_base_drop, self.param["height"])
+        nearest_to = self.cell.kinematics.fk(q)[:3, 3] if self.param["unbinned"] == "nearest" else None
+        T = above_bin(self.cell.kinematics, q, drop_bin(self.cell, cls, nearest_to).T_base_drop, self.param["height"])
         if self.param["path"] == "line":
             return self.line_to(q, T)
         T_lift = self.lift_top(q, self.param["lift"]) if self.param["lift"] > 0 else None

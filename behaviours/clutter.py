@@ -20,7 +20,8 @@ from behaviours.cell import CellComputeLeaf, CellLeaf
 from behaviours.planar import Detect
 from bt_grasp.grasping import GraspObservation
 from bt_grasp.planning import PLANNERS
-from bt_grasp.planning.clutter import ORDERS, SeenObject, choose_next, depth_change, failed_before, on_bins, on_table, seen_objects
+from bt_grasp.planning.clutter import (ORDERS, UNKNOWN_CLASS, SeenObject, choose_next, depth_change, failed_before, on_bins, on_table, seen_objects,
+                                      unexplained)
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
 from hal.interfaces import DeviceFault
@@ -132,14 +133,43 @@ class AwaitStill(CellLeaf):
 
 
 class DetectObjects(Detect):
-    """Every object the detector finds in the latest frame (no class requested): ``detections``, possibly none."""
+    """Every object the detector finds in the latest frame (no class requested): ``detections``, possibly none.
 
+    With ``unexplained``, what else stands on the table (above ``table_z`` by ``height``, off the bins and the cell's
+    known obstacles, where no detection's mask reaches: :func:`~bt_grasp.planning.clutter.unexplained`) is reported
+    too, each region a detection of class ``unknown`` with score 0: an object the detector missed in a pile, or a part
+    it was never trained on, is still on the table.
+    """
+
+    params = (
+        *Detect.params,
+        Param("unexplained", bool, False, "also report what stands on the table where no detection is, as class 'unknown' (score 0)"),
+        Param("table_z", float, 0.0, "with unexplained: height of the table top in the base frame, metres"),
+        Param("height", float, 0.015, "with unexplained: how far above the table a point stands to be something on it, metres",
+              minimum=0.002),
+        Param("min_pixels", int, 150, "with unexplained: fewest pixels of a region of it", minimum=1),
+        next(p for p in TABLE_PARAMS if p.name == "bin_margin"),
+    )
     reads = (Port("frame", "frame", "the RGB-D frame"),)
     writes = (Port("detections", "detections", "every detection of the frame"),)
 
     def request(self) -> Callable[[], list[Any]]:
         self._frame = self.read("frame")
-        return partial(self._detect, self._frame)
+        if not self.param["unexplained"]:
+            return partial(self._detect, self._frame)
+        on_a_bin = partial(on_bins, bins=list(self.cell.bins.bins), margin=self.param["bin_margin"])
+        return partial(self._with_unexplained, self._frame, on_a_bin, list(getattr(self.cell, "obstacles", [])))
+
+    def _with_unexplained(self, frame: Any, on_a_bin: Callable[[np.ndarray], np.ndarray], obstacles: list[Any]) -> list[Any]:
+        from bt_grasp.detection import Detection
+
+        detections = self._detect(frame)
+        p = self.param
+        regions = unexplained(frame, [d.mask for d in detections], on_a_bin, obstacles, p["table_z"], p["height"], p["min_pixels"])
+        for mask in regions:
+            v, u = np.nonzero(mask)
+            detections.append(Detection(UNKNOWN_CLASS, 0.0, (int(u.min()), int(v.min()), int(u.max()) + 1, int(v.max()) + 1), mask))
+        return detections
 
     def finish(self, detections: list[Any]) -> Status:
         self.write("detections", detections)

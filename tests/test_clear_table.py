@@ -178,3 +178,47 @@ def test_an_object_an_earlier_pick_failed_on_comes_after_the_others():
     assert choose_next(moved, "graspable", grasp_scores=[-np.inf, 0.1, -np.inf, -np.inf], aims=[moved[1].centre]).cls == "nozzle"
     assert choose_next(moved, "listed", classes=["part_1", "vase"], aims=[moved[2].centre]).cls == "part_1"  # the list's order first
     assert choose_next(moved[3:], "topmost", aims=[moved[3].centre]).cls == "gear_box"  # nothing else left: tried again
+
+
+def test_what_stands_on_the_table_where_no_detection_is_is_an_unknown_object_taken_after_the_detected_ones():
+    from types import SimpleNamespace
+
+    from bt_grasp.collision import Obstacle
+    from bt_grasp.geometry import pose, rot_x
+    from bt_grasp.perception import frame_cloud
+    from bt_grasp.planning.clutter import UNKNOWN_CLASS, unexplained
+    from hal.interfaces import Bin, Footprint
+
+    K = np.array([[600.0, 0.0, 319.5], [0.0, 600.0, 239.5], [0.0, 0.0, 1.0]])
+    depth = np.full((480, 640), 0.6, np.float32)  # the table top at z = 0, seen straight down from 60 cm
+    frame = SimpleNamespace(depth=depth, intrinsics=SimpleNamespace(matrix=K), T_base_cam=pose(rot_x(np.pi), (0.5, 0.0, 0.6)))
+
+    def block(rows, cols, z):  # something z metres tall seen in those pixels; its centre, base frame
+        depth[rows, cols] = 0.6 - z
+        mask = np.zeros(depth.shape, bool)
+        mask[rows, cols] = True
+        return mask, frame_cloud(frame, mask=mask).mean(axis=0)
+
+    part, _ = block(slice(100, 140), slice(300, 340), 0.05)  # 40 x 40 px
+    detected, _ = block(slice(300, 340), slice(100, 140), 0.04)
+    block(slice(400, 404), slice(400, 404), 0.05)  # 16 px of something: noise
+    _, in_bin = block(slice(200, 230), slice(500, 530), 0.03)  # an object put away
+    post_top, at_post = block(slice(20, 50), slice(20, 50), 0.15)  # the top of a known obstacle
+    covered = np.zeros(depth.shape, bool)
+    covered[298:342, 98:142] = True  # the detection's mask, a little larger than what it saw
+    bins = [Bin("vase", ("vase",), np.eye(4), Footprint(tuple(in_bin[:2]), (0.1, 0.1)), 0.06)]
+    post = Obstacle("post", (0.1, 0.1, 0.32), pose(t=(at_post[0], at_post[1], 0.0)))  # up to 16 cm
+    on_a_bin = lambda p: on_bins(p, bins)  # noqa: E731
+
+    regions = unexplained(frame, [covered], on_a_bin, [post])
+    assert len(regions) == 1 and (regions[0] == part).all()
+    assert [int(r.sum()) for r in unexplained(frame, [covered], on_a_bin)] == [1600, 900]  # without the post, its top too
+    assert unexplained(frame, [covered, part], on_a_bin, [post]) == []
+    assert len(unexplained(frame, [covered], on_a_bin, [post], min_pixels=10)) == 2  # the speck, once regions may be that small
+    assert unexplained(frame, [covered], on_a_bin, [post], height=0.06) == []  # nothing else is 6 cm tall
+    assert len(unexplained(frame, [], on_a_bin, [post])) == 2  # the detected one too, without its mask
+    # what no detection explains is taken after every detected object, whatever the order says
+    objects = [SeenObject(0, UNKNOWN_CLASS, 0.0, 0.3, np.array([0.5, 0.0, 0.1]), 500), *PILE[:2]]
+    assert choose_next(objects, "topmost").cls == "nozzle"
+    assert choose_next(objects, "graspable", grasp_scores=[0.9, 0.1, 0.2]).cls == "nozzle"
+    assert choose_next(objects[:1], "topmost").cls == UNKNOWN_CLASS

@@ -67,8 +67,8 @@ def test_the_filter_drops_the_grasps_above_the_widest_part_only_when_undercut_is
     grasps = GraspSet.of(np.concatenate([high.poses, low.poses]), np.concatenate([high.widths, low.widths]), np.array([0.9, 0.8]),
                          source="test").of_object(points)
     R_now = np.diag([1.0, -1.0, -1.0])
-    off = FilterGrasps("f", {"min_score": 0.5, "max_angle": 60.0, "angle_weight": 0.5, "top_k": 10, "undercut": 0.0})
-    on = FilterGrasps("f", {"min_score": 0.5, "max_angle": 60.0, "angle_weight": 0.5, "top_k": 10, "undercut": 0.02})
+    off = FilterGrasps("f", {"min_score": 0.5, "max_angle": 60.0, "angle_weight": 0.5, "top_k": 10, "undercut": 0.0, "lever_weight": 0.0})
+    on = FilterGrasps("f", {"min_score": 0.5, "max_angle": 60.0, "angle_weight": 0.5, "top_k": 10, "undercut": 0.02, "lever_weight": 0.0})
     assert len(off._filter(grasps, R_now)[0]) == 2
     kept, total = on._filter(grasps, R_now)
     assert total == 2 and len(kept) == 1 and kept.poses[0, 2, 3] == pytest.approx(low.poses[0, 2, 3])

@@ -26,6 +26,13 @@ What lies on a bin (inside it, on its walls or its rim) is not on the table:
 the detector can take a row of bin walls for an object, and a pick that
 closes on a wall leaves the fingers against it.
 
+What the detector does not see is still on the table: :func:`unexplained`
+finds what stands above the table in the depth image, off the bins, the
+cell's known obstacles and the robot's own gripper, where no detection's mask
+reaches, and the clearing trees take it as an object of class
+:data:`UNKNOWN_CLASS` (a part the detector was never trained on, or one it
+missed in a pile).
+
 A look is taken of a still scene: :func:`depth_change` compares two looks a
 moment apart (an object dropped by a failed pick may still roll).
 
@@ -152,6 +159,65 @@ def on_table(objects: Sequence[SeenObject], in_a_bin: Callable[[np.ndarray], boo
     return kept
 
 
+#: The class of what stands on the table where no detection is (:func:`unexplained`).
+UNKNOWN_CLASS = "unknown"
+
+
+def unexplained(frame: Any, masks: Sequence[np.ndarray], on_a_bin: Callable[[np.ndarray], np.ndarray],
+                obstacles: Sequence[Any] = (), table_z: float = 0.0, height: float = 0.015, min_pixels: int = 150,
+                grow_px: int = 4, workspace: tuple[float, float, float, float] | None = None) -> list[np.ndarray]:
+    """Masks of what stands on the table that no detection explains: each (H, W) bool, largest first.
+
+    A pixel counts when its depth was measured, its point (base frame) stands more than ``height`` metres above the
+    table top at ``table_z``, it is not the robot's own gripper (:func:`~bt_grasp.collision.own_gripper_depth`), not on
+    a bin (``on_a_bin``), not inside one of the cell's known ``obstacles`` (boxes with ``size`` and ``T_base_box``),
+    inside ``workspace`` (x_min, y_min, x_max, y_max) when given, and no detection's mask grown by ``grow_px`` pixels
+    covers it.  Pixels that touch (8-neighbours) make one region; regions of fewer than ``min_pixels`` are noise.
+
+    Args:
+        frame: an RGB-D frame (``depth`` (H, W) metres, ``intrinsics.matrix``, ``T_base_cam``).
+        masks: the frame's detections' masks, (H, W) bool each.
+        on_a_bin: which of (N, 3) base-frame points lie on a bin ((N,) bool; :func:`on_bins`).
+        obstacles: the cell's known static boxes (``Cell.obstacles``); the table's own top is left by ``height``.
+        table_z: the table top's height, base frame, metres.
+        height: how far above the table a point must be to be something on it, metres.
+        min_pixels: fewest pixels of a region.
+        grow_px: how far around a detection's mask its object may still show, pixels.
+        workspace: the table's area to clear, base frame, metres; None: everywhere.
+    """
+    from scipy import ndimage
+
+    from bt_grasp.collision import own_gripper_depth
+    from bt_grasp.perception import frame_cloud
+
+    depth = np.asarray(frame.depth)
+    valid = np.isfinite(depth) & (depth > 0)
+    own = own_gripper_depth(frame.intrinsics.matrix, depth.shape)
+    valid &= ~((own > 0) & (depth <= own))
+    explained = np.zeros(depth.shape, dtype=bool)
+    for mask in masks:
+        explained |= np.asarray(mask, dtype=bool)
+    if grow_px > 0 and explained.any():
+        explained = ndimage.binary_dilation(explained, iterations=int(grow_px))
+    valid &= ~explained
+    points = frame_cloud(frame, mask=valid)  # row-major, as np.nonzero(valid)
+    keep = points[:, 2] > table_z + height
+    if workspace is not None:
+        keep &= ((points[:, 0] >= workspace[0]) & (points[:, 0] <= workspace[2]) & (points[:, 1] >= workspace[1])
+                 & (points[:, 1] <= workspace[3]))
+    keep &= ~np.asarray(on_a_bin(points), dtype=bool) if len(points) else keep
+    for box in obstacles:
+        local = (points - box.T_base_box[:3, 3]) @ box.T_base_box[:3, :3]
+        keep &= ~(np.abs(local) <= np.asarray(box.size) / 2).all(axis=1)
+    standing = np.zeros(depth.shape, dtype=bool)
+    v, u = np.nonzero(valid)
+    standing[v[keep], u[keep]] = True
+    labels, count = ndimage.label(standing, structure=np.ones((3, 3), dtype=bool))
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)
+    regions = [k for k in range(1, count + 1) if sizes[k] >= min_pixels]
+    return [labels == k for k in sorted(regions, key=lambda k: -sizes[k])]
+
+
 def depth_change(before: np.ndarray, after: np.ndarray, step: float = 0.005, block: int = STILL_BLOCK, share: float = 0.5) -> int:
     """How many blocks of the view moved between two aligned depth images of one camera pose: the square blocks of
     ``block`` x ``block`` pixels in which at least ``share`` of the pixels have depth in both images that differs by
@@ -193,7 +259,8 @@ def failed_before(obj: SeenObject, aims: Sequence[np.ndarray], distance: float =
 def choose_next(objects: Sequence[SeenObject], order: str, classes: Sequence[str] = (),
                 grasp_scores: Sequence[float] | None = None, aims: Sequence[np.ndarray] = ()) -> SeenObject:
     """The object to take next (see the module's orders); an object earlier picks failed on (:func:`failed_before`)
-    comes after those they did not, the fewer failures first.
+    comes after those they did not, the fewer failures first, and what no detection explains (class
+    :data:`UNKNOWN_CLASS`) after every detected object.
 
     Args:
         objects: the objects still on the table (:func:`on_table`).
@@ -218,13 +285,15 @@ def choose_next(objects: Sequence[SeenObject], order: str, classes: Sequence[str
         raise PlanningFailed(ErrorCode.DETECTION_MISS, "nothing left on the table to take")
     ranked = list(range(len(objects)))
     failed = [failed_before(o, aims) for o in objects]
+    unknown = [o.cls == UNKNOWN_CLASS for o in objects]  # what no detection explains comes after every detected object
     if order == "topmost":
-        ranked.sort(key=lambda i: (failed[i], -objects[i].top, -objects[i].score, objects[i].index))
+        ranked.sort(key=lambda i: (unknown[i], failed[i], -objects[i].top, -objects[i].score, objects[i].index))
     elif order == "graspable":
         assert grasp_scores is not None
         if not np.isfinite(np.asarray(grasp_scores, dtype=np.float64)).any():
             raise PlanningFailed(ErrorCode.NO_GRASP, f"no grasp on any of the {len(objects)} objects on the table")
-        ranked.sort(key=lambda i: (not np.isfinite(grasp_scores[i]), failed[i], -grasp_scores[i], -objects[i].score, objects[i].index))
+        ranked.sort(key=lambda i: (not np.isfinite(grasp_scores[i]), unknown[i], failed[i], -grasp_scores[i], -objects[i].score,
+                                   objects[i].index))
     else:
         present = [i for i in ranked if objects[i].cls in classes]
         if not present:

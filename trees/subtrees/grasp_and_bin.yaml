@@ -3,6 +3,8 @@
 # that it stays in the fingers.
 name: grasp_and_bin
 description: Pick the object with the chosen grasp and carry it to its bin.
+params:
+  unbinned: {doc: "an object of a class no bin takes: refuse, or drop it in the bin nearest the hand"}
 ports:
   grasp: {direction: in, type: PlannedGrasp, doc: "the chosen grasp"}
   target: {direction: in, type: str, doc: "the requested class (its bin)"}
@@ -27,6 +29,7 @@ root:
       children:
         - behaviour: MoveToBin
           name: to_bin
+          params: {unbinned: $unbinned}
         - behaviour: VerifyHold
           name: watch_hold
           params: {watch: true}
