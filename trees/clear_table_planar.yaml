@@ -8,7 +8,7 @@ name: clear_table_planar
 description: Clear the table one object at a time (GG-CNN grasps), until it is clear or two picks in a row fail.
 scene: tabletop
 params:   # those without type and default take them from the behaviour or subtree parameter they are substituted into
-  detector: {doc: "detector weights"}
+  detector: {type: str, default: ../weights/detector_clutter.pt, doc: "detector weights (default: the one fine-tuned on piles and packed scenes, weights/detector_clutter.pt.md)"}
   order: {doc: "which object first: topmost (highest point), graspable (best GG-CNN score) or listed (the order of 'classes')"}
   classes: {doc: "selective clearing: only these classes, in this order (with order=listed); []: every object"}
   workspace: {doc: "[x_min, y_min, x_max, y_max] of the table to clear, base frame, metres; []: all but the bins"}
