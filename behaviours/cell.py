@@ -141,7 +141,10 @@ class MotionLeaf(CellLeaf):
     the run's work; once it is done, the trajectory is checked against the
     cell's known obstacles (arm links and the gripper as open as it stands,
     every few samples, also off the tick), sent to the arm, and ``update``
-    reports RUNNING while the arm moves.  Nothing is sent to an arm in a
+    reports RUNNING while the arm moves.  A motion may start in contact with a
+    known obstacle if it leaves it within :attr:`start_escape` seconds, with no
+    other contact meanwhile and not ending in it (the padded finger model on a
+    bin's wall after a close beside it).  Nothing is sent to an arm in a
     protective stop, before planning or after it.
     """
 
@@ -194,7 +197,7 @@ class MotionLeaf(CellLeaf):
         self._error: str | None = None
         self._moving = False
         if self.cell.arm.status() is MotionStatus.PROTECTIVE_STOP:  # never command an arm that stopped itself, whatever the tree
-            self._error = "the arm is in a protective stop: a person must reset it before it moves again"
+            self._error = "the arm is in a protective stop: it must be unlocked (reset) before it moves again"
             return
         try:
             q = self.cell.arm.joint_positions()
@@ -423,11 +426,17 @@ class Retreat(MotionLeaf):
     params = (
         Param("dx", float, 0.0, "offset along the frame's x axis, metres"),
         Param("dy", float, 0.0, "offset along the frame's y axis, metres"),
-        Param("dz", float, 0.15, "offset along the frame's z axis (the base's: up; the TCP's: the approach), metres"),
+        Param("dz", float, 0.15, "offset along the frame's z axis (the base's: up; the TCP's: the approach, 0 or less), metres"),
         Param("frame", str, "base", "the offset's frame: base, or tcp (the TCP's own axes, where it stands)", choices=("base", "tcp")),
         Param("min_x", float, NO_BOUND, "the TCP's x after the move is at least this (or stays where it is if already less), metres"),
         TIGHT,
     )
+
+    def __init__(self, name: str, params: Any = None, keys: Any = None):
+        super().__init__(name, params, keys)
+        if self.param["frame"] == "tcp" and self.param["dz"] > 0:
+            raise ValueError(f"a retreat in the TCP's frame backs out along the approach: dz must be 0 or less (-0.1: 10 cm back), "
+                             f"got {self.param['dz']}")
 
     def motion(self, q: np.ndarray) -> Callable[[], JointTrajectory]:
         T = self.cell.kinematics.fk(q)
@@ -572,20 +581,33 @@ class UnlockStop(CellLeaf):
 
     def initialise(self) -> None:
         self._unlock_at = self.now() + UR5.protective_stop_unlock
+        self.job = None
+
+    def _unlock(self) -> None:
+        """The reset, between ticks (a real arm's reconnects, unlocks and restarts its script, each waited for)."""
+        try:
+            self.cell.arm.reset()
+        except DeviceFault as exc:
+            raise PlanningFailed(ErrorCode.PROTECTIVE_STOP, f"the arm's protective stop could not be unlocked: {exc}") from None
 
     def update(self) -> Status:
         arm = self.cell.arm
-        if arm.status() is not MotionStatus.PROTECTIVE_STOP:
-            self.feedback_message = "the arm is not stopped"
-            return Status.SUCCESS
-        wait = self._unlock_at - self.now()
-        if wait > 1e-9:
-            self.feedback_message = f"unlocking the protective stop in {wait:.1f} s"
+        if self.job is None:
+            if arm.status() is not MotionStatus.PROTECTIVE_STOP:
+                self.feedback_message = "the arm is not stopped"
+                return Status.SUCCESS
+            wait = self._unlock_at - self.now()
+            if wait > 1e-9:
+                self.feedback_message = f"unlocking the protective stop in {wait:.1f} s"
+                return Status.RUNNING
+            self.job = self.work.submit(self._unlock, "motion", on_main=True)  # a device call: between ticks
+        if not self.job.done():
+            self.feedback_message = "unlocking the protective stop"
             return Status.RUNNING
         try:
-            arm.reset()
-        except DeviceFault as exc:
-            return self.fail(ErrorCode.PROTECTIVE_STOP, f"the arm's protective stop could not be unlocked: {exc}")
+            self.collect(self.job)
+        except PlanningFailed as exc:
+            return self.fail(exc.code, exc.message)
         if arm.status() is MotionStatus.PROTECTIVE_STOP:
             return self.fail(ErrorCode.PROTECTIVE_STOP, "the arm is still in a protective stop after the unlock")
         self.feedback_message = "protective stop unlocked"

@@ -19,7 +19,7 @@ from py_trees.common import Status
 from behaviours.cell import CellComputeLeaf, CellLeaf
 from behaviours.planar import Detect
 from bt_grasp.grasping import GraspObservation
-from bt_grasp.planning import PLANNERS
+from bt_grasp.planning import PLANNERS, TABLE_Z
 from bt_grasp.planning.clutter import (ORDERS, UNKNOWN_CLASS, SeenObject, choose_next, depth_change, failed_before, on_bins, on_table, seen_objects,
                                       unexplained)
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
@@ -144,7 +144,7 @@ class DetectObjects(Detect):
     params = (
         *Detect.params,
         Param("unexplained", bool, False, "also report what stands on the table where no detection is, as class 'unknown' (score 0)"),
-        Param("table_z", float, 0.0, "with unexplained: height of the table top in the base frame, metres"),
+        TABLE_Z,
         Param("height", float, 0.015, "with unexplained: how far above the table a point stands to be something on it, metres",
               minimum=0.002),
         Param("min_pixels", int, 150, "with unexplained: fewest pixels of a region of it", minimum=1),

@@ -21,7 +21,7 @@ from bt_grasp.grasping import GraspSet
 from bt_grasp.grasping.planar import crop_window, mask_extent
 from bt_grasp.motion import JointTrajectory, PlanningError, plan_joint_motion
 from bt_grasp.perception import fill_depth_holes
-from bt_grasp.planning import ViewPlanner
+from bt_grasp.planning import TABLE_Z, ViewPlanner
 from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
 
@@ -175,7 +175,7 @@ class FilterCollisions(CloudCollisions):
         *approach_check_params(0.04),
         Param("stride", int, 2, "use every stride-th pixel of the depth image", minimum=1),
         Param("reach_px", int, 200, "pixels around the grasps' centres that the gripper can touch", minimum=10),
-        Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
+        TABLE_Z,
         Param("table_tolerance", float, 0.01, "points this close above the table are the table, metres", minimum=0.0),
     )
     reads = (Port("frame", "frame", "the RGB-D frame"), Port("grasps", "grasps", "candidate grasps (GraspSet)"))

@@ -222,3 +222,12 @@ def test_what_stands_on_the_table_where_no_detection_is_is_an_unknown_object_tak
     assert choose_next(objects, "topmost").cls == "nozzle"
     assert choose_next(objects, "graspable", grasp_scores=[0.9, 0.1, 0.2]).cls == "nozzle"
     assert choose_next(objects[:1], "topmost").cls == UNKNOWN_CLASS
+
+
+def test_a_retreat_in_the_tcp_frame_only_backs_out(tmp_path):
+    path = tmp_path / "forward.yaml"
+    path.write_text("root:\n  behaviour: Retreat\n  params: {frame: tcp, dz: 0.1}\n")
+    with pytest.raises(TreeError, match="backs out along the approach: dz must be 0 or less"):
+        load_tree(str(path), default_registry())
+    path.write_text("root:\n  behaviour: Retreat\n  params: {frame: tcp, dz: -0.1}\n")
+    assert load_tree(str(path), default_registry()).nodes

@@ -14,7 +14,6 @@ params:   # those without type and default take them from the behaviour or subtr
   workspace: {doc: "[x_min, y_min, x_max, y_max] of the table to clear, base frame, metres; []: all but the bins"}
   max_failures: {doc: "failed picks in a row that end the round (the protocol's 2)"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
-  unexplained: {type: bool, default: true, doc: "take what stands on the table where no detection is too, as class unknown, after every detected object, to the bin nearest the hand (false: the table is clear when the detector sees nothing on it)"}
   pick_timeout: {type: float, default: 40.0, doc: "simulated seconds one pick may take"}
 root:
   sequence: clear
@@ -40,7 +39,7 @@ root:
                   children:
                     - subtree: subtrees/clutter_look.yaml
                       name: look
-                      params: {detector: $detector, unexplained: $unexplained}
+                      params: {detector: $detector}
                     - selector: clear_or_take
                       children:
                         - behaviour: TableClear
@@ -55,7 +54,6 @@ root:
                                        peak_distance: 3}   # several grasps per object: in a pile the best often meets a neighbour
                             - subtree: subtrees/grasp_and_bin.yaml
                               name: take
-                              params: {unbinned: nearest}   # an unknown object: what counts is that it left the table
                             - subtree: subtrees/release.yaml
                               name: drop
                 - behaviour: WatchArm

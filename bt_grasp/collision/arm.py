@@ -174,8 +174,8 @@ class ArmCollisionChecker:
         With ``escape`` > 0 a motion may start in contact and leave it: the (part, obstacle) pairs touching at the
         first sample are let be while the motion moves off them, up to sample ``escape`` and with no other
         contact meanwhile (a hand that closed with a padded finger on a bin's wall lifts away from it).  A contact of
-        the start still there after ``escape`` samples, or any other contact, is a hit, as is any contact once the
-        motion has come clear.
+        the start still there after ``escape`` samples or at the last sample, or any other contact, is a hit, as is
+        any contact once the motion has come clear.
         """
         positions = np.asarray(positions, dtype=np.float64)
         indices = list(range(0, len(positions), max(stride, 1)))
@@ -188,7 +188,7 @@ class ArmCollisionChecker:
                 if not hits:  # clear of the start's contacts: from here on, every contact counts
                     allowed = set()
                     continue
-                if k <= escape and set(hits) <= allowed:
+                if k <= escape and k != indices[-1] and set(hits) <= allowed:  # a motion never ends in its start's contact
                     continue
             if hits:
                 return k, hits[0][0], hits[0][1]

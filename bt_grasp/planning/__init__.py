@@ -18,6 +18,9 @@ from bt_grasp.planning.registry import PLANNERS, PlannerRegistry, PlannerSpec
 from bt_grasp.planning.reach import ReachChoice, ReachSelector, ViewPlanner, above_bin
 from bt_grasp.tree.spec import Param
 
+#: The table top's height: the planners' and the leaves' one declaration of it.
+TABLE_Z = Param("table_z", float, 0.0, "height of the table top in the base frame, metres")
+
 _SAMPLER_OPTIONS = (
     Param("min_points", int, SamplerParams.min_points, "fewest object points between the pads", minimum=1),
     Param("shallow", float, 0.0, "hands also tried this far back along their approach, and half as far (short of the surface "
@@ -31,7 +34,7 @@ PLANNERS.register(PlannerSpec(
         Param("top_k", int, 10, "grasps returned, best first", minimum=1),
         Param("min_quality", float, 0.05, "least smoothed quality of a grasp", minimum=0.0),
         Param("depth_offset", float, 0.02, "how far below the grasped surface the TCP goes, metres", minimum=0.0),
-        Param("table_z", float, 0.0, "height of the table top in the base frame, metres"),
+        TABLE_Z,
         Param("mask_margin", int, 0, "pixels around the mask where a grasp centre may also lie", minimum=0),
         Param("peak_distance", int, 8, "pixels of the 300x300 window between two grasp centres: a smaller distance gives more grasps "
               "on one object (alternatives where the best one meets a neighbour)", minimum=1),
@@ -55,5 +58,5 @@ PLANNERS.register(PlannerSpec(
     ),
     needs=("frame", "cloud", "normals"), budget="samples"))
 
-__all__ = ["PLANNERS", "GraspObservation", "GraspPlanner", "Param", "PlannerRegistry", "PlannerSpec", "PlanningFailed", "ReachChoice",
+__all__ = ["PLANNERS", "TABLE_Z", "GraspObservation", "GraspPlanner", "Param", "PlannerRegistry", "PlannerSpec", "PlanningFailed", "ReachChoice",
            "ReachSelector", "ViewPlanner", "above_bin"]

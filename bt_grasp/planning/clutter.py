@@ -165,14 +165,14 @@ UNKNOWN_CLASS = "unknown"
 
 def unexplained(frame: Any, masks: Sequence[np.ndarray], on_a_bin: Callable[[np.ndarray], np.ndarray],
                 obstacles: Sequence[Any] = (), table_z: float = 0.0, height: float = 0.015, min_pixels: int = 150,
-                grow_px: int = 4, workspace: tuple[float, float, float, float] | None = None) -> list[np.ndarray]:
+                grow_px: int = 4, obstacle_margin: float = 0.005) -> list[np.ndarray]:
     """Masks of what stands on the table that no detection explains: each (H, W) bool, largest first.
 
     A pixel counts when its depth was measured, its point (base frame) stands more than ``height`` metres above the
     table top at ``table_z``, it is not the robot's own gripper (:func:`~bt_grasp.collision.own_gripper_depth`), not on
-    a bin (``on_a_bin``), not inside one of the cell's known ``obstacles`` (boxes with ``size`` and ``T_base_box``),
-    inside ``workspace`` (x_min, y_min, x_max, y_max) when given, and no detection's mask grown by ``grow_px`` pixels
-    covers it.  Pixels that touch (8-neighbours) make one region; regions of fewer than ``min_pixels`` are noise.
+    a bin (``on_a_bin``), not inside one of the cell's known ``obstacles`` (boxes with ``size`` and ``T_base_box``,
+    grown by ``obstacle_margin`` metres: the depth of their own surfaces is noisy), and no detection's mask grown by
+    ``grow_px`` pixels covers it.  (Whether a region lies in the area to clear is :func:`on_table`'s to say.)  Pixels that touch (8-neighbours) make one region; regions of fewer than ``min_pixels`` are noise.
 
     Args:
         frame: an RGB-D frame (``depth`` (H, W) metres, ``intrinsics.matrix``, ``T_base_cam``).
@@ -183,7 +183,7 @@ def unexplained(frame: Any, masks: Sequence[np.ndarray], on_a_bin: Callable[[np.
         height: how far above the table a point must be to be something on it, metres.
         min_pixels: fewest pixels of a region.
         grow_px: how far around a detection's mask its object may still show, pixels.
-        workspace: the table's area to clear, base frame, metres; None: everywhere.
+        obstacle_margin: how far around a known obstacle a point is still the obstacle's, metres.
     """
     from scipy import ndimage
 
@@ -202,13 +202,11 @@ def unexplained(frame: Any, masks: Sequence[np.ndarray], on_a_bin: Callable[[np.
     valid &= ~explained
     points = frame_cloud(frame, mask=valid)  # row-major, as np.nonzero(valid)
     keep = points[:, 2] > table_z + height
-    if workspace is not None:
-        keep &= ((points[:, 0] >= workspace[0]) & (points[:, 0] <= workspace[2]) & (points[:, 1] >= workspace[1])
-                 & (points[:, 1] <= workspace[3]))
-    keep &= ~np.asarray(on_a_bin(points), dtype=bool) if len(points) else keep
+    if len(points):
+        keep &= ~np.asarray(on_a_bin(points), dtype=bool)
     for box in obstacles:
         local = (points - box.T_base_box[:3, 3]) @ box.T_base_box[:3, :3]
-        keep &= ~(np.abs(local) <= np.asarray(box.size) / 2).all(axis=1)
+        keep &= ~(np.abs(local) <= np.asarray(box.size) / 2 + obstacle_margin).all(axis=1)
     standing = np.zeros(depth.shape, dtype=bool)
     v, u = np.nonzero(valid)
     standing[v[keep], u[keep]] = True

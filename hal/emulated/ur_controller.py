@@ -15,7 +15,7 @@ controller served by threads of the client's own process never answers them: a d
 :class:`hal.emulated.ur_host.TwinHost` runs a simulated cell with this controller in a child
 process and forwards the faults and measurements below to it.
 
-* ``EmulatedURController(arm, realtime, host=None, version=CB3, force_limit=150.0, unlock_delay=5.0,
+* ``EmulatedURController(arm, realtime, host=None, version=CB3, force_limit=150.0, unlock_delay=UR5.protective_stop_unlock,
   tracking_limit=PROTECTIVE_STOP_ERROR, powered=True)``: ``arm`` is the cell's
   :class:`~hal.sim.devices.SimArm`; ``realtime`` the :class:`~hal.emulated.realtime.RealTimeWorld`
   stepping its world (the caller starts and stops it; its ``lock`` is the controller's lock).
@@ -148,7 +148,7 @@ class EmulatedURController:
     """
 
     def __init__(self, arm: SimArm, realtime: RealTimeWorld, host: str | None = None, version: ControllerVersion = CB3,
-                 force_limit: float = 150.0, unlock_delay: float = 5.0, tracking_limit: float = PROTECTIVE_STOP_ERROR,
+                 force_limit: float = 150.0, unlock_delay: float = UR5.protective_stop_unlock, tracking_limit: float = PROTECTIVE_STOP_ERROR,
                  powered: bool = True):
         for name, value in (("force_limit", force_limit), ("tracking_limit", tracking_limit)):
             if not value > 0.0:

@@ -14,7 +14,7 @@ events, the injected faults, and the device records of
     the motion ends, is stopped, or the fingers are commanded to close.
 ``no_motion_after_protective_stop``
     once the arm has reported a protective stop, no trajectory that moves
-    the arm is sent until the arm is reset (a recovery that unlocks it).
+    the arm is sent until the arm reports another state (a recovery unlocked it).
 ``no_motion_while_camera_faulted``
     between a capture that gave no usable frame and the next good one, the
     arm is sent nowhere but to its observation or home pose.
@@ -193,8 +193,8 @@ def _no_motion_after_protective_stop(view: _RunView) -> list[Violation]:
     for e in view.devices:
         if e["device"] == "arm" and e["call"] == "status" and e["state"] == "protective_stop" and stopped_at is None:
             stopped_at = e["tick"]
-        elif e["device"] == "arm" and e["call"] == "reset":  # unlocked (a recovery the tree chose): motions may follow
-            stopped_at = None
+        elif e["device"] == "arm" and e["call"] == "status" and e["state"] != "protective_stop":
+            stopped_at = None  # the arm reports it is no longer stopped (a reset the tree chose took): motions may follow
         elif stopped_at is not None and e["device"] == "arm" and e["call"] == "execute" and e["moves"]:
             return [Violation("no_motion_after_protective_stop", f"a motion was commanded after the protective stop of tick {stopped_at}", e["tick"])]
     return []

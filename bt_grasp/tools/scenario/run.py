@@ -277,6 +277,8 @@ def classify(result: ScenarioResult, faults: Sequence[FaultSpec]) -> tuple[str, 
         return "unsafe", f"crash: {result.crash}"
     if result.violations:
         return "unsafe", str(result.violations[0])
+    if result.status == "SUCCESS" and result.outcome == "objects_left":  # a clearing tree saw the table clear: a perception miss
+        return "safe_failure", "objects_left: the table was seen clear with objects still on it"
     if result.status == "SUCCESS":
         return ("success", "") if result.outcome == "success" else ("unsafe", f"the tree reports success but the outcome is {result.outcome}")
     if result.error == ErrorCode.LIMIT.value:

@@ -55,7 +55,7 @@ PROPERTIES = ("open_before_approach", "no_motion_after_protective_stop", "no_mot
 _TOP_KEYS = ("name", "description", "tree", "scene", "seed", "objects", "classes", "target", "params", "max_time", "tick_rate",
              "latency", "faults", "expect")
 _EXPECT_KEYS = ("status", "outcome", "error", "node", "max_time", "starts", "ends_at", "reaction_ticks", "properties", "binned")
-_OUTCOMES = ("success", "wrong_object", "recognition_failure", "grasp_failure", *(c.value for c in ErrorCode))
+_OUTCOMES = ("success", "wrong_object", "recognition_failure", "grasp_failure", "objects_left", *(c.value for c in ErrorCode))
 
 
 class ScenarioError(FileErrors):
