@@ -26,7 +26,7 @@ params:   # those without type and default take them from the behaviour or subtr
   max_angle: {doc: "most rotation from the gripper's orientation the filter keeps, degrees"}
   opening_margins: {doc: "how much wider than the grasp the fingers may open for the approach, metres, widest first"}
   undercut: {type: float, default: 0.0, doc: "drop the grasps whose fingertips close where the object still widens within this far beyond them, metres (0: none dropped; 0.02 measured worse on 40 pile rounds, docs/bench/clutter_pile_6dof.md)"}
-  lever_weight: {doc: "rank the grasps also by the lever arm of the object's weight about the closing axis: this much score per metre (0: not ranked by it)"}
+  lever_weight: {type: float, default: 5.0, doc: "rank the grasps also by the lever arm of the object's weight about the closing axis: this much score per metre (0: not ranked by it; 5 measured better on 100 pile rounds, docs/bench/clutter_pile_6dof.md)"}
   unexplained: {type: bool, default: true, doc: "take what stands on the table where no detection is too, as class unknown, after every detected object, to the bin nearest the hand (false: the table is clear when the detector sees nothing on it)"}
   pick_timeout: {type: float, default: 60.0, doc: "simulated seconds one pick may take"}
 root:
