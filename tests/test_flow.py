@@ -332,5 +332,5 @@ root:
     rising = int(np.argmin(np.abs(trajectory.positions - line[-1]).max(axis=1)))
     held = HeldObject((0.05, 0.05, 0.2), pose(t=(0.0, 0.0, 0.05)), 100)  # 15 cm below the fingertips at the grasp: in the table
     leaf._planned(lambda: (trajectory, "", rising), 0.14, held)  # rising from where it rested: its box left out until the top
-    with pytest.raises(PlanningError, match="held object would hit table 0.00 s"):
+    with pytest.raises(PlanningError, match=r"held object would hit table 0\.2\d s"):  # still in it after the start's escape
         leaf._planned(lambda: (trajectory, ""), 0.14, held)
