@@ -26,13 +26,15 @@ from bt_grasp.tree.errors import ErrorCode, PlanningFailed
 from bt_grasp.tree.spec import Param, Port
 from hal.interfaces import DeviceFault
 
+#: How far a bin's walls and rim reach (TableClear's, ChooseNext's and DetectObjects' one declaration of it).
+BIN_MARGIN = Param("bin_margin", float, 0.02, "how far beyond a bin's inside its walls and rim reach, metres: a detection mostly on a "
+                   "bin is the bin's, not an object on the table", minimum=0.0)
 #: The parameters that say what counts as on the table (TableClear's and ChooseNext's, so that a tree gives them once).
 TABLE_PARAMS = (
     Param("classes", list, [], "only these classes count, in the order 'listed' takes them (selective clearing); []: every class"),
     Param("workspace", list, [], "[x_min, y_min, x_max, y_max] of the table's area to clear, base frame, metres; []: all but the bins"),
     Param("min_points", int, 20, "fewest valid depth pixels of a detection's mask to count it", minimum=1),
-    Param("bin_margin", float, 0.02, "how far beyond a bin's inside its walls and rim reach, metres: a detection mostly on a bin "
-          "is the bin's, not an object on the table", minimum=0.0),
+    BIN_MARGIN,
 )
 
 
@@ -148,7 +150,7 @@ class DetectObjects(Detect):
         Param("height", float, 0.015, "with unexplained: how far above the table a point stands to be something on it, metres",
               minimum=0.002),
         Param("min_pixels", int, 150, "with unexplained: fewest pixels of a region of it", minimum=1),
-        next(p for p in TABLE_PARAMS if p.name == "bin_margin"),
+        BIN_MARGIN,
     )
     reads = (Port("frame", "frame", "the RGB-D frame"),)
     writes = (Port("detections", "detections", "every detection of the frame"),)
